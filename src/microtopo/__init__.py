@@ -1,0 +1,73 @@
+"""microtopo: extract, enhance and classify the micro-topography of 3D scans.
+
+The public API is curated here and imported lazily, so ``import microtopo`` is fast and the
+command line starts quickly.
+
+>>> import microtopo
+>>> cloud = microtopo.datasets.synthetic_scan(seed=0, n_points=20_000)   # doctest: +SKIP
+>>> maps = microtopo.extract(cloud)                                      # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from ._version import __version__
+from .errors import (
+    FileFormatError,
+    InputError,
+    MicrotopoError,
+    MicrotopoIOError,
+    MissingDependencyError,
+    ResourceError,
+)
+from .types import GridSpec, Plane, PointCloud, Raster, as_cloud
+
+_LAZY = {
+    "read_points": "microtopo.io",
+    "write_points": "microtopo.io",
+    "fit_plane": "microtopo.geometry",
+    "estimate_spacing": "microtopo.raster",
+    "rasterize": "microtopo.raster",
+    "gaussian_filter": "microtopo.topography",
+    "extract": "microtopo.topography",
+    "TopographyMaps": "microtopo.topography",
+}
+_SUBMODULES = {"datasets", "geometry", "io", "raster", "topography", "viz"}
+
+__all__ = [
+    "FileFormatError",
+    "GridSpec",
+    "InputError",
+    "MicrotopoError",
+    "MicrotopoIOError",
+    "MissingDependencyError",
+    "Plane",
+    "PointCloud",
+    "Raster",
+    "ResourceError",
+    "__version__",
+    "as_cloud",
+    *sorted(_LAZY),
+    *sorted(_SUBMODULES),
+]
+
+if TYPE_CHECKING:
+    from . import datasets, geometry, io, raster, topography, viz
+    from .geometry import fit_plane
+    from .io import read_points, write_points
+    from .raster import estimate_spacing, rasterize
+    from .topography import TopographyMaps, extract, gaussian_filter
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    if name in _SUBMODULES:
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module 'microtopo' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

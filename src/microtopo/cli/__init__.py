@@ -1,0 +1,86 @@
+"""The ``microtopo`` command: a thin shell over the library.
+
+One module per subcommand; each defines ``add_parser(subparsers)`` and ``run(args) -> int``
+and imports the heavy parts of the library only inside ``run``. Errors raised on purpose
+(:class:`~microtopo.errors.MicrotopoError`) print one line and exit with status 2; any other
+failure prints one line with the path of a log holding the traceback and exits with 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+import tempfile
+import time
+import traceback
+from collections.abc import Sequence
+
+from .._version import __version__
+from ..errors import MicrotopoError
+
+SUBCOMMANDS = ("demo", "extract", "info", "synth")
+
+EXIT_OK = 0
+EXIT_INTERNAL = 1
+EXIT_BAD_INPUT = 2
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every subcommand registered."""
+    parser = argparse.ArgumentParser(
+        prog="microtopo",
+        description="Extract, enhance and classify the micro-topography of 3D scans.",
+    )
+    parser.add_argument("--version", action="version", version=f"microtopo {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name in SUBCOMMANDS:
+        module = importlib.import_module(f".{name}", __name__)
+        module.add_parser(sub)
+    return parser
+
+
+def _setup_logging(args: argparse.Namespace) -> None:
+    level = logging.WARNING if getattr(args, "quiet", False) else logging.INFO
+    if getattr(args, "verbose", False):
+        level = logging.DEBUG
+    logger = logging.getLogger("microtopo")
+    logger.handlers.clear()
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(message)s"))
+    logger.addHandler(handler)
+    logger.setLevel(level)
+    logger.propagate = False
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    _setup_logging(args)
+    try:
+        return int(args.func(args))
+    except MicrotopoError as exc:
+        print(f"microtopo {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"microtopo {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # an internal fault: keep the traceback, show one line
+        with tempfile.NamedTemporaryFile(
+            "w", prefix=f"microtopo-{time.strftime('%Y%m%d-%H%M%S')}-", suffix=".log",
+            delete=False,
+        ) as fh:
+            traceback.print_exc(file=fh)
+        print(
+            f"microtopo {args.command}: internal error: {type(exc).__name__}: {exc} "
+            f"(traceback in {fh.name}; please report it)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

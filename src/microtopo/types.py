@@ -1,0 +1,359 @@
+"""Data types passed between the stages: point cloud, plane, grid, raster.
+
+All lengths are in the cloud's own unit (``PointCloud.units``, e.g. ``"mm"``). Arrays are
+never modified in place by microtopo; constructors convert dtypes (copying only when they
+have to) and validate shapes, so a :class:`PointCloud` is always consistent.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import InputError
+
+__all__ = ["GridSpec", "Plane", "PointCloud", "Raster", "as_cloud"]
+
+LABEL_NONE = -1
+"""Value of a pixel of the label image that no labelled point fell into."""
+
+
+def _coerce_rgb(rgb: ArrayLike, n: int) -> NDArray[np.uint8]:
+    arr = np.asarray(rgb)
+    if arr.ndim != 2 or arr.shape != (n, 3):
+        raise InputError(
+            f"rgb must have shape ({n}, 3) to match the {n} points, got {arr.shape}; "
+            "pass one red, green, blue triple per point"
+        )
+    if arr.dtype == np.uint8:
+        return arr
+    if np.issubdtype(arr.dtype, np.floating):
+        if not np.isfinite(arr).all():
+            raise InputError("rgb contains NaN or inf; colours must be finite")
+        top = float(arr.max(initial=0.0))
+        scale = 255.0 if top <= 1.0 else (255.0 / 65535.0 if top > 255.0 else 1.0)
+        return np.clip(np.rint(arr * scale), 0, 255).astype(np.uint8)
+    if np.issubdtype(arr.dtype, np.integer):
+        top = int(arr.max(initial=0))
+        if int(arr.min(initial=0)) < 0:
+            raise InputError("rgb contains negative values; colours must be 0-255 or 0-65535")
+        if top > 255:  # 16-bit colour (LAS, some PLY exporters)
+            return (arr.astype(np.uint32) >> 8).astype(np.uint8)
+        return arr.astype(np.uint8)
+    raise InputError(f"rgb must be numeric, got dtype {arr.dtype}")
+
+
+def _per_point(name: str, values: ArrayLike, n: int) -> NDArray[Any]:
+    arr = np.asarray(values)
+    if arr.shape[:1] != (n,):
+        raise InputError(
+            f"per-point field {name!r} must have {n} rows (one per point), got shape {arr.shape}"
+        )
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class PointCloud:
+    """A set of 3D points with optional per-point attributes.
+
+    Parameters
+    ----------
+    xyz : ndarray of shape (P, 3)
+        Coordinates, converted to float64. Must be finite.
+    rgb : ndarray of shape (P, 3), optional
+        Colours; uint8, or integers up to 65535 (scaled to 8 bits), or floats in [0, 1].
+    labels : ndarray of shape (P,), optional
+        Integer class per point (0 natural surface, 1 engraving; negative = unlabelled).
+    normals : ndarray of shape (P, 3), optional
+        Per-point normals, converted to float64.
+    fields : mapping of str to ndarray of shape (P,), optional
+        Any other per-point scalar attributes (intensity, confidence, ...).
+    units : str, optional
+        Length unit of the coordinates (``"mm"``, ``"m"``, ``"um"``); ``None`` if unknown.
+    meta : mapping, optional
+        Format-specific information from the reader (source path, format, comments, CRS).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> cloud = PointCloud(np.random.default_rng(0).random((100, 3)), units="mm")
+    >>> len(cloud), cloud.units
+    (100, 'mm')
+    """
+
+    xyz: NDArray[np.float64]
+    rgb: NDArray[np.uint8] | None = None
+    labels: NDArray[np.int32] | None = None
+    normals: NDArray[np.float64] | None = None
+    fields: Mapping[str, NDArray[Any]] = field(default_factory=dict)
+    units: str | None = None
+    meta: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        try:
+            xyz = np.asarray(self.xyz, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"xyz must be a numeric (P, 3) array: {exc}") from None
+        if xyz.ndim != 2 or xyz.shape[1] != 3:
+            raise InputError(
+                f"xyz must have shape (P, 3), got {xyz.shape}; pass one x, y, z row per point"
+            )
+        n = xyz.shape[0]
+        if not np.isfinite(xyz).all():
+            bad = int((~np.isfinite(xyz)).any(axis=1).sum())
+            raise InputError(
+                f"{bad} of {n} points have NaN or infinite coordinates; remove them first, "
+                "e.g. xyz[np.isfinite(xyz).all(axis=1)]"
+            )
+        set_ = object.__setattr__
+        set_(self, "xyz", np.ascontiguousarray(xyz))
+        if self.rgb is not None:
+            set_(self, "rgb", _coerce_rgb(self.rgb, n))
+        if self.labels is not None:
+            labels = _per_point("labels", self.labels, n)
+            integral = np.issubdtype(labels.dtype, np.integer) or labels.dtype == bool
+            if labels.ndim == 1 and np.issubdtype(labels.dtype, np.floating):
+                integral = bool(np.all(np.isfinite(labels) & (labels == np.round(labels))))
+            if labels.ndim != 1 or not integral:
+                raise InputError(
+                    f"labels must be one integer per point, got dtype {labels.dtype} "
+                    f"and shape {labels.shape}"
+                )
+            set_(self, "labels", labels.astype(np.int32, copy=False))
+        if self.normals is not None:
+            normals = np.asarray(self.normals, dtype=np.float64)
+            if normals.shape != (n, 3):
+                raise InputError(f"normals must have shape ({n}, 3), got {normals.shape}")
+            set_(self, "normals", normals)
+        set_(self, "fields", {k: _per_point(k, v, n) for k, v in dict(self.fields).items()})
+        set_(self, "meta", dict(self.meta))
+
+    def __len__(self) -> int:
+        return int(self.xyz.shape[0])
+
+    @property
+    def n_points(self) -> int:
+        """Number of points."""
+        return len(self)
+
+    def subset(self, index: ArrayLike) -> PointCloud:
+        """Return a new cloud with the points selected by a boolean mask or index array."""
+        idx = np.asarray(index)
+
+        def pick(a: NDArray[Any] | None) -> NDArray[Any] | None:
+            return None if a is None else a[idx]
+
+        return PointCloud(
+            self.xyz[idx],
+            rgb=pick(self.rgb),
+            labels=pick(self.labels),
+            normals=pick(self.normals),
+            fields={k: v[idx] for k, v in self.fields.items()},
+            units=self.units,
+            meta=self.meta,
+        )
+
+    def attribute_names(self) -> list[str]:
+        """Names of the attributes this cloud carries besides xyz."""
+        names = [n for n in ("rgb", "labels", "normals") if getattr(self, n) is not None]
+        return names + list(self.fields)
+
+
+def as_cloud(data: PointCloud | ArrayLike) -> PointCloud:
+    """Return ``data`` as a :class:`PointCloud`; a plain (P, 3) array is wrapped (not copied).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> as_cloud(np.zeros((4, 3))).n_points
+    4
+    """
+    if isinstance(data, PointCloud):
+        return data
+    return PointCloud(np.asarray(data))
+
+
+def _unit(v: ArrayLike) -> NDArray[np.float64]:
+    a = np.asarray(v, dtype=np.float64).reshape(3)
+    return a / np.linalg.norm(a)
+
+
+@dataclass(frozen=True, eq=False)
+class Plane:
+    """A support plane with a right-handed orthonormal frame ``(e1, e2, normal)``.
+
+    ``e1`` follows the largest extent of the fitted points, ``normal`` points toward the
+    ``up`` side (out of the surface). Heights above the plane are ``(x - origin) . normal``;
+    depth, as in the paper, is minus the height.
+
+    Examples
+    --------
+    >>> p = Plane(origin=[0, 0, 1], e1=[1, 0, 0], e2=[0, 1, 0], normal=[0, 0, 1])
+    >>> p.project([[2.0, 3.0, 0.5]])[2]
+    array([-0.5])
+    """
+
+    origin: NDArray[np.float64]
+    e1: NDArray[np.float64]
+    e2: NDArray[np.float64]
+    normal: NDArray[np.float64]
+    rms: float = math.nan
+    method: str = "given"
+    n_points: int = 0
+
+    def __post_init__(self) -> None:
+        origin = np.asarray(self.origin, dtype=np.float64).reshape(3)
+        e1, e2, n = _unit(self.e1), _unit(self.e2), _unit(self.normal)
+        if not (np.isfinite(origin).all() and np.isfinite(np.r_[e1, e2, n]).all()):
+            raise InputError("plane origin and axes must be finite")
+        if abs(e1 @ e2) > 1e-6 or abs(e1 @ n) > 1e-6 or np.dot(np.cross(e1, e2), n) < 1 - 1e-6:
+            raise InputError(
+                "plane axes must form a right-handed orthonormal frame (e1 x e2 = normal)"
+            )
+        for name, val in (("origin", origin), ("e1", e1), ("e2", e2), ("normal", n)):
+            object.__setattr__(self, name, val)
+
+    @property
+    def rotation(self) -> NDArray[np.float64]:
+        """The 3x3 matrix whose rows are ``e1, e2, normal`` (world -> plane frame)."""
+        return np.stack([self.e1, self.e2, self.normal])
+
+    def project(
+        self, xyz: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """Plane coordinates ``(u, v, height)`` of world points of shape (P, 3)."""
+        local = (np.asarray(xyz, dtype=np.float64) - self.origin) @ self.rotation.T
+        return local[:, 0], local[:, 1], local[:, 2]
+
+    def to_world(self, u: ArrayLike, v: ArrayLike, height: ArrayLike = 0.0) -> NDArray[Any]:
+        """World coordinates, shape (..., 3), of plane coordinates ``(u, v, height)``."""
+        u_, v_, h_ = np.broadcast_arrays(
+            np.asarray(u, float), np.asarray(v, float), np.asarray(height, float)
+        )
+        return (
+            self.origin
+            + u_[..., None] * self.e1
+            + v_[..., None] * self.e2
+            + h_[..., None] * self.normal
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready description (as stored in ``metadata.json``)."""
+        return {
+            "origin": self.origin.tolist(),
+            "e1": self.e1.tolist(),
+            "e2": self.e2.tolist(),
+            "normal": self.normal.tolist(),
+            "rms": None if math.isnan(self.rms) else self.rms,
+            "method": self.method,
+            "n_points": self.n_points,
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Plane:
+        """Inverse of :meth:`to_dict`."""
+        rms = d.get("rms")
+        return cls(
+            d["origin"],
+            d["e1"],
+            d["e2"],
+            d["normal"],
+            rms=math.nan if rms is None else float(rms),
+            method=str(d.get("method", "given")),
+            n_points=int(d.get("n_points", 0)),
+        )
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """A raster grid in the plane frame.
+
+    Pixel ``(row, col)`` covers ``u0 + col*res <= u < u0 + (col+1)*res`` and
+    ``v0 - (row+1)*res < v <= v0 - row*res``: ``u0`` is the left edge, ``v0`` the top edge,
+    and row 0 is at the top of the rendered image (``e2`` points up the image, ``e1`` right,
+    the normal toward the viewer).
+    """
+
+    u0: float
+    v0: float
+    resolution: float
+    rows: int
+    cols: int
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(rows, cols)``."""
+        return (self.rows, self.cols)
+
+    @property
+    def size(self) -> int:
+        """Number of pixels."""
+        return self.rows * self.cols
+
+    def pixel_of(
+        self, u: ArrayLike, v: ArrayLike
+    ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """``(row, col)`` of plane coordinates (may fall outside the grid)."""
+        col = np.floor((np.asarray(u, float) - self.u0) / self.resolution).astype(np.int64)
+        row = np.floor((self.v0 - np.asarray(v, float)) / self.resolution).astype(np.int64)
+        return row, col
+
+    def centre_of(
+        self, row: ArrayLike, col: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Plane coordinates ``(u, v)`` of pixel centres."""
+        u = self.u0 + (np.asarray(col, float) + 0.5) * self.resolution
+        v = self.v0 - (np.asarray(row, float) + 0.5) * self.resolution
+        return u, v
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready description (as stored in ``metadata.json``)."""
+        return {
+            "rows": self.rows,
+            "cols": self.cols,
+            "origin": [self.u0, self.v0],
+            "origin_meaning": "plane (u, v) of the top-left corner of pixel (0, 0)",
+            "resolution": self.resolution,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class Raster:
+    """Points aggregated onto a grid in the plane frame.
+
+    Attributes
+    ----------
+    grid, plane
+        Where the pixels are.
+    depth : ndarray of shape (rows, cols)
+        Aggregated depth (minus height above the plane); NaN where no point fell.
+    count : ndarray of shape (rows, cols), int32
+        Number of points per pixel.
+    rgb : ndarray of shape (rows, cols, 3), uint8, or None
+        Mean colour per pixel (0 where empty).
+    labels : ndarray of shape (rows, cols), int16, or None
+        Majority label per pixel; ``-1`` where no labelled point fell.
+    pixel_of_point : ndarray of shape (P,), int64
+        Flat index ``row * cols + col`` of the pixel of every input point.
+    aggregate : str
+        How the depths of a pixel were combined.
+    """
+
+    grid: GridSpec
+    plane: Plane
+    depth: NDArray[np.float64]
+    count: NDArray[np.int32]
+    pixel_of_point: NDArray[np.int64]
+    aggregate: str = "mean"
+    rgb: NDArray[np.uint8] | None = None
+    labels: NDArray[np.int16] | None = None
+
+    @property
+    def valid(self) -> NDArray[np.bool_]:
+        """Pixels that received at least one point."""
+        return self.count > 0
