@@ -30,7 +30,7 @@ _LAZY = {
     "fit_plane": "microtopo.geometry",
     "estimate_spacing": "microtopo.raster",
     "rasterize": "microtopo.raster",
-    "gaussian_filter": "microtopo.topography",
+    "masked_gaussian": "microtopo.topography",
     "extract": "microtopo.topography",
     "TopographyMaps": "microtopo.topography",
 }
@@ -58,7 +58,7 @@ if TYPE_CHECKING:
     from .geometry import fit_plane
     from .io import read_points, write_points
     from .raster import estimate_spacing, rasterize
-    from .topography import TopographyMaps, extract, gaussian_filter
+    from .topography import TopographyMaps, extract, masked_gaussian
 
 
 def __getattr__(name: str) -> Any:

@@ -1,0 +1,197 @@
+"""Support-plane fitting: least squares (principal axes) and a robust variant."""
+
+from __future__ import annotations
+
+import logging
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import InputError
+from ..types import Plane, PointCloud, as_cloud
+from . import _kernels
+
+log = logging.getLogger("microtopo")
+
+__all__ = ["fit_plane", "resolve_up"]
+
+PlaneMethod = Literal["lstsq", "robust"]
+
+#: Smallest accepted |cos| between the plane normal and ``up`` (about 87 degrees).
+MIN_UP_COSINE = 0.05
+_TUKEY_C = 4.685  # 95 % efficiency under Gaussian noise
+_ROBUST_SAMPLE = 20_000
+_ROBUST_TRIALS = 300
+
+
+def resolve_up(cloud: PointCloud, up: ArrayLike | None) -> NDArray[np.float64]:
+    """The unit ``up`` vector: the given one, else the scanner position, else +z."""
+    if up is None:
+        scanner = cloud.meta.get("scanner_position")
+        if scanner is not None:
+            vec = np.asarray(scanner, float) - cloud.xyz.mean(axis=0)
+        else:
+            vec = np.array([0.0, 0.0, 1.0])
+    else:
+        vec = np.asarray(up, dtype=float)
+        if vec.shape != (3,):
+            raise InputError(f"up must be a 3-vector such as (0, 0, 1), got shape {vec.shape}")
+    norm = float(np.linalg.norm(vec))
+    if not np.isfinite(norm) or norm == 0.0:
+        raise InputError(f"up must be a finite non-zero 3-vector, got {vec.tolist()}")
+    return vec / norm
+
+
+def _frame(
+    centre: NDArray[np.float64], cov: NDArray[np.float64], up: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Eigen-decomposition of ``cov`` oriented per the conventions: (evals, e1, e2, normal)."""
+    evals, evecs = np.linalg.eigh(cov)
+    normal, e1 = evecs[:, 0], evecs[:, 2]
+    cos = float(normal @ up)
+    if abs(cos) < MIN_UP_COSINE:
+        raise InputError(
+            f"the fitted plane is seen edge-on from up={np.round(up, 4).tolist()} "
+            f"(normal {np.round(normal, 4).tolist()}, angle {np.degrees(np.arccos(abs(cos))):.1f}"
+            " degrees), so which side is 'up' is ambiguous; pass --up X,Y,Z (up=...) pointing "
+            "out of the surface, toward the scanner"
+        )
+    if cos < 0:
+        normal = -normal
+    if e1[np.argmax(np.abs(e1))] < 0:  # deterministic sign: largest component positive
+        e1 = -e1
+    e2 = np.cross(normal, e1)
+    return evals, e1, e2 / np.linalg.norm(e2), normal
+
+
+def _moments(
+    xyz: NDArray[np.float64], centre: NDArray[np.float64], normal: NDArray[np.float64], scale: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float, int]:
+    """Weighted mean and covariance; returns (mean, cov, rms_residual, n_used)."""
+    w, m1, m2, wr2, n_used = _kernels.weighted_moments(xyz, centre, normal, scale)
+    if w <= 0:
+        raise InputError("no point is close to the plane; the cloud is too scattered to fit")
+    mean_d = m1 / w
+    cov = m2 / w - np.outer(mean_d, mean_d)
+    return centre + mean_d, cov, float(np.sqrt(max(wr2 / w, 0.0))), int(n_used)
+
+
+def _check_degenerate(evals: NDArray[np.float64], centre: NDArray[np.float64], n: int) -> None:
+    span = float(np.sqrt(max(evals[2], 0.0)))
+    if span <= 1e-12 * (1.0 + float(np.abs(centre).max())):
+        raise InputError(
+            f"all {n} points are (nearly) identical; a plane needs points spread in two directions"
+        )
+    if evals[1] <= 1e-10 * evals[2]:
+        raise InputError(
+            f"the {n} points are collinear (they lie on a line), so no support plane is defined; "
+            "check the input, or pass plane=... explicitly"
+        )
+
+
+def fit_plane(
+    cloud: PointCloud | ArrayLike,
+    *,
+    method: PlaneMethod = "lstsq",
+    up: ArrayLike | None = None,
+) -> Plane:
+    """Fit the support plane of a point cloud.
+
+    Parameters
+    ----------
+    cloud : PointCloud or ndarray of shape (P, 3)
+        The points.
+    method : {"lstsq", "robust"}
+        ``"lstsq"``: least squares, i.e. the principal axes of the centred covariance,
+        computed in two passes about a point of the cloud, so clouds far from the origin
+        (coordinates of 1e6 with 0.01 detail) keep their precision. ``"robust"``: a
+        least-median-of-squares start on a subsample, refined by iteratively reweighted
+        least squares with Tukey's biweight on every point, so outliers and isolated
+        clutter do not pull the plane.
+    up : 3-vector, optional
+        The side the normal points to (out of the surface). Default: the scanner position
+        recorded in ``cloud.meta["scanner_position"]``, else +z.
+
+    Returns
+    -------
+    Plane
+        Origin at the (weighted) centroid, ``e1`` along the largest extent, right-handed
+        ``(e1, e2, normal)``, ``rms`` the RMS distance of the (inlying) points to the plane.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> xy = rng.uniform(-1, 1, (1000, 2))
+    >>> plane = fit_plane(np.c_[xy, 0.1 * xy[:, 0]])
+    >>> bool(plane.normal[2] > 0), round(plane.rms, 6)
+    (True, 0.0)
+    """
+    cloud = as_cloud(cloud)
+    n = len(cloud)
+    if n < 3:
+        raise InputError(f"a support plane needs at least 3 points, got {n}")
+    if method not in ("lstsq", "robust"):
+        raise InputError(f"method must be 'lstsq' or 'robust', got {method!r}")
+    up_vec = resolve_up(cloud, up)
+    xyz = cloud.xyz
+    shift = xyz[0].copy()
+    centre = shift + _kernels.shifted_sum(xyz, shift) / n
+    centre, cov, _, _ = _moments(xyz, centre, up_vec, 0.0)
+    evals = np.linalg.eigvalsh(cov)
+    _check_degenerate(evals, centre, n)
+    if method == "robust":
+        centre, cov = _robust_start(xyz, centre, cov)
+        centre, cov, n_used = _irls(xyz, centre, cov)
+    else:
+        n_used = n
+    evals, e1, e2, normal = _frame(centre, cov, up_vec)
+    rms = float(np.sqrt(max(evals[0], 0.0)))
+    log.debug("plane (%s): normal %s, rms %.4g, %d points", method, normal, rms, n_used)
+    return Plane(centre, e1, e2, normal, rms=rms, method=method, n_points=n_used)
+
+
+def _robust_start(
+    xyz: NDArray[np.float64], centre: NDArray[np.float64], cov: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Least median of squares over random triplets of a subsample (deterministic)."""
+    rng = np.random.default_rng(0)
+    n = xyz.shape[0]
+    sample = xyz[rng.integers(0, n, size=min(n, _ROBUST_SAMPLE))] - centre
+    tri = sample[rng.integers(0, len(sample), size=(_ROBUST_TRIALS, 3))]
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norms = np.linalg.norm(normals, axis=1)
+    ok = norms > 1e-12 * max(float(np.abs(sample).max()), 1e-300) ** 2
+    if not ok.any():
+        return centre, cov
+    normals, tri = normals[ok] / norms[ok, None], tri[ok]
+    resid = np.abs((sample[None, :, :] - tri[:, None, 0, :]) @ normals[:, :, None])[..., 0]
+    best = int(np.argmin(np.median(resid, axis=1)))
+    normal = normals[best]
+    # a covariance whose smallest axis is the LMedS normal, to seed the refinement
+    start_cov = np.eye(3) - np.outer(normal, normal)
+    return centre + normal * float(np.median(sample @ normal)), start_cov
+
+
+def _irls(
+    xyz: NDArray[np.float64], centre: NDArray[np.float64], cov: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], int]:
+    rng = np.random.default_rng(1)
+    sample = xyz[rng.integers(0, len(xyz), size=min(len(xyz), _ROBUST_SAMPLE))]
+    normal = np.linalg.eigh(cov)[1][:, 0]
+    n_used = len(xyz)
+    for _ in range(50):
+        resid = (sample - centre) @ normal
+        mad = 1.4826 * float(np.median(np.abs(resid - np.median(resid))))
+        scale = _TUKEY_C * max(mad, 1e-12 * (1.0 + float(np.abs(centre).max())))
+        new_centre, cov, _, n_used = _moments(xyz, centre, normal, scale)
+        new_normal = np.linalg.eigh(cov)[1][:, 0]
+        if new_normal @ normal < 0:
+            new_normal = -new_normal
+        moved = float(np.linalg.norm(new_centre - centre))
+        turned = float(np.linalg.norm(new_normal - normal))
+        centre, normal = new_centre, new_normal
+        if turned < 1e-10 and moved <= 1e-10 * (mad + 1e-300) + 1e-15:
+            break
+    return centre, cov, n_used

@@ -1,0 +1,154 @@
+"""Numba kernels for projecting points into the plane frame and aggregating them per pixel.
+
+Private: arrays and scalars only, no validation (see ``_rasterize.py``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import jit, prange
+
+
+@jit(parallel=True)
+def bounds_uv(xyz, origin, e1, e2):  # type: ignore[no-untyped-def]
+    """Min and max of the plane coordinates (u, v) of all points."""
+    n = xyz.shape[0]
+    nchunk = max(1, min(n // 65536, 256))
+    part = np.empty((nchunk, 4))
+    for c in prange(nchunk):
+        lo = c * n // nchunk
+        hi = (c + 1) * n // nchunk
+        umin = np.inf
+        umax = -np.inf
+        vmin = np.inf
+        vmax = -np.inf
+        for i in range(lo, hi):
+            d0 = xyz[i, 0] - origin[0]
+            d1 = xyz[i, 1] - origin[1]
+            d2 = xyz[i, 2] - origin[2]
+            u = d0 * e1[0] + d1 * e1[1] + d2 * e1[2]
+            v = d0 * e2[0] + d1 * e2[1] + d2 * e2[2]
+            umin = min(umin, u)
+            umax = max(umax, u)
+            vmin = min(vmin, v)
+            vmax = max(vmax, v)
+        part[c, 0] = umin
+        part[c, 1] = umax
+        part[c, 2] = vmin
+        part[c, 3] = vmax
+    return part[:, 0].min(), part[:, 1].max(), part[:, 2].min(), part[:, 3].max()
+
+
+@jit(parallel=True)
+def in_cells(xyz, origin, e1, e2, u0, v0, cell_u, cell_v, nu, nv, chosen):  # type: ignore[no-untyped-def]
+    """Mask of the points whose (u, v) fall in a cell of a coarse grid marked in ``chosen``.
+
+    Cell ``(i, j)`` covers ``u0 + i*cell_u <= u < u0 + (i+1)*cell_u`` (and likewise in v);
+    ``chosen`` is a boolean array of shape ``(nu, nv)``.
+    """
+    n = xyz.shape[0]
+    out = np.zeros(n, dtype=np.bool_)
+    inv_u = 1.0 / cell_u
+    inv_v = 1.0 / cell_v
+    for k in prange(n):
+        d0 = xyz[k, 0] - origin[0]
+        d1 = xyz[k, 1] - origin[1]
+        d2 = xyz[k, 2] - origin[2]
+        i = int(math.floor((d0 * e1[0] + d1 * e1[1] + d2 * e1[2] - u0) * inv_u))
+        j = int(math.floor((d0 * e2[0] + d1 * e2[1] + d2 * e2[2] - v0) * inv_v))
+        if 0 <= i < nu and 0 <= j < nv and chosen[i, j]:
+            out[k] = True
+    return out
+
+
+@jit(parallel=True)
+def pixel_depth(xyz, origin, e1, e2, normal, u0, v0, res, rows, cols, pix, depth):  # type: ignore[no-untyped-def]
+    """Flat pixel index and depth (minus height above the plane) of every point."""
+    n = xyz.shape[0]
+    inv = 1.0 / res
+    for i in prange(n):
+        d0 = xyz[i, 0] - origin[0]
+        d1 = xyz[i, 1] - origin[1]
+        d2 = xyz[i, 2] - origin[2]
+        u = d0 * e1[0] + d1 * e1[1] + d2 * e1[2]
+        v = d0 * e2[0] + d1 * e2[1] + d2 * e2[2]
+        h = d0 * normal[0] + d1 * normal[1] + d2 * normal[2]
+        c = int(math.floor((u - u0) * inv))
+        r = int(math.floor((v0 - v) * inv))
+        c = min(max(c, 0), cols - 1)
+        r = min(max(r, 0), rows - 1)
+        pix[i] = r * cols + c
+        depth[i] = -h
+
+
+@jit(parallel=True)
+def accumulate_sum(pix, values, total, count, nbands):  # type: ignore[no-untyped-def]
+    """``total[p] += values[i]`` and ``count[p] += 1`` for ``p = pix[i]``.
+
+    Thread ``b`` owns the pixels ``p`` with ``p * nbands // size == b``: every thread reads
+    all indices but writes only its own band, so no two threads touch the same pixel.
+    """
+    size = total.shape[0]
+    for b in prange(nbands):
+        lo = b * size // nbands
+        hi = (b + 1) * size // nbands
+        for i in range(pix.shape[0]):
+            p = pix[i]
+            if lo <= p < hi:
+                total[p] += values[i]
+                count[p] += 1
+
+
+@jit(parallel=True)
+def finish_mean(total, count, as_count):  # type: ignore[no-untyped-def]
+    """Turn per-pixel sums into means (or counts), NaN where no point fell, in place."""
+    for p in prange(total.shape[0]):
+        if count[p] == 0:
+            total[p] = np.nan
+        elif as_count:
+            total[p] = count[p]
+        else:
+            total[p] = total[p] / count[p]
+
+
+@jit()
+def accumulate_extreme(pix, values, out, count, use_max):  # type: ignore[no-untyped-def]
+    """Per-pixel minimum (or maximum) into ``out`` (pre-filled with NaN) and count."""
+    for i in range(pix.shape[0]):
+        p = pix[i]
+        x = values[i]
+        if count[p] == 0 or (x > out[p] if use_max else x < out[p]):
+            out[p] = x
+        count[p] += 1
+
+
+@jit()
+def accumulate_rgb(pix, rgb, total):  # type: ignore[no-untyped-def]
+    """Per-pixel sums of the three colour channels."""
+    for i in range(pix.shape[0]):
+        p = pix[i]
+        total[p, 0] += rgb[i, 0]
+        total[p, 1] += rgb[i, 1]
+        total[p, 2] += rgb[i, 2]
+
+
+@jit()
+def sorted_group_median(sorted_pix, sorted_values, out):  # type: ignore[no-untyped-def]
+    """Median of each run of equal ``sorted_pix`` (values sorted within runs) into ``out``."""
+    n = sorted_pix.shape[0]
+    start = 0
+    while start < n:
+        p = sorted_pix[start]
+        end = start + 1
+        while end < n and sorted_pix[end] == p:
+            end += 1
+        m = end - start
+        mid = start + m // 2
+        if m % 2 == 1:
+            out[p] = sorted_values[mid]
+        else:
+            out[p] = 0.5 * (sorted_values[mid - 1] + sorted_values[mid])
+        start = end

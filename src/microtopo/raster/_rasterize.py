@@ -1,0 +1,211 @@
+"""Orthographic projection of a point cloud onto its support plane, aggregated per pixel."""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+from typing import Literal
+
+import numba
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..errors import InputError, ResourceError
+from ..types import LABEL_NONE, GridSpec, Plane, PointCloud, Raster, as_cloud
+from . import _kernels
+from ._spacing import estimate_spacing
+
+log = logging.getLogger("microtopo")
+
+__all__ = ["AGGREGATES", "available_memory", "grid_for", "rasterize"]
+
+Aggregate = Literal["mean", "min", "max", "median", "count"]
+AGGREGATES: tuple[str, ...] = ("mean", "min", "max", "median", "count")
+
+#: Bytes per pixel that a whole extraction needs (about 14 float64 maps and temporaries).
+BYTES_PER_PIXEL = 128
+#: Largest grid accepted whatever the memory (pixel indices stay exact and files stay sane).
+MAX_PIXELS = 2**31 - 1
+
+
+def available_memory() -> int:
+    """Bytes of memory available to this process (MemAvailable on Linux)."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - non-POSIX
+        return 8 * 2**30
+
+
+def _human(nbytes: float) -> str:
+    for unit in ("B", "KB", "MB", "GB", "TB", "PB"):
+        if nbytes < 1024 or unit == "PB":
+            return f"{nbytes:.1f} {unit}"
+        nbytes /= 1024
+    raise AssertionError  # pragma: no cover
+
+
+def grid_for(
+    bounds: tuple[float, float, float, float], resolution: float
+) -> GridSpec:
+    """The grid covering ``(umin, umax, vmin, vmax)`` at ``resolution``.
+
+    Pixel edges sit on integer multiples of the resolution in the plane frame, so grids of
+    the same plane and resolution line up whatever part of the cloud they cover. A grid
+    that would not fit in memory is refused here, before anything is allocated.
+    """
+    umin, umax, vmin, vmax = bounds
+    if not (math.isfinite(resolution) and resolution > 0):
+        raise InputError(f"resolution must be a finite number > 0, got {resolution}")
+    u0 = math.floor(umin / resolution) * resolution
+    v0 = math.ceil(vmax / resolution) * resolution
+    cols = int(math.floor((umax - u0) / resolution)) + 1
+    rows = int(math.floor((v0 - vmin) / resolution)) + 1
+    extent = f"{umax - umin:.6g} x {vmax - vmin:.6g}"
+    if max(rows, cols) < 3:
+        raise InputError(
+            f"resolution {resolution:g} gives a grid of only {rows} x {cols} pixels for a cloud "
+            f"spanning {extent}; choose a resolution well below the cloud's extent "
+            "(omit it to use the estimated point spacing)"
+        )
+    pixels = rows * cols
+    need = pixels * BYTES_PER_PIXEL
+    have = available_memory()
+    if pixels > MAX_PIXELS or need > 0.8 * have:
+        limit = min(MAX_PIXELS, 0.8 * have / BYTES_PER_PIXEL)
+        fix = resolution * math.sqrt(pixels / limit) * 1.05
+        raise ResourceError(
+            f"a grid of {rows} x {cols} pixels ({pixels / 1e6:.1f} M pixels, about "
+            f"{_human(need)} for the maps) at resolution {resolution:g} does not fit in the "
+            f"{_human(have)} of memory available; use a coarser resolution (>= {fix:.3g}) "
+            "or crop the cloud"
+        )
+    return GridSpec(u0=u0, v0=v0, resolution=float(resolution), rows=rows, cols=cols)
+
+
+def rasterize(
+    cloud: PointCloud | ArrayLike,
+    *,
+    plane: Plane | None = None,
+    resolution: float | None = None,
+    aggregate: Aggregate = "mean",
+    up: ArrayLike | None = None,
+) -> Raster:
+    """Project points orthographically onto the support plane and aggregate them per pixel.
+
+    Parameters
+    ----------
+    cloud : PointCloud or ndarray of shape (P, 3)
+    plane : Plane, optional
+        Support plane; fitted by least squares (oriented toward ``up``) if not given.
+    resolution : float, optional
+        Pixel size in the cloud's unit; default :func:`estimate_spacing`.
+    aggregate : {"mean", "min", "max", "median", "count"}
+        How the depths of the points of a pixel combine into the depth map. ``"count"``
+        makes the map the number of points per pixel (point density).
+    up : 3-vector, optional
+        Passed to :func:`~microtopo.fit_plane` when the plane is fitted here.
+
+    Returns
+    -------
+    Raster
+        Depth map (NaN where empty), point count, mean colour and majority label (ties go to
+        the smaller label) when the cloud has them, and the pixel of every point.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> g = np.mgrid[0:20, 0:10].reshape(2, -1).T * 1.0
+    >>> r = rasterize(np.c_[g, np.zeros(len(g))], resolution=1.0)
+    >>> r.depth.shape, int(r.count.sum())
+    ((20, 10), 200)
+    """
+    from ..geometry import fit_plane
+
+    cloud = as_cloud(cloud)
+    if len(cloud) < 3:
+        raise InputError(f"rasterizing needs at least 3 points, got {len(cloud)}")
+    if aggregate not in AGGREGATES:
+        raise InputError(f"aggregate must be one of {', '.join(AGGREGATES)}; got {aggregate!r}")
+    plane = fit_plane(cloud, up=up) if plane is None else plane
+    if resolution is None:
+        resolution = estimate_spacing(cloud, plane=plane)
+        log.info("resolution: %.6g (estimated point spacing)", resolution)
+    resolution = float(resolution)
+    xyz = cloud.xyz
+    bounds = _kernels.bounds_uv(xyz, plane.origin, plane.e1, plane.e2)
+    grid = grid_for(bounds, resolution)
+    n = len(cloud)
+    pix = np.empty(n, dtype=np.int64)
+    depth_pts = np.empty(n, dtype=np.float64)
+    _kernels.pixel_depth(
+        xyz, plane.origin, plane.e1, plane.e2, plane.normal,
+        grid.u0, grid.v0, grid.resolution, grid.rows, grid.cols, pix, depth_pts,
+    )
+    depth, count = _aggregate(pix, depth_pts, grid.size, aggregate)
+    del depth_pts
+    valid = count > 0
+    rgb = None
+    if cloud.rgb is not None:
+        total = np.zeros((grid.size, 3), dtype=np.uint64)
+        _kernels.accumulate_rgb(pix, cloud.rgb, total)
+        rgb = np.zeros((grid.size, 3), dtype=np.uint8)
+        rgb[valid] = np.rint(total[valid] / count[valid, None]).astype(np.uint8)
+        rgb = rgb.reshape(grid.rows, grid.cols, 3)
+    labels = None
+    if cloud.labels is not None:
+        labels = _majority(pix, cloud.labels, grid.size).reshape(grid.shape)
+    return Raster(
+        grid=grid,
+        plane=plane,
+        depth=depth.reshape(grid.shape),
+        count=count.reshape(grid.shape),
+        pixel_of_point=pix,
+        aggregate=aggregate,
+        rgb=rgb,
+        labels=labels,
+    )
+
+
+def _aggregate(
+    pix: np.ndarray, values: np.ndarray, size: int, aggregate: str
+) -> tuple[np.ndarray, np.ndarray]:
+    count = np.zeros(size, dtype=np.int32)
+    if aggregate in ("mean", "count"):
+        total = np.zeros(size, dtype=np.float64)
+        _kernels.accumulate_sum(pix, values, total, count, max(1, numba.get_num_threads()))
+        _kernels.finish_mean(total, count, aggregate == "count")
+        return total, count
+    out = np.full(size, np.nan)
+    if aggregate in ("min", "max"):
+        _kernels.accumulate_extreme(pix, values, out, count, aggregate == "max")
+        return out, count
+    # median does not decompose: sort the points by (pixel, depth) once
+    order = np.lexsort((values, pix))
+    _kernels.sorted_group_median(pix[order], values[order], out)
+    count[:] = np.bincount(pix, minlength=size)
+    return out, count
+
+
+def _majority(pix: np.ndarray, labels: np.ndarray, size: int) -> np.ndarray:
+    labelled = labels >= 0
+    classes = np.unique(labels[labelled])
+    out = np.full(size, LABEL_NONE, dtype=np.int16)
+    if classes.size == 0:
+        return out
+    if classes.max() > np.iinfo(np.int16).max:
+        raise InputError(f"labels must be below 32768, got {int(classes.max())}")
+    best = np.zeros(size, dtype=np.int64)
+    for k in classes:  # few classes: one bincount each
+        votes = np.bincount(pix[labels == k], minlength=size)
+        win = votes > best
+        out[win] = k
+        best[win] = votes[win]
+    return out

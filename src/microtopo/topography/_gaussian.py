@@ -1,0 +1,164 @@
+"""Gaussian smoothing with zero padding, and its mask-aware (normalised) form."""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import InputError
+from . import _kernels
+
+__all__ = ["GaussianMethod", "RECURSIVE_MIN_SIGMA", "gaussian", "masked_gaussian"]
+
+GaussianMethod = Literal["auto", "recursive", "exact"]
+
+#: Below this sigma (pixels) ``"auto"`` uses the exact filter: its kernel is short anyway,
+#: and the recursive approximation loses accuracy on so few samples.
+RECURSIVE_MIN_SIGMA = 3.0
+#: The exact filter truncates the kernel at this many sigmas (scipy's default).
+EXACT_TRUNCATE = 4.0
+
+# Deriche (1993): g(x) ~ exp(-x^2 / 2) for x >= 0 as two damped cosines (max error 5.2e-4).
+_A0, _A1, _B0, _B1 = 1.6800, 3.7350, 1.7830, 1.7230
+_C0, _C1, _W0, _W1 = -0.6803, -0.2598, 0.6318, 1.9970
+
+
+def iir_coefficients(sigma: float) -> NDArray[np.float64]:
+    """Poles and weights of the recursive filter for ``sigma`` pixels (see ``_kernels``)."""
+    z = np.exp(np.array([complex(-_B0, _W0), complex(-_B1, _W1)]) / sigma)
+    c = np.array([complex(_A0, -_A1), complex(_C0, -_C1)])
+    d = c * z
+    total = float(np.real(np.sum(c * (1 + z) / (1 - z))))  # sum of g over all integers
+    return np.array(
+        [z[0].real, z[0].imag, c[0].real, c[0].imag, d[0].real, d[0].imag,
+         z[1].real, z[1].imag, c[1].real, c[1].imag, d[1].real, d[1].imag, 1.0 / total]
+    )
+
+
+def _resolve(sigma: float, method: str) -> str:
+    if not (math.isfinite(sigma) and sigma > 0):
+        raise InputError(f"sigma must be a finite number of pixels > 0, got {sigma}")
+    if method not in ("auto", "recursive", "exact"):
+        raise InputError(f"method must be 'auto', 'recursive' or 'exact', got {method!r}")
+    if method == "auto":
+        return "recursive" if sigma >= RECURSIVE_MIN_SIGMA else "exact"
+    return method
+
+
+def gaussian(
+    image: ArrayLike,
+    sigma: float,
+    *,
+    method: GaussianMethod = "auto",
+    out: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
+    """Separable Gaussian smoothing of a 2D image, zero outside the image.
+
+    Parameters
+    ----------
+    image : ndarray of shape (M, N)
+        NaN pixels count as zero (see :func:`masked_gaussian` for normalised smoothing).
+    sigma : float
+        Standard deviation in pixels.
+    method : {"auto", "recursive", "exact"}
+        ``"recursive"``: Deriche's 4th-order recursive filter, whose cost per pixel does not
+        depend on sigma; it approximates the untruncated sampled Gaussian to within
+        1e-3 of the kernel's peak (measured against ``"exact"`` in the tests and reported in
+        ``DESIGN.md``). ``"exact"``: :func:`scipy.ndimage.gaussian_filter` truncated at
+        4 sigma. ``"auto"``: recursive from 3 pixels up, exact below.
+    out : ndarray of shape (M, N), float64, optional
+        Where to write the result (must not be ``image``).
+
+    Returns
+    -------
+    ndarray of shape (M, N), float64
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> img = np.zeros((41, 41)); img[20, 20] = 1.0
+    >>> out = gaussian(img, 5.0)
+    >>> round(float(out.sum()), 3)
+    1.0
+    """
+    arr = np.asarray(image, dtype=np.float64)
+    if arr.ndim != 2:
+        raise InputError(f"image must be 2D, got shape {arr.shape}")
+    chosen = _resolve(float(sigma), method)
+    if out is None:
+        out = np.empty(arr.shape, dtype=np.float64)
+    if chosen == "exact":
+        from scipy import ndimage
+
+        ndimage.gaussian_filter(
+            np.nan_to_num(arr, nan=0.0), sigma, output=out, mode="constant", cval=0.0,
+            truncate=EXACT_TRUNCATE,
+        )
+        return out
+    coef = iir_coefficients(float(sigma))
+    tmp = np.empty(arr.shape, dtype=np.float64)
+    _kernels.iir_rows(np.ascontiguousarray(arr), tmp, coef)
+    _kernels.iir_cols(tmp, out, coef)
+    return out
+
+
+def masked_gaussian(
+    image: ArrayLike,
+    sigma: float,
+    *,
+    mask: ArrayLike | None = None,
+    method: GaussianMethod = "auto",
+    min_weight: float = 1e-3,
+) -> NDArray[np.float64]:
+    """Gaussian smoothing that ignores missing pixels (normalised convolution).
+
+    ``out = G * (image . M) / G * M`` where ``M`` marks the valid pixels: each output pixel
+    is the Gaussian-weighted mean of the *valid* pixels around it, so holes and the image
+    border do not pull the result toward zero.
+
+    Parameters
+    ----------
+    image : ndarray of shape (M, N)
+        NaN marks missing pixels (as does ``mask``).
+    sigma : float
+        Standard deviation in pixels.
+    mask : ndarray of bool, shape (M, N), optional
+        Valid pixels; default: the finite ones.
+    method : {"auto", "recursive", "exact"}
+        As in :func:`gaussian`.
+    min_weight : float
+        Where the Gaussian mass of valid pixels (a fraction in [0, 1]) is below this, the
+        output is NaN.
+
+    Returns
+    -------
+    ndarray of shape (M, N), float64
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> img = np.full((30, 30), 2.0); img[10:20, 10:20] = np.nan
+    >>> out = masked_gaussian(img, 4.0)
+    >>> bool(np.allclose(out[np.isfinite(out)], 2.0))
+    True
+    """
+    arr = np.asarray(image, dtype=np.float64)
+    valid = np.isfinite(arr) if mask is None else np.asarray(mask, dtype=bool) & np.isfinite(arr)
+    if valid.shape != arr.shape:
+        raise InputError(f"mask shape {valid.shape} differs from the image shape {arr.shape}")
+    weight = gaussian(valid.astype(np.float64), sigma, method=method)
+    num = gaussian(np.where(valid, arr, np.nan), sigma, method=method)
+    return normalise(num, weight, min_weight)
+
+
+def normalise(
+    num: NDArray[np.float64], weight: NDArray[np.float64], min_weight: float
+) -> NDArray[np.float64]:
+    """``num / weight`` where ``weight >= min_weight``, NaN elsewhere."""
+    out = np.full_like(num, np.nan)
+    ok = weight >= min_weight
+    np.divide(num, weight, out=out, where=ok)
+    return out

@@ -1,0 +1,371 @@
+"""Topography maps and enhanced topography maps (ETM) from a point cloud."""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._version import __version__
+from ..errors import InputError
+from ..types import GridSpec, Plane, PointCloud, Raster, as_cloud
+from . import _kernels
+from ._gaussian import RECURSIVE_MIN_SIGMA, GaussianMethod, gaussian
+
+log = logging.getLogger("microtopo")
+
+__all__ = ["DEFAULT_WINDOW_PX", "MAP_NAMES", "TopographyMaps", "extract"]
+
+#: The paper's Gaussian support W in pixels (62 px, about 4 mm on its scans).
+DEFAULT_WINDOW_PX = 62.0
+#: Support of the Gaussian in sigmas: W = 6 sigma (+-3 sigma), so sigma = W / 6.
+WINDOW_SIGMAS = 6.0
+#: Default log floor as a fraction of the pixel size (see ``extract``).
+LOG_FLOOR_FRACTION = 1e-3
+#: Empty pixels get smoothed values where this much of the Gaussian's mass fell on data.
+MIN_COVERAGE = 0.5
+
+#: The float maps of a :class:`TopographyMaps`, in the order they are written.
+MAP_NAMES: tuple[str, ...] = (
+    "depth",
+    "smoothed",
+    "topography",
+    "valleys",
+    "peaks",
+    "valleys_raw",
+    "peaks_raw",
+    "valleys_smoothed",
+    "peaks_smoothed",
+    "coverage",
+)
+
+
+@dataclass(frozen=True, eq=False)
+class TopographyMaps:
+    """The maps of one extraction, on the grid of ``raster``.
+
+    Every map is an ndarray of shape (rows, cols), float64, NaN where there is no data;
+    row 0 is the top of the image (see :class:`~microtopo.GridSpec`). With D the depth
+    map, G the Gaussian and M the mask of pixels with points:
+
+    - ``depth`` D, ``count`` (points per pixel), ``rgb`` and ``labels`` come from ``raster``;
+    - ``smoothed`` D^ = G*(D M) / G*M, the global shape (normalised convolution);
+    - ``topography`` T = D - D^ (positive = below the smoothed surface, a valley);
+    - ``valleys_raw`` Tv = max(T, 0), ``peaks_raw`` Tp = max(-T, 0);
+    - ``valleys_smoothed`` = G*(Tv M) / G*M, likewise ``peaks_smoothed``;
+    - ``valleys`` Ev = log(max(valleys_smoothed, log_floor)), ``peaks`` Ep likewise: the
+      enhanced topography maps;
+    - ``coverage`` G*M: the fraction of the Gaussian's mass that fell on pixels with data.
+
+    D, T, Tv and Tp exist where points fell; the smoothed maps (D^, Ev, Ep, ...) also exist
+    in empty pixels with ``coverage >= min_coverage`` (small holes inside the data).
+    """
+
+    raster: Raster
+    smoothed: NDArray[np.float64]
+    topography: NDArray[np.float64]
+    valleys_raw: NDArray[np.float64]
+    peaks_raw: NDArray[np.float64]
+    valleys_smoothed: NDArray[np.float64]
+    peaks_smoothed: NDArray[np.float64]
+    valleys: NDArray[np.float64]
+    peaks: NDArray[np.float64]
+    coverage: NDArray[np.float64]
+    sigma: float
+    log_floor: float
+    gaussian_method: str
+    min_coverage: float
+    units: str | None = None
+    source: str | None = None
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def grid(self) -> GridSpec:
+        """The pixel grid."""
+        return self.raster.grid
+
+    @property
+    def plane(self) -> Plane:
+        """The support plane."""
+        return self.raster.plane
+
+    @property
+    def resolution(self) -> float:
+        """Pixel size in the cloud's unit."""
+        return self.raster.grid.resolution
+
+    @property
+    def sigma_px(self) -> float:
+        """Gaussian standard deviation in pixels."""
+        return self.sigma / self.resolution
+
+    @property
+    def window_px(self) -> float:
+        """The paper's window W in pixels (``6 * sigma_px``)."""
+        return WINDOW_SIGMAS * self.sigma_px
+
+    @property
+    def depth(self) -> NDArray[np.float64]:
+        """Depth map D."""
+        return self.raster.depth
+
+    @property
+    def count(self) -> NDArray[np.int32]:
+        """Number of points per pixel."""
+        return self.raster.count
+
+    @property
+    def n_points(self) -> int:
+        """Number of input points."""
+        return int(self.raster.pixel_of_point.shape[0])
+
+    def map(self, name: str) -> NDArray[Any]:
+        """The map called ``name`` (one of :data:`MAP_NAMES` or ``"count"``)."""
+        if name == "count":
+            return self.count
+        if name not in MAP_NAMES:
+            raise InputError(f"unknown map {name!r}; choose from {', '.join(MAP_NAMES)}, count")
+        return self.depth if name == "depth" else getattr(self, name)
+
+    def at_points(
+        self, names: Sequence[str] = ("topography", "valleys", "peaks")
+    ) -> dict[str, NDArray[np.float64]]:
+        """Per-point values of maps: each point takes the value of its pixel.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> import microtopo
+        >>> g = np.mgrid[0:60, 0:60].reshape(2, -1).T * 0.1
+        >>> maps = microtopo.extract(np.c_[g, np.zeros(len(g))], resolution=0.1, sigma=0.5)
+        >>> maps.at_points()["topography"].shape
+        (3600,)
+        """
+        pix = self.raster.pixel_of_point
+        return {n: np.asarray(self.map(n)).ravel()[pix] for n in names}
+
+    def metadata(self) -> dict[str, Any]:
+        """The ``metadata.json`` content (see the output contract in ``DESIGN.md``)."""
+        valid = self.count > 0
+        return {
+            "microtopo_version": __version__,
+            "input": self.source,
+            "n_points": self.n_points,
+            "units": self.units or "unknown",
+            "plane": self.plane.to_dict(),
+            "resolution": self.resolution,
+            "sigma": self.sigma,
+            "sigma_px": self.sigma_px,
+            "window_px": self.window_px,
+            "window_definition": "W = 6 sigma (support +-3 sigma)",
+            "gaussian_method": self.gaussian_method,
+            "grid": self.grid.to_dict(),
+            "aggregate": self.raster.aggregate,
+            "log_floor": self.log_floor,
+            "log_floor_definition": (
+                "valleys = ln(max(valleys_smoothed, log_floor)); log_floor defaults to "
+                f"{LOG_FLOOR_FRACTION:g} x resolution: relief below a thousandth of a pixel "
+                "is not resolved by the scan"
+            ),
+            "min_coverage": self.min_coverage,
+            "sign": "depth = -(height above the plane); topography > 0 is a valley",
+            "pixels_with_data": int(valid.sum()),
+            "pixels_total": int(valid.size),
+            "has_rgb": self.raster.rgb is not None,
+            "has_labels": self.raster.labels is not None,
+            "timings": dict(self.timings),
+        }
+
+    def save(
+        self,
+        outdir: str | os.PathLike[str],
+        *,
+        overwrite: bool = False,
+        cloud: PointCloud | None = None,
+        figure: bool = False,
+    ) -> Path:
+        """Write the maps per the output contract (see :func:`microtopo.io.write_maps`)."""
+        from ..io.maps import write_maps
+
+        return write_maps(self, outdir, overwrite=overwrite, cloud=cloud, figure=figure)
+
+
+def _sigma_px(sigma: float | None, window: float | None, resolution: float) -> float:
+    if sigma is not None and window is not None:
+        raise InputError("give sigma (cloud units) or window (pixels), not both")
+    if window is not None:
+        if not (math.isfinite(window) and window > 0):
+            raise InputError(f"window must be a finite number of pixels > 0, got {window}")
+        return float(window) / WINDOW_SIGMAS
+    if sigma is None:
+        return DEFAULT_WINDOW_PX / WINDOW_SIGMAS
+    if not (math.isfinite(sigma) and sigma > 0):
+        raise InputError(f"sigma must be a finite length > 0 (cloud units), got {sigma}")
+    return float(sigma) / resolution
+
+
+def extract(
+    cloud: PointCloud | ArrayLike,
+    *,
+    resolution: float | None = None,
+    sigma: float | None = None,
+    window: float | None = None,
+    aggregate: str = "mean",
+    up: ArrayLike | None = None,
+    plane: Plane | None = None,
+    plane_method: str = "lstsq",
+    gaussian_method: GaussianMethod = "auto",
+    log_floor: float | None = None,
+    min_coverage: float = MIN_COVERAGE,
+) -> TopographyMaps:
+    """Extract the topography maps and enhanced topography maps of a point cloud.
+
+    Steps 1-4 of the method: support plane, orthographic depth map D, Gaussian-smoothed
+    global shape D^, topography T = D - D^, valley and peak maps and their enhanced
+    (smoothed, logarithmic) forms.
+
+    Parameters
+    ----------
+    cloud : PointCloud or ndarray of shape (P, 3)
+    resolution : float, optional
+        Pixel size (cloud units); default: the estimated point spacing
+        (:func:`~microtopo.estimate_spacing`).
+    sigma : float, optional
+        Standard deviation of the Gaussian, in cloud units.
+    window : float, optional
+        Alternatively, the paper's support W in pixels; ``sigma = W / 6 * resolution``.
+        Default when neither is given: W = 62 px, the paper's value.
+    aggregate : {"mean", "min", "max", "median", "count"}
+        Per-pixel aggregation of the depths (see :func:`~microtopo.rasterize`).
+    up : 3-vector, optional
+        The side of the surface the scanner saw (default +z or the scanner position).
+    plane : Plane, optional
+        Use this support plane instead of fitting one.
+    plane_method : {"lstsq", "robust"}
+        How the plane is fitted (see :func:`~microtopo.fit_plane`).
+    gaussian_method : {"auto", "recursive", "exact"}
+        See :func:`~microtopo.topography.gaussian`.
+    log_floor : float, optional
+        Smallest value taken by the log in Ev and Ep (cloud units); default 1e-3 x the
+        resolution.
+    min_coverage : float
+        Empty pixels get smoothed values where at least this fraction of the Gaussian's
+        mass fell on pixels with data.
+
+    Returns
+    -------
+    TopographyMaps
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import microtopo
+    >>> g = np.mgrid[0:100, 0:100].reshape(2, -1).T * 0.1
+    >>> z = 0.05 * np.sin(2 * np.pi * g[:, 0] / 1.0)
+    >>> maps = microtopo.extract(np.c_[g, z], resolution=0.1, sigma=1.0)
+    >>> maps.topography.shape, round(maps.window_px, 1)
+    ((100, 100), 60.0)
+    """
+    from ..geometry import fit_plane
+    from ..raster import estimate_spacing, rasterize
+
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    cloud = as_cloud(cloud)
+    if len(cloud) == 0:
+        raise InputError("the point cloud is empty; check the input file")
+    if len(cloud) < 3:
+        raise InputError(f"extracting topography needs at least 3 points, got {len(cloud)}")
+    if not 0.0 <= min_coverage <= 1.0:
+        raise InputError(f"min_coverage must be within [0, 1], got {min_coverage}")
+    if plane is None:
+        plane = fit_plane(cloud, method=plane_method, up=up)  # type: ignore[arg-type]
+        timings["plane"] = time.perf_counter() - t0
+        log.info("support plane: normal %s, rms %.4g", np.round(plane.normal, 5), plane.rms)
+    t = time.perf_counter()
+    if resolution is None:
+        resolution = estimate_spacing(cloud, plane=plane)
+        timings["spacing"] = time.perf_counter() - t
+        log.info("resolution: %.6g (estimated point spacing)", resolution)
+    if not (math.isfinite(resolution) and resolution > 0):
+        raise InputError(f"resolution must be a finite length > 0, got {resolution}")
+    sigma_px = _sigma_px(sigma, window, float(resolution))
+    if sigma_px < 0.5:
+        raise InputError(
+            f"sigma is {sigma_px:.3g} pixels, less than half a pixel: smoothing would do "
+            "nothing and the topography would be zero; use a larger sigma or a finer resolution"
+        )
+    t = time.perf_counter()
+    raster = rasterize(cloud, plane=plane, resolution=resolution, aggregate=aggregate)  # type: ignore[arg-type]
+    timings["rasterize"] = time.perf_counter() - t
+    rows, cols = raster.grid.shape
+    if sigma_px > 2 * max(rows, cols):
+        raise InputError(
+            f"sigma is {sigma_px:.4g} pixels but the map is only {rows} x {cols} pixels; "
+            "the smoothed surface would be a plane: use a sigma below the size of the scan"
+        )
+    method = gaussian_method
+    if method == "auto":
+        method = "recursive" if sigma_px >= RECURSIVE_MIN_SIGMA else "exact"
+    log.info(
+        "grid %d x %d, sigma %.4g (%.3g px, W = %.3g px), %s Gaussian",
+        rows,
+        cols,
+        sigma_px * resolution,
+        sigma_px,
+        WINDOW_SIGMAS * sigma_px,
+        method,
+    )
+    floor = LOG_FLOOR_FRACTION * float(resolution) if log_floor is None else float(log_floor)
+    if not (math.isfinite(floor) and floor > 0):
+        raise InputError(f"log_floor must be a finite number > 0, got {log_floor}")
+
+    t = time.perf_counter()
+    depth = raster.depth
+    shape = depth.shape
+    coverage = gaussian((raster.count > 0).astype(np.float64), sigma_px, method=method)
+    num = gaussian(depth, sigma_px, method=method)  # NaN counts as zero: G * (D M)
+    smoothed, topography, valleys_raw, peaks_raw = (np.empty(shape) for _ in range(4))
+    _kernels.topography(
+        depth, coverage, num, min_coverage, smoothed, topography, valleys_raw, peaks_raw
+    )
+    timings["smooth"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    valleys_smoothed, peaks_smoothed, valleys, peaks = (np.empty(shape) for _ in range(4))
+    for raw, sm, logmap in (
+        (valleys_raw, valleys_smoothed, valleys),
+        (peaks_raw, peaks_smoothed, peaks),
+    ):
+        gaussian(raw, sigma_px, method=method, out=num)
+        _kernels.enhance(num, coverage, smoothed, floor, sm, logmap)
+    del num
+    timings["enhance"] = time.perf_counter() - t
+    timings["total"] = time.perf_counter() - t0
+    return TopographyMaps(
+        raster=raster,
+        smoothed=smoothed,
+        topography=topography,
+        valleys_raw=valleys_raw,
+        peaks_raw=peaks_raw,
+        valleys_smoothed=valleys_smoothed,
+        peaks_smoothed=peaks_smoothed,
+        valleys=valleys,
+        peaks=peaks,
+        coverage=coverage,
+        sigma=sigma_px * float(resolution),
+        log_floor=floor,
+        gaussian_method=method,
+        min_coverage=min_coverage,
+        units=cloud.units,
+        source=cloud.meta.get("source"),
+        timings=timings,
+    )
