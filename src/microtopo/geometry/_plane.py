@@ -20,6 +20,8 @@ PlaneMethod = Literal["lstsq", "robust"]
 
 #: Smallest accepted |cos| between the plane normal and ``up`` (about 87 degrees).
 MIN_UP_COSINE = 0.05
+#: In-plane variance ratio above which the extent has no clear longest direction.
+ISOTROPIC_RATIO = 0.9
 _TUKEY_C = 4.685  # 95 % efficiency under Gaussian noise
 _ROBUST_SAMPLE = 20_000
 _ROBUST_TRIALS = 300
@@ -59,7 +61,13 @@ def _frame(
         )
     if cos < 0:
         normal = -normal
-    if e1[np.argmax(np.abs(e1))] < 0:  # deterministic sign: largest component positive
+    if evals[1] > ISOTROPIC_RATIO * evals[2]:
+        # no clear longest direction (a square or round scan): take the world axis that
+        # lies most in the plane, so the map is not turned by an arbitrary angle
+        axis = np.eye(3)[int(np.argmin(np.abs(normal)))]
+        e1 = axis - (axis @ normal) * normal
+        e1 /= np.linalg.norm(e1)
+    elif e1[np.argmax(np.abs(e1))] < 0:  # deterministic sign: largest component positive
         e1 = -e1
     e2 = np.cross(normal, e1)
     return evals, e1, e2 / np.linalg.norm(e2), normal
@@ -116,7 +124,9 @@ def fit_plane(
     Returns
     -------
     Plane
-        Origin at the (weighted) centroid, ``e1`` along the largest extent, right-handed
+        Origin at the (weighted) centroid, ``e1`` along the largest extent (when the two
+        in-plane variances differ by less than 10 %, as for a square or round scan, ``e1``
+        is instead the world axis that lies most in the plane), right-handed
         ``(e1, e2, normal)``, ``rms`` the RMS distance of the (inlying) points to the plane.
 
     Examples

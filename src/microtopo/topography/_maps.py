@@ -6,7 +6,7 @@ import logging
 import math
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -225,6 +225,7 @@ def extract(
     gaussian_method: GaussianMethod = "auto",
     log_floor: float | None = None,
     min_coverage: float = MIN_COVERAGE,
+    progress: Callable[[str], None] | None = None,
 ) -> TopographyMaps:
     """Extract the topography maps and enhanced topography maps of a point cloud.
 
@@ -259,6 +260,9 @@ def extract(
     min_coverage : float
         Empty pixels get smoothed values where at least this fraction of the Gaussian's
         mass fell on pixels with data.
+    progress : callable, optional
+        Called with the name of each stage as it starts (plane, spacing, rasterize,
+        smooth, enhance).
 
     Returns
     -------
@@ -286,12 +290,15 @@ def extract(
         raise InputError(f"extracting topography needs at least 3 points, got {len(cloud)}")
     if not 0.0 <= min_coverage <= 1.0:
         raise InputError(f"min_coverage must be within [0, 1], got {min_coverage}")
+    step = progress or (lambda _stage: None)
     if plane is None:
+        step("fitting the support plane")
         plane = fit_plane(cloud, method=plane_method, up=up)  # type: ignore[arg-type]
         timings["plane"] = time.perf_counter() - t0
         log.info("support plane: normal %s, rms %.4g", np.round(plane.normal, 5), plane.rms)
     t = time.perf_counter()
     if resolution is None:
+        step("estimating the point spacing")
         resolution = estimate_spacing(cloud, plane=plane)
         timings["spacing"] = time.perf_counter() - t
         log.info("resolution: %.6g (estimated point spacing)", resolution)
@@ -304,6 +311,7 @@ def extract(
             "nothing and the topography would be zero; use a larger sigma or a finer resolution"
         )
     t = time.perf_counter()
+    step("rasterizing")
     raster = rasterize(cloud, plane=plane, resolution=resolution, aggregate=aggregate)  # type: ignore[arg-type]
     timings["rasterize"] = time.perf_counter() - t
     rows, cols = raster.grid.shape
@@ -329,6 +337,7 @@ def extract(
         raise InputError(f"log_floor must be a finite number > 0, got {log_floor}")
 
     t = time.perf_counter()
+    step("smoothing")
     depth = raster.depth
     shape = depth.shape
     coverage = gaussian((raster.count > 0).astype(np.float64), sigma_px, method=method)
@@ -340,6 +349,7 @@ def extract(
     timings["smooth"] = time.perf_counter() - t
 
     t = time.perf_counter()
+    step("enhancing valleys and peaks")
     valleys_smoothed, peaks_smoothed, valleys, peaks = (np.empty(shape) for _ in range(4))
     for raw, sm, logmap in (
         (valleys_raw, valleys_smoothed, valleys),

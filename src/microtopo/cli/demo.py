@@ -1,0 +1,64 @@
+"""``microtopo demo``: the whole job on a synthetic engraved rock surface."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from ._common import add_verbosity, positive_int
+from .extract import add_extract_options, options_from
+
+DEFAULT_DIR = "microtopo-demo"
+DEMO_POINTS = 1_000_000
+
+
+def _is_previous_demo(out: Path) -> bool:
+    try:
+        return bool(json.loads((out / "metadata.json").read_text()).get("demo"))
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    parser = sub.add_parser(
+        "demo",
+        help="extract the maps of a synthetic engraved rock scan",
+        description="Generate a synthetic rock-art scan (about 1 million points, with "
+        "engravings), extract its topography maps and write them with an overview figure.",
+    )
+    parser.add_argument(
+        "-o", "--output", default=DEFAULT_DIR, metavar="DIR",
+        help=f"output folder (default: ./{DEFAULT_DIR}; a previous demo there is replaced)",
+    )
+    parser.add_argument(
+        "--n-points", type=positive_int, default=DEMO_POINTS, metavar="N",
+        help=f"points of the synthetic scan (default: {DEMO_POINTS:,})",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the synthetic scan")
+    add_extract_options(parser)
+    add_verbosity(parser)
+    parser.set_defaults(func=run, figure=True)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..datasets import synthetic_scan
+    from ..pipeline import extract_to_folder
+
+    out = Path(args.output)
+    overwrite = args.overwrite or _is_previous_demo(out)
+    cloud = synthetic_scan(seed=args.seed, n_points=args.n_points)
+    path = extract_to_folder(
+        cloud,
+        out,
+        options_from(args),
+        points=args.points,
+        figure=True,
+        overwrite=overwrite,
+        quiet=args.quiet,
+        extra_metadata={"demo": True, "input": f"synthetic_scan(seed={args.seed})"},
+    )
+    if not args.quiet:
+        print(f"demo maps of a synthetic {len(cloud):,}-point scan written to {path.resolve()}")
+        print(f"  look at {path / 'overview.png'} first; metadata in {path / 'metadata.json'}")
+    return 0

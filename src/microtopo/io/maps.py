@@ -1,0 +1,132 @@
+"""Write a :class:`~microtopo.TopographyMaps` per the output contract.
+
+``OUTDIR/`` receives (names are stable; new files may be added, none renamed):
+
+- ``depth.tif smoothed.tif topography.tif valleys.tif peaks.tif count.tif coverage.tif``:
+  single-band TIFF, float32 with NaN = no data (count: int32), row 0 at the top;
+  ``labels.tif`` (int16, -1 = no labelled point) when the cloud has labels;
+- ``*.png``: 8-bit renders of the same maps (colour maps in :mod:`microtopo.viz`), plus
+  ``color.png`` (mean colour) when the cloud has colours;
+- ``maps.npz``: every map by its name (float64), plus ``count``, ``rgb``, ``labels``;
+- ``metadata.json``: parameters, plane, grid, units, log floor, timings, file list;
+- ``points.ply`` (when ``cloud`` is given): the input points with per-point ``topography``,
+  ``valleys`` and ``peaks``;
+- ``overview.png`` (with ``figure=True``): the paper's Fig. 2 panels.
+
+Everything is written into a temporary folder that replaces ``OUTDIR`` only when complete.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import logging
+import os
+import zipfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._atomic import atomic_output_dir
+from .tiff import write_tiff
+
+if TYPE_CHECKING:
+    from ..topography import TopographyMaps
+    from ..types import PointCloud
+
+log = logging.getLogger("microtopo")
+
+__all__ = ["TIFF_MAPS", "write_maps", "write_npz"]
+
+#: Maps written as TIFF and PNG, in this order.
+TIFF_MAPS = ("depth", "smoothed", "topography", "valleys", "peaks", "count", "coverage")
+
+
+def write_npz(path: str | os.PathLike[str], arrays: Mapping[str, NDArray[Any]]) -> None:
+    """Write arrays to an ``.npz`` readable by :func:`numpy.load`, with deterministic bytes.
+
+    (:func:`numpy.savez` stamps each member with the current time.)
+    """
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name, arr in arrays.items():
+            buf = io.BytesIO()
+            np.lib.format.write_array(buf, np.ascontiguousarray(arr), allow_pickle=False)
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, buf.getvalue())
+
+
+def write_maps(
+    maps: TopographyMaps,
+    outdir: str | os.PathLike[str],
+    *,
+    overwrite: bool = False,
+    cloud: PointCloud | None = None,
+    figure: bool = False,
+    extra_metadata: Mapping[str, Any] | None = None,
+) -> Path:
+    """Write ``maps`` into ``outdir`` (see the module docstring); returns the folder.
+
+    Examples
+    --------
+    >>> import numpy as np, tempfile, pathlib
+    >>> import microtopo
+    >>> g = np.mgrid[0:40, 0:40].reshape(2, -1).T * 0.1
+    >>> maps = microtopo.extract(np.c_[g, np.zeros(len(g))], resolution=0.1, sigma=0.4)
+    >>> out = write_maps(maps, pathlib.Path(tempfile.mkdtemp()) / "maps")
+    >>> sorted(p.name for p in out.glob("*.tif"))[:3]
+    ['count.tif', 'coverage.tif', 'depth.tif']
+    """
+    from ..topography import MAP_NAMES
+    from ..viz import render, render_map, write_png
+
+    grid_desc = {
+        "grid": maps.grid.to_dict(),
+        "plane": maps.plane.to_dict(),
+        "units": maps.units or "unknown",
+    }
+    with atomic_output_dir(outdir, overwrite=overwrite) as tmp:
+        files: list[str] = []
+        for name in TIFF_MAPS:
+            values = maps.map(name)
+            write_tiff(tmp / f"{name}.tif", values, description={"map": name, **grid_desc})
+            write_png(tmp / f"{name}.png", render_map(name, values))
+            files += [f"{name}.tif", f"{name}.png"]
+        arrays: dict[str, NDArray[Any]] = {n: maps.map(n) for n in MAP_NAMES}
+        arrays["count"] = maps.count
+        if maps.raster.rgb is not None:
+            arrays["rgb"] = maps.raster.rgb
+            alpha = np.where(maps.count > 0, 255, 0).astype(np.uint8)
+            write_png(tmp / "color.png", np.dstack([maps.raster.rgb, alpha]))
+            files.append("color.png")
+        if maps.raster.labels is not None:
+            labels = maps.raster.labels
+            arrays["labels"] = labels
+            write_tiff(tmp / "labels.tif", labels, description={"map": "labels", **grid_desc})
+            shown = np.where(labels >= 0, labels.astype(float), np.nan)
+            write_png(tmp / "labels.png", render(shown, cmap="viridis", limits=(0, 1)))
+            files += ["labels.tif", "labels.png"]
+        write_npz(tmp / "maps.npz", arrays)
+        files.append("maps.npz")
+        if cloud is not None:
+            from . import write_points
+
+            write_points(tmp / "points.ply", cloud, fields=maps.at_points())
+            files.append("points.ply")
+        if figure:
+            from ..viz import overview_figure
+
+            fig = overview_figure(maps)
+            fig.savefig(tmp / "overview.png", metadata={"Software": None})
+            files.append("overview.png")
+        meta = maps.metadata()
+        if extra_metadata:
+            meta.update(extra_metadata)
+        meta["files"] = sorted([*files, "metadata.json"])
+        (tmp / "metadata.json").write_text(json.dumps(meta, indent=2) + "\n")
+    log.info("wrote %d files to %s", len(files) + 1, outdir)
+    return Path(outdir)

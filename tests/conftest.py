@@ -1,0 +1,41 @@
+"""Shared fixtures: analytic point clouds with known answers."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REAL_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"
+
+
+def grid_cloud(
+    side: int,
+    spacing: float,
+    height: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+    *,
+    jitter: float = 0.0,
+    seed: int = 0,
+) -> np.ndarray:
+    """A (side*side, 3) cloud on a (jittered) square grid with z = height(x, y)."""
+    rng = np.random.default_rng(seed)
+    ij = np.mgrid[0:side, 0:side].reshape(2, -1).T.astype(float)
+    xy = ij * spacing + rng.uniform(-jitter, jitter, ij.shape) * spacing
+    z = np.zeros(len(xy)) if height is None else height(xy[:, 0], xy[:, 1])
+    return np.c_[xy, z]
+
+
+def rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation matrix about ``axis`` by ``angle`` radians (Rodrigues)."""
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+
+
+@pytest.fixture
+def real_data() -> Path:
+    if not REAL_DATA.is_dir():
+        pytest.skip(f"real data folder {REAL_DATA} is not present")
+    return REAL_DATA
