@@ -60,5 +60,6 @@ class Progress:
         if self.quiet or not self.tty:
             return
         elapsed = time.perf_counter() - self.start
-        self.stream.write(f"\r[{'#' * 24}] {self.total}/{self.total} {'done':<32} {elapsed:6.1f}s\n")
+        bar = "#" * 24
+        self.stream.write(f"\r[{bar}] {self.total}/{self.total} {'done':<32} {elapsed:6.1f}s\n")
         self.stream.flush()

@@ -51,7 +51,7 @@ class ExtractOptions:
 def extract_to_folder(
     source: str | os.PathLike[str] | PointCloud,
     outdir: str | os.PathLike[str],
-    options: ExtractOptions = ExtractOptions(),  # noqa: B008 - frozen, immutable
+    options: ExtractOptions = ExtractOptions(),
     *,
     points: bool = False,
     figure: bool = False,

@@ -44,7 +44,7 @@ def test_pixel_of_every_point_and_half_open_pixels():
     rows, cols = np.divmod(r.pixel_of_point, r.grid.cols)
     assert cols.tolist() == [0, 0, 1, 0, 2]
     assert rows.tolist() == [0, 0, 0, 0, 2]
-    u, v = r.grid.centre_of(rows, cols)
+    u, _v = r.grid.centre_of(rows, cols)
     assert np.all(np.abs(u - xyz[:, 0]) <= 0.5 + 1e-12)
 
 

@@ -20,7 +20,7 @@ def _is_previous_demo(out: Path) -> bool:
         return False
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def add_parser(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser(
         "demo",
         help="extract the maps of a synthetic engraved rock scan",

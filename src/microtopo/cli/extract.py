@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
 
 from ._common import add_verbosity, positive_float, vector3
+
+if TYPE_CHECKING:
+    from ..pipeline import ExtractOptions
 
 
 def add_extract_options(parser: argparse.ArgumentParser) -> None:
@@ -44,7 +48,7 @@ def add_extract_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--overwrite", action="store_true", help="replace an existing OUTDIR")
 
 
-def options_from(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+def options_from(args: argparse.Namespace) -> ExtractOptions:
     """The :class:`~microtopo.pipeline.ExtractOptions` of parsed arguments."""
     from ..pipeline import ExtractOptions
 
@@ -59,7 +63,7 @@ def options_from(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     )
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def add_parser(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser(
         "extract",
         help="topography and enhanced topography maps of a scan",

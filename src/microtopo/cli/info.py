@@ -62,7 +62,7 @@ def _text(info: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def add_parser(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("info", help="describe a point cloud file")
     parser.add_argument("input", help="point cloud file")
     parser.add_argument("--format", help="input format, overriding the file suffix")

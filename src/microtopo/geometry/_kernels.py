@@ -13,7 +13,7 @@ _CHUNK = 1 << 16
 
 
 @jit(parallel=True)
-def shifted_sum(xyz, shift):  # type: ignore[no-untyped-def]
+def shifted_sum(xyz, shift):
     """Sum of ``xyz - shift`` (shifting keeps far-from-origin clouds precise)."""
     n = xyz.shape[0]
     nchunk = (n + _CHUNK - 1) // _CHUNK
@@ -33,7 +33,7 @@ def shifted_sum(xyz, shift):  # type: ignore[no-untyped-def]
 
 
 @jit(parallel=True)
-def weighted_moments(xyz, centre, normal, scale):  # type: ignore[no-untyped-def]
+def weighted_moments(xyz, centre, normal, scale):
     """Weighted sum, first and second moments about ``centre``.
 
     ``scale <= 0``: every weight is 1 (least squares). Otherwise Tukey's biweight of the

@@ -85,7 +85,7 @@ def _moments(
     return centre + mean_d, cov, float(np.sqrt(max(wr2 / w, 0.0))), int(n_used)
 
 
-def _check_degenerate(evals: NDArray[np.float64], centre: NDArray[np.float64], n: int) -> None:
+def _check_degenerate(evals: NDArray[np.floating], centre: NDArray[np.float64], n: int) -> None:
     span = float(np.sqrt(max(evals[2], 0.0)))
     if span <= 1e-12 * (1.0 + float(np.abs(centre).max())):
         raise InputError(

@@ -13,7 +13,7 @@ from .._jit import jit, prange
 
 
 @jit(parallel=True)
-def bounds_uv(xyz, origin, e1, e2):  # type: ignore[no-untyped-def]
+def bounds_uv(xyz, origin, e1, e2):
     """Min and max of the plane coordinates (u, v) of all points."""
     n = xyz.shape[0]
     nchunk = max(1, min(n // 65536, 256))
@@ -43,7 +43,7 @@ def bounds_uv(xyz, origin, e1, e2):  # type: ignore[no-untyped-def]
 
 
 @jit(parallel=True)
-def in_cells(xyz, origin, e1, e2, u0, v0, cell_u, cell_v, nu, nv, chosen):  # type: ignore[no-untyped-def]
+def in_cells(xyz, origin, e1, e2, u0, v0, cell_u, cell_v, nu, nv, chosen):
     """Mask of the points whose (u, v) fall in a cell of a coarse grid marked in ``chosen``.
 
     Cell ``(i, j)`` covers ``u0 + i*cell_u <= u < u0 + (i+1)*cell_u`` (and likewise in v);
@@ -57,15 +57,15 @@ def in_cells(xyz, origin, e1, e2, u0, v0, cell_u, cell_v, nu, nv, chosen):  # ty
         d0 = xyz[k, 0] - origin[0]
         d1 = xyz[k, 1] - origin[1]
         d2 = xyz[k, 2] - origin[2]
-        i = int(math.floor((d0 * e1[0] + d1 * e1[1] + d2 * e1[2] - u0) * inv_u))
-        j = int(math.floor((d0 * e2[0] + d1 * e2[1] + d2 * e2[2] - v0) * inv_v))
+        i = math.floor((d0 * e1[0] + d1 * e1[1] + d2 * e1[2] - u0) * inv_u)
+        j = math.floor((d0 * e2[0] + d1 * e2[1] + d2 * e2[2] - v0) * inv_v)
         if 0 <= i < nu and 0 <= j < nv and chosen[i, j]:
             out[k] = True
     return out
 
 
 @jit(parallel=True)
-def pixel_depth(xyz, origin, e1, e2, normal, u0, v0, res, rows, cols, pix, depth):  # type: ignore[no-untyped-def]
+def pixel_depth(xyz, origin, e1, e2, normal, u0, v0, res, rows, cols, pix, depth):
     """Flat pixel index and depth (minus height above the plane) of every point."""
     n = xyz.shape[0]
     inv = 1.0 / res
@@ -76,8 +76,8 @@ def pixel_depth(xyz, origin, e1, e2, normal, u0, v0, res, rows, cols, pix, depth
         u = d0 * e1[0] + d1 * e1[1] + d2 * e1[2]
         v = d0 * e2[0] + d1 * e2[1] + d2 * e2[2]
         h = d0 * normal[0] + d1 * normal[1] + d2 * normal[2]
-        c = int(math.floor((u - u0) * inv))
-        r = int(math.floor((v0 - v) * inv))
+        c = math.floor((u - u0) * inv)
+        r = math.floor((v0 - v) * inv)
         c = min(max(c, 0), cols - 1)
         r = min(max(r, 0), rows - 1)
         pix[i] = r * cols + c
@@ -85,7 +85,7 @@ def pixel_depth(xyz, origin, e1, e2, normal, u0, v0, res, rows, cols, pix, depth
 
 
 @jit(parallel=True)
-def accumulate_sum(pix, values, total, count, nbands):  # type: ignore[no-untyped-def]
+def accumulate_sum(pix, values, total, count, nbands):
     """``total[p] += values[i]`` and ``count[p] += 1`` for ``p = pix[i]``.
 
     Thread ``b`` owns the pixels ``p`` with ``p * nbands // size == b``: every thread reads
@@ -103,7 +103,7 @@ def accumulate_sum(pix, values, total, count, nbands):  # type: ignore[no-untype
 
 
 @jit(parallel=True)
-def finish_mean(total, count, as_count):  # type: ignore[no-untyped-def]
+def finish_mean(total, count, as_count):
     """Turn per-pixel sums into means (or counts), NaN where no point fell, in place."""
     for p in prange(total.shape[0]):
         if count[p] == 0:
@@ -115,7 +115,7 @@ def finish_mean(total, count, as_count):  # type: ignore[no-untyped-def]
 
 
 @jit()
-def accumulate_extreme(pix, values, out, count, use_max):  # type: ignore[no-untyped-def]
+def accumulate_extreme(pix, values, out, count, use_max):
     """Per-pixel minimum (or maximum) into ``out`` (pre-filled with NaN) and count."""
     for i in range(pix.shape[0]):
         p = pix[i]
@@ -126,7 +126,7 @@ def accumulate_extreme(pix, values, out, count, use_max):  # type: ignore[no-unt
 
 
 @jit()
-def accumulate_rgb(pix, rgb, total):  # type: ignore[no-untyped-def]
+def accumulate_rgb(pix, rgb, total):
     """Per-pixel sums of the three colour channels."""
     for i in range(pix.shape[0]):
         p = pix[i]
@@ -136,7 +136,7 @@ def accumulate_rgb(pix, rgb, total):  # type: ignore[no-untyped-def]
 
 
 @jit()
-def sorted_group_median(sorted_pix, sorted_values, out):  # type: ignore[no-untyped-def]
+def sorted_group_median(sorted_pix, sorted_values, out):
     """Median of each run of equal ``sorted_pix`` (values sorted within runs) into ``out``."""
     n = sorted_pix.shape[0]
     start = 0

@@ -66,8 +66,8 @@ def grid_for(
         raise InputError(f"resolution must be a finite number > 0, got {resolution}")
     u0 = math.floor(umin / resolution) * resolution
     v0 = math.ceil(vmax / resolution) * resolution
-    cols = int(math.floor((umax - u0) / resolution)) + 1
-    rows = int(math.floor((v0 - vmin) / resolution)) + 1
+    cols = math.floor((umax - u0) / resolution) + 1
+    rows = math.floor((v0 - vmin) / resolution) + 1
     extent = f"{umax - umin:.6g} x {vmax - vmin:.6g}"
     if max(rows, cols) < 3:
         raise InputError(
@@ -152,13 +152,13 @@ def rasterize(
     depth, count = _aggregate(pix, depth_pts, grid.size, aggregate)
     del depth_pts
     valid = count > 0
-    rgb = None
+    rgb: np.ndarray | None = None
     if cloud.rgb is not None:
         total = np.zeros((grid.size, 3), dtype=np.uint64)
         _kernels.accumulate_rgb(pix, cloud.rgb, total)
-        rgb = np.zeros((grid.size, 3), dtype=np.uint8)
-        rgb[valid] = np.rint(total[valid] / count[valid, None]).astype(np.uint8)
-        rgb = rgb.reshape(grid.rows, grid.cols, 3)
+        flat_rgb = np.zeros((grid.size, 3), dtype=np.uint8)
+        flat_rgb[valid] = np.rint(total[valid] / count[valid, None]).astype(np.uint8)
+        rgb = flat_rgb.reshape(grid.rows, grid.cols, 3)
     labels = None
     if cloud.labels is not None:
         labels = _majority(pix, cloud.labels, grid.size).reshape(grid.shape)

@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import InputError
 from . import _kernels
 
-__all__ = ["GaussianMethod", "RECURSIVE_MIN_SIGMA", "gaussian", "masked_gaussian"]
+__all__ = ["RECURSIVE_MIN_SIGMA", "GaussianMethod", "gaussian", "masked_gaussian"]
 
 GaussianMethod = Literal["auto", "recursive", "exact"]
 

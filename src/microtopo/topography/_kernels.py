@@ -23,7 +23,7 @@ _BLOCK = 128  # columns filtered together along axis 0 (measured: 128 beats 16-6
 
 
 @jit(parallel=True)
-def iir_rows(src, dst, coef):  # type: ignore[no-untyped-def]
+def iir_rows(src, dst, coef):
     """Filter every row of ``src`` (axis 1) into ``dst``; NaN counts as zero."""
     zr0, zi0, cr0, ci0, dr0, di0 = coef[0], coef[1], coef[2], coef[3], coef[4], coef[5]
     zr1, zi1, cr1, ci1, dr1, di1 = coef[6], coef[7], coef[8], coef[9], coef[10], coef[11]
@@ -63,7 +63,7 @@ def iir_rows(src, dst, coef):  # type: ignore[no-untyped-def]
 
 
 @jit(parallel=True)
-def iir_cols(src, dst, coef):  # type: ignore[no-untyped-def]
+def iir_cols(src, dst, coef):
     """Filter every column of ``src`` (axis 0) into ``dst``, a block of columns at a time."""
     zr0, zi0, cr0, ci0, dr0, di0 = coef[0], coef[1], coef[2], coef[3], coef[4], coef[5]
     zr1, zi1, cr1, ci1, dr1, di1 = coef[6], coef[7], coef[8], coef[9], coef[10], coef[11]
@@ -106,7 +106,7 @@ def iir_cols(src, dst, coef):  # type: ignore[no-untyped-def]
 
 
 @jit(parallel=True)
-def topography(depth, coverage, num, min_coverage, smoothed, topo, valleys_raw, peaks_raw):  # type: ignore[no-untyped-def]
+def topography(depth, coverage, num, min_coverage, smoothed, topo, valleys_raw, peaks_raw):
     """Smoothed surface ``num / coverage``, topography and raw valley/peak maps, fused.
 
     ``depth`` is NaN where no point fell; the smoothed surface is kept there too where
@@ -133,7 +133,7 @@ def topography(depth, coverage, num, min_coverage, smoothed, topo, valleys_raw, 
 
 
 @jit(parallel=True)
-def enhance(num, coverage, smoothed, floor, out_smoothed, out_log):  # type: ignore[no-untyped-def]
+def enhance(num, coverage, smoothed, floor, out_smoothed, out_log):
     """``out_smoothed = num / coverage`` and ``out_log = log(max(out_smoothed, floor))``.
 
     Both are NaN where ``smoothed`` is (outside the data).
