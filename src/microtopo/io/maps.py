@@ -18,11 +18,9 @@ Everything is written into a temporary folder that replaces ``OUTDIR`` only when
 
 from __future__ import annotations
 
-import io
 import json
 import logging
 import os
-import zipfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -31,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._atomic import atomic_output_dir
+from .numpy_formats import write_arrays
 from .tiff import write_tiff
 
 if TYPE_CHECKING:
@@ -39,25 +38,10 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("microtopo")
 
-__all__ = ["TIFF_MAPS", "write_maps", "write_npz"]
+__all__ = ["TIFF_MAPS", "write_maps"]
 
 #: Maps written as TIFF and PNG, in this order.
 TIFF_MAPS = ("depth", "smoothed", "topography", "valleys", "peaks", "count", "coverage")
-
-
-def write_npz(path: str | os.PathLike[str], arrays: Mapping[str, NDArray[Any]]) -> None:
-    """Write arrays to an ``.npz`` readable by :func:`numpy.load`, with deterministic bytes.
-
-    (:func:`numpy.savez` stamps each member with the current time.)
-    """
-    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-        for name, arr in arrays.items():
-            buf = io.BytesIO()
-            np.lib.format.write_array(buf, np.ascontiguousarray(arr), allow_pickle=False)
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            zf.writestr(info, buf.getvalue())
 
 
 def write_maps(
@@ -110,7 +94,7 @@ def write_maps(
             shown = np.where(labels >= 0, labels.astype(float), np.nan)
             write_png(tmp / "labels.png", render(shown, cmap="viridis", limits=(0, 1)))
             files += ["labels.tif", "labels.png"]
-        write_npz(tmp / "maps.npz", arrays)
+        write_arrays(tmp / "maps.npz", arrays, compress=True)
         files.append("maps.npz")
         if cloud is not None:
             from . import write_points

@@ -46,9 +46,9 @@ def read_tiff(path: str | os.PathLike[str]) -> tuple[NDArray[Any], dict[str, Any
     import tifffile
 
     with tifffile.TiffFile(path) as tif:
-        page = tif.pages[0]
+        page = tif.pages.first
         arr = page.asarray()
-        desc = page.description
+        desc = str(getattr(page, "description", ""))
     try:
         meta = json.loads(desc) if desc else {}
     except json.JSONDecodeError:

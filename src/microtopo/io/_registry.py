@@ -1,0 +1,361 @@
+"""The one registry of point-cloud file formats, and the dispatching ``read_points`` /
+``write_points``.
+
+A format maps a name to its file suffixes and to a reader and/or writer. Readers and
+writers may be given as ``"module:function"`` strings so that a format with an optional
+dependency (LAS/LAZ, E57...) costs nothing until it is used; the module raises
+:class:`~microtopo.errors.MissingDependencyError` itself when its dependency is missing.
+
+Reader protocol: ``reader(path, *, label_column=None) -> PointCloud``.
+Writer protocol: ``writer(path, cloud, *, fields=None, overwrite=False) -> Path``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, cast
+
+from numpy.typing import ArrayLike
+
+from ..errors import FileFormatError, MicrotopoError, MicrotopoIOError, ResourceError
+from ..types import PointCloud
+from ._common import LabelColumn, check_readable
+
+__all__ = [
+    "PointFormat",
+    "format_for_path",
+    "get_format",
+    "read_points",
+    "register_format",
+    "supported_formats",
+    "unregister_format",
+    "write_points",
+]
+
+Reader = Callable[..., PointCloud]
+Writer = Callable[..., Path]
+
+
+@dataclass(frozen=True)
+class PointFormat:
+    """A registered point-cloud file format.
+
+    Attributes
+    ----------
+    name : str
+        Short name, as passed to ``format=`` (``"ply"``).
+    suffixes : tuple of str
+        Lower-case suffixes with the dot (``(".ply",)``).
+    reader, writer : callable or "module:function" string or None
+        See the module docstring for the protocols.
+    gzip : bool
+        Whether ``<suffix>.gz`` files are accepted too.
+    description : str
+        One line for help texts.
+    """
+
+    name: str
+    suffixes: tuple[str, ...]
+    reader: Reader | str | None = None
+    writer: Writer | str | None = None
+    gzip: bool = False
+    description: str = ""
+
+    def _resolve(self, target: Callable[..., Any] | str) -> Callable[..., Any]:
+        if callable(target):
+            return target
+        module, _, attr = target.partition(":")
+        return cast(Callable[..., Any], getattr(importlib.import_module(module), attr))
+
+    def get_reader(self) -> Reader:
+        """The reader function (imported on first use)."""
+        if self.reader is None:
+            raise FileFormatError(
+                f"format {self.name!r} can be written but not read; readable formats: "
+                f"{', '.join(n for n, f in _FORMATS.items() if f.reader is not None)}"
+            )
+        return cast(Reader, self._resolve(self.reader))
+
+    def get_writer(self) -> Writer:
+        """The writer function (imported on first use)."""
+        if self.writer is None:
+            raise FileFormatError(
+                f"format {self.name!r} can be read but not written; writable suffixes: "
+                f"{', '.join(_suffix_list(writable=True))}"
+            )
+        return cast(Writer, self._resolve(self.writer))
+
+
+_FORMATS: dict[str, PointFormat] = {}
+
+
+def register_format(
+    name: str,
+    *,
+    suffixes: tuple[str, ...] | list[str],
+    reader: Reader | str | None = None,
+    writer: Writer | str | None = None,
+    gzip: bool = False,
+    description: str = "",
+    replace: bool = False,
+) -> PointFormat:
+    """Register a point-cloud format so that :func:`read_points` / :func:`write_points` use it.
+
+    Parameters
+    ----------
+    name : str
+        Format name (``format=`` value), case-insensitive.
+    suffixes : sequence of str
+        File suffixes, e.g. ``[".las"]``; a suffix may belong to one format only.
+    reader, writer : callable or "module:function", optional
+        ``reader(path, *, label_column=None) -> PointCloud`` and
+        ``writer(path, cloud, *, fields=None, overwrite=False) -> Path``.
+    gzip : bool
+        Also accept ``<suffix>.gz`` (the reader must handle gzip content).
+    description : str
+        One line for help texts.
+    replace : bool
+        Replace an existing registration of ``name`` (and take over its suffixes).
+
+    Returns
+    -------
+    PointFormat
+
+    Examples
+    --------
+    >>> fmt = register_format("demo", suffixes=[".demo"], reader="microtopo.io.xyz:read_xyz")
+    >>> format_for_path("scan.DEMO").name
+    'demo'
+    >>> _ = unregister_format("demo")
+    """
+    key = name.lower()
+    sfx = tuple(s.lower() if s.startswith(".") else "." + s.lower() for s in suffixes)
+    if not sfx:
+        raise ValueError("a format needs at least one suffix")
+    if key in _FORMATS and not replace:
+        raise ValueError(f"format {key!r} is already registered; pass replace=True")
+    for other in _FORMATS.values():
+        if other.name == key:
+            continue
+        clash = set(other.suffixes).intersection(sfx)
+        if clash:
+            raise ValueError(f"suffixes {sorted(clash)} already belong to format {other.name!r}")
+    fmt = PointFormat(key, sfx, reader, writer, gzip, description)
+    _FORMATS[key] = fmt
+    return fmt
+
+
+def unregister_format(name: str) -> PointFormat:
+    """Remove a registered format (mainly for tests); returns it."""
+    return _FORMATS.pop(name.lower())
+
+
+def supported_formats() -> dict[str, PointFormat]:
+    """The registered formats by name (a copy).
+
+    Examples
+    --------
+    >>> {"ply", "xyz", "csv", "npy", "npz"} <= set(supported_formats())
+    True
+    """
+    return dict(_FORMATS)
+
+
+def _suffix_list(*, writable: bool = False) -> list[str]:
+    out: list[str] = []
+    for fmt in _FORMATS.values():
+        if (fmt.writer if writable else fmt.reader) is None:
+            continue
+        for s in fmt.suffixes:
+            out.append(s)
+            if fmt.gzip:
+                out.append(s + ".gz")
+    return out
+
+
+def get_format(name: str) -> PointFormat:
+    """The format called ``name`` (or having the suffix ``name``, e.g. ``"txt"``)."""
+    key = name.lower().strip()
+    if key in _FORMATS:
+        return _FORMATS[key]
+    dotted = key if key.startswith(".") else "." + key
+    for fmt in _FORMATS.values():
+        if dotted in fmt.suffixes:
+            return fmt
+    raise FileFormatError(f"unknown format {name!r}; known formats: {', '.join(_FORMATS)}")
+
+
+def format_for_path(path: str | os.PathLike[str], *, writing: bool = False) -> PointFormat:
+    """The format of ``path`` from its suffix (case-insensitive; ``.gz`` is looked through).
+
+    Examples
+    --------
+    >>> format_for_path("scan.XYZ.gz").name, format_for_path("a.b.ply").name
+    ('xyz', 'ply')
+    """
+    name = Path(path).name.lower()
+    gz = name.endswith(".gz")
+    base = name[:-3] if gz else name
+    suffix = Path(base).suffix
+    for fmt in _FORMATS.values():
+        if suffix and suffix in fmt.suffixes and (fmt.gzip or not gz):
+            return fmt
+    action = "write" if writing else "read"
+    shown = suffix + (".gz" if gz else "") if suffix else (".gz" if gz else "(none)")
+    raise FileFormatError(
+        f"cannot tell how to {action} {Path(path).name!r} from its suffix {shown!r}; "
+        f"supported suffixes: {', '.join(_suffix_list(writable=writing))}; "
+        f"pass format=... (one of {', '.join(_FORMATS)}) to choose the format explicitly"
+    )
+
+
+def read_points(
+    path: str | os.PathLike[str],
+    *,
+    format: str | None = None,
+    label_column: LabelColumn = None,
+) -> PointCloud:
+    """Read a point cloud from any supported file.
+
+    Parameters
+    ----------
+    path : path-like
+        The file. Its format comes from the suffix (case-insensitive; ``.xyz.gz``,
+        ``.csv.gz``... are gzipped text): ``.ply``; ``.xyz .txt .asc .pts .csv``;
+        ``.npy``; ``.npz``. See :func:`supported_formats`.
+    format : str, optional
+        Format name (``"ply"``, ``"xyz"``, ``"csv"``, ``"npy"``, ``"npz"``, or a suffix such
+        as ``"txt"``) overriding the suffix.
+    label_column : int or str, optional
+        Which column/property holds per-point labels (see the format's reader).
+
+    Returns
+    -------
+    PointCloud
+        With ``meta["source"]`` (the path) and ``meta["format"]`` plus format details.
+
+    Raises
+    ------
+    MicrotopoIOError
+        The file is missing, a folder, or unreadable.
+    FileFormatError
+        Unknown suffix or format, or a file that cannot be parsed.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> import numpy as np
+    >>> from microtopo import PointCloud
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = write_points(pathlib.Path(tmp) / "scan.ply", PointCloud(np.eye(3)))
+    ...     cloud = read_points(path)
+    >>> cloud.n_points, cloud.meta["format"]
+    (3, 'ply')
+    """
+    p = check_readable(path)
+    fmt = get_format(format) if format is not None else format_for_path(p)
+    reader = fmt.get_reader()
+    try:
+        return reader(p, label_column=label_column)
+    except MicrotopoError:
+        raise
+    except MemoryError as exc:
+        raise ResourceError(
+            f"not enough memory to read {p} ({p.stat().st_size / 2**20:.0f} MiB on disk); "
+            "use a machine with more memory or subsample the file first"
+        ) from exc
+    except OSError as exc:
+        raise MicrotopoIOError(f"cannot read {p}: {exc}") from exc
+
+
+def write_points(
+    path: str | os.PathLike[str],
+    cloud: PointCloud | ArrayLike,
+    *,
+    fields: Mapping[str, ArrayLike] | None = None,
+    format: str | None = None,
+    overwrite: bool = False,
+) -> Path:
+    """Write a point cloud, choosing the writer from the suffix (or ``format=``).
+
+    Parameters
+    ----------
+    path : path-like
+        Output file: ``.ply`` (binary little endian), ``.npz``, ``.xyz .txt .asc .pts``
+        (space-separated) or ``.csv`` (comma-separated), text optionally ``.gz``.
+    cloud : PointCloud or array of shape (P, 3)
+        The points.
+    fields : mapping of str to array of shape (P,), optional
+        Extra per-point scalar fields written after the cloud's own.
+    format : str, optional
+        Format name overriding the suffix.
+    overwrite : bool
+        Replace an existing file (otherwise MicrotopoIOError).
+
+    Returns
+    -------
+    Path
+        ``path``. Writing is atomic and byte-deterministic.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> import numpy as np
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     out = write_points(pathlib.Path(tmp) / "pts.csv", np.zeros((2, 3)),
+    ...                        fields={"depth": np.array([0.5, 1.5])})
+    ...     print(out.read_text(), end="")
+    x,y,z,depth
+    0.0,0.0,0.0,0.5
+    0.0,0.0,0.0,1.5
+    """
+    fmt = get_format(format) if format is not None else format_for_path(path, writing=True)
+    writer = fmt.get_writer()
+    try:
+        return writer(path, cloud, fields=fields, overwrite=overwrite)
+    except MicrotopoError:
+        raise
+    except OSError as exc:
+        raise MicrotopoIOError(f"cannot write {path}: {exc}") from exc
+
+
+register_format(
+    "ply",
+    suffixes=(".ply",),
+    reader="microtopo.io.ply:read_ply",
+    writer="microtopo.io.ply:write_ply",
+    description="Stanford PLY (ascii, binary little/big endian); vertices only",
+)
+register_format(
+    "xyz",
+    suffixes=(".xyz", ".txt", ".asc", ".pts"),
+    reader="microtopo.io.xyz:read_xyz",
+    writer="microtopo.io.xyz:write_xyz",
+    gzip=True,
+    description="whitespace/comma/semicolon-delimited text, one point per line",
+)
+register_format(
+    "csv",
+    suffixes=(".csv",),
+    reader="microtopo.io.xyz:read_xyz",
+    writer="microtopo.io.xyz:write_csv",
+    gzip=True,
+    description="comma-separated text with a header line",
+)
+register_format(
+    "npy",
+    suffixes=(".npy",),
+    reader="microtopo.io.numpy_formats:read_npy",
+    description="NumPy (N, 3+) array",
+)
+register_format(
+    "npz",
+    suffixes=(".npz",),
+    reader="microtopo.io.numpy_formats:read_npz",
+    writer="microtopo.io.numpy_formats:write_npz",
+    description="NumPy archive with xyz, rgb, labels, normals and fields",
+)
