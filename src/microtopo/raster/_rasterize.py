@@ -125,7 +125,7 @@ def rasterize(
     >>> g = np.mgrid[0:20, 0:10].reshape(2, -1).T * 1.0
     >>> r = rasterize(np.c_[g, np.zeros(len(g))], resolution=1.0)
     >>> r.depth.shape, int(r.count.sum())
-    ((20, 10), 200)
+    ((10, 20), 200)
     """
     from ..geometry import fit_plane
 

@@ -106,8 +106,8 @@ def iir_cols(src, dst, coef):
 
 
 @jit(parallel=True)
-def topography(depth, coverage, num, min_coverage, smoothed, topo, valleys_raw, peaks_raw):
-    """Smoothed surface ``num / coverage``, topography and raw valley/peak maps, fused.
+def topography(depth, coverage, num, min_coverage, smoothed, topo):
+    """Smoothed surface ``num / coverage`` and topography ``depth - smoothed``, fused.
 
     ``depth`` is NaN where no point fell; the smoothed surface is kept there too where
     ``coverage >= min_coverage`` (a small hole inside the data), NaN otherwise.
@@ -117,19 +117,21 @@ def topography(depth, coverage, num, min_coverage, smoothed, topo, valleys_raw, 
         for c in range(cols):
             d = depth[r, c]
             w = coverage[r, c]
-            valid = d == d
             s = np.nan
-            if (valid or w >= min_coverage) and w > 1e-12:
+            if (d == d or w >= min_coverage) and w > 1e-12:
                 s = num[r, c] / w
             smoothed[r, c] = s
-            t = d - s
-            topo[r, c] = t
-            if valid:
-                valleys_raw[r, c] = t if t > 0.0 else 0.0
-                peaks_raw[r, c] = -t if t < 0.0 else 0.0
-            else:
-                valleys_raw[r, c] = np.nan
-                peaks_raw[r, c] = np.nan
+            topo[r, c] = d - s
+
+
+@jit(parallel=True)
+def positive_part(values, sign, out):
+    """``out = max(sign * values, 0)``, NaN where ``values`` is NaN."""
+    rows, cols = values.shape
+    for r in prange(rows):
+        for c in range(cols):
+            v = sign * values[r, c]
+            out[r, c] = v if (v > 0.0 or v != v) else 0.0
 
 
 @jit(parallel=True)

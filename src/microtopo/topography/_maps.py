@@ -72,8 +72,6 @@ class TopographyMaps:
     raster: Raster
     smoothed: NDArray[np.float64]
     topography: NDArray[np.float64]
-    valleys_raw: NDArray[np.float64]
-    peaks_raw: NDArray[np.float64]
     valleys_smoothed: NDArray[np.float64]
     peaks_smoothed: NDArray[np.float64]
     valleys: NDArray[np.float64]
@@ -111,6 +109,16 @@ class TopographyMaps:
     def window_px(self) -> float:
         """The paper's window W in pixels (``6 * sigma_px``)."""
         return WINDOW_SIGMAS * self.sigma_px
+
+    @property
+    def valleys_raw(self) -> NDArray[np.float64]:
+        """Tv = max(T, 0) (computed on access: it is one cheap pass over T)."""
+        return np.maximum(self.topography, 0.0)
+
+    @property
+    def peaks_raw(self) -> NDArray[np.float64]:
+        """Tp = max(-T, 0) (computed on access)."""
+        return np.maximum(-self.topography, 0.0)
 
     @property
     def depth(self) -> NDArray[np.float64]:
@@ -342,21 +350,19 @@ def extract(
     shape = depth.shape
     coverage = gaussian((raster.count > 0).astype(np.float64), sigma_px, method=method)
     num = gaussian(depth, sigma_px, method=method)  # NaN counts as zero: G * (D M)
-    smoothed, topography, valleys_raw, peaks_raw = (np.empty(shape) for _ in range(4))
-    _kernels.topography(
-        depth, coverage, num, min_coverage, smoothed, topography, valleys_raw, peaks_raw
-    )
+    smoothed, topography = np.empty(shape), np.empty(shape)
+    _kernels.topography(depth, coverage, num, min_coverage, smoothed, topography)
     timings["smooth"] = time.perf_counter() - t
 
     t = time.perf_counter()
     step("enhancing valleys and peaks")
     valleys_smoothed, peaks_smoothed, valleys, peaks = (np.empty(shape) for _ in range(4))
-    for raw, sm, logmap in (
-        (valleys_raw, valleys_smoothed, valleys),
-        (peaks_raw, peaks_smoothed, peaks),
-    ):
+    raw = np.empty(shape)
+    for sign, sm, logmap in ((1.0, valleys_smoothed, valleys), (-1.0, peaks_smoothed, peaks)):
+        _kernels.positive_part(topography, sign, raw)  # Tv, then Tp (NaN = no data)
         gaussian(raw, sigma_px, method=method, out=num)
         _kernels.enhance(num, coverage, smoothed, floor, sm, logmap)
+    del raw
     del num
     timings["enhance"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
@@ -364,8 +370,6 @@ def extract(
         raster=raster,
         smoothed=smoothed,
         topography=topography,
-        valleys_raw=valleys_raw,
-        peaks_raw=peaks_raw,
         valleys_smoothed=valleys_smoothed,
         peaks_smoothed=peaks_smoothed,
         valleys=valleys,
