@@ -90,17 +90,29 @@ def gaussian(
     chosen = _resolve(float(sigma), method)
     if out is None:
         out = np.empty(arr.shape, dtype=np.float64)
-    if chosen == "exact":
+    return filter_into(np.ascontiguousarray(arr), float(sigma), chosen, out, None)
+
+
+def filter_into(
+    src: NDArray[np.float64],
+    sigma: float,
+    method: str,
+    out: NDArray[np.float64],
+    scratch: NDArray[np.float64] | None,
+) -> NDArray[np.float64]:
+    """:func:`gaussian` without validation, into ``out``; ``scratch`` (same shape) is
+    reused between calls by callers that filter several maps."""
+    if method == "exact":
         from scipy import ndimage
 
         ndimage.gaussian_filter(
-            np.nan_to_num(arr, nan=0.0), sigma, output=out, mode="constant", cval=0.0,
+            np.nan_to_num(src, nan=0.0), sigma, output=out, mode="constant", cval=0.0,
             truncate=EXACT_TRUNCATE,
         )
         return out
-    coef = iir_coefficients(float(sigma))
-    tmp = np.empty(arr.shape, dtype=np.float64)
-    _kernels.iir_rows(np.ascontiguousarray(arr), tmp, coef)
+    coef = iir_coefficients(sigma)
+    tmp = np.empty(src.shape, dtype=np.float64) if scratch is None else scratch
+    _kernels.iir_rows(src, tmp, coef)
     _kernels.iir_cols(tmp, out, coef)
     return out
 

@@ -18,7 +18,7 @@ from .._version import __version__
 from ..errors import InputError
 from ..types import GridSpec, Plane, PointCloud, Raster, as_cloud
 from . import _kernels
-from ._gaussian import RECURSIVE_MIN_SIGMA, GaussianMethod, gaussian
+from ._gaussian import RECURSIVE_MIN_SIGMA, GaussianMethod, filter_into
 
 log = logging.getLogger("microtopo")
 
@@ -348,8 +348,9 @@ def extract(
     step("smoothing")
     depth = raster.depth
     shape = depth.shape
-    coverage = gaussian((raster.count > 0).astype(np.float64), sigma_px, method=method)
-    num = gaussian(depth, sigma_px, method=method)  # NaN counts as zero: G * (D M)
+    scratch, num, coverage = np.empty(shape), np.empty(shape), np.empty(shape)
+    filter_into((raster.count > 0).astype(np.float64), sigma_px, method, coverage, scratch)
+    filter_into(depth, sigma_px, method, num, scratch)  # NaN counts as zero: G * (D M)
     smoothed, topography = np.empty(shape), np.empty(shape)
     _kernels.topography(depth, coverage, num, min_coverage, smoothed, topography)
     timings["smooth"] = time.perf_counter() - t
@@ -357,13 +358,13 @@ def extract(
     t = time.perf_counter()
     step("enhancing valleys and peaks")
     valleys_smoothed, peaks_smoothed, valleys, peaks = (np.empty(shape) for _ in range(4))
-    raw = np.empty(shape)
+    raw = scratch
+    scratch = np.empty(shape)
     for sign, sm, logmap in ((1.0, valleys_smoothed, valleys), (-1.0, peaks_smoothed, peaks)):
         _kernels.positive_part(topography, sign, raw)  # Tv, then Tp (NaN = no data)
-        gaussian(raw, sigma_px, method=method, out=num)
+        filter_into(raw, sigma_px, method, num, scratch)
         _kernels.enhance(num, coverage, smoothed, floor, sm, logmap)
-    del raw
-    del num
+    del raw, scratch, num
     timings["enhance"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
     return TopographyMaps(
