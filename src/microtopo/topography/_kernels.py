@@ -106,11 +106,11 @@ def iir_cols(src, dst, coef):
 
 
 @jit(parallel=True)
-def topography(depth, coverage, num, min_coverage, smoothed, topo):
+def topography(depth, coverage, num, threshold, smoothed, topo):
     """Smoothed surface ``num / coverage`` and topography ``depth - smoothed``, fused.
 
     ``depth`` is NaN where no point fell; the smoothed surface is kept there too where
-    ``coverage >= min_coverage`` (a small hole inside the data), NaN otherwise.
+    ``coverage >= threshold`` (a small hole inside the data), NaN otherwise.
     """
     rows, cols = depth.shape
     for r in prange(rows):
@@ -118,7 +118,7 @@ def topography(depth, coverage, num, min_coverage, smoothed, topo):
             d = depth[r, c]
             w = coverage[r, c]
             s = np.nan
-            if (d == d or w >= min_coverage) and w > 1e-12:
+            if (d == d or w >= threshold) and w > 1e-12:
                 s = num[r, c] / w
             smoothed[r, c] = s
             topo[r, c] = d - s

@@ -30,7 +30,8 @@ DEFAULT_WINDOW_PX = 62.0
 WINDOW_SIGMAS = 6.0
 #: Default log floor as a fraction of the pixel size (see ``extract``).
 LOG_FLOOR_FRACTION = 1e-3
-#: Empty pixels get smoothed values where this much of the Gaussian's mass fell on data.
+#: Empty pixels get smoothed values where the coverage is at least this fraction of the
+#: typical (median) coverage of the pixels with data.
 MIN_COVERAGE = 0.5
 
 #: The float maps of a :class:`TopographyMaps`, in the order they are written.
@@ -66,7 +67,9 @@ class TopographyMaps:
     - ``coverage`` G*M: the fraction of the Gaussian's mass that fell on pixels with data.
 
     D, T, Tv and Tp exist where points fell; the smoothed maps (D^, Ev, Ep, ...) also exist
-    in empty pixels with ``coverage >= min_coverage`` (small holes inside the data).
+    in empty pixels whose coverage is at least ``min_coverage`` times the median coverage
+    of the pixels with data (small holes inside the data: the typical coverage is below 1
+    wherever the sampling leaves empty pixels between points).
     """
 
     raster: Raster
@@ -266,8 +269,8 @@ def extract(
         Smallest value taken by the log in Ev and Ep (cloud units); default 1e-3 x the
         resolution.
     min_coverage : float
-        Empty pixels get smoothed values where at least this fraction of the Gaussian's
-        mass fell on pixels with data.
+        Empty pixels get smoothed values where the coverage (the Gaussian's mass on pixels
+        with data) is at least this fraction of its median over the pixels with data.
     progress : callable, optional
         Called with the name of each stage as it starts (plane, spacing, rasterize,
         smooth, enhance).
@@ -352,7 +355,10 @@ def extract(
     filter_into((raster.count > 0).astype(np.float64), sigma_px, method, coverage, scratch)
     filter_into(depth, sigma_px, method, num, scratch)  # NaN counts as zero: G * (D M)
     smoothed, topography = np.empty(shape), np.empty(shape)
-    _kernels.topography(depth, coverage, num, min_coverage, smoothed, topography)
+    valid_cov = coverage[raster.count > 0]
+    typical = float(np.median(valid_cov[:: max(1, valid_cov.size // 100_000)]))
+    threshold = min_coverage * typical
+    _kernels.topography(depth, coverage, num, threshold, smoothed, topography)
     timings["smooth"] = time.perf_counter() - t
 
     t = time.perf_counter()

@@ -32,12 +32,12 @@ def overview_figure(maps: TopographyMaps, *, dpi: int = 110) -> Figure:
     axes = fig.subplots(2, 2, sharex=True, sharey=True)
     if maps.raster.rgb is not None:
         rgba = np.dstack([maps.raster.rgb, np.where(maps.count > 0, 255, 0).astype(np.uint8)])
-        axes[0, 0].imshow(rgba, extent=extent, interpolation="nearest")
+        axes[0, 0].imshow(rgba, extent=extent, interpolation="antialiased")
         axes[0, 0].set_title("appearance (mean colour)")
     else:
         axes[0, 0].imshow(
             hillshade(maps.depth, grid.resolution), cmap="gray", vmin=0, vmax=1,
-            extent=extent, interpolation="nearest",
+            extent=extent, interpolation="antialiased",
         )
         axes[0, 0].set_title("shaded relief")
     panels: list[tuple[Any, str, str]] = [
@@ -49,7 +49,7 @@ def overview_figure(maps: TopographyMaps, *, dpi: int = 110) -> Figure:
         values = maps.map(name)
         cmap, stretch = STYLES[name]
         lo, hi = limits_for(values, stretch)
-        im = ax.imshow(values, cmap=cmap, vmin=lo, vmax=hi, extent=extent, interpolation="nearest")
+        im = ax.imshow(values, cmap=cmap, vmin=lo, vmax=hi, extent=extent, interpolation="antialiased")
         ax.set_title(title)
         fig.colorbar(im, ax=ax, shrink=0.8)
     for ax in axes[1]:
