@@ -17,8 +17,20 @@ from microtopo.io import read_points, write_points
 from tests.conftest import grid_cloud
 
 CONTRACT_TIFFS = ("depth", "smoothed", "topography", "valleys", "peaks", "count")
-METADATA_KEYS = ("microtopo_version", "input", "n_points", "plane", "resolution", "sigma",
-                 "window_px", "grid", "units", "aggregate", "log_floor", "timings")
+METADATA_KEYS = (
+    "microtopo_version",
+    "input",
+    "n_points",
+    "plane",
+    "resolution",
+    "sigma",
+    "window_px",
+    "grid",
+    "units",
+    "aggregate",
+    "log_floor",
+    "timings",
+)
 
 
 def pit(x, y):
@@ -30,8 +42,10 @@ def scan(tmp_path: Path) -> Path:
     xyz = grid_cloud(60, 0.1, pit, jitter=0.2)
     rng = np.random.default_rng(0)
     cloud = PointCloud(
-        xyz, rgb=rng.integers(0, 255, (len(xyz), 3), dtype=np.uint8),
-        labels=(np.hypot(xyz[:, 0] - 3, xyz[:, 1] - 3) < 0.4).astype(int), units="mm",
+        xyz,
+        rgb=rng.integers(0, 255, (len(xyz), 3), dtype=np.uint8),
+        labels=(np.hypot(xyz[:, 0] - 3, xyz[:, 1] - 3) < 0.4).astype(int),
+        units="mm",
     )
     return write_points(tmp_path / "scan.ply", cloud)
 
@@ -83,6 +97,17 @@ def test_extract_prints_where_and_logs_the_resolution(scan, tmp_path, capsys):
     assert "resolution" in err  # the estimated spacing is printed
 
 
+@pytest.mark.parametrize(
+    ("value", "source"), [("nn", "nearest"), ("mean", "mean"), ("0.2", "given")]
+)
+def test_resolution_option(scan, tmp_path, capsys, value, source):
+    out = tmp_path / "m"
+    code, _, err = run_cli(["extract", scan, "-o", out, "-q", "--resolution", value], capsys)
+    assert code == 0, err
+    meta = json.loads((out / "metadata.json").read_text())
+    assert source in meta["resolution_source"]
+
+
 def test_existing_output_needs_overwrite(scan, tmp_path, capsys):
     out = tmp_path / "maps"
     assert run_cli(["extract", scan, "-o", out, "-q"], capsys)[0] == 0
@@ -90,8 +115,9 @@ def test_existing_output_needs_overwrite(scan, tmp_path, capsys):
     code, _, err = run_cli(["extract", scan, "-o", out, "-q", "--sigma", "0.3"], capsys)
     assert code == 2 and "--overwrite" in err and len(err.strip().splitlines()) == 1
     assert (out / "metadata.json").read_text() == stamp
-    code, _, _ = run_cli(["extract", scan, "-o", out, "-q", "--sigma", "0.3", "--overwrite"],
-                         capsys)
+    code, _, _ = run_cli(
+        ["extract", scan, "-o", out, "-q", "--sigma", "0.3", "--overwrite"], capsys
+    )
     assert code == 0
     assert json.loads((out / "metadata.json").read_text())["sigma"] == pytest.approx(0.3)
 
@@ -123,10 +149,15 @@ def bad_inputs(tmp: Path) -> dict[str, tuple[Path, list[str], str]]:
         "empty cloud": (write_text(tmp / "e.xyz", "# nothing\n"), [], "empty|no points"),
         "fewer than 3 points": (write_text(tmp / "two.xyz", "0 0 0\n1 1 1\n"), [], "3 points"),
         "nan coordinates": (
-            write_text(tmp / "n.xyz", "0 0 0\n1 0 0\nnan 1 0\n0 1 0\n"), [], "NaN|non-finite"
+            write_text(tmp / "n.xyz", "0 0 0\n1 0 0\nnan 1 0\n0 1 0\n"),
+            [],
+            "NaN|non-finite",
         ),
-        "collinear": (write_text(tmp / "l.xyz", "".join(f"{i} {i} 0\n" for i in range(9))),
-                      [], "collinear"),
+        "collinear": (
+            write_text(tmp / "l.xyz", "".join(f"{i} {i} 0\n" for i in range(9))),
+            [],
+            "collinear",
+        ),
         "identical": (write_text(tmp / "i.xyz", "1 1 1\n" * 9), [], "identical"),
         "truncated binary ply": (tmp / "t.ply", [], "truncated|bytes"),
         "counts disagree": (tmp / "c.ply", [], "declares|vertices|expected"),
@@ -141,9 +172,18 @@ def bad_inputs(tmp: Path) -> dict[str, tuple[Path, list[str], str]]:
 
 
 CASES = [
-    "missing file", "unknown format", "empty cloud", "fewer than 3 points", "nan coordinates",
-    "collinear", "identical", "truncated binary ply", "counts disagree", "absurd resolution",
-    "tiny sigma", "huge sigma",
+    "missing file",
+    "unknown format",
+    "empty cloud",
+    "fewer than 3 points",
+    "nan coordinates",
+    "collinear",
+    "identical",
+    "truncated binary ply",
+    "counts disagree",
+    "absurd resolution",
+    "tiny sigma",
+    "huge sigma",
 ]
 
 
@@ -166,7 +206,14 @@ def test_bad_input_gives_one_line_exit_2_and_no_output(case, tmp_path, capsys):
 
 
 @pytest.mark.parametrize(
-    "args", [["--resolution", "0"], ["--sigma", "-1"], ["--up", "1,2"], ["--window", "nan"]]
+    "args",
+    [
+        ["--resolution", "0"],
+        ["--resolution", "median"],
+        ["--sigma", "-1"],
+        ["--up", "1,2"],
+        ["--window", "nan"],
+    ],
 )
 def test_usage_errors_exit_2(args, scan, tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:

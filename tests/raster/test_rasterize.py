@@ -27,8 +27,7 @@ def random_cloud():
 
 @pytest.mark.parametrize(
     ("aggregate", "reducer"),
-    [("mean", np.mean), ("min", np.min), ("max", np.max), ("median", np.median),
-     ("count", len)],
+    [("mean", np.mean), ("min", np.min), ("max", np.max), ("median", np.median), ("count", len)],
 )
 def test_aggregates_match_brute_force(random_cloud, aggregate, reducer):
     r = rasterize(random_cloud, plane=FLAT, resolution=0.7, aggregate=aggregate)
@@ -61,10 +60,20 @@ def test_depth_sign_is_minus_height():
 
 
 def test_colour_mean_and_majority_label():
-    xyz = np.array([[0.1, -0.1, 0], [0.2, -0.2, 0], [0.3, -0.3, 0], [1.5, -0.5, 0],
-                    [2.5, -2.5, 0], [0.5, -2.5, 0]])
-    rgb = np.array([[0, 0, 0], [100, 50, 10], [200, 100, 20], [255, 255, 255], [1, 2, 3],
-                    [4, 5, 6]], dtype=np.uint8)
+    xyz = np.array(
+        [
+            [0.1, -0.1, 0],
+            [0.2, -0.2, 0],
+            [0.3, -0.3, 0],
+            [1.5, -0.5, 0],
+            [2.5, -2.5, 0],
+            [0.5, -2.5, 0],
+        ]
+    )
+    rgb = np.array(
+        [[0, 0, 0], [100, 50, 10], [200, 100, 20], [255, 255, 255], [1, 2, 3], [4, 5, 6]],
+        dtype=np.uint8,
+    )
     labels = np.array([1, 1, 0, 0, -1, 1])
     r = rasterize(PointCloud(xyz, rgb=rgb, labels=labels), plane=FLAT, resolution=1.0)
     assert r.rgb is not None and r.labels is not None
@@ -103,24 +112,64 @@ def test_bad_aggregate():
 
 
 def test_spacing_of_a_regular_grid():
-    assert estimate_spacing(grid_cloud(40, 0.25)) == pytest.approx(0.25)
+    xyz = grid_cloud(40, 0.25)
+    assert estimate_spacing(xyz, method="nn") == pytest.approx(0.25)
+    assert estimate_spacing(xyz) == pytest.approx(0.25, rel=0.05)
+
+
+@pytest.mark.parametrize("jitter", [0.0, 0.25, 0.5])
+def test_mean_spacing_of_irregular_grids_is_the_pitch_nn_is_smaller(jitter):
+    xyz = grid_cloud(300, 0.1, jitter=jitter, seed=1)
+    assert estimate_spacing(xyz) == pytest.approx(0.1, rel=0.02)
+    nn = estimate_spacing(xyz, method="nn")
+    assert nn <= 0.1 + 1e-12
+    if jitter >= 0.25:
+        assert nn < 0.085
+
+
+def test_mean_spacing_of_random_points():
+    rng = np.random.default_rng(0)
+    xyz = np.c_[rng.uniform(0, 10, (150_000, 2)), np.zeros(150_000)]
+    assert estimate_spacing(xyz) == pytest.approx(np.sqrt(100 / 150_000), rel=0.02)
+    assert estimate_spacing(xyz, method="nn") == pytest.approx(
+        0.47 * np.sqrt(100 / 150_000),
+        rel=0.05,  # median NN of Poisson points: sqrt(ln2/pi)
+    )
+
+
+def test_mean_spacing_ignores_holes_and_outline():
+    xyz = grid_cloud(300, 0.1, jitter=0.2)
+    keep = np.hypot(xyz[:, 0] - 15, xyz[:, 1] - 15) < 14  # a disc...
+    keep &= np.hypot(xyz[:, 0] - 10, xyz[:, 1] - 12) > 4  # ...with a hole
+    assert estimate_spacing(xyz[keep]) == pytest.approx(0.1, rel=0.03)
 
 
 def test_spacing_windowed_estimate_agrees_with_the_exact_one():
     xyz = grid_cloud(400, 0.1, jitter=0.3, seed=2)  # 160 000 points
-    exact = estimate_spacing(xyz, sample=len(xyz))
-    windowed = estimate_spacing(xyz, sample=10_000)
+    exact = estimate_spacing(xyz, method="nn", sample=len(xyz))
+    windowed = estimate_spacing(xyz, method="nn", sample=10_000)
     assert windowed == pytest.approx(exact, rel=0.03)
 
 
 def test_spacing_ignores_duplicates_and_is_deterministic():
     xyz = grid_cloud(30, 0.5)
     doubled = np.r_[xyz, xyz]
-    assert estimate_spacing(doubled) == pytest.approx(0.5)
+    assert estimate_spacing(doubled, method="nn") == pytest.approx(0.5)
+    # twice the points on the same sites: the mean spacing is that of twice the density
+    assert estimate_spacing(doubled) == pytest.approx(0.5 / np.sqrt(2), rel=0.05)
     big = grid_cloud(300, 0.1, jitter=0.4)
-    assert estimate_spacing(big, sample=1000) == estimate_spacing(big, sample=1000)
+    for method in ("mean", "nn"):
+        assert estimate_spacing(big, method=method, sample=1000) == estimate_spacing(
+            big, method=method, sample=1000
+        )
 
 
-def test_default_resolution_is_the_spacing():
-    r = rasterize(grid_cloud(30, 0.5, jitter=0.1))
-    assert r.grid.resolution == pytest.approx(estimate_spacing(grid_cloud(30, 0.5, jitter=0.1)))
+def test_bad_spacing_method():
+    with pytest.raises(InputError, match="method"):
+        estimate_spacing(grid_cloud(10, 1.0), method="median")  # type: ignore[arg-type]
+
+
+def test_default_resolution_is_the_mean_spacing():
+    xyz = grid_cloud(30, 0.5, jitter=0.1)
+    r = rasterize(xyz)
+    assert r.grid.resolution == pytest.approx(estimate_spacing(xyz))

@@ -103,12 +103,34 @@ def test_window_and_sigma_are_equivalent_and_default_is_the_papers_w():
     assert default.sigma == pytest.approx(62 / 6 * SPACING)
 
 
+@pytest.mark.parametrize("how", [None, "mean", "nn"])
+def test_resolution_estimates(how):
+    xyz = grid_cloud(120, SPACING, pit, jitter=0.3)
+    maps = extract(xyz, resolution=how, sigma=0.5)
+    expected = 0.1 if how in (None, "mean") else 0.075
+    assert maps.resolution == pytest.approx(expected, rel=0.08)
+    assert maps.metadata()["resolution_source"].startswith("estimated")
+    assert extract(xyz, resolution=0.1, sigma=0.5).metadata()["resolution_source"] == "given"
+
+
 def test_metadata_and_at_points():
     cloud = PointCloud(grid_cloud(50, SPACING, pit), units="mm", meta={"source": "x.ply"})
     maps = extract(cloud, resolution=SPACING, sigma=0.5)
     meta = maps.metadata()
-    for key in ("microtopo_version", "input", "n_points", "plane", "resolution", "sigma",
-                "window_px", "grid", "units", "aggregate", "log_floor", "timings"):
+    for key in (
+        "microtopo_version",
+        "input",
+        "n_points",
+        "plane",
+        "resolution",
+        "sigma",
+        "window_px",
+        "grid",
+        "units",
+        "aggregate",
+        "log_floor",
+        "timings",
+    ):
         assert key in meta
     assert meta["units"] == "mm" and meta["n_points"] == 2500 and meta["input"] == "x.ply"
     assert meta["log_floor"] == pytest.approx(1e-3 * SPACING)
@@ -148,6 +170,7 @@ def test_input_not_mutated():
         ({"window": 0.0}, "window"),
         ({"sigma": 1.0, "window": 6.0}, "not both"),
         ({"resolution": -0.1}, "resolution"),
+        ({"resolution": "median"}, "resolution"),
         ({"log_floor": 0.0}, "log_floor"),
         ({"min_coverage": 2.0}, "min_coverage"),
     ],

@@ -44,3 +44,15 @@ def positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
     return value
+
+
+def resolution_value(text: str) -> float | str:
+    """Parse ``--resolution``: a length > 0, or ``mean`` / ``nn`` (argparse type)."""
+    if text in ("mean", "nn"):
+        return text
+    try:
+        return positive_float(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(
+            f"expected a length > 0, 'mean' or 'nn', got {text!r}"
+        ) from None

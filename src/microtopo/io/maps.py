@@ -7,10 +7,16 @@
   ``labels.tif`` (int16, -1 = no labelled point) when the cloud has labels;
 - ``*.png``: 8-bit renders of the same maps (colour maps in :mod:`microtopo.viz`), plus
   ``color.png`` (mean colour) when the cloud has colours;
-- ``maps.npz``: every map by its name (float64), plus ``count``, ``rgb``, ``labels``;
+- ``maps.npz``: every map by its name (depth float64, the others float32), plus ``count``,
+  ``rgb``, ``labels``;
 - ``metadata.json``: parameters, plane, grid, units, log floor, timings, file list;
-- ``points.ply`` (when ``cloud`` is given): the input points with per-point ``topography``,
-  ``valleys`` and ``peaks``;
+- ``points.ply`` (when ``cloud`` is given): the input points (with the faces of a mesh)
+  and per-point ``topography``, ``valleys`` and ``peaks``; ``points.las`` / ``points.laz``
+  instead with ``points_format="las"`` / ``"laz"`` (the fields as extra-bytes dimensions,
+  the header scales and CRS of a LAS input kept);
+- with ``crs`` (the ``meta["crs"]`` of a georeferenced input): ``metadata.json`` gets a
+  ``georeferencing`` entry (the plane-frame -> CRS 4x4 matrix) and, for a near-horizontal
+  support plane, every TIFF is a GeoTIFF (see :mod:`microtopo.io.geotiff`);
 - ``overview.png`` (with ``figure=True``): the paper's Fig. 2 panels.
 
 Everything is written into a temporary folder that replaces ``OUTDIR`` only when complete.
@@ -42,6 +48,8 @@ __all__ = ["TIFF_MAPS", "write_maps"]
 
 #: Maps written as TIFF and PNG, in this order.
 TIFF_MAPS = ("depth", "smoothed", "topography", "valleys", "peaks", "count", "coverage")
+#: Formats of the optional per-point output (``points.<format>``).
+POINTS_FORMATS = ("ply", "las", "laz")
 
 
 def write_maps(
@@ -52,6 +60,8 @@ def write_maps(
     cloud: PointCloud | None = None,
     figure: bool = False,
     extra_metadata: Mapping[str, Any] | None = None,
+    points_format: str = "ply",
+    crs: Mapping[str, Any] | None = None,
 ) -> Path:
     """Write ``maps`` into ``outdir`` (see the module docstring); returns the folder.
 
@@ -65,9 +75,19 @@ def write_maps(
     >>> sorted(p.name for p in out.glob("*.tif"))[:3]
     ['count.tif', 'coverage.tif', 'depth.tif']
     """
+    from ..errors import InputError
     from ..topography import MAP_NAMES
     from ..viz import render, render_map, write_png
+    from .geotiff import georeferencing
 
+    if points_format not in POINTS_FORMATS:
+        raise InputError(
+            f"points_format must be one of {', '.join(POINTS_FORMATS)}, got {points_format!r}"
+        )
+    geo: dict[str, Any] | None = None
+    tags: list[Any] = []
+    if crs is not None:
+        geo, tags = georeferencing(maps.plane, maps.grid, crs)
     grid_desc = {
         "grid": maps.grid.to_dict(),
         "plane": maps.plane.to_dict(),
@@ -77,7 +97,10 @@ def write_maps(
         files: list[str] = []
         for name in TIFF_MAPS:
             values = maps.map(name)
-            write_tiff(tmp / f"{name}.tif", values, description={"map": name, **grid_desc})
+            write_tiff(
+                tmp / f"{name}.tif", values, description={"map": name, **grid_desc},
+                extratags=tags,
+            )
             write_png(tmp / f"{name}.png", render_map(name, values))
             files += [f"{name}.tif", f"{name}.png"]
         arrays: dict[str, NDArray[Any]] = {n: maps.map(n) for n in MAP_NAMES}
@@ -90,7 +113,10 @@ def write_maps(
         if maps.raster.labels is not None:
             labels = maps.raster.labels
             arrays["labels"] = labels
-            write_tiff(tmp / "labels.tif", labels, description={"map": "labels", **grid_desc})
+            write_tiff(
+                tmp / "labels.tif", labels, description={"map": "labels", **grid_desc},
+                extratags=tags,
+            )
             shown = np.where(labels >= 0, labels.astype(float), np.nan)
             write_png(tmp / "labels.png", render(shown, cmap="viridis", limits=(0, 1)))
             files += ["labels.tif", "labels.png"]
@@ -99,8 +125,9 @@ def write_maps(
         if cloud is not None:
             from . import write_points
 
-            write_points(tmp / "points.ply", cloud, fields=maps.at_points())
-            files.append("points.ply")
+            name = f"points.{points_format}"
+            write_points(tmp / name, cloud, fields=maps.at_points())
+            files.append(name)
         if figure:
             from ..viz import overview_figure
 
@@ -108,6 +135,16 @@ def write_maps(
             fig.savefig(tmp / "overview.png", metadata={"Software": None})
             files.append("overview.png")
         meta = maps.metadata()
+        meta["mesh_mode"] = maps.raster.mesh_mode
+        if maps.raster.mesh_mode == "faces":
+            meta["count_definition"] = "number of mesh triangles covering the pixel centre"
+            meta["depth_definition"] = (
+                "z-buffer: barycentric depth of the triangle nearest to the viewer"
+                if maps.raster.aggregate != "farthest"
+                else "z-buffer: barycentric depth of the farthest triangle"
+            )
+        if geo is not None:
+            meta["georeferencing"] = geo
         if extra_metadata:
             meta.update(extra_metadata)
         meta["files"] = sorted([*files, "metadata.json"])

@@ -1,8 +1,9 @@
-"""Estimate the point spacing of a cloud: the median nearest-neighbour distance in the plane."""
+"""Estimate the point spacing of a cloud in its support plane: mean spacing or NN distance."""
 
 from __future__ import annotations
 
 import logging
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -18,34 +19,44 @@ __all__ = ["estimate_spacing"]
 
 _BOXES = 12  # windows of the cloud in which the spacing is measured
 _POINTS_PER_BOX = 4000
+_POINTS_PER_CELL = 40  # sample points per cell of the density grid
+_DENSITY_SAMPLE = 100_000
+
+SpacingMethod = Literal["mean", "nn"]
 
 
 def estimate_spacing(
     cloud: PointCloud | ArrayLike,
     *,
+    method: SpacingMethod = "mean",
     plane: Plane | None = None,
     sample: int = 50_000,
     seed: int = 0,
 ) -> float:
-    """Median distance from a point to its nearest neighbour, measured in the support plane.
-
-    Small clouds (at most ``sample`` points) are measured whole. For larger ones the
-    distances are measured inside about a dozen small windows placed at random (seeded) in
-    densely sampled parts of the cloud, each holding a few thousand points, with every
-    point of the cloud in a window taking part; points closer to a window's edge than to
-    their neighbour are left out so the edge does not inflate the estimate. The cost is one
-    pass over the points plus a few k-d trees of a few thousand points. Exact duplicates
-    (distance 0) are ignored.
+    """Estimate the point spacing of a cloud, in its support plane.
 
     Parameters
     ----------
     cloud : PointCloud or ndarray of shape (P, 3)
+    method : {"mean", "nn"}
+        ``"mean"`` (the default resolution of the maps): ``1 / sqrt(density)``, the side of
+        the square each point has to itself, so a grid at this resolution holds about one
+        point per pixel. The density is the median, over the cells of a coarse grid that
+        lie inside the data (the cell and its four neighbours hold points), of points per
+        unit area, measured on a random (seeded) sample of 100 000 points.
+        ``"nn"``: the median distance from a point to its nearest distinct neighbour. Equal
+        to ``"mean"`` on a regular grid, but smaller on irregular sampling (about 0.7x on
+        a jittered grid, 0.5x on random points), so maps at that resolution are mostly
+        empty pixels. Small clouds (at most ``sample`` points) are measured whole; for
+        larger ones every point inside a dozen windows of a few thousand points, placed at
+        random (seeded) in densely sampled parts, takes part, leaving out points closer to
+        a window's edge than to their neighbour.
     plane : Plane, optional
         Support plane (fitted if not given).
     sample : int
         Clouds up to this size are measured whole.
     seed : int
-        Seed of the window placement (the result is deterministic).
+        Seed of the sample and the windows (the result is deterministic).
 
     Returns
     -------
@@ -56,16 +67,27 @@ def estimate_spacing(
     --------
     >>> import numpy as np
     >>> g = np.mgrid[0:50, 0:50].reshape(2, -1).T * 0.1
-    >>> round(estimate_spacing(np.c_[g, np.zeros(len(g))]), 6)
-    0.1
+    >>> xyz = np.c_[g, np.zeros(len(g))]
+    >>> round(estimate_spacing(xyz), 3), round(estimate_spacing(xyz, method="nn"), 6)
+    (0.1, 0.1)
     """
     from ..geometry import fit_plane
 
     cloud = as_cloud(cloud)
+    if method not in ("mean", "nn"):
+        raise InputError(f"method must be 'mean' or 'nn', got {method!r}")
     plane = fit_plane(cloud) if plane is None else plane
     n = len(cloud)
     if n < 2:
         raise InputError(f"the spacing needs at least 2 points, got {n}")
+    if method == "mean":
+        rng = np.random.default_rng(seed)
+        sub = cloud.xyz if n <= _DENSITY_SAMPLE else cloud.xyz[rng.integers(0, n, _DENSITY_SAMPLE)]
+        u, v, _ = plane.project(sub)
+        spacing = _mean_spacing(u, v, n)
+        if spacing is not None:
+            return spacing
+        log.debug("too few points for a density estimate; using the nearest-neighbour spacing")
     if n <= sample:
         u, v, _ = plane.project(cloud.xyz)
         d = _nn_distances(np.c_[u, v], None)
@@ -78,6 +100,24 @@ def estimate_spacing(
             "pass resolution=... explicitly"
         )
     return float(np.median(d))
+
+
+def _mean_spacing(u: np.ndarray, v: np.ndarray, n_total: int) -> float | None:
+    """``1 / sqrt(median density)`` over the interior cells of a coarse grid, or None."""
+    bins = int(np.clip(np.sqrt(len(u) / _POINTS_PER_CELL), 3, 1024))
+    hist, ue, ve = np.histogram2d(u, v, bins=bins)
+    occupied = hist > 0
+    interior = occupied.copy()
+    interior[[0, -1], :] = False
+    interior[:, [0, -1]] = False
+    interior[1:-1, 1:-1] &= (
+        occupied[:-2, 1:-1] & occupied[2:, 1:-1] & occupied[1:-1, :-2] & occupied[1:-1, 2:]
+    )
+    if interior.sum() < 4:
+        return None
+    cell_area = (ue[1] - ue[0]) * (ve[1] - ve[0])
+    density = float(np.median(hist[interior])) * (n_total / len(u)) / cell_area
+    return float(1.0 / np.sqrt(density))
 
 
 def _nn_distances(uv: np.ndarray, box: tuple[float, float, float, float] | None) -> np.ndarray:

@@ -125,6 +125,15 @@ def topography(depth, coverage, num, threshold, smoothed, topo):
 
 
 @jit(parallel=True)
+def valid_mask(count, out):
+    """``out = 1`` where ``count > 0``, else 0."""
+    rows, cols = count.shape
+    for r in prange(rows):
+        for c in range(cols):
+            out[r, c] = 1.0 if count[r, c] > 0 else 0.0
+
+
+@jit(parallel=True)
 def positive_part(values, sign, out):
     """``out = max(sign * values, 0)``, NaN where ``values`` is NaN."""
     rows, cols = values.shape

@@ -34,6 +34,15 @@ LOG_FLOOR_FRACTION = 1e-3
 #: typical (median) coverage of the pixels with data.
 MIN_COVERAGE = 0.5
 
+#: How the resolution was chosen, as recorded in ``metadata.json``.
+SPACING_SOURCES = {
+    "mean": "estimated mean point spacing (1/sqrt(density))",
+    "nn": "estimated median nearest-neighbour distance",
+}
+
+#: Storage type of the derived maps (computation is in float64).
+MAP_DTYPE = np.float32
+
 #: The float maps of a :class:`TopographyMaps`, in the order they are written.
 MAP_NAMES: tuple[str, ...] = (
     "depth",
@@ -53,7 +62,8 @@ MAP_NAMES: tuple[str, ...] = (
 class TopographyMaps:
     """The maps of one extraction, on the grid of ``raster``.
 
-    Every map is an ndarray of shape (rows, cols), float64, NaN where there is no data;
+    Every map is an ndarray of shape (rows, cols), NaN where there is no data; ``depth`` is
+    float64, the derived maps are float32 (computed in float64, stored as the TIFFs are);
     row 0 is the top of the image (see :class:`~microtopo.GridSpec`). With D the depth
     map, G the Gaussian and M the mask of pixels with points:
 
@@ -73,17 +83,18 @@ class TopographyMaps:
     """
 
     raster: Raster
-    smoothed: NDArray[np.float64]
-    topography: NDArray[np.float64]
-    valleys_smoothed: NDArray[np.float64]
-    peaks_smoothed: NDArray[np.float64]
-    valleys: NDArray[np.float64]
-    peaks: NDArray[np.float64]
-    coverage: NDArray[np.float64]
+    smoothed: NDArray[np.float32]
+    topography: NDArray[np.float32]
+    valleys_smoothed: NDArray[np.float32]
+    peaks_smoothed: NDArray[np.float32]
+    valleys: NDArray[np.float32]
+    peaks: NDArray[np.float32]
+    coverage: NDArray[np.float32]
     sigma: float
     log_floor: float
     gaussian_method: str
     min_coverage: float
+    resolution_source: str = "given"
     units: str | None = None
     source: str | None = None
     timings: dict[str, float] = field(default_factory=dict)
@@ -114,12 +125,12 @@ class TopographyMaps:
         return WINDOW_SIGMAS * self.sigma_px
 
     @property
-    def valleys_raw(self) -> NDArray[np.float64]:
+    def valleys_raw(self) -> NDArray[np.float32]:
         """Tv = max(T, 0) (computed on access: it is one cheap pass over T)."""
         return np.maximum(self.topography, 0.0)
 
     @property
-    def peaks_raw(self) -> NDArray[np.float64]:
+    def peaks_raw(self) -> NDArray[np.float32]:
         """Tp = max(-T, 0) (computed on access)."""
         return np.maximum(-self.topography, 0.0)
 
@@ -148,7 +159,7 @@ class TopographyMaps:
 
     def at_points(
         self, names: Sequence[str] = ("topography", "valleys", "peaks")
-    ) -> dict[str, NDArray[np.float64]]:
+    ) -> dict[str, NDArray[Any]]:
         """Per-point values of maps: each point takes the value of its pixel.
 
         Examples
@@ -173,6 +184,7 @@ class TopographyMaps:
             "units": self.units or "unknown",
             "plane": self.plane.to_dict(),
             "resolution": self.resolution,
+            "resolution_source": self.resolution_source,
             "sigma": self.sigma,
             "sigma_px": self.sigma_px,
             "window_px": self.window_px,
@@ -226,7 +238,7 @@ def _sigma_px(sigma: float | None, window: float | None, resolution: float) -> f
 def extract(
     cloud: PointCloud | ArrayLike,
     *,
-    resolution: float | None = None,
+    resolution: float | str | None = None,
     sigma: float | None = None,
     window: float | None = None,
     aggregate: str = "mean",
@@ -237,6 +249,7 @@ def extract(
     log_floor: float | None = None,
     min_coverage: float = MIN_COVERAGE,
     progress: Callable[[str], None] | None = None,
+    mesh_mode: str | None = None,
 ) -> TopographyMaps:
     """Extract the topography maps and enhanced topography maps of a point cloud.
 
@@ -247,9 +260,11 @@ def extract(
     Parameters
     ----------
     cloud : PointCloud or ndarray of shape (P, 3)
-    resolution : float, optional
-        Pixel size (cloud units); default: the estimated point spacing
-        (:func:`~microtopo.estimate_spacing`).
+    resolution : float or {"mean", "nn"}, optional
+        Pixel size (cloud units), or how to estimate it from the points (see
+        :func:`~microtopo.estimate_spacing`): ``"mean"`` (the default), the mean point
+        spacing, about one point per pixel; ``"nn"``, the median nearest-neighbour
+        distance (finer, with many empty pixels on irregular sampling).
     sigma : float, optional
         Standard deviation of the Gaussian, in cloud units.
     window : float, optional
@@ -274,6 +289,10 @@ def extract(
     progress : callable, optional
         Called with the name of each stage as it starts (plane, spacing, rasterize,
         smooth, enhance).
+    mesh_mode : {"faces", "vertices"}, optional
+        For a mesh (a cloud with ``faces``): rasterize its triangles (``"faces"``, the
+        default for meshes: no holes inside the mesh) or treat its vertices as points
+        (see :func:`~microtopo.rasterize`).
 
     Returns
     -------
@@ -308,11 +327,18 @@ def extract(
         timings["plane"] = time.perf_counter() - t0
         log.info("support plane: normal %s, rms %.4g", np.round(plane.normal, 5), plane.rms)
     t = time.perf_counter()
-    if resolution is None:
+    resolution_source = "given"
+    if resolution is None or isinstance(resolution, str):
+        how = resolution or "mean"
+        if how not in ("mean", "nn"):
+            raise InputError(
+                f"resolution must be a length > 0, 'mean' or 'nn'; got {resolution!r}"
+            )
         step("estimating the point spacing")
-        resolution = estimate_spacing(cloud, plane=plane)
+        resolution = estimate_spacing(cloud, plane=plane, method=how)  # type: ignore[arg-type]
         timings["spacing"] = time.perf_counter() - t
-        log.info("resolution: %.6g (estimated point spacing)", resolution)
+        resolution_source = SPACING_SOURCES[how]
+        log.info("resolution: %.6g (%s)", resolution, resolution_source)
     if not (math.isfinite(resolution) and resolution > 0):
         raise InputError(f"resolution must be a finite length > 0, got {resolution}")
     sigma_px = _sigma_px(sigma, window, float(resolution))
@@ -323,7 +349,10 @@ def extract(
         )
     t = time.perf_counter()
     step("rasterizing")
-    raster = rasterize(cloud, plane=plane, resolution=resolution, aggregate=aggregate)  # type: ignore[arg-type]
+    raster = rasterize(
+        cloud, plane=plane, resolution=resolution, aggregate=aggregate,  # type: ignore[arg-type]
+        mesh_mode=mesh_mode,  # type: ignore[arg-type]
+    )
     timings["rasterize"] = time.perf_counter() - t
     rows, cols = raster.grid.shape
     if sigma_px > 2 * max(rows, cols):
@@ -351,26 +380,30 @@ def extract(
     step("smoothing")
     depth = raster.depth
     shape = depth.shape
-    scratch, num, coverage = np.empty(shape), np.empty(shape), np.empty(shape)
-    filter_into((raster.count > 0).astype(np.float64), sigma_px, method, coverage, scratch)
+
+    def buffer() -> NDArray[np.float32]:
+        return np.empty(shape, dtype=MAP_DTYPE)
+
+    # the filters compute in float64 and store float32 (the TIFFs' type): half the memory
+    scratch, work, num, coverage = buffer(), buffer(), buffer(), buffer()
+    _kernels.valid_mask(raster.count, work)
+    filter_into(work, sigma_px, method, coverage, scratch)
     filter_into(depth, sigma_px, method, num, scratch)  # NaN counts as zero: G * (D M)
-    smoothed, topography = np.empty(shape), np.empty(shape)
-    valid_cov = coverage[raster.count > 0]
-    typical = float(np.median(valid_cov[:: max(1, valid_cov.size // 100_000)]))
-    threshold = min_coverage * typical
+    stride = max(1, coverage.size // 200_000)
+    cov_sample = coverage.ravel()[::stride][raster.count.ravel()[::stride] > 0]
+    threshold = min_coverage * float(np.median(cov_sample)) if cov_sample.size else 0.0
+    smoothed, topography = buffer(), buffer()
     _kernels.topography(depth, coverage, num, threshold, smoothed, topography)
     timings["smooth"] = time.perf_counter() - t
 
     t = time.perf_counter()
     step("enhancing valleys and peaks")
-    valleys_smoothed, peaks_smoothed, valleys, peaks = (np.empty(shape) for _ in range(4))
-    raw = scratch
-    scratch = np.empty(shape)
+    valleys_smoothed, peaks_smoothed, valleys, peaks = buffer(), buffer(), buffer(), buffer()
     for sign, sm, logmap in ((1.0, valleys_smoothed, valleys), (-1.0, peaks_smoothed, peaks)):
-        _kernels.positive_part(topography, sign, raw)  # Tv, then Tp (NaN = no data)
-        filter_into(raw, sigma_px, method, num, scratch)
+        _kernels.positive_part(topography, sign, work)  # Tv, then Tp (NaN = no data)
+        filter_into(work, sigma_px, method, num, scratch)
         _kernels.enhance(num, coverage, smoothed, floor, sm, logmap)
-    del raw, scratch, num
+    del work, scratch, num
     timings["enhance"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
     return TopographyMaps(
@@ -386,6 +419,7 @@ def extract(
         log_floor=floor,
         gaussian_method=method,
         min_coverage=min_coverage,
+        resolution_source=resolution_source,
         units=cloud.units,
         source=cloud.meta.get("source"),
         timings=timings,
