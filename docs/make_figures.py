@@ -21,9 +21,7 @@ def main() -> None:
     spec = synthetic_dataset()[0]
     cloud = spec.generate()
     maps = microtopo.extract(cloud)
-    fig = overview_figure(
-        maps, panels=("appearance", "depth", "topography", "labels"), dpi=80
-    )
+    fig = overview_figure(maps, panels=("appearance", "depth", "topography", "labels"), dpi=110)
     fig.suptitle(
         f"synthetic surface 0 of the default data set: {len(cloud):,} points, "
         f"{100 * cloud.meta['label_fraction']:.1f} % engraved; maps at "
