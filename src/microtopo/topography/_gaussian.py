@@ -33,8 +33,21 @@ def iir_coefficients(sigma: float) -> NDArray[np.float64]:
     d = c * z
     total = float(np.real(np.sum(c * (1 + z) / (1 - z))))  # sum of g over all integers
     return np.array(
-        [z[0].real, z[0].imag, c[0].real, c[0].imag, d[0].real, d[0].imag,
-         z[1].real, z[1].imag, c[1].real, c[1].imag, d[1].real, d[1].imag, 1.0 / total]
+        [
+            z[0].real,
+            z[0].imag,
+            c[0].real,
+            c[0].imag,
+            d[0].real,
+            d[0].imag,
+            z[1].real,
+            z[1].imag,
+            c[1].real,
+            c[1].imag,
+            d[1].real,
+            d[1].imag,
+            1.0 / total,
+        ]
     )
 
 
@@ -106,7 +119,11 @@ def filter_into(
         from scipy import ndimage
 
         ndimage.gaussian_filter(
-            np.nan_to_num(src, nan=0.0), sigma, output=out, mode="constant", cval=0.0,
+            np.nan_to_num(src, nan=0.0),
+            sigma,
+            output=out,
+            mode="constant",
+            cval=0.0,
             truncate=EXACT_TRUNCATE,
         )
         return out

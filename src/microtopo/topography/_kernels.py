@@ -15,6 +15,7 @@ array ``[zr0, zi0, cr0, ci0, dr0, di0, zr1, zi1, cr1, ci1, dr1, di1, scale]`` wi
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from .._jit import jit, prange
@@ -22,87 +23,72 @@ from .._jit import jit, prange
 _BLOCK = 128  # columns filtered together along axis 0 (measured: 128 beats 16-64)
 
 
+@numba.njit(inline="always")
+def _push(x, ar, ai, br, bi, coef):
+    """Feed ``x`` (NaN counts as 0) into the two complex states: ``s = x + z s``."""
+    if x != x:
+        x = 0.0
+    zr0, zi0, zr1, zi1 = coef[0], coef[1], coef[6], coef[7]
+    return (
+        x + zr0 * ar - zi0 * ai,
+        zr0 * ai + zi0 * ar,
+        x + zr1 * br - zi1 * bi,
+        zr1 * bi + zi1 * br,
+    )
+
+
+@numba.njit(inline="always")
+def _causal(ar, ai, br, bi, coef):
+    """Causal output ``Re(c0 s0 + c1 s1)``."""
+    return coef[2] * ar - coef[3] * ai + coef[8] * br - coef[9] * bi
+
+
+@numba.njit(inline="always")
+def _anticausal(ar, ai, br, bi, coef):
+    """Anti-causal output ``Re(d0 s0 + d1 s1)`` (the states hold x[n+1], x[n+2], ...)."""
+    return coef[4] * ar - coef[5] * ai + coef[10] * br - coef[11] * bi
+
+
 @jit(parallel=True)
 def iir_rows(src, dst, coef):
     """Filter every row of ``src`` (axis 1) into ``dst``; NaN counts as zero."""
-    zr0, zi0, cr0, ci0, dr0, di0 = coef[0], coef[1], coef[2], coef[3], coef[4], coef[5]
-    zr1, zi1, cr1, ci1, dr1, di1 = coef[6], coef[7], coef[8], coef[9], coef[10], coef[11]
     scale = coef[12]
     rows, cols = src.shape
     for r in prange(rows):
-        ar = 0.0
-        ai = 0.0
-        br = 0.0
-        bi = 0.0
+        ar = ai = br = bi = 0.0
         for c in range(cols):
-            x = src[r, c]
-            if x != x:
-                x = 0.0
-            t = x + zr0 * ar - zi0 * ai
-            ai = zr0 * ai + zi0 * ar
-            ar = t
-            t = x + zr1 * br - zi1 * bi
-            bi = zr1 * bi + zi1 * br
-            br = t
-            dst[r, c] = cr0 * ar - ci0 * ai + cr1 * br - ci1 * bi
-        ar = 0.0
-        ai = 0.0
-        br = 0.0
-        bi = 0.0
+            ar, ai, br, bi = _push(src[r, c], ar, ai, br, bi, coef)
+            dst[r, c] = _causal(ar, ai, br, bi, coef)
+        ar = ai = br = bi = 0.0
         for c in range(cols - 1, -1, -1):
-            dst[r, c] = scale * (dst[r, c] + dr0 * ar - di0 * ai + dr1 * br - di1 * bi)
-            x = src[r, c]
-            if x != x:
-                x = 0.0
-            t = x + zr0 * ar - zi0 * ai
-            ai = zr0 * ai + zi0 * ar
-            ar = t
-            t = x + zr1 * br - zi1 * bi
-            bi = zr1 * bi + zi1 * br
-            br = t
+            dst[r, c] = scale * (dst[r, c] + _anticausal(ar, ai, br, bi, coef))
+            ar, ai, br, bi = _push(src[r, c], ar, ai, br, bi, coef)
 
 
 @jit(parallel=True)
 def iir_cols(src, dst, coef):
     """Filter every column of ``src`` (axis 0) into ``dst``, a block of columns at a time."""
-    zr0, zi0, cr0, ci0, dr0, di0 = coef[0], coef[1], coef[2], coef[3], coef[4], coef[5]
-    zr1, zi1, cr1, ci1, dr1, di1 = coef[6], coef[7], coef[8], coef[9], coef[10], coef[11]
     scale = coef[12]
     rows, cols = src.shape
     nblock = (cols + _BLOCK - 1) // _BLOCK
     for blk in prange(nblock):
         c0 = blk * _BLOCK
         width = min(_BLOCK, cols - c0)
-        ar = np.zeros(_BLOCK)
-        ai = np.zeros(_BLOCK)
-        br = np.zeros(_BLOCK)
-        bi = np.zeros(_BLOCK)
+        state = np.zeros((4, _BLOCK))
         for r in range(rows):
             for j in range(width):
-                x = src[r, c0 + j]
-                t = x + zr0 * ar[j] - zi0 * ai[j]
-                ai[j] = zr0 * ai[j] + zi0 * ar[j]
-                ar[j] = t
-                t = x + zr1 * br[j] - zi1 * bi[j]
-                bi[j] = zr1 * bi[j] + zi1 * br[j]
-                br[j] = t
-                dst[r, c0 + j] = cr0 * ar[j] - ci0 * ai[j] + cr1 * br[j] - ci1 * bi[j]
-        ar[:] = 0.0
-        ai[:] = 0.0
-        br[:] = 0.0
-        bi[:] = 0.0
+                ar, ai, br, bi = _push(
+                    src[r, c0 + j], state[0, j], state[1, j], state[2, j], state[3, j], coef
+                )
+                state[0, j], state[1, j], state[2, j], state[3, j] = ar, ai, br, bi
+                dst[r, c0 + j] = _causal(ar, ai, br, bi, coef)
+        state[:] = 0.0
         for r in range(rows - 1, -1, -1):
             for j in range(width):
-                dst[r, c0 + j] = scale * (
-                    dst[r, c0 + j] + dr0 * ar[j] - di0 * ai[j] + dr1 * br[j] - di1 * bi[j]
-                )
-                x = src[r, c0 + j]
-                t = x + zr0 * ar[j] - zi0 * ai[j]
-                ai[j] = zr0 * ai[j] + zi0 * ar[j]
-                ar[j] = t
-                t = x + zr1 * br[j] - zi1 * bi[j]
-                bi[j] = zr1 * bi[j] + zi1 * br[j]
-                br[j] = t
+                ar, ai, br, bi = state[0, j], state[1, j], state[2, j], state[3, j]
+                dst[r, c0 + j] = scale * (dst[r, c0 + j] + _anticausal(ar, ai, br, bi, coef))
+                ar, ai, br, bi = _push(src[r, c0 + j], ar, ai, br, bi, coef)
+                state[0, j], state[1, j], state[2, j], state[3, j] = ar, ai, br, bi
 
 
 @jit(parallel=True)

@@ -331,9 +331,7 @@ def extract(
     if resolution is None or isinstance(resolution, str):
         how = resolution or "mean"
         if how not in ("mean", "nn"):
-            raise InputError(
-                f"resolution must be a length > 0, 'mean' or 'nn'; got {resolution!r}"
-            )
+            raise InputError(f"resolution must be a length > 0, 'mean' or 'nn'; got {resolution!r}")
         step("estimating the point spacing")
         resolution = estimate_spacing(cloud, plane=plane, method=how)  # type: ignore[arg-type]
         timings["spacing"] = time.perf_counter() - t
@@ -350,7 +348,10 @@ def extract(
     t = time.perf_counter()
     step("rasterizing")
     raster = rasterize(
-        cloud, plane=plane, resolution=resolution, aggregate=aggregate,  # type: ignore[arg-type]
+        cloud,
+        plane=plane,
+        resolution=resolution,
+        aggregate=aggregate,  # type: ignore[arg-type]
         mesh_mode=mesh_mode,  # type: ignore[arg-type]
     )
     timings["rasterize"] = time.perf_counter() - t
