@@ -270,3 +270,13 @@ def test_binary_ply_header_helper_is_valid(tmp_path):
     p.write_bytes(ply_header(100) + pts.tobytes())
     assert len(read_points(p)) == 100
     assert struct.calcsize("<3f") * 100 == len(pts.tobytes())
+
+
+def test_outputs_are_byte_identical_across_runs(scan, tmp_path, capsys):
+    a, b = tmp_path / "a", tmp_path / "b"
+    for out in (a, b):
+        assert run_cli(["extract", scan, "-o", out, "-q", "--points"], capsys)[0] == 0
+    names = sorted(p.name for p in a.iterdir() if p.suffix in (".tif", ".npz", ".ply", ".png"))
+    assert len(names) > 10
+    for name in names:
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
