@@ -27,8 +27,16 @@ def test_docstring_examples(name: str, tmp_path, monkeypatch) -> None:
 
 def test_public_functions_have_examples() -> None:
     missing = []
-    for name in ("read_points", "write_points", "fit_plane", "estimate_spacing", "rasterize",
-                 "extract", "masked_gaussian", "as_cloud"):
+    for name in (
+        "read_points",
+        "write_points",
+        "fit_plane",
+        "estimate_spacing",
+        "rasterize",
+        "extract",
+        "masked_gaussian",
+        "as_cloud",
+    ):
         doc = getattr(microtopo, name).__doc__ or ""
         if ">>>" not in doc:
             missing.append(name)

@@ -8,7 +8,7 @@ run every kernel as plain Python (slow, but with ordinary tracebacks).
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 import numba
 
@@ -19,7 +19,8 @@ def jit(*, parallel: bool = False) -> Callable[[F], F]:
     """Decorator compiling a kernel in nopython mode with the project's options."""
 
     def wrap(func: F) -> F:
-        return numba.njit(cache=True, nogil=True, fastmath=False, parallel=parallel)(func)  # type: ignore[no-any-return]
+        compiled = numba.njit(cache=True, nogil=True, fastmath=False, parallel=parallel)(func)
+        return cast(F, compiled)
 
     return wrap
 

@@ -48,9 +48,7 @@ class Progress:
             filled = int(width * (self.count - 1) / self.total)
             bar = "#" * filled + "-" * (width - filled)
             elapsed = time.perf_counter() - self.start
-            self.stream.write(
-                f"\r[{bar}] {self.count}/{self.total} {label:<32.32} {elapsed:6.1f}s"
-            )
+            self.stream.write(f"\r[{bar}] {self.count}/{self.total} {label:<32.32} {elapsed:6.1f}s")
             self.stream.flush()
         else:
             log.info("[%d/%d] %s", self.count, self.total, label)

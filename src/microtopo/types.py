@@ -76,7 +76,15 @@ class PointCloud:
     units : str, optional
         Length unit of the coordinates (``"mm"``, ``"m"``, ``"um"``); ``None`` if unknown.
     meta : mapping, optional
-        Format-specific information from the reader (source path, format, comments, CRS).
+        Format-specific information from the reader (source path, format, comments). A
+        georeferenced input (LAS/LAZ) puts its coordinate reference system under
+        ``meta["crs"]``: a dict with ``epsg`` (int or None), ``wkt`` (str or None),
+        ``name`` and the raw GeoTIFF keys, in the frame of ``xyz`` (the cloud's coordinates
+        are the CRS coordinates).
+    faces : ndarray of shape (F, 3), optional
+        Triangles of a mesh, as indices into the points (converted to int64). Every index
+        must lie in ``[0, P)``; polygons are triangulated by the readers. ``None`` for a
+        point cloud.
 
     Examples
     --------
@@ -84,6 +92,9 @@ class PointCloud:
     >>> cloud = PointCloud(np.random.default_rng(0).random((100, 3)), units="mm")
     >>> len(cloud), cloud.units
     (100, 'mm')
+    >>> mesh = PointCloud(np.eye(3), faces=[[0, 1, 2]])
+    >>> mesh.n_faces
+    1
     """
 
     xyz: NDArray[np.float64]
@@ -93,6 +104,7 @@ class PointCloud:
     fields: Mapping[str, NDArray[Any]] = field(default_factory=dict)
     units: str | None = None
     meta: Mapping[str, Any] = field(default_factory=dict)
+    faces: NDArray[np.int64] | None = None
 
     def __post_init__(self) -> None:
         try:
@@ -132,6 +144,8 @@ class PointCloud:
             set_(self, "normals", normals)
         set_(self, "fields", {k: _per_point(k, v, n) for k, v in dict(self.fields).items()})
         set_(self, "meta", dict(self.meta))
+        if self.faces is not None:
+            set_(self, "faces", _coerce_faces(self.faces, n))
 
     def __len__(self) -> int:
         return int(self.xyz.shape[0])
@@ -141,8 +155,18 @@ class PointCloud:
         """Number of points."""
         return len(self)
 
+    @property
+    def n_faces(self) -> int:
+        """Number of triangles (0 for a point cloud)."""
+        return 0 if self.faces is None else int(self.faces.shape[0])
+
     def subset(self, index: ArrayLike) -> PointCloud:
-        """Return a new cloud with the points selected by a boolean mask or index array."""
+        """Return a new cloud with the points selected by a boolean mask or index array.
+
+        The result is a point cloud: ``faces`` are dropped (the selected points are not, in
+        general, a closed set of triangles; select triangles yourself and re-index them if
+        you need a sub-mesh).
+        """
         idx = np.asarray(index)
 
         def pick(a: NDArray[Any] | None) -> NDArray[Any] | None:
@@ -162,6 +186,32 @@ class PointCloud:
         """Names of the attributes this cloud carries besides xyz."""
         names = [n for n in ("rgb", "labels", "normals") if getattr(self, n) is not None]
         return names + list(self.fields)
+
+
+def _coerce_faces(faces: ArrayLike, n: int) -> NDArray[np.int64]:
+    arr = np.asarray(faces)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise InputError(
+            f"faces must have shape (F, 3), one row of three vertex indices per triangle, got "
+            f"{arr.shape}; triangulate polygons first"
+        )
+    integral = np.issubdtype(arr.dtype, np.integer) or arr.dtype == bool
+    if arr.size and not integral:
+        whole = np.issubdtype(arr.dtype, np.floating) and bool(
+            np.all(np.isfinite(arr) & (arr == np.round(arr)))
+        )
+        if not whole:
+            raise InputError(f"faces must hold integer vertex indices, got dtype {arr.dtype}")
+    out = np.ascontiguousarray(arr, dtype=np.int64)
+    if out.size:
+        bad = (out < 0) | (out >= n)
+        if bad.any():
+            first = int(np.flatnonzero(bad.any(axis=1))[0])
+            raise InputError(
+                f"face {first} refers to vertex {out[first].tolist()} but the mesh has only "
+                f"{n} vertices (valid indices 0 to {n - 1}); check the face indices"
+            )
+    return out
 
 
 def as_cloud(data: PointCloud | ArrayLike) -> PointCloud:
@@ -295,9 +345,7 @@ class GridSpec:
         """Number of pixels."""
         return self.rows * self.cols
 
-    def pixel_of(
-        self, u: ArrayLike, v: ArrayLike
-    ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    def pixel_of(self, u: ArrayLike, v: ArrayLike) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         """``(row, col)`` of plane coordinates (may fall outside the grid)."""
         col = np.floor((np.asarray(u, float) - self.u0) / self.resolution).astype(np.int64)
         row = np.floor((self.v0 - np.asarray(v, float)) / self.resolution).astype(np.int64)
@@ -333,7 +381,9 @@ class Raster:
     depth : ndarray of shape (rows, cols)
         Aggregated depth (minus height above the plane); NaN where no point fell.
     count : ndarray of shape (rows, cols), int32
-        Number of points per pixel.
+        Number of points per pixel; for a mesh rasterized by its faces
+        (``mesh_mode="faces"``), the number of triangles covering the pixel centre (1 on a
+        simple surface, more where the mesh folds over itself).
     rgb : ndarray of shape (rows, cols, 3), uint8, or None
         Mean colour per pixel (0 where empty).
     labels : ndarray of shape (rows, cols), int16, or None
@@ -341,7 +391,9 @@ class Raster:
     pixel_of_point : ndarray of shape (P,), int64
         Flat index ``row * cols + col`` of the pixel of every input point.
     aggregate : str
-        How the depths of a pixel were combined.
+        How the depths of a pixel were combined (``"nearest"`` for faces: the z-buffer).
+    mesh_mode : str
+        ``"vertices"`` (points aggregated per pixel) or ``"faces"`` (triangles rasterized).
     """
 
     grid: GridSpec
@@ -352,8 +404,9 @@ class Raster:
     aggregate: str = "mean"
     rgb: NDArray[np.uint8] | None = None
     labels: NDArray[np.int16] | None = None
+    mesh_mode: str = "vertices"
 
     @property
     def valid(self) -> NDArray[np.bool_]:
-        """Pixels that received at least one point."""
+        """Pixels that received at least one point (or, for faces, one triangle)."""
         return self.count > 0

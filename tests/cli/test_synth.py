@@ -26,7 +26,9 @@ def test_writes_the_data_set(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert code == 0
     assert stdout == "" and stderr == ""
     assert sorted(p.name for p in out.iterdir()) == [
-        "dataset.json", "surface_00.ply", "surface_01.ply",
+        "dataset.json",
+        "surface_00.ply",
+        "surface_01.ply",
     ]
     info = json.loads((out / "dataset.json").read_text())
     assert info["n_points"] == 40_000 and info["n_surfaces"] == 2 and info["seed"] == 3

@@ -94,7 +94,9 @@ def written(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
 def test_folder_layout_and_description(written: tuple[Path, dict]) -> None:
     out, info = written
     assert sorted(p.name for p in out.iterdir()) == [
-        "dataset.json", "surface_00.ply", "surface_01.ply",
+        "dataset.json",
+        "surface_00.ply",
+        "surface_01.ply",
     ]
     on_disk = json.loads((out / "dataset.json").read_text())
     assert on_disk == info
@@ -105,8 +107,15 @@ def test_folder_layout_and_description(written: tuple[Path, dict]) -> None:
     total = sum(s["n_engraved"] for s in info["surfaces"])
     assert info["label_fraction"] == pytest.approx(total / 30_000)
     for s in info["surfaces"]:
-        assert {"file", "seed", "size", "n_points", "label_fraction", "label_fraction_target",
-                "meta"} <= s.keys()
+        assert {
+            "file",
+            "seed",
+            "size",
+            "n_points",
+            "label_fraction",
+            "label_fraction_target",
+            "meta",
+        } <= s.keys()
         assert s["meta"]["params"]["difficulty"] == 0.5
 
 

@@ -56,9 +56,22 @@ def test_meta_records_every_parameter_and_is_json(scan: PointCloud) -> None:
     meta = scan.meta
     json.dumps(meta, allow_nan=False)
     assert meta["params"] == ScanParams.from_difficulty(0.5).to_dict()
-    for key in ("seed", "n_points", "size", "spacing", "difficulty", "label_fraction_target",
-                "label_fraction", "n_engraved", "mean_spacing", "nn_spacing_median", "pose",
-                "figures", "natural_features", "microtopo_version"):
+    for key in (
+        "seed",
+        "n_points",
+        "size",
+        "spacing",
+        "difficulty",
+        "label_fraction_target",
+        "label_fraction",
+        "n_engraved",
+        "mean_spacing",
+        "nn_spacing_median",
+        "pose",
+        "figures",
+        "natural_features",
+        "microtopo_version",
+    ):
         assert key in meta, key
     assert meta["seed"] == 3 and meta["n_points"] == N and meta["size"] == list(SIZE)
     assert meta["n_engraved"] == int(scan.labels.sum())
@@ -160,10 +173,12 @@ def test_natural_depressions_outside_the_labels(scan: PointCloud) -> None:
 
 
 def test_cracks_are_natural_rock() -> None:
-    params = dataclasses.replace(ScanParams(), crack_density=60.0, pit_density=0.0,
-                                 spall_density=0.0)
-    cloud = synthetic_scan(seed=0, n_points=20_000, size=(10.0, 10.0), params=params,
-                           return_masks=True)
+    params = dataclasses.replace(
+        ScanParams(), crack_density=60.0, pit_density=0.0, spall_density=0.0
+    )
+    cloud = synthetic_scan(
+        seed=0, n_points=20_000, size=(10.0, 10.0), params=params, return_masks=True
+    )
     crack = cloud.fields["natural"] == 1
     assert cloud.meta["natural_features"]["cracks"] > 0
     assert np.count_nonzero(crack & (cloud.labels == 0)) > 100
@@ -210,6 +225,7 @@ def test_difficulty_scales_the_hard_parts() -> None:
     kw = {"seed": 7, "n_points": 30_000, "size": (14.0, 14.0), "return_masks": True}
     a, b = synthetic_scan(difficulty=0.0, **kw), synthetic_scan(difficulty=1.0, **kw)
     assert b.meta["natural_fraction"] > a.meta["natural_fraction"]
+
     def features(cloud: PointCloud) -> int:
         return sum(cloud.meta["natural_features"][k] for k in ("cracks", "pits", "spalls"))
 
@@ -257,9 +273,17 @@ def test_bad_parameters(kwargs: dict, match: str) -> None:
 
 @pytest.mark.parametrize(
     "change",
-    [{"noise": -1.0}, {"bend": (5.0, 1.0)}, {"eroded_fraction": 1.5}, {"waves": -1},
-     {"max_tilt": 80.0}, {"engraving_width": (0.0, 5.0)}, {"jitter": 0.7},
-     {"technique_weights": (0.0, 0.0, 0.0)}, {"noise": math.inf}],
+    [
+        {"noise": -1.0},
+        {"bend": (5.0, 1.0)},
+        {"eroded_fraction": 1.5},
+        {"waves": -1},
+        {"max_tilt": 80.0},
+        {"engraving_width": (0.0, 5.0)},
+        {"jitter": 0.7},
+        {"technique_weights": (0.0, 0.0, 0.0)},
+        {"noise": math.inf},
+    ],
 )
 def test_bad_scan_params(change: dict) -> None:
     with pytest.raises(InputError, match="ScanParams"):
@@ -276,8 +300,12 @@ def test_default_scan_is_the_demo_surface() -> None:
 
 @pytest.mark.parametrize(
     "name",
-    ["microtopo.datasets", "microtopo.datasets._params", "microtopo.datasets._synthetic",
-     "microtopo.datasets._dataset"],
+    [
+        "microtopo.datasets",
+        "microtopo.datasets._params",
+        "microtopo.datasets._synthetic",
+        "microtopo.datasets._dataset",
+    ],
 )
 def test_docstring_examples(name: str) -> None:
     module = importlib.import_module(name)
@@ -300,8 +328,9 @@ def test_any_valid_parameters_give_a_consistent_scan(
 ) -> None:
     n = round(width * height / spacing**2)
     assume(2_000 <= n <= 30_000)
-    cloud = synthetic_scan(seed=seed, n_points=n, size=(width, height), difficulty=difficulty,
-                           label_fraction=fraction)
+    cloud = synthetic_scan(
+        seed=seed, n_points=n, size=(width, height), difficulty=difficulty, label_fraction=fraction
+    )
     assert len(cloud) == n and np.isfinite(cloud.xyz).all()
     assert set(np.unique(cloud.labels).tolist()) <= {0, 1}
     # within ~0.2 %, or half the smallest cup-mark (1.5 mm across) on a tiny patch

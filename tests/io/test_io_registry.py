@@ -32,7 +32,7 @@ def test_suffix_dispatch(name: str, fmt: str) -> None:
     assert format_for_path(name).name == fmt
 
 
-@pytest.mark.parametrize("name", ["a.las", "a", "a.ply.gz", "a.npz.gz", "a.gz"])
+@pytest.mark.parametrize("name", ["a.dxf", "a", "a.ply.gz", "a.npz.gz", "a.gz"])
 def test_unknown_suffix(tmp_path: Path, name: str) -> None:
     path = tmp_path / name
     path.write_bytes(b"1 2 3\n")

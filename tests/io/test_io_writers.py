@@ -164,6 +164,6 @@ def test_unwritable_suffixes(tmp_path: Path) -> None:
     with pytest.raises(FileFormatError, match="can be read but not written"):
         write_points(tmp_path / "a.npy", _cloud())
     with pytest.raises(FileFormatError, match="supported suffixes"):
-        write_points(tmp_path / "a.las", _cloud())
+        write_points(tmp_path / "a.dxf", _cloud())
     with pytest.raises(FileFormatError, match="supported suffixes"):
         write_points(tmp_path / "a.ply.gz", _cloud())

@@ -28,11 +28,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "engravings), extract its topography maps and write them with an overview figure.",
     )
     parser.add_argument(
-        "-o", "--output", default=DEFAULT_DIR, metavar="DIR",
+        "-o",
+        "--output",
+        default=DEFAULT_DIR,
+        metavar="DIR",
         help=f"output folder (default: ./{DEFAULT_DIR}; a previous demo there is replaced)",
     )
     parser.add_argument(
-        "--n-points", type=positive_int, default=DEMO_POINTS, metavar="N",
+        "--n-points",
+        type=positive_int,
+        default=DEMO_POINTS,
+        metavar="N",
         help=f"points of the synthetic scan (default: {DEMO_POINTS:,})",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the synthetic scan")

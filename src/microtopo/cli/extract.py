@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
-from ._common import add_verbosity, positive_float, vector3
+from ._common import add_verbosity, positive_float, resolution_value, vector3
 
 if TYPE_CHECKING:
     from ..pipeline import ExtractOptions
@@ -14,32 +14,47 @@ if TYPE_CHECKING:
 def add_extract_options(parser: argparse.ArgumentParser) -> None:
     """Options shared by ``extract`` and ``demo``: resolution, smoothing, plane."""
     parser.add_argument(
-        "--resolution", type=positive_float, metavar="R",
-        help="pixel size in the cloud's unit (default: the estimated point spacing)",
+        "--resolution",
+        type=resolution_value,
+        metavar="R",
+        help="pixel size in the cloud's unit, or 'mean' (default: the estimated mean point "
+        "spacing, about one point per pixel) or 'nn' (median nearest-neighbour distance)",
     )
     scale = parser.add_mutually_exclusive_group()
     scale.add_argument(
-        "--sigma", type=positive_float, metavar="S",
+        "--sigma",
+        type=positive_float,
+        metavar="S",
         help="Gaussian standard deviation in the cloud's unit",
     )
     scale.add_argument(
-        "--window", type=positive_float, metavar="W",
+        "--window",
+        type=positive_float,
+        metavar="W",
         help="Gaussian support in pixels, the paper's W (sigma = W/6); default 62",
     )
     parser.add_argument(
-        "--aggregate", choices=("mean", "min", "max", "median", "count"), default="mean",
+        "--aggregate",
+        choices=("mean", "min", "max", "median", "count"),
+        default="mean",
         help="how the depths of the points of a pixel combine (default: mean)",
     )
     parser.add_argument(
-        "--up", type=vector3, metavar="X,Y,Z",
+        "--up",
+        type=vector3,
+        metavar="X,Y,Z",
         help="direction out of the surface, toward the scanner (default: +z)",
     )
     parser.add_argument(
-        "--plane-method", choices=("lstsq", "robust"), default="lstsq",
+        "--plane-method",
+        choices=("lstsq", "robust"),
+        default="lstsq",
         help="support-plane fit: least squares or robust to outliers (default: lstsq)",
     )
     parser.add_argument(
-        "--gaussian", choices=("auto", "recursive", "exact"), default="auto",
+        "--gaussian",
+        choices=("auto", "recursive", "exact"),
+        default="auto",
         dest="gaussian_method",
         help="Gaussian filter: recursive (fast), exact (scipy), auto (default)",
     )
@@ -60,6 +75,7 @@ def options_from(args: argparse.Namespace) -> ExtractOptions:
         up=args.up,
         plane_method=args.plane_method,
         gaussian_method=args.gaussian_method,
+        mesh_mode=getattr(args, "mesh_mode", None),
     )
 
 
@@ -70,10 +86,26 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description="Fit the support plane, project the points to a depth map, remove the "
         "global shape with a Gaussian and write the topography, valley and peak maps.",
     )
-    parser.add_argument("input", help="point cloud (PLY, XYZ/TXT/CSV[.gz], NPY/NPZ)")
+    parser.add_argument(
+        "input",
+        help="point cloud or mesh (PLY, LAS/LAZ, E57, PCD, OBJ, STL, XYZ/TXT/CSV[.gz], NPY/NPZ)",
+    )
     parser.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="output folder")
     parser.add_argument("--format", help="input format, overriding the file suffix")
     parser.add_argument("--units", help="length unit of the coordinates (e.g. mm), for metadata")
+    parser.add_argument(
+        "--mesh-mode",
+        choices=("faces", "vertices"),
+        default=None,
+        help="for a mesh: rasterize its triangles (faces, the default: no holes) or treat "
+        "its vertices as points (vertices)",
+    )
+    parser.add_argument(
+        "--points-format",
+        choices=("ply", "las", "laz"),
+        default=None,
+        help="format of the per-point output points.<format> (default: ply); implies --points",
+    )
     add_extract_options(parser)
     add_verbosity(parser)
     parser.set_defaults(func=run)
@@ -86,7 +118,8 @@ def run(args: argparse.Namespace) -> int:
         args.input,
         args.output,
         options_from(args),
-        points=args.points,
+        points=args.points or args.points_format is not None,
+        points_format=args.points_format or "ply",
         figure=args.figure,
         overwrite=args.overwrite,
         quiet=args.quiet,

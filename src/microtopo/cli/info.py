@@ -6,11 +6,14 @@ import argparse
 import json
 from typing import Any
 
-from ._common import add_verbosity
+from ._common import add_verbosity, vector3
 
 
-def describe(path: str, *, input_format: str | None = None) -> dict[str, Any]:
-    """Format, point count, attributes, bounds, support plane and estimated spacing."""
+def describe(
+    path: str, *, input_format: str | None = None, up: tuple[float, float, float] | None = None
+) -> dict[str, Any]:
+    """Format, point and face counts, attributes, CRS, bounds, support plane and spacing."""
+    from ..errors import InputError
     from ..geometry import fit_plane
     from ..io import read_points
     from ..raster import estimate_spacing
@@ -23,16 +26,35 @@ def describe(path: str, *, input_format: str | None = None) -> dict[str, Any]:
         "attributes": cloud.attribute_names(),
         "units": cloud.units or "unknown",
     }
-    for key in ("n_faces", "ply_format", "elements", "crs"):
+    if cloud.faces is not None:
+        info["n_faces"] = cloud.n_faces
+    elif "n_faces" in cloud.meta:
+        info["n_faces"] = cloud.meta["n_faces"]
+    for key in ("ply_format", "stl_format", "pcd_data", "elements"):
         if key in cloud.meta:
             info[key] = cloud.meta[key]
+    las = cloud.meta.get("las")
+    if isinstance(las, dict):
+        info["las"] = {
+            k: las[k] for k in ("version", "point_format", "scales", "offsets") if k in las
+        }
+    crs = cloud.meta.get("crs")
+    if isinstance(crs, dict):
+        info["crs"] = {k: crs.get(k) for k in ("epsg", "name", "units")}
+        info["crs"]["wkt"] = crs.get("wkt")
+    if "scans" in cloud.meta:
+        info["scans"] = len(cloud.meta["scans"])
     if len(cloud):
         lo, hi = cloud.xyz.min(axis=0), cloud.xyz.max(axis=0)
         info["bounds"] = {"min": lo.tolist(), "max": hi.tolist(), "extent": (hi - lo).tolist()}
     if len(cloud) >= 3:
-        plane = fit_plane(cloud)
-        info["plane"] = {"normal": plane.normal.tolist(), "rms": plane.rms}
-        info["spacing"] = estimate_spacing(cloud, plane=plane)
+        try:
+            plane = fit_plane(cloud, up=up)
+        except InputError as exc:  # e.g. a plane seen edge-on from +z: report, go on
+            info["plane_error"] = str(exc)
+        else:
+            info["plane"] = {"normal": plane.normal.tolist(), "rms": plane.rms}
+            info["spacing"] = estimate_spacing(cloud, plane=plane)
     if cloud.labels is not None:
         values, counts = __import__("numpy").unique(cloud.labels, return_counts=True)
         info["labels"] = {str(int(v)): int(c) for v, c in zip(values, counts, strict=True)}
@@ -43,8 +65,14 @@ def _text(info: dict[str, Any]) -> str:
     lines = [f"{info['input']}: {info['format']}, {info['n_points']:,} points"]
     if "n_faces" in info:
         lines[0] += f", {info['n_faces']:,} faces"
+    if "scans" in info:
+        lines[0] += f" ({info['scans']} scans)"
     lines.append(f"  attributes: {', '.join(info['attributes']) or '-'}")
     lines.append(f"  units:      {info['units']}")
+    if "crs" in info:
+        crs = info["crs"]
+        epsg = f"EPSG:{crs['epsg']}" if crs.get("epsg") else "no EPSG code"
+        lines.append(f"  crs:        {crs.get('name') or 'unnamed'} ({epsg})")
     if "bounds" in info:
         b = info["bounds"]
         fmt = ", ".join
@@ -54,11 +82,11 @@ def _text(info: dict[str, Any]) -> str:
     if "plane" in info:
         n = ", ".join(f"{v:.4f}" for v in info["plane"]["normal"])
         lines.append(f"  plane:      normal ({n}), rms {info['plane']['rms']:.4g}")
-        lines.append(f"  spacing:    {info['spacing']:.4g} (median nearest-neighbour distance)")
+        lines.append(f"  spacing:    {info['spacing']:.4g} (estimated point spacing)")
+    if "plane_error" in info:
+        lines.append(f"  plane:      not fitted: {info['plane_error']}")
     if "labels" in info:
-        lines.append(
-            "  labels:     " + ", ".join(f"{k}: {v:,}" for k, v in info["labels"].items())
-        )
+        lines.append("  labels:     " + ", ".join(f"{k}: {v:,}" for k, v in info["labels"].items()))
     return "\n".join(lines)
 
 
@@ -67,11 +95,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("input", help="point cloud file")
     parser.add_argument("--format", help="input format, overriding the file suffix")
     parser.add_argument("--json", action="store_true", help="print JSON")
+    parser.add_argument(
+        "--up",
+        type=vector3,
+        metavar="X,Y,Z",
+        help="direction out of the surface, to orient the support plane (default: +z)",
+    )
     add_verbosity(parser)
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    info = describe(args.input, input_format=args.format)
+    info = describe(args.input, input_format=args.format, up=args.up)
     print(json.dumps(info, indent=2) if args.json else _text(info))
     return 0

@@ -45,26 +45,41 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "outdir", metavar="OUTDIR", help="output folder (must not exist, or be empty)"
     )
     parser.add_argument(
-        "--surfaces", type=_count, default=DEFAULT_SURFACES, metavar="N",
+        "--surfaces",
+        type=_count,
+        default=DEFAULT_SURFACES,
+        metavar="N",
         help=f"number of surfaces (default: {DEFAULT_SURFACES})",
     )
     parser.add_argument(
-        "--points", type=_count, default=DEFAULT_POINTS, metavar="P",
+        "--points",
+        type=_count,
+        default=DEFAULT_POINTS,
+        metavar="P",
         help=f"total number of points over all surfaces (default: {DEFAULT_POINTS:,}); "
         "each surface keeps the spacing, so fewer points give smaller patches",
     )
     parser.add_argument("--seed", type=_count, default=0, metavar="S", help="seed (default: 0)")
     parser.add_argument(
-        "--difficulty", type=float, default=0.5, metavar="D",
+        "--difficulty",
+        type=float,
+        default=0.5,
+        metavar="D",
         help="0 (easy) to 1 (hard): eroded figures, natural cracks and pits, noise, weaker "
         "colour cues (default: 0.5)",
     )
     parser.add_argument(
-        "--spacing", type=float, default=DEFAULT_SPACING, metavar="MM",
+        "--spacing",
+        type=float,
+        default=DEFAULT_SPACING,
+        metavar="MM",
         help=f"mean point spacing in mm (default: {DEFAULT_SPACING})",
     )
     parser.add_argument(
-        "--label-fraction", type=float, default=DEFAULT_LABEL_FRACTION, metavar="F",
+        "--label-fraction",
+        type=float,
+        default=DEFAULT_LABEL_FRACTION,
+        metavar="F",
         help=f"fraction of engraved points over the data set (default: {DEFAULT_LABEL_FRACTION})",
     )
     parser.add_argument(
@@ -90,6 +105,9 @@ def run(args: argparse.Namespace) -> int:
     )
     log.info(
         "wrote %d surfaces, %s points, %.1f %% engraved, to %s",
-        info["n_surfaces"], f"{info['n_points']:,}", 100 * info["label_fraction"], args.outdir,
+        info["n_surfaces"],
+        f"{info['n_points']:,}",
+        100 * info["label_fraction"],
+        args.outdir,
     )
     return 0

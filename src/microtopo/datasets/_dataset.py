@@ -296,8 +296,12 @@ def write_synthetic_dataset(
     from ..io._atomic import atomic_output_dir
 
     specs = synthetic_dataset(
-        n_surfaces=n_surfaces, n_points=n_points, seed=seed, difficulty=difficulty,
-        spacing=spacing, label_fraction=label_fraction,
+        n_surfaces=n_surfaces,
+        n_points=n_points,
+        seed=seed,
+        difficulty=difficulty,
+        spacing=spacing,
+        label_fraction=label_fraction,
     )
     progress = Progress(len(specs), quiet=quiet)
     surfaces: list[dict[str, Any]] = []
@@ -307,13 +311,15 @@ def write_synthetic_dataset(
             cloud = spec.generate()
             write_ply(Path(tmp) / spec.filename, cloud, binary=True)
             meta = dict(cloud.meta)
-            surfaces.append({
-                **spec.to_dict(),
-                "n_points": len(cloud),
-                "label_fraction": meta["label_fraction"],
-                "n_engraved": meta["n_engraved"],
-                "meta": meta,
-            })
+            surfaces.append(
+                {
+                    **spec.to_dict(),
+                    "n_points": len(cloud),
+                    "label_fraction": meta["label_fraction"],
+                    "n_engraved": meta["n_engraved"],
+                    "meta": meta,
+                }
+            )
             del cloud
         n_total = sum(s["n_points"] for s in surfaces)
         n_engraved = sum(s["n_engraved"] for s in surfaces)

@@ -206,8 +206,10 @@ class Figure:
         """``(umin, umax, vmin, vmax)`` of the footprint, grown by ``pad`` plus the blur."""
         m = float(self.hws.max()) + pad + 3.0 * self.blur
         return (
-            float(self.xs.min()) - m, float(self.xs.max()) + m,
-            float(self.ys.min()) - m, float(self.ys.max()) + m,
+            float(self.xs.min()) - m,
+            float(self.xs.max()) + m,
+            float(self.ys.min()) - m,
+            float(self.ys.max()) + m,
         )
 
 
@@ -343,7 +345,18 @@ def make_figure(
         "erosion_blur_mm": float(blur),
     }
     return Figure(
-        kind, technique, fx, fy, fh, fd * base, start_arr, prof_arr, craters, eroded, factor, blur,
+        kind,
+        technique,
+        fx,
+        fy,
+        fh,
+        fd * base,
+        start_arr,
+        prof_arr,
+        craters,
+        eroded,
+        factor,
+        blur,
         meta,
     )
 

@@ -108,8 +108,23 @@ def _blob_radius(r0, amps, phases, b, theta):
 
 @jit()
 def render_blobs(
-    relief, code, tone, gu0, gv0, g, cx, cy, r0, depth, edge, gamma, amps, phases,
-    shapes, codes, tones,
+    relief,
+    code,
+    tone,
+    gu0,
+    gv0,
+    g,
+    cx,
+    cy,
+    r0,
+    depth,
+    edge,
+    gamma,
+    amps,
+    phases,
+    shapes,
+    codes,
+    tones,
 ):
     """Irregular depressions with outline ``r0 * (1 + sum_k a_k cos(k theta + phi_k))``.
 
@@ -212,8 +227,10 @@ def sample_with_gradient(field, gu0, gv0, g, u, v):
         w10 = (1.0 - tx) * ty
         w11 = tx * ty
         h[p] = (
-            w00 * field[iy, ix] + w01 * field[iy, ix + 1]
-            + w10 * field[iy + 1, ix] + w11 * field[iy + 1, ix + 1]
+            w00 * field[iy, ix]
+            + w01 * field[iy, ix + 1]
+            + w10 * field[iy + 1, ix]
+            + w11 * field[iy + 1, ix + 1]
         )
         gx = (
             w00 * (field[iy, ix + 1] - field[iy, ix - 1])

@@ -32,8 +32,12 @@ def blob_shapes(
 
 
 def _crack(
-    rng: np.random.Generator, start: NDArray[np.float64], heading: float, length: float,
-    half_width: float, ratio: float,
+    rng: np.random.Generator,
+    start: NDArray[np.float64],
+    heading: float,
+    length: float,
+    half_width: float,
+    ratio: float,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """A persistent random walk: vertices, half-widths (tapered ends) and depths."""
     step = 0.25
@@ -52,7 +56,10 @@ def _crack(
 
 
 def render_natural(
-    rng: np.random.Generator, grid: NodeGrid, patch: tuple[float, float], p: ScanParams,
+    rng: np.random.Generator,
+    grid: NodeGrid,
+    patch: tuple[float, float],
+    p: ScanParams,
 ) -> tuple[NDArray[np.float32], NDArray[np.uint8], NDArray[np.float32], dict[str, Any]]:
     """Relief (mm below the surface), feature codes and tone of the natural depressions."""
     width, height = patch
@@ -89,8 +96,16 @@ def render_natural(
     if n_cracks:
         sd = np.full(grid.shape, 1e3, dtype=np.float32)
         _kernels.render_strokes(
-            sd, relief, grid.u0, grid.v0, g, np.concatenate(xs), np.concatenate(ys),
-            np.concatenate(hws), np.concatenate(deps), np.asarray(starts, dtype=np.int64),
+            sd,
+            relief,
+            grid.u0,
+            grid.v0,
+            g,
+            np.concatenate(xs),
+            np.concatenate(ys),
+            np.concatenate(hws),
+            np.concatenate(deps),
+            np.asarray(starts, dtype=np.int64),
             np.zeros(len(starts) - 1, dtype=np.int64),
         )
         code[sd < 0] = 1
@@ -100,24 +115,39 @@ def render_natural(
     n_pits = int(rng.poisson(p.pit_density * area / 1000.0))
     n_clustered = round(n_pits * p.pit_clustering)
     n_clusters = max(1, n_clustered // 8)
-    cc = np.column_stack([rng.uniform(-0.5, 0.5, n_clusters) * width,
-                          rng.uniform(-0.5, 0.5, n_clusters) * height])
+    cc = np.column_stack(
+        [rng.uniform(-0.5, 0.5, n_clusters) * width, rng.uniform(-0.5, 0.5, n_clusters) * height]
+    )
     member = rng.integers(0, n_clusters, size=n_clustered)
     spread = rng.uniform(1.0, 3.0, size=n_clusters)[member, None]
-    centres = np.vstack([
-        cc[member] + rng.normal(0.0, 1.0, size=(n_clustered, 2)) * spread,
-        np.column_stack([rng.uniform(-0.5, 0.5, n_pits - n_clustered) * width,
-                         rng.uniform(-0.5, 0.5, n_pits - n_clustered) * height]),
-    ])
+    centres = np.vstack(
+        [
+            cc[member] + rng.normal(0.0, 1.0, size=(n_clustered, 2)) * spread,
+            np.column_stack(
+                [
+                    rng.uniform(-0.5, 0.5, n_pits - n_clustered) * width,
+                    rng.uniform(-0.5, 0.5, n_pits - n_clustered) * height,
+                ]
+            ),
+        ]
+    )
     lo, hi = p.pit_radius
     radius = np.exp(rng.uniform(math.log(lo), math.log(hi), size=n_pits))
     radius[:n_clustered] *= 0.6  # vesicles are small
     depth = np.minimum(radius * rng.uniform(*p.pit_depth_ratio, size=n_pits), 1.0)
     amps, phases = blob_shapes(rng, n_pits, 0.12)
     pit_args = (
-        centres[:, 0].copy(), centres[:, 1].copy(), radius, depth,
-        np.full(n_pits, 0.1), rng.uniform(0.5, 1.5, size=n_pits), amps, phases,
-        np.zeros(n_pits, dtype=np.int64), np.full(n_pits, 2, dtype=np.uint8), np.zeros(n_pits),
+        centres[:, 0].copy(),
+        centres[:, 1].copy(),
+        radius,
+        depth,
+        np.full(n_pits, 0.1),
+        rng.uniform(0.5, 1.5, size=n_pits),
+        amps,
+        phases,
+        np.zeros(n_pits, dtype=np.int64),
+        np.full(n_pits, 2, dtype=np.uint8),
+        np.zeros(n_pits),
     )
 
     # flake scars (spalls): steep-walled flat depressions, sometimes lighter (fresh rock)
@@ -125,10 +155,16 @@ def render_natural(
     s_amps, s_phases = blob_shapes(rng, n_spalls, 0.25, harmonics=6)
     lighter = rng.random(n_spalls) < p.spall_lighter_prob
     spall_args = (
-        rng.uniform(-0.5, 0.5, n_spalls) * width, rng.uniform(-0.5, 0.5, n_spalls) * height,
-        rng.uniform(*p.spall_radius, size=n_spalls), rng.uniform(*p.spall_depth, size=n_spalls),
-        rng.uniform(0.05, 0.3, size=n_spalls), np.ones(n_spalls), s_amps, s_phases,
-        np.ones(n_spalls, dtype=np.int64), np.full(n_spalls, 3, dtype=np.uint8),
+        rng.uniform(-0.5, 0.5, n_spalls) * width,
+        rng.uniform(-0.5, 0.5, n_spalls) * height,
+        rng.uniform(*p.spall_radius, size=n_spalls),
+        rng.uniform(*p.spall_depth, size=n_spalls),
+        rng.uniform(0.05, 0.3, size=n_spalls),
+        np.ones(n_spalls),
+        s_amps,
+        s_phases,
+        np.ones(n_spalls, dtype=np.int64),
+        np.full(n_spalls, 3, dtype=np.uint8),
         np.where(lighter, rng.uniform(0.04, 0.15, size=n_spalls), 0.0),
     )
     for args in (spall_args, pit_args):  # pits drawn last: their code wins where they overlap

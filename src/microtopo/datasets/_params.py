@@ -238,8 +238,15 @@ class ScanParams:
             elif not _finite_nonneg(value):
                 raise InputError(f"ScanParams.{f.name} must be a finite number >= 0, got {value!r}")
         for name in (
-            "difficulty", "crack_branching", "pit_clustering", "eroded_fraction", "lighter_prob",
-            "spall_lighter_prob", "ambient", "outlier_fraction", "density_variation",
+            "difficulty",
+            "crack_branching",
+            "pit_clustering",
+            "eroded_fraction",
+            "lighter_prob",
+            "spall_lighter_prob",
+            "ambient",
+            "outlier_fraction",
+            "density_variation",
         ):
             _check_unit(f"ScanParams.{name}", getattr(self, name))
         if self.jitter > 0.5:
@@ -254,8 +261,15 @@ class ScanParams:
                 f"ScanParams.lichen_cover must lie in [0, 0.9], got {self.lichen_cover}"
             )
         positive = (
-            "engraving_width", "peck_crater_radius", "crack_width", "pit_radius",
-            "spall_radius", "hole_radius", "wave_length", "crack_length", "eroded_blur",
+            "engraving_width",
+            "peck_crater_radius",
+            "crack_width",
+            "pit_radius",
+            "spall_radius",
+            "hole_radius",
+            "wave_length",
+            "crack_length",
+            "eroded_blur",
         )
         for name in positive:
             if getattr(self, name)[0] <= 0:
@@ -277,9 +291,7 @@ class ScanParams:
 
 
 def _finite_nonneg(x: object) -> bool:
-    return (
-        isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x >= 0
-    )
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x >= 0
 
 
 def _check_unit(name: str, value: object) -> float:

@@ -33,7 +33,14 @@ MAX_LABEL_FRACTION = 0.6
 # independent random streams, one per component, so that e.g. a different noise level
 # leaves the shape, the features and the figures of a surface where they were
 _STREAMS = (
-    "sampling", "shape", "roughness", "natural", "engravings", "appearance", "scanner", "pose",
+    "sampling",
+    "shape",
+    "roughness",
+    "natural",
+    "engravings",
+    "appearance",
+    "scanner",
+    "pose",
 )
 
 ROCKS = {
@@ -107,8 +114,11 @@ def resolve_density(
     if n < MIN_POINTS:
         raise InputError(
             f"n_points must be at least {MIN_POINTS}, got {n}"
-            + ("" if spacing is None else f" (from spacing {spacing!r} mm over {width:g} x "
-                                          f"{height:g} mm)")
+            + (
+                ""
+                if spacing is None
+                else f" (from spacing {spacing!r} mm over {width:g} x {height:g} mm)"
+            )
         )
     if n > MAX_POINTS:
         raise InputError(
@@ -135,8 +145,9 @@ def _positions(
     """
     area = width * height
     n_holes = int(rng.poisson(p.hole_density * area / 1000.0))
-    hole_c = np.column_stack([rng.uniform(-0.5, 0.5, n_holes) * width,
-                              rng.uniform(-0.5, 0.5, n_holes) * height])
+    hole_c = np.column_stack(
+        [rng.uniform(-0.5, 0.5, n_holes) * width, rng.uniform(-0.5, 0.5, n_holes) * height]
+    )
     hole_r = rng.uniform(*p.hole_radius, size=n_holes)
     hole_amps, hole_ph = blob_shapes(rng, n_holes, 0.15)
     hole_area = float(np.sum(np.pi * hole_r**2 * (1 + 0.5 * (hole_amps**2).sum(1))))
@@ -147,8 +158,13 @@ def _positions(
     k = rng.integers(0, 2, size=(2, terms))
     ph = rng.uniform(0, 2 * math.pi, size=(2, terms))
     sides = np.array([[width], [height]])
-    amp = (p.density_variation * rng.uniform(0.5, 1.0, size=(2, terms))
-           * rng.choice([-1.0, 1.0], size=(2, terms)) * sides / (math.pi * m * terms))
+    amp = (
+        p.density_variation
+        * rng.uniform(0.5, 1.0, size=(2, terms))
+        * rng.choice([-1.0, 1.0], size=(2, terms))
+        * sides
+        / (math.pi * m * terms)
+    )
     want = n / (1.0 - hole_frac) * 1.02 + 64
     for _ in range(8):
         s = math.sqrt(area / want)
@@ -161,14 +177,21 @@ def _positions(
         u = xi - width / 2
         v = eta - height / 2
         for t in range(terms):
-            u += amp[0, t] * np.sin(math.pi * m[0, t] * xi / width) * np.cos(
-                2 * math.pi * k[0, t] * eta / height + ph[0, t])
-            v += amp[1, t] * np.sin(math.pi * m[1, t] * eta / height) * np.cos(
-                2 * math.pi * k[1, t] * xi / width + ph[1, t])
+            u += (
+                amp[0, t]
+                * np.sin(math.pi * m[0, t] * xi / width)
+                * np.cos(2 * math.pi * k[0, t] * eta / height + ph[0, t])
+            )
+            v += (
+                amp[1, t]
+                * np.sin(math.pi * m[1, t] * eta / height)
+                * np.cos(2 * math.pi * k[1, t] * xi / width + ph[1, t])
+            )
         del xi, eta
         if n_holes:
-            keep = ~_kernels.in_blobs(u, v, hole_c[:, 0].copy(), hole_c[:, 1].copy(), hole_r,
-                                      hole_amps, hole_ph)
+            keep = ~_kernels.in_blobs(
+                u, v, hole_c[:, 0].copy(), hole_c[:, 1].copy(), hole_r, hole_amps, hole_ph
+            )
             n_grid = len(u)
             u, v = u[keep], v[keep]
             del keep
@@ -224,8 +247,9 @@ def _engrave(
     failures = 0
     while target - placed > tol and failures < 300:
         remaining_area = (target - placed) / density
-        fig = make_figure(rng, p, remaining_area=remaining_area, max_size=max_size, patch=patch,
-                          panel_up=panel_up)
+        fig = make_figure(
+            rng, p, remaining_area=remaining_area, max_size=max_size, patch=patch, panel_up=panel_up
+        )
         win = grid.window(*fig.bbox(3 * g))
         if win is None:
             failures += 1
@@ -234,8 +258,9 @@ def _engrave(
         shape = (win[0].stop - win[0].start, win[1].stop - win[1].start)
         sd_l = np.full(shape, _FAR, dtype=np.float32)
         rel_l = np.zeros(shape, dtype=np.float32)
-        _kernels.render_strokes(sd_l, rel_l, gu, gv, g, fig.xs, fig.ys, fig.hws, fig.deps,
-                                fig.starts, fig.profiles)
+        _kernels.render_strokes(
+            sd_l, rel_l, gu, gv, g, fig.xs, fig.ys, fig.hws, fig.deps, fig.starts, fig.profiles
+        )
         if fig.craters is not None:
             _kernels.render_craters(rel_l, gu, gv, g, *fig.craters)
         foot = sd_l < 0
@@ -255,14 +280,18 @@ def _engrave(
         lighter = 0.0
         if rng.random() < p.lighter_prob * (0.25 if fig.eroded else 1.0):
             lighter = rng.uniform(*p.lighter_amount) * (0.5 if fig.eroded else 1.0)
-            np.maximum(tone[win], np.float32(lighter) * np.clip(-sd_l / 0.3, 0.0, 1.0),
-                       out=tone[win])
+            np.maximum(
+                tone[win], np.float32(lighter) * np.clip(-sd_l / 0.3, 0.0, 1.0), out=tone[win]
+            )
         np.minimum(sd[win], sd_l, out=sd[win])
         np.maximum(relief[win], rel_l, out=relief[win])
         placed += new
         failures = 0
-        fig.meta.update(lighter=float(lighter), n_points=new,
-                        craters=0 if fig.craters is None else len(fig.craters[0]))
+        fig.meta.update(
+            lighter=float(lighter),
+            n_points=new,
+            craters=0 if fig.craters is None else len(fig.craters[0]),
+        )
         figures.append(fig.meta)
     return sd, relief, figures
 
@@ -330,8 +359,13 @@ def _pose(
     spin = rng.uniform(0.0, 2 * math.pi)
     tilt = math.radians(rng.uniform(0.0, p.max_tilt))
     axis_angle = rng.uniform(0.0, 2 * math.pi)
-    rz = np.array([[math.cos(spin), -math.sin(spin), 0.0], [math.sin(spin), math.cos(spin), 0.0],
-                   [0.0, 0.0, 1.0]])
+    rz = np.array(
+        [
+            [math.cos(spin), -math.sin(spin), 0.0],
+            [math.sin(spin), math.cos(spin), 0.0],
+            [0.0, 0.0, 1.0],
+        ]
+    )
     k = np.array([math.cos(axis_angle), math.sin(axis_angle), 0.0])
     kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
     rt = np.eye(3) + math.sin(tilt) * kx + (1 - math.cos(tilt)) * (kx @ kx)
@@ -451,8 +485,9 @@ def synthetic_scan(
 
     # 2. natural depressions, then engravings, as relief below the surface
     nat_relief, nat_code, tone, natural = render_natural(rngs["natural"], grid, patch, p)
-    eng_sd, eng_relief, figures = _engrave(rngs["engravings"], grid, counts, n, frac, patch,
-                                           density, tone, p)
+    eng_sd, eng_relief, figures = _engrave(
+        rngs["engravings"], grid, counts, n, frac, patch, density, tone, p
+    )
     del counts
     relief = np.maximum(nat_relief, eng_relief)
     del nat_relief, eng_relief
@@ -462,8 +497,16 @@ def synthetic_scan(
     beta = rr.uniform(*p.roughness_beta)
     aniso = rr.uniform(*p.roughness_anisotropy)
     grain = rr.uniform(0.0, math.pi)
-    micro = fractal_field(rr, grid.shape, step, beta=beta, rms=p.roughness_rms,
-                          cutoff=p.roughness_cutoff, anisotropy=aniso, angle=grain)
+    micro = fractal_field(
+        rr,
+        grid.shape,
+        step,
+        beta=beta,
+        rms=p.roughness_rms,
+        cutoff=p.roughness_cutoff,
+        anisotropy=aniso,
+        angle=grain,
+    )
     micro -= relief
     h, gx, gy = _kernels.sample_with_gradient(micro, grid.u0, grid.v0, step, u, v)
     del micro
@@ -557,25 +600,36 @@ def synthetic_scan(
             "normal": rot[:, 2].tolist(),
             "tilt_deg": math.degrees(math.acos(min(1.0, float(rot[2, 2])))),
             "meaning": "world = rotation @ (u, v, height) + translation; "
-                       "columns of rotation: e1, e2, normal",
+            "columns of rotation: e1, e2, normal",
         },
         "shape": {
             "sag_mm": sag,
             "curvatures": [2 * k1, 2 * k2],
-            "waves": [{"wavelength_mm": float(a), "amplitude_mm": float(b)}
-                      for a, b in zip(lam, wamp, strict=True)],
+            "waves": [
+                {"wavelength_mm": float(a), "amplitude_mm": float(b)}
+                for a, b in zip(lam, wamp, strict=True)
+            ],
         },
-        "roughness": {"rms_mm": p.roughness_rms, "beta": beta, "anisotropy": aniso,
-                      "grain_deg": math.degrees(grain)},
+        "roughness": {
+            "rms_mm": p.roughness_rms,
+            "beta": beta,
+            "anisotropy": aniso,
+            "grain_deg": math.degrees(grain),
+        },
         "natural_features": natural,
-        "sampling": {"holes": sampling["holes"], "covered_area_mm2": sampling["covered_area"],
-                     "outliers": n_out},
+        "sampling": {
+            "holes": sampling["holes"],
+            "covered_area_mm2": sampling["covered_area"],
+            "outliers": n_out,
+        },
         "appearance": appearance,
         "figures": figures,
     }
     fields: dict[str, NDArray[Any]] = {}
     if return_masks:
         fields = {"natural": natural_pts.astype(np.uint8), "relief": relief_pts}
-        meta["masks"] = {"natural": {str(k): v for k, v in NATURAL_CODES.items()},
-                         "relief": "designed depth below the unfeatured surface, mm"}
+        meta["masks"] = {
+            "natural": {str(k): v for k, v in NATURAL_CODES.items()},
+            "relief": "designed depth below the unfeatured surface, mm",
+        }
     return PointCloud(xyz, rgb=rgb, labels=labels, fields=fields, units="mm", meta=meta)

@@ -303,8 +303,14 @@ def build_cloud(
     meta: Mapping[str, Any],
     units: str | None = None,
     text_colours: bool = False,
+    faces: NDArray[np.int64] | None = None,
+    rgb_mode: RgbMode | None = None,
 ) -> PointCloud:
     """Assemble a PointCloud from per-column arrays following ``roles``.
+
+    ``faces`` (already validated) are passed to the cloud. ``rgb_mode`` forces how the
+    colour columns become 8 bits (chunked readers decide it once, from the first chunk,
+    see :func:`rgb_mode_of`); by default the cloud decides from the values.
 
     ``text_colours``: colour columns read as floats from text are treated as integers when
     every value is whole (``0 0 0`` / ``1 1 1`` would otherwise look like floats in [0, 1]).
@@ -313,6 +319,8 @@ def build_cloud(
     rgb = None
     if roles.rgb is not None:
         rgb = _rgb_from([columns[i] for i in roles.rgb], text_colours)
+        if rgb_mode is not None:
+            rgb = apply_rgb_mode(rgb, rgb_mode)
     normals = None
     if roles.normals is not None:
         normals = _stack3([columns[i] for i in roles.normals], np.float64)
@@ -338,7 +346,68 @@ def build_cloud(
     if units is not None:
         meta.setdefault("units", units)
     return PointCloud(
-        xyz, rgb=rgb, labels=labels, normals=normals, fields=fields, units=units, meta=meta
+        xyz,
+        rgb=rgb,
+        labels=labels,
+        normals=normals,
+        fields=fields,
+        units=units,
+        meta=meta,
+        faces=faces,
+    )
+
+
+# ---------------------------------------------------------------- colours read in chunks
+
+RgbMode = str
+"""How colour values become 8 bits: ``"u8"`` (as they are), ``"shift8"`` (16-bit),
+``"float1"`` (floats in [0, 1], times 255), ``"float255"`` (floats in [0, 255]),
+``"float65535"`` (floats in [0, 65535])."""
+
+
+def rgb_mode_of(rgb: NDArray[Any]) -> RgbMode:
+    """The conversion :class:`~microtopo.PointCloud` applies to these colour values."""
+    if rgb.dtype == np.uint8:
+        return "u8"
+    if np.issubdtype(rgb.dtype, np.floating):
+        top = float(rgb.max(initial=0.0)) if np.isfinite(rgb).all() else 0.0
+        return "float1" if top <= 1.0 else ("float65535" if top > 255.0 else "float255")
+    return "shift8" if int(rgb.max(initial=0)) > 255 else "u8"
+
+
+def apply_rgb_mode(rgb: NDArray[Any], mode: RgbMode) -> NDArray[Any]:
+    """Colours converted to uint8 as ``mode`` says (the first chunk's choice).
+
+    Raises FileFormatError when the values contradict the mode (e.g. a value above 255
+    after the first chunk held only 8-bit values): reading the file whole would convert
+    every chunk differently, so chunked reading cannot give the same result.
+    """
+    if rgb.dtype == np.uint8:
+        return rgb
+    if np.issubdtype(rgb.dtype, np.floating):
+        if not np.isfinite(rgb).all():
+            return rgb  # the cloud reports non-finite colours
+        top = float(rgb.max(initial=0.0))
+        limit = {"float1": 1.0, "float255": 255.0, "float65535": np.inf}.get(mode, 255.0)
+        if top > limit:
+            raise _chunk_conflict(f"colour value {top:g}", mode)
+        scale = {"float1": 255.0, "float65535": 255.0 / 65535.0}.get(mode, 1.0)
+        return np.clip(np.rint(rgb * scale), 0, 255).astype(np.uint8)
+    if int(rgb.min(initial=0)) < 0:
+        return rgb  # the cloud reports negative colours
+    if mode == "shift8":
+        return (rgb.astype(np.uint32) >> 8).astype(np.uint8)
+    top = int(rgb.max(initial=0))
+    if top > 255:
+        raise _chunk_conflict(f"colour value {top}", mode)
+    return rgb.astype(np.uint8)
+
+
+def _chunk_conflict(what: str, mode: str) -> FileFormatError:
+    return FileFormatError(
+        f"a later chunk holds a {what} that does not fit the colour scale chosen from the "
+        f"first chunk ({mode}); read the file whole with read_points, or use a larger "
+        "chunk_size"
     )
 
 
@@ -448,3 +517,67 @@ def format_text_rows(
             fmts.append(fmt)
         row = sep.join(fmts) + "\n"
         yield (row * k) % tuple(table.ravel().tolist())
+
+
+# ------------------------------------------------------------------------------- meshes
+
+
+def fan_triangulate(
+    counts: NDArray[np.integer[Any]],
+    flat: NDArray[np.int64],
+    n_vertices: int,
+    *,
+    source: str,
+    first_line: int | None = None,
+) -> tuple[NDArray[np.int64], int]:
+    """Triangles of polygons given as ``counts`` (vertices per polygon) and ``flat`` indices.
+
+    Polygon ``p`` uses ``flat[o_p : o_p + counts[p]]``; a polygon of ``k >= 3`` vertices
+    becomes the ``k - 2`` triangles ``(v0, vj, vj+1)`` (a fan), in polygon order. Polygons
+    with fewer than 3 vertices are dropped; their number is returned. An index outside
+    ``[0, n_vertices)`` raises FileFormatError naming the first bad polygon (counted from
+    0, or as a file line from ``first_line`` when given).
+
+    Examples
+    --------
+    >>> tris, dropped = fan_triangulate(np.array([4, 2]), np.array([0, 1, 2, 3, 0, 1]), 4,
+    ...                                 source="x")
+    >>> tris.tolist(), dropped
+    ([[0, 1, 2], [0, 2, 3]], 1)
+    """
+    counts = np.asarray(counts, dtype=np.int64)
+    flat = np.asarray(flat, dtype=np.int64)
+    bad = (flat < 0) | (flat >= n_vertices)
+    if bad.any():
+        pos = int(np.flatnonzero(bad)[0])
+        starts = np.cumsum(counts) - counts
+        poly = int(np.searchsorted(starts, pos, side="right") - 1)
+        where = f"line {first_line + poly}" if first_line is not None else f"face {poly}"
+        raise FileFormatError(
+            f"{source}: {where} refers to vertex {int(flat[pos])} but there are only "
+            f"{n_vertices} vertices (valid indices 0 to {n_vertices - 1}); the file is "
+            "corrupt or its faces belong to another vertex list"
+        )
+    ntri = np.maximum(counts - 2, 0)
+    dropped = int((counts < 3).sum())
+    total = int(ntri.sum())
+    if total == 0:
+        return np.zeros((0, 3), dtype=np.int64), dropped
+    uniform = counts.size and bool((counts == counts[0]).all())
+    if uniform:
+        k = int(counts[0])
+        table = flat.reshape(-1, k)
+        if k == 3:
+            return np.ascontiguousarray(table), dropped
+        out = np.empty((table.shape[0], k - 2, 3), dtype=np.int64)
+        out[:, :, 0] = table[:, :1]
+        out[:, :, 1] = table[:, 1:-1]
+        out[:, :, 2] = table[:, 2:]
+        return out.reshape(-1, 3), dropped
+    starts = np.cumsum(counts) - counts
+    poly_of = np.repeat(np.arange(counts.size), ntri)
+    first_tri = np.cumsum(ntri) - ntri
+    j = np.arange(total) - first_tri[poly_of] + 1
+    base = starts[poly_of]
+    tris = np.stack([flat[base], flat[base + j], flat[base + j + 1]], axis=1)
+    return tris, dropped

@@ -54,3 +54,169 @@ def scan_binary_element(
             else:
                 pos += size
     return pos
+
+
+SCAN_BAD_VALUE = -3
+
+
+@jit()
+def _read_int(buf, pos, size, signed, big_endian):  # pragma: no cover - compiled
+    """The integer of ``size`` bytes at ``buf[pos]``."""
+    value = np.int64(0)
+    if big_endian:
+        for b in range(size):
+            value = (value << 8) | np.int64(buf[pos + b])
+    else:
+        for b in range(size):
+            value = value | (np.int64(buf[pos + b]) << (8 * b))
+    if signed and size < 8 and value >= (np.int64(1) << (8 * size - 1)):
+        value -= np.int64(1) << (8 * size)
+    return value
+
+
+@jit()
+def ply_list_scan(
+    buf,
+    start,
+    count,
+    is_list,
+    sizes,
+    item_sizes,
+    signed,
+    big_endian,
+    which,
+    item_signed,
+    counts,
+    flat,
+    fill,
+):  # pragma: no cover - compiled
+    """Walk ``count`` items of a binary PLY element, collecting list property ``which``.
+
+    Same layout arguments as :func:`scan_binary_element`. The length of the list in item
+    ``i`` goes to ``counts[i]``; with ``fill`` its integer items (``item_sizes[which]``
+    bytes, signed if ``item_signed``) are also written one after the other into ``flat``
+    (sized ``counts.sum()`` by a first pass without ``fill``). Returns the offset past the
+    element, or ``SCAN_TRUNCATED`` / ``SCAN_NEGATIVE_COUNT``.
+    """
+    end = buf.shape[0]
+    pos = start
+    nprop = sizes.shape[0]
+    k = 0
+    isz = item_sizes[which]
+    for i in range(count):
+        for p in range(nprop):
+            size = sizes[p]
+            if pos + size > end:
+                return SCAN_TRUNCATED
+            if is_list[p]:
+                n = _read_int(buf, pos, size, signed[p], big_endian)
+                if n < 0:
+                    return SCAN_NEGATIVE_COUNT
+                pos += size
+                nbytes = n * item_sizes[p]
+                if pos + nbytes > end:
+                    return SCAN_TRUNCATED
+                if p == which:
+                    counts[i] = n
+                    if fill:
+                        for j in range(n):
+                            flat[k] = _read_int(buf, pos + j * isz, isz, item_signed, big_endian)
+                            k += 1
+                pos += nbytes
+            else:
+                pos += size
+    return pos
+
+
+@jit()
+def ascii_list_scan(
+    tokens,
+    count,
+    is_list,
+    which,
+    counts,
+    flat,
+    fill,
+):  # pragma: no cover - compiled
+    """Like :func:`ply_list_scan` over the numbers of an ascii PLY element.
+
+    Returns the number of tokens used, ``SCAN_TRUNCATED`` if they run out,
+    ``SCAN_NEGATIVE_COUNT`` for a negative list length and ``SCAN_BAD_VALUE`` for a list
+    length or index that is not a whole number.
+    """
+    end = tokens.shape[0]
+    pos = np.int64(0)
+    k = 0
+    for i in range(count):
+        for p in range(is_list.shape[0]):
+            if pos >= end:
+                return SCAN_TRUNCATED
+            if is_list[p]:
+                value = tokens[pos]
+                if value != np.floor(value) or abs(value) > 2.0**53:
+                    return SCAN_BAD_VALUE
+                n = np.int64(value)
+                if n < 0:
+                    return SCAN_NEGATIVE_COUNT
+                pos += 1
+                if pos + n > end:
+                    return SCAN_TRUNCATED
+                if p == which:
+                    counts[i] = n
+                    if fill:
+                        for j in range(n):
+                            x = tokens[pos + j]
+                            if x != np.floor(x) or abs(x) > 2.0**62:
+                                return SCAN_BAD_VALUE
+                            flat[k] = np.int64(x)
+                            k += 1
+                pos += n
+            else:
+                pos += 1
+    return pos
+
+
+LZF_CORRUPT = -1
+
+
+@jit()
+def lzf_decompress(src, dst):  # pragma: no cover - compiled
+    """Decompress LZF data (the codec of PCD ``binary_compressed``) into ``dst``.
+
+    Returns the number of bytes written, or ``LZF_CORRUPT`` if a literal run or a
+    back-reference falls outside ``src`` or ``dst`` (corrupt data never reads or writes
+    out of bounds).
+    """
+    ip = np.int64(0)
+    op = np.int64(0)
+    n_in = src.shape[0]
+    n_out = dst.shape[0]
+    while ip < n_in:
+        ctrl = np.int64(src[ip])
+        ip += 1
+        if ctrl < 32:  # literal run of ctrl + 1 bytes
+            run = ctrl + 1
+            if ip + run > n_in or op + run > n_out:
+                return LZF_CORRUPT
+            for j in range(run):
+                dst[op + j] = src[ip + j]
+            ip += run
+            op += run
+        else:  # back-reference
+            length = ctrl >> 5
+            if length == 7:
+                if ip >= n_in:
+                    return LZF_CORRUPT
+                length += np.int64(src[ip])
+                ip += 1
+            if ip >= n_in:
+                return LZF_CORRUPT
+            ref = op - ((ctrl & 0x1F) << 8) - np.int64(src[ip]) - 1
+            ip += 1
+            length += 2
+            if ref < 0 or op + length > n_out:
+                return LZF_CORRUPT
+            for j in range(length):  # byte by byte: the source may overlap the output
+                dst[op + j] = dst[ref + j]
+            op += length
+    return op

@@ -8,20 +8,23 @@ dependency (LAS/LAZ, E57...) costs nothing until it is used; the module raises
 
 Reader protocol: ``reader(path, *, label_column=None) -> PointCloud``.
 Writer protocol: ``writer(path, cloud, *, fields=None, overwrite=False) -> Path``.
+Chunk reader protocol: ``chunks(path, *, chunk_size, label_column=None) -> Iterator[PointCloud]``
+(formats without one are read whole by :func:`iter_points` and cut into chunks).
 """
 
 from __future__ import annotations
 
 import importlib
 import os
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
 
+import numpy as np
 from numpy.typing import ArrayLike
 
-from ..errors import FileFormatError, MicrotopoError, MicrotopoIOError, ResourceError
+from ..errors import FileFormatError, InputError, MicrotopoError, MicrotopoIOError, ResourceError
 from ..types import PointCloud
 from ._common import LabelColumn, check_readable
 
@@ -29,6 +32,7 @@ __all__ = [
     "PointFormat",
     "format_for_path",
     "get_format",
+    "iter_points",
     "read_points",
     "register_format",
     "supported_formats",
@@ -38,6 +42,7 @@ __all__ = [
 
 Reader = Callable[..., PointCloud]
 Writer = Callable[..., Path]
+ChunkReader = Callable[..., Iterator[PointCloud]]
 
 
 @dataclass(frozen=True)
@@ -56,6 +61,8 @@ class PointFormat:
         Whether ``<suffix>.gz`` files are accepted too.
     description : str
         One line for help texts.
+    chunks : callable or "module:function" string or None
+        Chunked reader (see the module docstring), used by :func:`iter_points`.
     """
 
     name: str
@@ -64,6 +71,7 @@ class PointFormat:
     writer: Writer | str | None = None
     gzip: bool = False
     description: str = ""
+    chunks: ChunkReader | str | None = None
 
     def _resolve(self, target: Callable[..., Any] | str) -> Callable[..., Any]:
         if callable(target):
@@ -89,6 +97,10 @@ class PointFormat:
             )
         return cast(Writer, self._resolve(self.writer))
 
+    def get_chunk_reader(self) -> ChunkReader | None:
+        """The chunked reader (imported on first use), or None."""
+        return None if self.chunks is None else cast(ChunkReader, self._resolve(self.chunks))
+
 
 _FORMATS: dict[str, PointFormat] = {}
 
@@ -102,6 +114,7 @@ def register_format(
     gzip: bool = False,
     description: str = "",
     replace: bool = False,
+    chunks: ChunkReader | str | None = None,
 ) -> PointFormat:
     """Register a point-cloud format so that :func:`read_points` / :func:`write_points` use it.
 
@@ -120,6 +133,8 @@ def register_format(
         One line for help texts.
     replace : bool
         Replace an existing registration of ``name`` (and take over its suffixes).
+    chunks : callable or "module:function", optional
+        ``chunks(path, *, chunk_size, label_column=None) -> Iterator[PointCloud]``.
 
     Returns
     -------
@@ -144,7 +159,7 @@ def register_format(
         clash = set(other.suffixes).intersection(sfx)
         if clash:
             raise ValueError(f"suffixes {sorted(clash)} already belong to format {other.name!r}")
-    fmt = PointFormat(key, sfx, reader, writer, gzip, description)
+    fmt = PointFormat(key, sfx, reader, writer, gzip, description, chunks)
     _FORMATS[key] = fmt
     return fmt
 
@@ -159,7 +174,8 @@ def supported_formats() -> dict[str, PointFormat]:
 
     Examples
     --------
-    >>> {"ply", "xyz", "csv", "npy", "npz"} <= set(supported_formats())
+    >>> {"ply", "xyz", "csv", "npy", "npz", "las", "laz", "pcd", "obj", "stl", "e57"} <= set(
+    ...     supported_formats())
     True
     """
     return dict(_FORMATS)
@@ -226,17 +242,20 @@ def read_points(
     path : path-like
         The file. Its format comes from the suffix (case-insensitive; ``.xyz.gz``,
         ``.csv.gz``... are gzipped text): ``.ply``; ``.xyz .txt .asc .pts .csv``;
-        ``.npy``; ``.npz``. See :func:`supported_formats`.
+        ``.npy``; ``.npz``; ``.las .laz``; ``.e57`` (needs pye57); ``.pcd``; meshes
+        ``.obj .stl`` (and PLY with faces). See :func:`supported_formats`.
     format : str, optional
-        Format name (``"ply"``, ``"xyz"``, ``"csv"``, ``"npy"``, ``"npz"``, or a suffix such
-        as ``"txt"``) overriding the suffix.
+        Format name (``"ply"``, ``"xyz"``, ``"csv"``, ``"npy"``, ``"npz"``, ``"las"``,
+        ``"laz"``, ``"e57"``, ``"pcd"``, ``"obj"``, ``"stl"``, or a suffix such as ``"txt"``)
+        overriding the suffix.
     label_column : int or str, optional
         Which column/property holds per-point labels (see the format's reader).
 
     Returns
     -------
     PointCloud
-        With ``meta["source"]`` (the path) and ``meta["format"]`` plus format details.
+        With ``meta["source"]`` (the path) and ``meta["format"]`` plus format details;
+        ``faces`` for meshes.
 
     Raises
     ------
@@ -244,6 +263,9 @@ def read_points(
         The file is missing, a folder, or unreadable.
     FileFormatError
         Unknown suffix or format, or a file that cannot be parsed.
+    MissingDependencyError
+        The format needs an optional package that is not installed (the message says
+        which, and how to install it).
 
     Examples
     --------
@@ -272,6 +294,86 @@ def read_points(
         raise MicrotopoIOError(f"cannot read {p}: {exc}") from exc
 
 
+def iter_points(
+    path: str | os.PathLike[str],
+    *,
+    chunk_size: int = 1_000_000,
+    format: str | None = None,
+    label_column: LabelColumn = None,
+) -> Iterator[PointCloud]:
+    """Read a point cloud in chunks of at most ``chunk_size`` points.
+
+    LAS/LAZ (laspy's chunk iterator), binary PLY (slices of a memory map of the vertex
+    block) and delimited text (streamed lines, gzip too) are read chunk by chunk, so a
+    file larger than memory can be processed. Other formats are read whole and cut into
+    chunks. Concatenating the chunks gives exactly :func:`read_points` of the file (the
+    first chunk decides how colours map to 8 bits and which columns are colours or labels;
+    a later chunk that contradicts it raises FileFormatError). Chunks never carry
+    ``faces``: a mesh is read whole with :func:`read_points`.
+
+    Parameters
+    ----------
+    path : path-like
+    chunk_size : int
+        Most points per chunk.
+    format : str, optional
+        Format name overriding the suffix.
+    label_column : int or str, optional
+        As for :func:`read_points`.
+
+    Yields
+    ------
+    PointCloud
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> import numpy as np
+    >>> from microtopo import PointCloud
+    >>> cloud = PointCloud(np.random.default_rng(0).random((10, 3)))
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = write_points(pathlib.Path(tmp) / "scan.ply", cloud)
+    ...     chunks = list(iter_points(path, chunk_size=4))
+    >>> [len(c) for c in chunks]
+    [4, 4, 2]
+    >>> bool(np.array_equal(np.concatenate([c.xyz for c in chunks]), cloud.xyz))
+    True
+    """
+    if isinstance(chunk_size, bool) or not isinstance(chunk_size, int | np.integer):
+        raise InputError(f"chunk_size must be a whole number of points, got {chunk_size!r}")
+    if chunk_size < 1:
+        raise InputError(f"chunk_size must be >= 1, got {chunk_size}")
+    p = check_readable(path)
+    fmt = get_format(format) if format is not None else format_for_path(p)
+    if fmt.reader is None:
+        fmt.get_reader()  # raises: the format cannot be read
+    return _iterate(p, fmt, int(chunk_size), label_column)
+
+
+def _iterate(
+    p: Path, fmt: PointFormat, chunk_size: int, label_column: LabelColumn
+) -> Iterator[PointCloud]:
+    try:
+        chunks = fmt.get_chunk_reader()
+        if chunks is not None:
+            yield from chunks(p, chunk_size=chunk_size, label_column=label_column)
+            return
+        cloud = read_points(p, format=fmt.name, label_column=label_column)
+        if len(cloud) == 0:
+            yield cloud.subset(np.arange(0))
+        for start in range(0, len(cloud), chunk_size):
+            yield cloud.subset(np.arange(start, min(start + chunk_size, len(cloud))))
+    except MicrotopoError:
+        raise
+    except MemoryError as exc:
+        raise ResourceError(
+            f"not enough memory to read {p} in chunks of {chunk_size} points; use a smaller "
+            "chunk_size"
+        ) from exc
+    except OSError as exc:
+        raise MicrotopoIOError(f"cannot read {p}: {exc}") from exc
+
+
 def write_points(
     path: str | os.PathLike[str],
     cloud: PointCloud | ArrayLike,
@@ -285,7 +387,8 @@ def write_points(
     Parameters
     ----------
     path : path-like
-        Output file: ``.ply`` (binary little endian), ``.npz``, ``.xyz .txt .asc .pts``
+        Output file: ``.ply`` (binary little endian; with the faces of a mesh), ``.las`` /
+        ``.laz`` (fields as extra-bytes dimensions), ``.npz``, ``.xyz .txt .asc .pts``
         (space-separated) or ``.csv`` (comma-separated), text optionally ``.gz``.
     cloud : PointCloud or array of shape (P, 3)
         The points.
@@ -328,13 +431,15 @@ register_format(
     suffixes=(".ply",),
     reader="microtopo.io.ply:read_ply",
     writer="microtopo.io.ply:write_ply",
-    description="Stanford PLY (ascii, binary little/big endian); vertices only",
+    chunks="microtopo.io.ply:iter_ply",
+    description="Stanford PLY (ascii, binary little/big endian); points or triangle meshes",
 )
 register_format(
     "xyz",
     suffixes=(".xyz", ".txt", ".asc", ".pts"),
     reader="microtopo.io.xyz:read_xyz",
     writer="microtopo.io.xyz:write_xyz",
+    chunks="microtopo.io.xyz:iter_xyz",
     gzip=True,
     description="whitespace/comma/semicolon-delimited text, one point per line",
 )
@@ -343,6 +448,7 @@ register_format(
     suffixes=(".csv",),
     reader="microtopo.io.xyz:read_xyz",
     writer="microtopo.io.xyz:write_csv",
+    chunks="microtopo.io.xyz:iter_xyz",
     gzip=True,
     description="comma-separated text with a header line",
 )
@@ -358,4 +464,44 @@ register_format(
     reader="microtopo.io.numpy_formats:read_npz",
     writer="microtopo.io.numpy_formats:write_npz",
     description="NumPy archive with xyz, rgb, labels, normals and fields",
+)
+register_format(
+    "las",
+    suffixes=(".las",),
+    reader="microtopo.io.las:read_las",
+    writer="microtopo.io.las:write_las",
+    chunks="microtopo.io.las:iter_las",
+    description="ASPRS LAS lidar points (laspy); fields as extra-bytes dimensions",
+)
+register_format(
+    "laz",
+    suffixes=(".laz",),
+    reader="microtopo.io.las:read_las",
+    writer="microtopo.io.las:write_laz",
+    chunks="microtopo.io.las:iter_las",
+    description="compressed LAS (laspy with lazrs)",
+)
+register_format(
+    "e57",
+    suffixes=(".e57",),
+    reader="microtopo.io.e57:read_e57",
+    description="ASTM E57 scans, merged with their poses (needs pye57: microtopo[e57])",
+)
+register_format(
+    "pcd",
+    suffixes=(".pcd",),
+    reader="microtopo.io.pcd:read_pcd",
+    description="PCL point cloud data (ascii, binary, binary_compressed)",
+)
+register_format(
+    "obj",
+    suffixes=(".obj",),
+    reader="microtopo.io.obj:read_obj",
+    description="Wavefront OBJ mesh (vertices and faces; polygons triangulated)",
+)
+register_format(
+    "stl",
+    suffixes=(".stl",),
+    reader="microtopo.io.stl:read_stl",
+    description="STL triangle mesh (binary or ascii; identical vertices merged)",
 )

@@ -98,7 +98,9 @@ def write_maps(
         for name in TIFF_MAPS:
             values = maps.map(name)
             write_tiff(
-                tmp / f"{name}.tif", values, description={"map": name, **grid_desc},
+                tmp / f"{name}.tif",
+                values,
+                description={"map": name, **grid_desc},
                 extratags=tags,
             )
             write_png(tmp / f"{name}.png", render_map(name, values))
@@ -114,7 +116,9 @@ def write_maps(
             labels = maps.raster.labels
             arrays["labels"] = labels
             write_tiff(
-                tmp / "labels.tif", labels, description={"map": "labels", **grid_desc},
+                tmp / "labels.tif",
+                labels,
+                description={"map": "labels", **grid_desc},
                 extratags=tags,
             )
             shown = np.where(labels >= 0, labels.astype(float), np.nan)

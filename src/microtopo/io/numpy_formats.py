@@ -4,8 +4,9 @@
   ``col3``, ``col4``...), or a 1-D structured array whose field names follow the PLY/text
   naming rules (``x y z``, ``red green blue``, ``nx ny nz``, ``label``...).
 * ``.npz``: keys ``xyz`` (or ``points`` / ``vertices``), optional ``rgb``, ``labels``,
-  ``normals``, ``units`` (a string); every other 1-D array of length N is a field, other
-  arrays (faces...) are listed in ``meta["other_keys"]``.
+  ``normals``, ``units`` (a string), ``faces`` (an (F, 3) integer array of 0-based vertex
+  indices: the cloud is a mesh); every other 1-D array of length N is a field, other
+  arrays are listed in ``meta["other_keys"]`` (``faces`` too, by its shape).
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from ._common import (
 __all__ = ["read_npy", "read_npz", "write_npz"]
 
 XYZ_KEYS = ("xyz", "points", "vertices")
-RESERVED_KEYS = frozenset({*XYZ_KEYS, "rgb", "labels", "normals", "units"})
+RESERVED_KEYS = frozenset({*XYZ_KEYS, "rgb", "labels", "normals", "units", "faces"})
 
 
 def _fail(source: str, message: str) -> FileFormatError:
@@ -288,7 +289,25 @@ def _cloud_from_arrays(
             other[key] = list(a.shape)
     if other:
         meta["other_keys"] = other
-    return build_cloud(names, columns, roles, meta=meta, units=units)
+    faces = None
+    if "faces" in lower:
+        faces = _faces_from(arrays[lower["faces"]], n, source)
+        meta["n_faces"] = int(faces.shape[0])
+    return build_cloud(names, columns, roles, meta=meta, units=units, faces=faces)
+
+
+def _faces_from(a: NDArray[Any], n: int, source: str) -> NDArray[np.int64]:
+    from ._common import fan_triangulate
+
+    if a.ndim != 2 or a.shape[1] != 3 or a.dtype.kind not in "iu":
+        raise _fail(
+            source,
+            f"array 'faces' must be an integer (F, 3) array of 0-based vertex indices, got "
+            f"shape {a.shape} and dtype {a.dtype}",
+        )
+    flat = a.astype(np.int64).reshape(-1)
+    tris, _ = fan_triangulate(np.full(a.shape[0], 3), flat, n, source=source)
+    return tris
 
 
 def write_arrays(
@@ -325,8 +344,9 @@ def write_npz(
     """Write a point cloud as an ``.npz`` archive readable by :func:`read_npz`.
 
     Keys: ``xyz`` (float64), ``rgb`` (uint8), ``labels`` (int32), ``normals`` (float64),
-    ``units`` (string, if set), then every cloud field and every entry of ``fields`` under
-    its own name (extra fields replace cloud fields of the same name).
+    ``units`` (string, if set), ``faces`` (int64, for a mesh), then every cloud field and
+    every entry of ``fields`` under its own name (extra fields replace cloud fields of the
+    same name).
 
     Parameters
     ----------
@@ -367,6 +387,8 @@ def write_npz(
         members["normals"] = pc.normals
     if pc.units:
         members["units"] = np.array(str(pc.units))
+    if pc.faces is not None:
+        members["faces"] = pc.faces
     for c in cols:
         if c.kind != "field":
             continue

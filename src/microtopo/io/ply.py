@@ -1,14 +1,17 @@
-"""PLY (Stanford polygon format) point reader and writer.
+"""PLY (Stanford polygon format) point and mesh reader and writer.
 
 Reads ``ascii``, ``binary_little_endian`` and ``binary_big_endian`` files with any of the
-standard scalar property types. Only the vertex element becomes points; other elements
-(faces, edges, ...) are skipped, their names and counts are kept in ``meta``.
+standard scalar property types. The vertex element becomes the points; the ``face``
+element (its ``vertex_indices`` or ``vertex_index`` list) becomes ``cloud.faces``, polygons
+triangulated as fans; other elements (edges, cameras, ...) are skipped, their names and
+counts are kept in ``meta``.
 
 Binary vertex data is read in one :func:`numpy.fromfile` call with a structured dtype of
 the file's byte order, starting at the vertex block's offset (nothing before or after it is
-read). Elements with list properties before the vertex element are stepped over with a
-strided check when every list has the same length (the usual case for triangle meshes),
-otherwise with a compiled scan.
+read). Elements with list properties are stepped over (or, for faces, read) with one
+strided view when every list has the same length (the usual case for triangle meshes),
+otherwise with a compiled scan. :func:`iter_ply` reads the vertices of a binary file in
+chunks from a memory map.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ import logging
 import os
 import re
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -44,11 +47,15 @@ __all__ = [
     "PlyElement",
     "PlyHeader",
     "PlyProperty",
+    "iter_ply",
     "parse_ply_header",
     "read_ply",
     "read_ply_header",
     "write_ply",
 ]
+
+FACE_INDEX_NAMES = ("vertex_indices", "vertex_index")
+"""Names of the face property holding the vertex indices (the first one found is used)."""
 
 log = logging.getLogger(__name__)
 
@@ -519,9 +526,10 @@ def _skip_binary_element(
         del buf
 
 
-def _read_binary_vertices(
+def _binary_vertex_layout(
     path: Path, header: PlyHeader, vertex: PlyElement, source: str
-) -> NDArray[Any]:
+) -> tuple[int, np.dtype[Any]]:
+    """Byte offset and structured dtype of the binary vertex block (checked against the file)."""
     bo = header.byte_order
     file_size = path.stat().st_size
     offset = header.body_offset
@@ -556,6 +564,13 @@ def _read_binary_vertices(
             f"header declares {vertex.count} vertices ({nbytes} bytes) but only {available} "
             "bytes follow; the file is truncated (re-export or re-download it)",
         )
+    return offset, dtype
+
+
+def _read_binary_vertices(
+    path: Path, header: PlyHeader, vertex: PlyElement, source: str
+) -> NDArray[Any]:
+    offset, dtype = _binary_vertex_layout(path, header, vertex, source)
     if vertex.count == 0:
         return np.zeros(0, dtype=dtype)
     return np.fromfile(path, dtype=dtype, count=vertex.count, offset=offset)
@@ -674,8 +689,198 @@ def _read_ascii_vertices(
     return out
 
 
-def read_ply(path: str | os.PathLike[str], *, label_column: LabelColumn = None) -> PointCloud:
-    """Read the vertices of a PLY file as a point cloud.
+# -------------------------------------------------------------------------------- faces
+
+
+def _face_index_property(el: PlyElement, source: str) -> int | None:
+    """Index (among ``el.properties``) of the list of vertex indices, or None."""
+    lists = [i for i, p in enumerate(el.properties) if p.is_list]
+    chosen = None
+    for name in FACE_INDEX_NAMES:
+        for i in lists:
+            if el.properties[i].name.lower() == name:
+                chosen = i
+                break
+        if chosen is not None:
+            break
+    if chosen is None:
+        ints = [i for i in lists if el.properties[i].dtype[0] in "iu"]
+        if len(ints) != 1:
+            return None
+        chosen = ints[0]
+    prop = el.properties[chosen]
+    if prop.dtype[0] not in "iu":
+        raise _fail(
+            source,
+            f"face property {prop.name!r} is a list of {prop.type_name}; vertex indices must "
+            "be integers (e.g. 'property list uchar int vertex_indices')",
+        )
+    return chosen
+
+
+def _scan_error(code: int, el: PlyElement, source: str) -> FileFormatError:
+    from ._kernels import SCAN_NEGATIVE_COUNT, SCAN_TRUNCATED
+
+    if code == SCAN_TRUNCATED:
+        return _fail(
+            source,
+            f"the data of element {el.name!r} ({el.count} items declared) runs past the end "
+            "of the file; the file is truncated or its header is wrong",
+        )
+    if code == SCAN_NEGATIVE_COUNT:
+        return _fail(source, f"element {el.name!r} contains a negative list length; corrupt")
+    return _fail(
+        source,
+        f"element {el.name!r} holds a list length or vertex index that is not a whole "
+        "number; the file is corrupt",
+    )
+
+
+def _binary_polygons(
+    path: Path, header: PlyHeader, face: PlyElement, which: int, source: str
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """(vertices per polygon, their indices one after the other) of a binary face element."""
+    bo = header.byte_order
+    file_size = path.stat().st_size
+    offset = header.body_offset
+    for el in header.elements:
+        if el is face:
+            break
+        offset = _skip_binary_element(path, el, offset, file_size, bo, source)
+    if face.count == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    min_item = sum(np.dtype(p.count_dtype or p.dtype).itemsize for p in face.properties)
+    if face.count * min_item > file_size - offset:
+        raise _fail(
+            source,
+            f"header declares {face.count} {face.name!r} items (at least "
+            f"{face.count * min_item} bytes) but only {max(file_size - offset, 0)} bytes "
+            "follow; the file is truncated or its header is wrong",
+        )
+    buf = np.memmap(path, dtype=np.uint8, mode="r")
+    try:
+        arr = buf.view(np.ndarray)
+        fixed = _fixed_list_layout(arr, offset, face, bo)
+        if fixed is not None:
+            k = sum(1 for p in face.properties[:which] if p.is_list)
+            dtype = _element_dtype(face, bo, fixed[1])
+            table = np.ndarray((face.count,), dtype=dtype, buffer=arr, offset=offset)
+            items = table[f"\x00list{k}_items"]
+            flat = items.reshape(-1).astype(np.int64)
+            counts = np.full(face.count, fixed[1][k], dtype=np.int64)
+            return counts, flat
+        from ._kernels import ply_list_scan
+
+        props = face.properties
+        is_list = np.array([p.is_list for p in props], dtype=np.bool_)
+        sizes = np.array([np.dtype(p.count_dtype or p.dtype).itemsize for p in props], np.int64)
+        item_sizes = np.array([np.dtype(p.dtype).itemsize for p in props], dtype=np.int64)
+        signed = np.array([p.count_dtype is not None and p.count_dtype[0] == "i" for p in props])
+        item_signed = props[which].dtype[0] == "i"
+        counts = np.zeros(face.count, dtype=np.int64)
+        args = (
+            arr,
+            offset,
+            face.count,
+            is_list,
+            sizes,
+            item_sizes,
+            signed,
+            bo == ">",
+            which,
+            item_signed,
+            counts,
+        )
+        end = int(ply_list_scan(*args, np.zeros(0, np.int64), False))
+        if end < 0:
+            raise _scan_error(end, face, source)
+        flat = np.empty(int(counts.sum()), dtype=np.int64)
+        ply_list_scan(*args, flat, True)
+        return counts, flat
+    finally:
+        del buf
+
+
+def _ascii_polygons(
+    path: Path, header: PlyHeader, face: PlyElement, which: int, source: str
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """(vertices per polygon, their indices) of an ascii face element."""
+    from ._kernels import ascii_list_scan
+
+    skip = 0
+    for el in header.elements:
+        if el is face:
+            break
+        skip += el.count
+    if face.count == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    with open(path, "rb") as fb:
+        fb.seek(header.body_offset)
+        text = fb.read().decode("latin-1")
+    lines = [ln for ln in text.splitlines() if ln.strip()]
+    block = lines[skip : skip + face.count]
+    if len(block) < face.count:
+        raise _fail(
+            source,
+            f"header declares {face.count} {face.name!r} items but only {len(block)} ascii "
+            "lines follow for them; the file is truncated or the count is wrong",
+        )
+    try:
+        tokens = np.array(" ".join(block).split(), dtype=np.float64)
+    except ValueError:
+        raise _fail(
+            source, f"the ascii {face.name!r} lines hold a value that is not a number"
+        ) from None
+    is_list = np.array([p.is_list for p in face.properties], dtype=np.bool_)
+    counts = np.zeros(face.count, dtype=np.int64)
+    used = int(
+        ascii_list_scan(tokens, face.count, is_list, which, counts, np.zeros(0, np.int64), False)
+    )
+    if used < 0:
+        raise _scan_error(used, face, source)
+    if used != tokens.size:
+        raise _fail(
+            source,
+            f"the ascii {face.name!r} lines hold {tokens.size} values but the header's "
+            f"properties account for {used}; the lists' lengths do not match their items",
+        )
+    flat = np.empty(int(counts.sum()), dtype=np.int64)
+    code = int(ascii_list_scan(tokens, face.count, is_list, which, counts, flat, True))
+    if code < 0:
+        raise _scan_error(code, face, source)
+    return counts, flat
+
+
+def _read_faces(
+    path: Path, header: PlyHeader, n_vertices: int, source: str, meta: dict[str, Any]
+) -> NDArray[np.int64] | None:
+    from ._common import fan_triangulate
+
+    face = header.element("face")
+    if face is None:
+        return None
+    which = _face_index_property(face, source)
+    if which is None:
+        meta["faces_ignored"] = (
+            f"the face element has no {' or '.join(FACE_INDEX_NAMES)} list property"
+        )
+        return None
+    if header.format == "ascii":
+        counts, flat = _ascii_polygons(path, header, face, which, source)
+    else:
+        counts, flat = _binary_polygons(path, header, face, which, source)
+    tris, dropped = fan_triangulate(counts, flat, n_vertices, source=source)
+    if dropped:
+        meta["degenerate_faces_dropped"] = dropped
+    if bool((counts > 3).any()):
+        meta["polygons_triangulated"] = int((counts > 3).sum())
+    return tris
+
+
+def read_ply(
+    path: str | os.PathLike[str], *, label_column: LabelColumn = None, faces: bool = True
+) -> PointCloud:
+    """Read the vertices (and faces) of a PLY file as a point cloud or mesh.
 
     Parameters
     ----------
@@ -685,11 +890,17 @@ def read_ply(path: str | os.PathLike[str], *, label_column: LabelColumn = None) 
         Vertex property holding per-point labels: a name, or an index among the vertex
         element's scalar properties in header order. By default the first property named
         ``label``, ``class``, ``classification`` or ``scalar_label`` (any case) is used.
+    faces : bool
+        Read the ``face`` element into ``cloud.faces`` (default); polygons of more than 3
+        vertices are split into triangle fans, polygons of fewer are dropped (their number
+        is ``meta["degenerate_faces_dropped"]``). ``False`` skips faces (a point cloud).
 
     Returns
     -------
     PointCloud
-        ``xyz`` from x, y, z; ``rgb`` from red/green/blue (or r/g/b, diffuse_red/...);
+        ``faces`` of shape (F, 3) when the file has a face element with a
+        ``vertex_indices`` (or ``vertex_index``) list; ``xyz`` from x, y, z; ``rgb`` from
+        red/green/blue (or r/g/b, diffuse_red/...);
         ``normals`` from nx/ny/nz; ``labels``; every other scalar vertex property in
         ``fields`` (native byte order, declared dtype). ``meta`` holds ``source``,
         ``format`` ("ply"), ``ply_format``, ``ply_version``, ``comments``, ``obj_info``,
@@ -702,7 +913,9 @@ def read_ply(path: str | os.PathLike[str], *, label_column: LabelColumn = None) 
     MicrotopoIOError
         The file is missing or unreadable.
     FileFormatError
-        The file is not a valid PLY point/mesh file; the message says what is wrong.
+        The file is not a valid PLY point/mesh file (truncated, corrupt, faces referring to
+        missing vertices, vertex indices that are not integers); the message says what is
+        wrong.
 
     Examples
     --------
@@ -739,6 +952,82 @@ def read_ply(path: str | os.PathLike[str], *, label_column: LabelColumn = None) 
             columns = [arr[n] for n in names]  # strided views; build_cloud copies them once
     except OSError as exc:
         raise MicrotopoIOError(f"cannot read {p}: {exc}") from exc
+    meta = _header_meta(p, header, vertex)
+    tris = None
+    if faces:
+        try:
+            tris = _read_faces(p, header, vertex.count, source, meta)
+        except OSError as exc:
+            raise MicrotopoIOError(f"cannot read {p}: {exc}") from exc
+    units = units_from_comments([*header.comments, *header.obj_info])
+    return build_cloud(names, columns, roles, meta=meta, units=units, faces=tris)
+
+
+def iter_ply(
+    path: str | os.PathLike[str], *, chunk_size: int = 1_000_000, label_column: LabelColumn = None
+) -> Iterator[PointCloud]:
+    """Read the vertices of a PLY file in chunks of at most ``chunk_size`` points.
+
+    Binary files are read through a memory map of the vertex block, one slice per chunk,
+    so the memory used does not depend on the file's size; ascii files are read whole and
+    cut. Faces are not read (a mesh is read whole with :func:`read_ply`). The chunks,
+    concatenated, equal ``read_ply(path, faces=False)``; the first chunk decides how
+    16-bit colours become 8 bits (a later chunk that contradicts it raises
+    FileFormatError).
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> import numpy as np
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     p = write_ply(pathlib.Path(tmp) / "a.ply", np.arange(15.0).reshape(5, 3))
+    ...     print([c.xyz[:, 0].tolist() for c in iter_ply(p, chunk_size=2)])
+    [[0.0, 3.0], [6.0, 9.0], [12.0]]
+    """
+    if int(chunk_size) < 1:
+        raise InputError(f"chunk_size must be >= 1, got {chunk_size}")
+    p = check_readable(path)
+    header = read_ply_header(p)
+    return _ply_chunks(p, header, int(chunk_size), label_column)
+
+
+def _ply_chunks(
+    p: Path, header: PlyHeader, chunk_size: int, label_column: LabelColumn
+) -> Iterator[PointCloud]:
+    from ._common import rgb_mode_of
+
+    source = str(p)
+    vertex = header.element("vertex")
+    if header.format == "ascii" or vertex is None or vertex.count == 0:
+        cloud = read_ply(p, label_column=label_column, faces=False)
+        yield cloud.subset(np.arange(min(len(cloud), chunk_size)))
+        for start in range(chunk_size, len(cloud), chunk_size):
+            yield cloud.subset(np.arange(start, min(start + chunk_size, len(cloud))))
+        return
+    template = _header_meta(p, header, vertex)
+    scalar = [q for q in vertex.properties if not q.is_list]
+    names = [q.name for q in scalar]
+    roles = assign_roles(names, label_column=label_column, what="PLY vertex element", source=source)
+    units = units_from_comments([*header.comments, *header.obj_info])
+    try:
+        offset, dtype = _binary_vertex_layout(p, header, vertex, source)
+        table = np.memmap(p, dtype=dtype, mode="r", offset=offset, shape=(vertex.count,))
+    except OSError as exc:
+        raise MicrotopoIOError(f"cannot read {p}: {exc}") from exc
+    mode = None
+    try:
+        for start in range(0, vertex.count, chunk_size):
+            part = table[start : start + chunk_size]
+            columns = [np.asarray(part[n]) for n in names]
+            if roles.rgb is not None and mode is None:
+                mode = rgb_mode_of(np.stack([columns[i] for i in roles.rgb], axis=1))
+            yield build_cloud(names, columns, roles, meta=template, units=units, rgb_mode=mode)
+    finally:
+        del table
+
+
+def _header_meta(p: Path, header: PlyHeader, vertex: PlyElement) -> dict[str, Any]:
+    """The ``meta`` that :func:`read_ply` gives a cloud read from this header."""
     elements: dict[str, int] = {}
     for el in header.elements:
         key, k = el.name, 1
@@ -747,7 +1036,7 @@ def read_ply(path: str | os.PathLike[str], *, label_column: LabelColumn = None) 
             key = f"{el.name}#{k}"
         elements[key] = el.count
     meta: dict[str, Any] = {
-        "source": source,
+        "source": str(p),
         "format": "ply",
         "ply_format": header.format,
         "ply_version": header.version,
@@ -762,8 +1051,7 @@ def read_ply(path: str | os.PathLike[str], *, label_column: LabelColumn = None) 
     ignored = [q.name for q in vertex.properties if q.is_list]
     if ignored:
         meta["ignored_properties"] = ignored
-    units = units_from_comments([*header.comments, *header.obj_info])
-    return build_cloud(names, columns, roles, meta=meta, units=units)
+    return meta
 
 
 # ------------------------------------------------------------------------------ writing
@@ -807,8 +1095,9 @@ def write_ply(
     fields: Mapping[str, ArrayLike] | None = None,
     binary: bool = True,
     overwrite: bool = False,
+    faces: bool = True,
 ) -> Path:
-    """Write a point cloud as a PLY file (vertices only).
+    """Write a point cloud (or a mesh, with its faces) as a PLY file.
 
     Parameters
     ----------
@@ -826,6 +1115,10 @@ def write_ply(
         ``binary_little_endian`` (default) or ``ascii``.
     overwrite : bool
         Replace an existing file (otherwise MicrotopoIOError).
+    faces : bool
+        Write ``cloud.faces``, when the cloud has them, as a ``face`` element with a
+        ``property list uchar int vertex_indices`` (``uint`` past 2**31 vertices), so
+        MeshLab and CloudCompare show the mesh with the per-vertex fields.
 
     Returns
     -------
@@ -882,6 +1175,11 @@ def write_ply(
         lines.append(f"comment units {' '.join(str(pc.units).split())}")
     lines.append(f"element vertex {len(pc)}")
     lines += [f"property {t} {c.name}" for c, t in zip(columns, types, strict=True)]
+    tris = pc.faces if faces and pc.faces is not None else None
+    index_type = "int" if len(pc) < 2**31 else "uint"
+    if tris is not None:
+        lines.append(f"element face {len(tris)}")
+        lines.append(f"property list uchar {index_type} vertex_indices")
     lines.append("end_header")
     head = ("\n".join(lines) + "\n").encode("utf-8")
     dtypes = [np.dtype("<" + PLY_TYPES[t]) for t in types]
@@ -898,4 +1196,16 @@ def write_ply(
             vals = [c.values.astype(dt, copy=False) for c, dt in zip(columns, dtypes, strict=True)]
             for chunk in format_text_rows(vals, " "):
                 f.write(chunk.encode("ascii"))
+        if tris is not None:
+            idx_dt = np.dtype("<i4" if index_type == "int" else "<u4")
+            if binary:
+                table = np.empty(len(tris), dtype=[("n", "u1"), ("v", idx_dt, (3,))])
+                table["n"] = 3
+                table["v"] = tris
+                f.write(table.view(np.uint8).data if len(tris) else b"")
+            else:
+                three = np.full(len(tris), 3, dtype=np.uint8)
+                cols = [three, *(tris[:, j].astype(idx_dt) for j in range(3))]
+                for chunk in format_text_rows(cols, " "):
+                    f.write(chunk.encode("ascii"))
     return Path(path)

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import gzip
 import io
+import itertools
 import os
 import re
 import warnings
 import zlib
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -28,16 +29,19 @@ from ._atomic import atomic_file
 from ._common import (
     LabelColumn,
     Roles,
+    _labels_from,
+    _rgb_from,
     assign_roles,
     build_cloud,
     check_readable,
     clean_name,
     format_text_rows,
+    rgb_mode_of,
     units_from_comments,
     writer_columns,
 )
 
-__all__ = ["read_xyz", "write_csv", "write_xyz"]
+__all__ = ["iter_xyz", "read_xyz", "write_csv", "write_xyz"]
 
 LINE_LIMIT = 1 << 20
 """Longest line accepted while looking for the header (bytes)."""
@@ -430,6 +434,197 @@ def read_xyz(path: str | os.PathLike[str], *, label_column: LabelColumn = None) 
     units = units_from_comments(lay.comments)
     columns = [data[:, j] for j in range(data.shape[1])]
     return build_cloud(names, columns, roles, meta=meta, units=units, text_colours=True)
+
+
+def _parse_lines(lines: list[str], lay: _Layout, source: str, first: int) -> NDArray[np.float64]:
+    """The numbers of a block of data lines (``first``: file line number of the first)."""
+    last: Exception | None = None
+    for comments in ("#", ["#", "//"]):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)
+                data = np.loadtxt(
+                    lines, dtype=np.float64, comments=comments, delimiter=lay.delimiter, ndmin=2
+                )
+            if data.shape[0] and data.shape[1] != lay.ncols:
+                raise ValueError(f"found {data.shape[1]} columns")
+            return data if data.shape[0] else np.zeros((0, lay.ncols))
+        except (ValueError, TypeError, OverflowError) as exc:
+            last = exc
+    for k, raw in enumerate(lines):
+        content = _strip_comment(raw)
+        if not content:
+            continue
+        tokens = _split(content, lay.delimiter)
+        if len(tokens) != lay.ncols:
+            return _raise(
+                source,
+                f"line {first + k} has {len(tokens)} values but line "
+                f"{lay.first_line} has {lay.ncols}; every line must have the same "
+                "number of columns",
+            )
+        for j, tok in enumerate(tokens):
+            if not _is_number(tok):
+                return _raise(
+                    source, f"line {first + k}, column {j + 1}: {tok[:40]!r} is not a number"
+                )
+    return _raise(source, f"could not parse the data: {last}")
+
+
+def _raise(source: str, message: str) -> NDArray[np.float64]:
+    raise _fail(source, message)
+
+
+def iter_xyz(
+    path: str | os.PathLike[str],
+    *,
+    chunk_size: int = 1_000_000,
+    label_column: LabelColumn = None,
+) -> Iterator[PointCloud]:
+    """Read a delimited text point file in chunks of at most ``chunk_size`` lines.
+
+    The lines are streamed (gzip too) and parsed a chunk at a time, so the memory used
+    does not depend on the file's size. The first chunk decides what :func:`read_xyz`
+    decides from the whole file (which columns are colours when there is no header, how
+    colours become 8 bits, whether a ``label`` column holds labels); a later chunk that
+    contradicts it raises FileFormatError (use :func:`read_xyz`, or a larger chunk). So
+    the chunks, concatenated, equal :func:`read_xyz` of the file.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = pathlib.Path(tmp) / "scan.xyz"
+    ...     _ = path.write_text("x y z\\n" + "".join(f"{i} 0 1\\n" for i in range(5)))
+    ...     print([c.xyz[:, 0].tolist() for c in iter_xyz(path, chunk_size=2)])
+    [[0.0, 1.0], [2.0, 3.0], [4.0]]
+    """
+    if int(chunk_size) < 1:
+        raise InputError(f"chunk_size must be >= 1, got {chunk_size}")
+    p = check_readable(path)
+    return _xyz_chunks(p, int(chunk_size), label_column)
+
+
+def _xyz_chunks(p: Path, chunk_size: int, label_column: LabelColumn) -> Iterator[PointCloud]:
+    source = str(p)
+    suffix = _text_suffix(p)
+    try:
+        compressed = _is_gzip(p)
+        with _open_text(p) as f:
+            lay = _scan(f, source)
+        if lay.ncols and lay.ncols < 3:
+            raise _fail(
+                source,
+                f"line {lay.first_line} has {lay.ncols} value(s); a point file needs at least "
+                "3 columns (x y z)",
+            )
+        if not lay.ncols:
+            yield read_xyz(p, label_column=label_column)
+            return
+        meta: dict[str, Any] = {
+            "source": source,
+            "format": "csv" if suffix == ".csv" else "xyz",
+            "delimiter": lay.delimiter or "whitespace",
+            "header": lay.names is not None,
+            "comments": lay.comments,
+            "compressed": compressed,
+        }
+        if lay.declared_count is not None:
+            meta["declared_count"] = lay.declared_count
+        units = units_from_comments(lay.comments)
+        roles: Roles | None = None
+        names: list[str] = []
+        mode = None
+        label_ok: bool | None = None
+        with _open_text(p) as f:
+            for _ in range(lay.skiprows):
+                f.readline(LINE_LIMIT)
+            line_no = lay.skiprows + 1
+            while True:
+                lines = list(itertools.islice(f, chunk_size))
+                if not lines and roles is not None:
+                    return
+                data = _parse_lines(lines, lay, source, line_no)
+                line_no += len(lines)
+                columns = [data[:, j] for j in range(data.shape[1])]
+                if roles is None:
+                    if lay.names is not None:
+                        names = list(lay.names)
+                        roles = assign_roles(
+                            names, label_column=label_column, what="header", source=source
+                        )
+                        rgb_guess = False
+                    else:
+                        names, roles, rgb_guess = _headerless_roles(
+                            lay, data, label_column, suffix == ".pts"
+                        )
+                        meta["rgb_from_columns_3_to_5"] = rgb_guess
+                    meta["columns"] = names
+                    if roles.label is not None:
+                        label_ok = (
+                            _labels_from(
+                                columns[roles.label],
+                                names[roles.label],
+                                explicit=roles.label_explicit,
+                            )
+                            is not None
+                        )
+                    if roles.rgb is not None:
+                        mode = rgb_mode_of(_rgb_from([columns[i] for i in roles.rgb], True))
+                else:
+                    _check_chunk(lay, data, roles, names, label_ok, line_no - len(lines), source)
+                chunk_roles = roles
+                if roles.label is not None and not label_ok:
+                    chunk_roles = Roles(
+                        xyz=roles.xyz,
+                        rgb=roles.rgb,
+                        normals=roles.normals,
+                        fields=sorted([*roles.fields, roles.label]),
+                    )
+                yield build_cloud(
+                    names,
+                    columns,
+                    chunk_roles,
+                    meta=meta,
+                    units=units,
+                    text_colours=True,
+                    rgb_mode=mode,
+                )
+                if len(lines) < chunk_size:
+                    return
+    except (EOFError, zlib.error, gzip.BadGzipFile) as exc:
+        raise _fail(source, f"the gzip data is corrupt or truncated ({exc})") from None
+
+
+def _check_chunk(
+    lay: _Layout,
+    data: NDArray[np.float64],
+    roles: Roles,
+    names: list[str],
+    label_ok: bool | None,
+    first: int,
+    source: str,
+) -> None:
+    """Fail if a later chunk contradicts what the first one decided."""
+    if lay.names is None and roles.rgb is not None and data.shape[0]:
+        block = data[:, list(roles.rgb)]
+        if not bool(((block >= 0) & (block <= 255) & (block == np.round(block))).all()):
+            raise _fail(
+                source,
+                f"columns 4-6 were taken as colours from the first chunk, but the chunk "
+                f"starting at line {first} holds values that are not colours; add a header "
+                "line naming the columns, or read the file whole",
+            )
+    if roles.label is not None and label_ok:
+        name = names[roles.label]
+        if roles.label_explicit:
+            _labels_from(data[:, roles.label], name, explicit=True)  # raises on bad values
+        elif _labels_from(data[:, roles.label], name, explicit=False) is None:
+            raise _fail(
+                source,
+                f"column {name!r} held integer labels in the first chunk but the chunk "
+                f"starting at line {first} holds other values; read the file whole",
+            )
 
 
 def write_xyz(

@@ -152,3 +152,115 @@ def sorted_group_median(sorted_pix, sorted_values, out):
         else:
             out[p] = 0.5 * (sorted_values[mid - 1] + sorted_values[mid])
         start = end
+
+
+# ----------------------------------------------------------------------- triangle meshes
+
+
+@jit(parallel=True)
+def plane_uvd(xyz, origin, e1, e2, normal, u, v, d):
+    """Plane coordinates ``u``, ``v`` and depth ``d`` (minus height) of every vertex."""
+    for i in prange(xyz.shape[0]):
+        d0 = xyz[i, 0] - origin[0]
+        d1 = xyz[i, 1] - origin[1]
+        d2 = xyz[i, 2] - origin[2]
+        u[i] = d0 * e1[0] + d1 * e1[1] + d2 * e1[2]
+        v[i] = d0 * e2[0] + d1 * e2[1] + d2 * e2[2]
+        d[i] = -(d0 * normal[0] + d1 * normal[1] + d2 * normal[2])
+
+
+@jit()
+def _edge(ax, ay, bx, by, px, py):
+    """Edge function of (a -> b) at p, computed from the lexicographically smaller end.
+
+    The two triangles sharing an edge see it in opposite directions; evaluating from the
+    same end makes their values exact negatives, so the tie rule below gives a pixel
+    centre on a shared edge to exactly one of them.
+    """
+    if ax < bx or (ax == bx and ay < by):
+        return (bx - ax) * (py - ay) - (by - ay) * (px - ax)
+    return -((ax - bx) * (py - by) - (ay - by) * (px - bx))
+
+
+@jit()
+def _owns_edge(ax, ay, bx, by):
+    """Tie rule for a centre exactly on edge (a -> b): true for one direction only."""
+    dy = by - ay
+    return dy > 0 or (dy == 0 and bx - ax < 0)
+
+
+@jit(parallel=True)
+def rasterize_triangles(
+    u, v, d, faces, u0, v0, res, rows, cols, nbands, farthest, depth, count, winner
+):
+    """Z-buffer rasterization of triangles in the plane frame.
+
+    Pixel centre ``(r, c)`` is at ``u = u0 + (c + 0.5) res``, ``v = v0 - (r + 0.5) res``.
+    For every triangle (vertex indices ``faces[t]``; per-vertex ``u``, ``v``, depth ``d``)
+    the pixels whose centres lie inside it get the barycentric depth; ``count`` counts the
+    covering triangles and ``depth`` keeps the smallest depth (nearest to the viewer, or
+    the largest when ``farthest``), ``winner`` the index of that triangle (first one on
+    ties). ``depth`` must be pre-filled with +inf (-inf when ``farthest``), ``winner``
+    with -1. Centres on an edge shared by two triangles are counted once (top-left rule).
+    Thread ``b`` owns a band of rows: no two threads write the same pixel and the result
+    does not depend on the number of threads. Triangles of zero projected area are skipped.
+    """
+    inv = 1.0 / res
+    ntri = faces.shape[0]
+    for b in prange(nbands):
+        r_lo = b * rows // nbands
+        r_hi = (b + 1) * rows // nbands
+        for t in range(ntri):
+            i0 = faces[t, 0]
+            i1 = faces[t, 1]
+            i2 = faces[t, 2]
+            y0 = (v0 - v[i0]) * inv - 0.5
+            y1 = (v0 - v[i1]) * inv - 0.5
+            y2 = (v0 - v[i2]) * inv - 0.5
+            rmin = max(math.ceil(min(y0, min(y1, y2))), r_lo)
+            rmax = min(math.floor(max(y0, max(y1, y2))), r_hi - 1)
+            if rmin > rmax:
+                continue
+            x0 = (u[i0] - u0) * inv - 0.5
+            x1 = (u[i1] - u0) * inv - 0.5
+            x2 = (u[i2] - u0) * inv - 0.5
+            cmin = max(math.ceil(min(x0, min(x1, x2))), 0)
+            cmax = min(math.floor(max(x0, max(x1, x2))), cols - 1)
+            if cmin > cmax:
+                continue
+            z0 = d[i0]
+            z1 = d[i1]
+            z2 = d[i2]
+            area = _edge(x0, y0, x1, y1, x2, y2)
+            if area == 0.0 or not math.isfinite(area):
+                continue
+            if area < 0.0:  # make the vertex order positive in pixel space
+                x1, x2 = x2, x1
+                y1, y2 = y2, y1
+                z1, z2 = z2, z1
+                area = -area
+            own0 = _owns_edge(x1, y1, x2, y2)
+            own1 = _owns_edge(x2, y2, x0, y0)
+            own2 = _owns_edge(x0, y0, x1, y1)
+            for r in range(rmin, rmax + 1):
+                py = float(r)
+                for c in range(cmin, cmax + 1):
+                    px = float(c)
+                    w0 = _edge(x1, y1, x2, y2, px, py)
+                    if w0 < 0.0 or (w0 == 0.0 and not own0):
+                        continue
+                    w1 = _edge(x2, y2, x0, y0, px, py)
+                    if w1 < 0.0 or (w1 == 0.0 and not own1):
+                        continue
+                    w2 = _edge(x0, y0, x1, y1, px, py)
+                    if w2 < 0.0 or (w2 == 0.0 and not own2):
+                        continue
+                    wsum = w0 + w1 + w2
+                    if wsum <= 0.0:
+                        continue
+                    z = (w0 * z0 + w1 * z1 + w2 * z2) / wsum
+                    p = r * cols + c
+                    count[p] += 1
+                    if (z > depth[p]) if farthest else (z < depth[p]):
+                        depth[p] = z
+                        winner[p] = t

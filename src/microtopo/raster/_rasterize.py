@@ -18,10 +18,12 @@ from ._spacing import estimate_spacing
 
 log = logging.getLogger("microtopo")
 
-__all__ = ["AGGREGATES", "available_memory", "grid_for", "rasterize"]
+__all__ = ["AGGREGATES", "MESH_MODES", "available_memory", "grid_for", "rasterize"]
 
 Aggregate = Literal["mean", "min", "max", "median", "count"]
 AGGREGATES: tuple[str, ...] = ("mean", "min", "max", "median", "count")
+MeshMode = Literal["faces", "vertices"]
+MESH_MODES: tuple[str, ...] = ("faces", "vertices")
 
 #: Bytes per pixel that a whole extraction needs (about 14 float64 maps and temporaries).
 BYTES_PER_PIXEL = 128
@@ -52,9 +54,7 @@ def _human(nbytes: float) -> str:
     raise AssertionError  # pragma: no cover
 
 
-def grid_for(
-    bounds: tuple[float, float, float, float], resolution: float
-) -> GridSpec:
+def grid_for(bounds: tuple[float, float, float, float], resolution: float) -> GridSpec:
     """The grid covering ``(umin, umax, vmin, vmax)`` at ``resolution``.
 
     Pixel edges sit on integer multiples of the resolution in the plane frame, so grids of
@@ -97,8 +97,14 @@ def rasterize(
     resolution: float | None = None,
     aggregate: Aggregate = "mean",
     up: ArrayLike | None = None,
+    mesh_mode: MeshMode | None = None,
 ) -> Raster:
     """Project points orthographically onto the support plane and aggregate them per pixel.
+
+    A mesh (a cloud with ``faces``) is by default rasterized by its triangles: a z-buffer
+    fills every pixel whose centre lies inside a projected triangle with the depth
+    interpolated from the triangle's vertices, so the depth map has no holes inside the
+    mesh at any resolution.
 
     Parameters
     ----------
@@ -112,12 +118,34 @@ def rasterize(
         makes the map the number of points per pixel (point density).
     up : 3-vector, optional
         Passed to :func:`~microtopo.fit_plane` when the plane is fitted here.
+    mesh_mode : {"faces", "vertices"}, optional
+        For a mesh: ``"faces"`` (the default when the cloud has faces) rasterizes the
+        triangles; ``"vertices"`` treats the vertices as a point cloud.
 
     Returns
     -------
     Raster
         Depth map (NaN where empty), point count, mean colour and majority label (ties go to
         the smaller label) when the cloud has them, and the pixel of every point.
+
+    Notes
+    -----
+    **Faces mode.** The triangles are projected to the plane frame (u, v, depth). A pixel
+    belongs to a triangle when its centre lies inside it (a centre on an edge shared by
+    two triangles belongs to one of them only, by the usual top-left rule); its depth is
+    the barycentric interpolation of the vertex depths at the centre. Where several
+    triangles cover a centre (the surface folds over itself, seen from the plane), the one
+    nearest to the viewer (smallest depth, highest above the plane) is kept: that is the
+    surface a camera looking down the normal sees; ``aggregate="max"`` keeps the farthest
+    one instead, ``"count"`` makes the depth map the number of layers, and ``"mean"``
+    (the default), ``"median"`` and ``"min"`` all keep the nearest. ``count`` is the number
+    of triangles covering the pixel centre, so every covered pixel is valid data for the
+    maps (``count > 0``). Colours are interpolated barycentrically from the vertices of
+    the kept triangle; a pixel takes the label of that triangle's vertex nearest to the
+    pixel centre. ``pixel_of_point`` is still the pixel of each vertex, and ``aggregate``
+    of the result is ``"nearest"``, ``"farthest"`` or ``"count"``. Vertices used by no
+    triangle only widen the grid. Triangles perpendicular to the plane (zero projected
+    area) are skipped.
 
     Examples
     --------
@@ -126,6 +154,19 @@ def rasterize(
     >>> r = rasterize(np.c_[g, np.zeros(len(g))], resolution=1.0)
     >>> r.depth.shape, int(r.count.sum())
     ((10, 20), 200)
+
+    A square of two triangles, tilted (z = 0.1 x), rasterized at a resolution finer than
+    its vertex spacing: every pixel is filled with the exact plane depth.
+
+    >>> from microtopo import Plane, PointCloud
+    >>> flat = Plane(origin=[0, 0, 0], e1=[1, 0, 0], e2=[0, 1, 0], normal=[0, 0, 1])
+    >>> xyz = [[0, 0, 0], [4, 0, 0.4], [4, 4, 0.4], [0, 4, 0]]
+    >>> mesh = PointCloud(xyz, faces=[[0, 1, 2], [0, 2, 3]])
+    >>> r = rasterize(mesh, plane=flat, resolution=0.5)
+    >>> r.mesh_mode, int((r.count > 0).sum()), int(r.count.max())
+    ('faces', 64, 1)
+    >>> float(r.depth[0, 0])  # centre u = 0.25: depth = -0.1 * 0.25
+    -0.025
     """
     from ..geometry import fit_plane
 
@@ -134,6 +175,7 @@ def rasterize(
         raise InputError(f"rasterizing needs at least 3 points, got {len(cloud)}")
     if aggregate not in AGGREGATES:
         raise InputError(f"aggregate must be one of {', '.join(AGGREGATES)}; got {aggregate!r}")
+    mode = _mesh_mode(cloud, mesh_mode)
     plane = fit_plane(cloud, up=up) if plane is None else plane
     if resolution is None:
         resolution = estimate_spacing(cloud, plane=plane)
@@ -146,9 +188,22 @@ def rasterize(
     pix = np.empty(n, dtype=np.int64)
     depth_pts = np.empty(n, dtype=np.float64)
     _kernels.pixel_depth(
-        xyz, plane.origin, plane.e1, plane.e2, plane.normal,
-        grid.u0, grid.v0, grid.resolution, grid.rows, grid.cols, pix, depth_pts,
+        xyz,
+        plane.origin,
+        plane.e1,
+        plane.e2,
+        plane.normal,
+        grid.u0,
+        grid.v0,
+        grid.resolution,
+        grid.rows,
+        grid.cols,
+        pix,
+        depth_pts,
     )
+    if mode == "faces":
+        del depth_pts
+        return _rasterize_faces(cloud, plane, grid, pix, aggregate)
     depth, count = _aggregate(pix, depth_pts, grid.size, aggregate)
     del depth_pts
     valid = count > 0
@@ -172,6 +227,101 @@ def rasterize(
         rgb=rgb,
         labels=labels,
     )
+
+
+def _mesh_mode(cloud: PointCloud, mesh_mode: str | None) -> str:
+    has_faces = cloud.faces is not None and cloud.n_faces > 0
+    if mesh_mode is None:
+        return "faces" if has_faces else "vertices"
+    if mesh_mode not in MESH_MODES:
+        raise InputError(f"mesh_mode must be 'faces' or 'vertices', got {mesh_mode!r}")
+    if mesh_mode == "faces" and not has_faces:
+        raise InputError(
+            "mesh_mode='faces' needs a mesh, but this cloud has no faces; read a mesh file "
+            "(PLY with faces, OBJ, STL) or use mesh_mode='vertices'"
+        )
+    return mesh_mode
+
+
+def _rasterize_faces(
+    cloud: PointCloud, plane: Plane, grid: GridSpec, pix: np.ndarray, aggregate: str
+) -> Raster:
+    """Z-buffer rasterization of the cloud's triangles (see :func:`rasterize`, Notes)."""
+    assert cloud.faces is not None
+    n = len(cloud)
+    u, v, d = np.empty(n), np.empty(n), np.empty(n)
+    _kernels.plane_uvd(cloud.xyz, plane.origin, plane.e1, plane.e2, plane.normal, u, v, d)
+    farthest = aggregate == "max"
+    depth = np.full(grid.size, -np.inf if farthest else np.inf)
+    count = np.zeros(grid.size, dtype=np.int32)
+    winner = np.full(grid.size, -1, dtype=np.int64)
+    nbands = max(1, min(numba.get_num_threads(), grid.rows))
+    _kernels.rasterize_triangles(
+        u,
+        v,
+        d,
+        cloud.faces,
+        grid.u0,
+        grid.v0,
+        grid.resolution,
+        grid.rows,
+        grid.cols,
+        nbands,
+        farthest,
+        depth,
+        count,
+        winner,
+    )
+    valid = count > 0
+    depth[~valid] = np.nan
+    if aggregate == "count":
+        depth[valid] = count[valid]
+    label = "count" if aggregate == "count" else ("farthest" if farthest else "nearest")
+    rgb = labels = None
+    if cloud.rgb is not None or cloud.labels is not None:
+        idx = np.flatnonzero(valid)
+        tri = cloud.faces[winner[idx]]
+        row, col = np.divmod(idx, grid.cols)
+        pu, pv = grid.centre_of(row, col)
+        weights = _barycentric(u[tri], v[tri], pu, pv)
+        if cloud.rgb is not None:
+            mixed = np.einsum("pk,pkc->pc", weights, cloud.rgb[tri].astype(np.float64))
+            flat_rgb = np.zeros((grid.size, 3), dtype=np.uint8)
+            flat_rgb[idx] = np.clip(np.rint(mixed), 0, 255).astype(np.uint8)
+            rgb = flat_rgb.reshape(grid.rows, grid.cols, 3)
+        if cloud.labels is not None:
+            dist = (u[tri] - pu[:, None]) ** 2 + (v[tri] - pv[:, None]) ** 2
+            nearest = tri[np.arange(len(idx)), np.argmin(dist, axis=1)]
+            vals = cloud.labels[nearest]
+            if vals.size and int(vals.max()) > np.iinfo(np.int16).max:
+                raise InputError(f"labels must be below 32768, got {int(vals.max())}")
+            flat = np.full(grid.size, LABEL_NONE, dtype=np.int16)
+            flat[idx] = np.where(vals >= 0, vals, LABEL_NONE).astype(np.int16)
+            labels = flat.reshape(grid.shape)
+    return Raster(
+        grid=grid,
+        plane=plane,
+        depth=depth.reshape(grid.shape),
+        count=count.reshape(grid.shape),
+        pixel_of_point=pix,
+        aggregate=label,
+        rgb=rgb,
+        labels=labels,
+        mesh_mode="faces",
+    )
+
+
+def _barycentric(tu: np.ndarray, tv: np.ndarray, pu: np.ndarray, pv: np.ndarray) -> np.ndarray:
+    """Barycentric weights, shape (N, 3), of points (pu, pv) in triangles (tu, tv) (N, 3)."""
+    x0, x1, x2 = tu[:, 0], tu[:, 1], tu[:, 2]
+    y0, y1, y2 = tv[:, 0], tv[:, 1], tv[:, 2]
+    den = (y1 - y2) * (x0 - x2) + (x2 - x1) * (y0 - y2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w0 = ((y1 - y2) * (pu - x2) + (x2 - x1) * (pv - y2)) / den
+        w1 = ((y2 - y0) * (pu - x2) + (x0 - x2) * (pv - y2)) / den
+    w = np.stack([w0, w1, 1.0 - w0 - w1], axis=1)
+    w = np.clip(np.nan_to_num(w, nan=1.0 / 3.0), 0.0, 1.0)
+    return w / w.sum(axis=1, keepdims=True)
 
 
 def _aggregate(

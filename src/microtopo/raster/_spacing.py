@@ -130,9 +130,7 @@ def _nn_distances(uv: np.ndarray, box: tuple[float, float, float, float] | None)
     if box is None:
         return pos
     umin, umax, vmin, vmax = box
-    edge = np.minimum.reduce(
-        [uv[:, 0] - umin, umax - uv[:, 0], uv[:, 1] - vmin, vmax - uv[:, 1]]
-    )
+    edge = np.minimum.reduce([uv[:, 0] - umin, umax - uv[:, 0], uv[:, 1] - vmin, vmax - uv[:, 1]])
     keep = np.isfinite(pos) & (pos < edge)
     return pos[keep]
 
@@ -152,8 +150,17 @@ def _windowed_distances(cloud: PointCloud, plane: Plane, seed: int) -> np.ndarra
     chosen = chosen.reshape(hist.shape)
     cell_u, cell_v = ue[1] - ue[0], ve[1] - ve[0]
     mask = _kernels.in_cells(
-        cloud.xyz, plane.origin, plane.e1, plane.e2,
-        ue[0], ve[0], cell_u, cell_v, bins, bins, chosen,
+        cloud.xyz,
+        plane.origin,
+        plane.e1,
+        plane.e2,
+        ue[0],
+        ve[0],
+        cell_u,
+        cell_v,
+        bins,
+        bins,
+        chosen,
     )
     idx = np.flatnonzero(mask)
     bu, bv, _ = plane.project(cloud.xyz[idx])
@@ -162,7 +169,11 @@ def _windowed_distances(cloud: PointCloud, plane: Plane, seed: int) -> np.ndarra
     out = []
     for i, j in zip(*np.nonzero(chosen), strict=True):
         inside = (ci == i) & (cj == j)
-        box = (ue[0] + i * cell_u, ue[0] + (i + 1) * cell_u,
-               ve[0] + j * cell_v, ve[0] + (j + 1) * cell_v)
+        box = (
+            ue[0] + i * cell_u,
+            ue[0] + (i + 1) * cell_u,
+            ve[0] + j * cell_v,
+            ve[0] + (j + 1) * cell_v,
+        )
         out.append(_nn_distances(np.c_[bu[inside], bv[inside]], box))
     return np.concatenate(out) if out else np.empty(0)

@@ -103,16 +103,17 @@ def gaussian(
     chosen = _resolve(float(sigma), method)
     if out is None:
         out = np.empty(arr.shape, dtype=np.float64)
-    return filter_into(np.ascontiguousarray(arr), float(sigma), chosen, out, None)
+    filter_into(np.ascontiguousarray(arr), float(sigma), chosen, out, None)
+    return out
 
 
 def filter_into(
-    src: NDArray[np.float64],
+    src: NDArray[np.floating],
     sigma: float,
     method: str,
-    out: NDArray[np.float64],
-    scratch: NDArray[np.float64] | None,
-) -> NDArray[np.float64]:
+    out: NDArray[np.floating],
+    scratch: NDArray[np.floating] | None,
+) -> NDArray[np.floating]:
     """:func:`gaussian` without validation, into ``out``; ``scratch`` (same shape) is
     reused between calls by callers that filter several maps."""
     if method == "exact":

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -24,7 +24,7 @@ PANELS = ("appearance", "labels", *STYLES)
 
 def _draw(fig: Figure, ax: Axes, maps: TopographyMaps, name: str, extent: tuple) -> None:
     unit = maps.units or "units"
-    shown = {"interpolation": "antialiased", "extent": extent}
+    shown: dict[str, Any] = {"interpolation": "antialiased", "extent": extent}
     if name == "appearance":
         if maps.raster.rgb is not None:
             alpha = np.where(maps.count > 0, 255, 0).astype(np.uint8)
