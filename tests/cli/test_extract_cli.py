@@ -247,7 +247,8 @@ def test_info_text_and_json(scan, capsys):
     info = json.loads(out)
     assert info["n_points"] == 3600 and info["format"] == "ply"
     assert set(info["attributes"]) >= {"rgb", "labels"}
-    assert info["spacing"] == pytest.approx(0.1, rel=0.3)
+    assert info["spacing"] == pytest.approx(0.1, rel=0.1)
+    assert info["spacing_nn"] < info["spacing"]
     assert len(info["bounds"]["min"]) == 3
 
 

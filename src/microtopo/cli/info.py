@@ -55,6 +55,7 @@ def describe(
         else:
             info["plane"] = {"normal": plane.normal.tolist(), "rms": plane.rms}
             info["spacing"] = estimate_spacing(cloud, plane=plane)
+            info["spacing_nn"] = estimate_spacing(cloud, plane=plane, method="nn")
     if cloud.labels is not None:
         values, counts = __import__("numpy").unique(cloud.labels, return_counts=True)
         info["labels"] = {str(int(v)): int(c) for v, c in zip(values, counts, strict=True)}
@@ -82,7 +83,10 @@ def _text(info: dict[str, Any]) -> str:
     if "plane" in info:
         n = ", ".join(f"{v:.4f}" for v in info["plane"]["normal"])
         lines.append(f"  plane:      normal ({n}), rms {info['plane']['rms']:.4g}")
-        lines.append(f"  spacing:    {info['spacing']:.4g} (estimated point spacing)")
+        lines.append(
+            f"  spacing:    {info['spacing']:.4g} mean (the default resolution), "
+            f"{info['spacing_nn']:.4g} median nearest-neighbour distance"
+        )
     if "plane_error" in info:
         lines.append(f"  plane:      not fitted: {info['plane_error']}")
     if "labels" in info:
