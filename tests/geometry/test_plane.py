@@ -127,3 +127,34 @@ def test_rigid_motion_moves_the_plane_with_the_cloud(axis, angle, shift):
     assert np.allclose(p1.normal, rot @ p0.normal, atol=1e-7)
     assert np.allclose(p1.origin, rot @ p0.origin + np.array(shift), atol=1e-6)
     assert p1.rms == pytest.approx(p0.rms, rel=1e-6)
+
+
+def test_default_up_follows_coherent_point_normals():
+    from microtopo import PointCloud
+
+    xyz = tilted()
+    down = np.tile([0.0, 0.0, -1.0], (len(xyz), 1))
+    assert fit_plane(PointCloud(xyz, normals=down)).normal[2] < 0
+    rng = np.random.default_rng(0)
+    random_normals = rng.standard_normal((len(xyz), 3))  # no agreement: +z is kept
+    assert fit_plane(PointCloud(xyz, normals=random_normals)).normal[2] > 0
+    assert fit_plane(PointCloud(xyz, normals=down), up=(0, 0, 1)).normal[2] > 0
+
+
+def test_default_up_follows_the_face_winding_of_a_mesh():
+    from microtopo import PointCloud
+
+    xyz = grid_cloud(10, 1.0)[:, [0, 2, 1]]  # a vertical wall: +z would be edge-on
+    idx = np.arange(100).reshape(10, 10)
+    a, b, c, d = (
+        idx[:-1, :-1].ravel(),
+        idx[1:, :-1].ravel(),
+        idx[:-1, 1:].ravel(),
+        idx[1:, 1:].ravel(),
+    )
+    faces = np.r_[np.c_[a, b, c], np.c_[b, d, c]]
+    normal = np.cross(xyz[faces[0, 1]] - xyz[faces[0, 0]], xyz[faces[0, 2]] - xyz[faces[0, 0]])
+    plane = fit_plane(PointCloud(xyz, faces=faces))
+    assert plane.normal @ normal > 0.99 * np.linalg.norm(normal)
+    flipped = fit_plane(PointCloud(xyz, faces=faces[:, ::-1]))
+    assert np.allclose(flipped.normal, -plane.normal)

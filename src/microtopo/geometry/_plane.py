@@ -27,12 +27,43 @@ _ROBUST_SAMPLE = 20_000
 _ROBUST_TRIALS = 300
 
 
+#: A mean normal is trusted as ``up`` when it is at least this long relative to the mean
+#: length of the normals it averages (they agree on a side).
+COHERENT_NORMALS = 0.3
+
+
+def _mean_normal(cloud: PointCloud) -> NDArray[np.float64] | None:
+    """The mean of the per-point normals, else of the (area-weighted) face normals."""
+    if cloud.normals is not None:
+        total = cloud.normals.sum(axis=0)
+        lengths = float(np.linalg.norm(cloud.normals, axis=1).sum())
+    elif cloud.faces is not None and len(cloud.faces):
+        tri = cloud.xyz[cloud.faces]
+        cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        total = cross.sum(axis=0)
+        lengths = float(np.linalg.norm(cross, axis=1).sum())
+    else:
+        return None
+    if lengths <= 0 or np.linalg.norm(total) < COHERENT_NORMALS * lengths:
+        return None
+    return np.asarray(total, dtype=np.float64)
+
+
 def resolve_up(cloud: PointCloud, up: ArrayLike | None) -> NDArray[np.float64]:
-    """The unit ``up`` vector: the given one, else the scanner position, else +z."""
+    """The unit ``up`` vector (out of the surface, toward the scanner).
+
+    In order: the given vector; the scanner position a reader recorded
+    (``meta["scanner_position"]``); the mean of the cloud's normals or, for a mesh, of its
+    area-weighted face normals, when they agree on a side (scanners and meshing tools orient
+    them toward the sensor); else +z.
+    """
     if up is None:
         scanner = cloud.meta.get("scanner_position")
+        mean_normal = None if scanner is not None else _mean_normal(cloud)
         if scanner is not None:
             vec = np.asarray(scanner, float) - cloud.xyz.mean(axis=0)
+        elif mean_normal is not None:
+            vec = mean_normal
         else:
             vec = np.array([0.0, 0.0, 1.0])
     else:
@@ -118,8 +149,9 @@ def fit_plane(
         least squares with Tukey's biweight on every point, so outliers and isolated
         clutter do not pull the plane.
     up : 3-vector, optional
-        The side the normal points to (out of the surface). Default: the scanner position
-        recorded in ``cloud.meta["scanner_position"]``, else +z.
+        The side the normal points to (out of the surface). Default: see
+        :func:`resolve_up` (scanner position, else the mean of the point or face normals,
+        else +z).
 
     Returns
     -------

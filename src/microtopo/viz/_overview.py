@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -93,7 +94,7 @@ def overview_figure(
     for ax in axes[:, 0]:
         ax.set_ylabel(f"e2 ({unit})")
     fig.suptitle(
-        f"{maps.source or 'point cloud'}: {maps.n_points:,} points, "
+        f"{Path(maps.source).name if maps.source else 'point cloud'}: {maps.n_points:,} points, "
         f"{grid.rows} x {grid.cols} px at {grid.resolution:.4g} {unit}, "
         f"sigma {maps.sigma:.4g} {unit} (W = {maps.window_px:.0f} px)"
     )
