@@ -33,10 +33,13 @@ _LAZY = {
     "masked_gaussian": "microtopo.topography",
     "extract": "microtopo.topography",
     "TopographyMaps": "microtopo.topography",
+    "block_features": "microtopo.features",
+    "BlockFeatures": "microtopo.features",
 }
 _SUBMODULES = {"datasets", "geometry", "io", "raster", "topography", "viz"}
 
 __all__ = [
+    "BlockFeatures",
     "FileFormatError",
     "GridSpec",
     "InputError",
@@ -50,6 +53,7 @@ __all__ = [
     "TopographyMaps",
     "__version__",
     "as_cloud",
+    "block_features",
     "datasets",
     "estimate_spacing",
     "extract",
@@ -67,6 +71,7 @@ __all__ = [
 
 if TYPE_CHECKING:
     from . import datasets, geometry, io, raster, topography, viz
+    from .features import BlockFeatures, block_features
     from .geometry import fit_plane
     from .io import read_points, write_points
     from .raster import estimate_spacing, rasterize

@@ -94,7 +94,7 @@ def test_info_reports_faces_and_crs(tmp_path: Path, capsys) -> None:
 
 
 @pytest.mark.realdata
-def test_info_on_an_edge_on_mesh_reports_the_plane_problem(capsys) -> None:
+def test_info_on_a_vertical_mesh_orients_the_plane_by_its_faces(capsys) -> None:
     path = (
         Path(__file__).resolve().parents[2].parent
         / "shared/data/real"
@@ -102,8 +102,9 @@ def test_info_on_an_edge_on_mesh_reports_the_plane_problem(capsys) -> None:
     )
     if not path.is_file():
         pytest.skip("Mont Bego data not available")
+    # the panel is vertical (edge-on from +z): the face winding gives the scanner's side
     assert main(["info", str(path)]) == 0
     out = capsys.readouterr().out
-    assert "89,838 faces" in out and "--up" in out
+    assert "89,838 faces" in out and "plane:" in out and "spacing:" in out
     assert main(["info", str(path), "--up", "0,1,0", "--json"]) == 0
     assert "spacing" in json.loads(capsys.readouterr().out)

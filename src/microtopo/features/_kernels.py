@@ -1,0 +1,486 @@
+"""Numba kernels of the block features: plain loops over plain arrays.
+
+The wrappers in the other modules of :mod:`microtopo.features` validate the inputs and
+allocate the outputs; nothing here checks its arguments. Every block is described by the
+(row, col) of its top-left pixel in ``origins`` and the common side ``size``; blocks lie
+inside the map. NaN marks a pixel without a value. Kernels that loop over blocks run the
+blocks in parallel: every block owns its output row and its own scratch arrays.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import jit, prange
+
+# --------------------------------------------------------------------------- whole maps
+
+
+@jit(parallel=True)
+def fill_gaps(values, out):
+    """``out`` = ``values`` where finite, else the mean of the finite 8-neighbours (or NaN)."""
+    rows, cols = values.shape
+    for r in prange(rows):
+        for c in range(cols):
+            v = values[r, c]
+            if math.isfinite(v):
+                out[r, c] = v
+                continue
+            total = 0.0
+            n = 0
+            for dr in range(-1, 2):
+                rr = r + dr
+                if rr < 0 or rr >= rows:
+                    continue
+                for dc in range(-1, 2):
+                    cc = c + dc
+                    if cc < 0 or cc >= cols:
+                        continue
+                    w = values[rr, cc]
+                    if math.isfinite(w):
+                        total += w
+                        n += 1
+            out[r, c] = total / n if n > 0 else np.nan
+
+
+@jit()
+def _derivative(left, centre, right, step):
+    """Central difference if both neighbours are valid, else one-sided, else NaN."""
+    lok = math.isfinite(left)
+    rok = math.isfinite(right)
+    if lok and rok:
+        return (right - left) / (2.0 * step)
+    if rok:
+        return (right - centre) / step
+    if lok:
+        return (centre - left) / step
+    return np.nan
+
+
+@jit(parallel=True)
+def gradient_magnitude(depth, step, out):
+    """|grad D| with differences that use only valid neighbours; NaN where undefined."""
+    rows, cols = depth.shape
+    for r in prange(rows):
+        for c in range(cols):
+            z = depth[r, c]
+            if not math.isfinite(z):
+                out[r, c] = np.nan
+                continue
+            left = depth[r, c - 1] if c > 0 else np.nan
+            right = depth[r, c + 1] if c + 1 < cols else np.nan
+            up = depth[r - 1, c] if r > 0 else np.nan
+            down = depth[r + 1, c] if r + 1 < rows else np.nan
+            gx = _derivative(left, z, right, step)
+            gy = _derivative(up, z, down, step)
+            out[r, c] = math.sqrt(gx * gx + gy * gy)  # NaN if either is NaN
+
+
+# --------------------------------------------------------------------------- block statistics
+
+
+@jit(parallel=True)
+def block_counts(mask, origins, size, out):
+    """Number of True pixels of ``mask`` in every block."""
+    for b in prange(origins.shape[0]):
+        r0 = origins[b, 0]
+        c0 = origins[b, 1]
+        n = 0
+        for r in range(r0, r0 + size):
+            for c in range(c0, c0 + size):
+                if mask[r, c]:
+                    n += 1
+        out[b] = n
+
+
+@jit(parallel=True)
+def block_finite(values, origins, size, counts, means):
+    """Number and mean of the finite values of every block (mean NaN if there are none)."""
+    for b in prange(origins.shape[0]):
+        r0 = origins[b, 0]
+        c0 = origins[b, 1]
+        n = 0
+        total = 0.0
+        for r in range(r0, r0 + size):
+            for c in range(c0, c0 + size):
+                v = values[r, c]
+                if math.isfinite(v):
+                    total += v
+                    n += 1
+        counts[b] = n
+        means[b] = total / n if n > 0 else np.nan
+
+
+@jit(parallel=True)
+def block_labels(labels, origins, size, n_classes, out, purity):
+    """Majority label (ties: the smaller) of the labelled pixels (>= 0) of every block.
+
+    ``out`` gets -1 and ``purity`` NaN for a block without labelled pixels; ``purity`` is
+    the share of the majority label among the labelled pixels.
+    """
+    for b in prange(origins.shape[0]):
+        r0 = origins[b, 0]
+        c0 = origins[b, 1]
+        counts = np.zeros(n_classes, dtype=np.int64)
+        for r in range(r0, r0 + size):
+            for c in range(c0, c0 + size):
+                lab = labels[r, c]
+                if lab >= 0:
+                    counts[lab] += 1
+        best = -1
+        best_n = 0
+        total = 0
+        for k in range(n_classes):
+            total += counts[k]
+            if counts[k] > best_n:
+                best_n = counts[k]
+                best = k
+        out[b] = best
+        purity[b] = best_n / total if total > 0 else np.nan
+
+
+@jit(parallel=True)
+def patches(values, origins, size, margin, fill, out):
+    """Copy every block plus ``margin`` pixels around it; NaN or off-map pixels -> ``fill[b]``."""
+    rows, cols = values.shape
+    side = size + 2 * margin
+    for b in prange(origins.shape[0]):
+        r0 = origins[b, 0] - margin
+        c0 = origins[b, 1] - margin
+        f = fill[b]
+        for i in range(side):
+            r = r0 + i
+            for j in range(side):
+                c = c0 + j
+                v = f
+                if 0 <= r < rows and 0 <= c < cols:
+                    w = values[r, c]
+                    if math.isfinite(w):
+                        v = w
+                out[b, i, j] = v
+
+
+@jit(parallel=True)
+def value_histograms(values, origins, size, lo, hi, out):
+    """Normalised histogram of the finite values of every block on fixed bins.
+
+    ``out`` has shape (n, bins); bin k covers ``lo + k (hi - lo) / bins`` up to the next
+    edge; values below ``lo`` count in bin 0 and values above ``hi`` in the last bin.
+    """
+    bins = out.shape[1]
+    scale = bins / (hi - lo)
+    for b in prange(origins.shape[0]):
+        r0 = origins[b, 0]
+        c0 = origins[b, 1]
+        for k in range(bins):
+            out[b, k] = 0.0
+        n = 0
+        for r in range(r0, r0 + size):
+            for c in range(c0, c0 + size):
+                v = values[r, c]
+                if not math.isfinite(v):
+                    continue
+                x = (v - lo) * scale
+                k = 0 if x < 0.0 else (bins - 1 if x >= bins else int(x))
+                out[b, k] += 1.0
+                n += 1
+        if n > 0:
+            for k in range(bins):
+                out[b, k] /= n
+        else:
+            for k in range(bins):
+                out[b, k] = np.nan
+
+
+@jit(parallel=True)
+def areal_parameters(values, origins, size, out):
+    """ISO 25178 height parameters of every block from its finite values.
+
+    Heights are ``z = -(v - mean(v))`` (the maps are positive downward, ISO heights upward).
+    ``out[b]`` = Sa, Sq, Ssk, Sku, Sp, Sv, Sz; Ssk and Sku are NaN where Sq = 0.
+    """
+    for b in prange(origins.shape[0]):
+        r0 = origins[b, 0]
+        c0 = origins[b, 1]
+        n = 0
+        total = 0.0
+        for r in range(r0, r0 + size):
+            for c in range(c0, c0 + size):
+                v = values[r, c]
+                if math.isfinite(v):
+                    total += v
+                    n += 1
+        if n == 0:
+            for k in range(7):
+                out[b, k] = np.nan
+            continue
+        mean = total / n
+        s1 = 0.0
+        s2 = 0.0
+        s3 = 0.0
+        s4 = 0.0
+        zmax = -np.inf
+        zmin = np.inf
+        for r in range(r0, r0 + size):
+            for c in range(c0, c0 + size):
+                v = values[r, c]
+                if not math.isfinite(v):
+                    continue
+                z = mean - v
+                z2 = z * z
+                s1 += abs(z)
+                s2 += z2
+                s3 += z2 * z
+                s4 += z2 * z2
+                zmax = max(zmax, z)
+                zmin = min(zmin, z)
+        sq = math.sqrt(s2 / n)
+        out[b, 0] = s1 / n
+        out[b, 1] = sq
+        if sq > 0.0:
+            out[b, 2] = s3 / n / sq**3
+            out[b, 3] = s4 / n / sq**4
+        else:
+            out[b, 2] = np.nan
+            out[b, 3] = np.nan
+        out[b, 4] = zmax
+        out[b, 5] = -zmin
+        out[b, 6] = zmax - zmin
+
+
+# --------------------------------------------------------------------------- LBP
+
+
+@jit(parallel=True)
+def lbp_histograms(values, patches, origins, size, margin, rp, cp, out):
+    """Rotation-invariant uniform LBP (riu2, scikit-image's ``"uniform"``) histograms.
+
+    ``patches`` (n, B + 2m, B + 2m) holds every block (side ``size`` = B) of the gap-filled
+    map with a margin m = ``margin`` >= R, without NaN. A code is computed at every pixel
+    of a block whose own value (in ``values``) is finite; its P neighbours at offsets
+    (``rp``, ``cp``) are interpolated bilinearly in the patch exactly as scikit-image does
+    (floor and ceil corners). Codes 0..P count the neighbours >= the centre of a uniform
+    pattern (at most two 0/1 transitions), P+1 marks the others; ``out[b]`` is the
+    normalised histogram of the P+2 codes (NaN if no code).
+    """
+    n_points = rp.shape[0]
+    n_codes = out.shape[1]
+    r_lo = np.empty(n_points, dtype=np.int64)
+    r_hi = np.empty(n_points, dtype=np.int64)
+    c_lo = np.empty(n_points, dtype=np.int64)
+    c_hi = np.empty(n_points, dtype=np.int64)
+    fr = np.empty(n_points, dtype=np.float64)
+    fc = np.empty(n_points, dtype=np.float64)
+    for i in range(n_points):
+        r_lo[i] = math.floor(rp[i])
+        r_hi[i] = math.ceil(rp[i])
+        c_lo[i] = math.floor(cp[i])
+        c_hi[i] = math.ceil(cp[i])
+        fr[i] = rp[i] - r_lo[i]
+        fc[i] = cp[i] - c_lo[i]
+    for b in prange(origins.shape[0]):
+        r0 = origins[b, 0]
+        c0 = origins[b, 1]
+        hist = np.zeros(n_codes, dtype=np.float64)
+        signs = np.empty(n_points, dtype=np.int64)
+        n = 0
+        for i in range(size):
+            for j in range(size):
+                centre = values[r0 + i, c0 + j]
+                if not math.isfinite(centre):
+                    continue
+                pi = i + margin
+                pj = j + margin
+                ones = 0
+                for k in range(n_points):
+                    dr = fr[k]
+                    dc = fc[k]
+                    tl = patches[b, pi + r_lo[k], pj + c_lo[k]]
+                    tr = patches[b, pi + r_lo[k], pj + c_hi[k]]
+                    bl = patches[b, pi + r_hi[k], pj + c_lo[k]]
+                    br = patches[b, pi + r_hi[k], pj + c_hi[k]]
+                    top = (1 - dc) * tl + dc * tr
+                    bottom = (1 - dc) * bl + dc * br
+                    v = (1 - dr) * top + dr * bottom
+                    sgn = 1 if v - centre >= 0 else 0
+                    signs[k] = sgn
+                    ones += sgn
+                changes = 0
+                for k in range(n_points - 1):
+                    if signs[k] != signs[k + 1]:
+                        changes += 1
+                code = ones if changes <= 2 else n_points + 1
+                hist[code] += 1.0
+                n += 1
+        for k in range(n_codes):
+            out[b, k] = hist[k] / n if n > 0 else np.nan
+
+
+# --------------------------------------------------------------------------- GLCM
+
+
+@jit(parallel=True)
+def glcm_properties(values, origins, size, lo, hi, levels, offsets, out):
+    """Symmetric, normalised grey-level co-occurrence matrices and their properties.
+
+    Values are quantised to ``levels`` levels on the fixed range [lo, hi] (clipped); a
+    pair with a missing (non-finite) pixel is not counted, nor is one leaving the block.
+    ``out[b, p, k]`` holds property p (contrast, dissimilarity, homogeneity, energy,
+    correlation, ASM) for offset k = (d_row, d_col); NaN if the offset has no pair.
+    Correlation is 1 where a marginal standard deviation is 0 (a constant block), as in
+    scikit-image.
+    """
+    scale = levels / (hi - lo)
+    n_off = offsets.shape[0]
+    for b in prange(origins.shape[0]):
+        r0 = origins[b, 0]
+        c0 = origins[b, 1]
+        q = np.empty((size, size), dtype=np.int64)
+        for i in range(size):
+            for j in range(size):
+                v = values[r0 + i, c0 + j]
+                if math.isfinite(v):
+                    x = (v - lo) * scale
+                    q[i, j] = 0 if x < 0.0 else (levels - 1 if x >= levels else int(x))
+                else:
+                    q[i, j] = -1
+        mat = np.empty((levels, levels), dtype=np.float64)
+        for k in range(n_off):
+            dr = offsets[k, 0]
+            dc = offsets[k, 1]
+            mat[:, :] = 0.0
+            total = 0.0
+            for i in range(max(0, -dr), min(size, size - dr)):
+                for j in range(max(0, -dc), min(size, size - dc)):
+                    a = q[i, j]
+                    c = q[i + dr, j + dc]
+                    if a < 0 or c < 0:
+                        continue
+                    mat[a, c] += 1.0
+                    mat[c, a] += 1.0
+                    total += 2.0
+            if total == 0.0:
+                for p in range(6):
+                    out[b, p, k] = np.nan
+                continue
+            contrast = 0.0
+            dissim = 0.0
+            homog = 0.0
+            asm = 0.0
+            mean_i = 0.0
+            mean_j = 0.0
+            for i in range(levels):
+                for j in range(levels):
+                    p_ij = mat[i, j] / total
+                    mat[i, j] = p_ij
+                    d = i - j
+                    contrast += p_ij * d * d
+                    dissim += p_ij * abs(d)
+                    homog += p_ij / (1.0 + d * d)
+                    asm += p_ij * p_ij
+                    mean_i += p_ij * i
+                    mean_j += p_ij * j
+            var_i = 0.0
+            var_j = 0.0
+            cov = 0.0
+            for i in range(levels):
+                for j in range(levels):
+                    p_ij = mat[i, j]
+                    var_i += p_ij * (i - mean_i) ** 2
+                    var_j += p_ij * (j - mean_j) ** 2
+                    cov += p_ij * (i - mean_i) * (j - mean_j)
+            std_i = math.sqrt(var_i)
+            std_j = math.sqrt(var_j)
+            out[b, 0, k] = contrast
+            out[b, 1, k] = dissim
+            out[b, 2, k] = homog
+            out[b, 3, k] = math.sqrt(asm)
+            out[b, 4, k] = 1.0 if (std_i < 1e-15 or std_j < 1e-15) else cov / (std_i * std_j)
+            out[b, 5, k] = asm
+
+
+# --------------------------------------------------------------------------- SIFT
+
+
+@jit(parallel=True)
+def sift_descriptors(patches, size, cells, n_orient, out):
+    """Upright SIFT descriptors (Lowe 2004; OpenCV's ``calcSIFTDescriptor`` layout).
+
+    ``patches`` has shape (n, B+2m, B+2m): every block of side ``size`` = B with a margin
+    of m >= B/(2 cells) + 1 pixels, already smoothed at the descriptor's scale and without
+    NaN. The descriptor window is the block: ``cells`` x ``cells`` cells of B/cells pixels
+    and ``n_orient`` orientation bins; samples up to half a cell beyond the window vote
+    too (trilinear interpolation into the bins), weighted by a Gaussian of sigma = B/2;
+    then L2 normalisation, clipping at 0.2 and renormalisation. A block without gradient
+    gives the zero vector.
+    """
+    n = patches.shape[0]
+    margin = (patches.shape[1] - size) // 2
+    width = size / cells
+    half = (size - 1) / 2.0
+    sig2 = 2.0 * (0.5 * cells) ** 2  # in cell units: sigma = cells / 2 cells = B / 2 px
+    bins_per_rad = n_orient / (2.0 * math.pi)
+    n_out = out.shape[1]
+    for b in prange(n):
+        hist = np.zeros((cells + 2, cells + 2, n_orient + 2), dtype=np.float64)
+        for pr in range(1, size + 2 * margin - 1):
+            # position in cell units relative to the block centre, y down the rows
+            yc = (pr - margin - half) / width
+            rbin = yc + cells / 2.0 - 0.5
+            if rbin <= -1.0 or rbin >= cells:
+                continue
+            for pc in range(1, size + 2 * margin - 1):
+                xc = (pc - margin - half) / width
+                cbin = xc + cells / 2.0 - 0.5
+                if cbin <= -1.0 or cbin >= cells:
+                    continue
+                dx = patches[b, pr, pc + 1] - patches[b, pr, pc - 1]
+                dy = patches[b, pr - 1, pc] - patches[b, pr + 1, pc]  # y up the image
+                mag = math.sqrt(dx * dx + dy * dy)
+                if mag == 0.0:
+                    continue
+                angle = math.atan2(dy, dx)
+                if angle < 0.0:
+                    angle += 2.0 * math.pi
+                obin = angle * bins_per_rad
+                w = mag * math.exp(-(xc * xc + yc * yc) / sig2)
+                r0 = math.floor(rbin)
+                c0 = math.floor(cbin)
+                o0 = math.floor(obin)
+                fr = rbin - r0
+                fc = cbin - c0
+                fo = obin - o0
+                if o0 >= n_orient:
+                    o0 -= n_orient
+                # trilinear votes into hist[r0+1 .. r0+2, c0+1 .. c0+2, o0 .. o0+1]
+                for a in range(2):
+                    wr = w * (fr if a == 1 else 1.0 - fr)
+                    for e in range(2):
+                        wc = wr * (fc if e == 1 else 1.0 - fc)
+                        hist[r0 + 1 + a, c0 + 1 + e, o0] += wc * (1.0 - fo)
+                        hist[r0 + 1 + a, c0 + 1 + e, o0 + 1] += wc * fo
+        # fold the orientation wrap-around and keep the inner cells
+        k = 0
+        for i in range(cells):
+            for j in range(cells):
+                hist[i + 1, j + 1, 0] += hist[i + 1, j + 1, n_orient]
+                for o in range(n_orient):
+                    out[b, k] = hist[i + 1, j + 1, o]
+                    k += 1
+        norm = 0.0
+        for k in range(n_out):
+            norm += out[b, k] ** 2
+        norm = math.sqrt(norm)
+        if norm == 0.0:
+            continue
+        clip = 0.2 * norm
+        norm2 = 0.0
+        for k in range(n_out):
+            v = min(out[b, k], clip)
+            out[b, k] = v
+            norm2 += v * v
+        norm2 = math.sqrt(norm2)
+        for k in range(n_out):
+            out[b, k] /= norm2
