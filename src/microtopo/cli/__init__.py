@@ -70,7 +70,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except Exception as exc:  # an internal fault: keep the traceback, show one line
         with tempfile.NamedTemporaryFile(
-            "w", prefix=f"microtopo-{time.strftime('%Y%m%d-%H%M%S')}-", suffix=".log",
+            "w",
+            prefix=f"microtopo-{time.strftime('%Y%m%d-%H%M%S')}-",
+            suffix=".log",
             delete=False,
         ) as fh:
             traceback.print_exc(file=fh)
