@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-REAL_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"
+#: The real scans: ``$MICROTOPO_REAL_DATA``, else ``../shared/data/real`` beside the checkout.
+REAL_DATA = Path(
+    os.environ.get(
+        "MICROTOPO_REAL_DATA",
+        Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real",
+    )
+)
 
 
 def grid_cloud(

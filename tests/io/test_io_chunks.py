@@ -7,12 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tests.conftest import REAL_DATA
 
 from microtopo import PointCloud
 from microtopo.errors import FileFormatError, InputError
 from microtopo.io import iter_points, read_points, write_points
 
-REAL = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "real"
+REAL = REAL_DATA
 
 
 def _same(chunks: list[PointCloud], whole: PointCloud) -> None:

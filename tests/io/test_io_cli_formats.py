@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tests.conftest import REAL_DATA
 
 from microtopo import PointCloud
 from microtopo.cli import main
@@ -95,11 +96,7 @@ def test_info_reports_faces_and_crs(tmp_path: Path, capsys) -> None:
 
 @pytest.mark.realdata
 def test_info_on_a_vertical_mesh_orients_the_plane_by_its_faces(capsys) -> None:
-    path = (
-        Path(__file__).resolve().parents[2].parent
-        / "shared/data/real"
-        / "montbego-rockart-3dhop/ply_decoded/7_1_8.ply"
-    )
+    path = REAL_DATA / "montbego-rockart-3dhop/ply_decoded/7_1_8.ply"
     if not path.is_file():
         pytest.skip("Mont Bego data not available")
     # the panel is vertical (edge-on from +z): the face winding gives the scanner's side

@@ -17,13 +17,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pcdfactory import make_pcd, pack_rgb
+from tests.conftest import REAL_DATA
 
 from microtopo.errors import MicrotopoError
 from microtopo.io import read_points
 from microtopo.io.las import write_laz
 from microtopo.io.ply import write_ply
 
-REAL = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "real"
+REAL = REAL_DATA
 MAX_SECONDS = 2.0
 SETTINGS = settings(
     derandomize=True,

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import tifffile
-from tests.conftest import rotation
+from tests.conftest import REAL_DATA, rotation
 
 from microtopo import GridSpec, Plane, PointCloud
 from microtopo.io import read_points, write_points
@@ -105,7 +105,7 @@ def test_axis_aligned_grid_uses_pixel_scale_and_tiepoint(tmp_path: Path) -> None
 
 @pytest.mark.realdata
 def test_las_keys_are_copied(tmp_path: Path) -> None:
-    path = Path(__file__).resolve().parents[2].parent / "shared/data/real/lidar-laspy-testdata"
+    path = REAL_DATA / "lidar-laspy-testdata"
     path = path / "autzen_trim.laz"
     if not path.is_file():
         pytest.skip("autzen not available")

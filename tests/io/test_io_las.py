@@ -8,13 +8,14 @@ from pathlib import Path
 import laspy
 import numpy as np
 import pytest
+from tests.conftest import REAL_DATA
 
 from microtopo import PointCloud
 from microtopo.errors import FileFormatError, InputError
 from microtopo.io import iter_points, read_points, write_points
 from microtopo.io.las import las_crs, read_las, read_las_header, write_las, write_laz
 
-REAL = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "real"
+REAL = REAL_DATA
 LIDAR = REAL / "lidar-laspy-testdata"
 
 

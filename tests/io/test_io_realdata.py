@@ -6,10 +6,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tests.conftest import REAL_DATA
 
 from microtopo.io import read_points
 
-REAL = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "real"
+REAL = REAL_DATA
 
 pytestmark = pytest.mark.realdata
 

@@ -2,18 +2,16 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from microtopo import InputError, Plane, PointCloud, extract, rasterize
 from microtopo.raster import _kernels
 from microtopo.raster._rasterize import _barycentric
-from tests.conftest import rotation
+from tests.conftest import REAL_DATA, rotation
 
 FLAT = Plane(origin=[0, 0, 0], e1=[1, 0, 0], e2=[0, 1, 0], normal=[0, 0, 1])
-REAL = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "real"
+REAL = REAL_DATA
 
 
 def grid_mesh(n: int, spacing: float = 1.0, height=None) -> PointCloud:  # type: ignore[no-untyped-def]
