@@ -35,17 +35,25 @@ _LAZY = {
     "TopographyMaps": "microtopo.topography",
     "block_features": "microtopo.features",
     "BlockFeatures": "microtopo.features",
+    "evaluate": "microtopo.learn",
+    "Evaluation": "microtopo.learn",
+    "train": "microtopo.learn",
+    "classify": "microtopo.learn",
+    "load_model": "microtopo.learn",
+    "Model": "microtopo.learn",
 }
-_SUBMODULES = {"datasets", "geometry", "io", "raster", "topography", "viz"}
+_SUBMODULES = {"datasets", "geometry", "io", "learn", "raster", "topography", "viz"}
 
 __all__ = [
     "BlockFeatures",
+    "Evaluation",
     "FileFormatError",
     "GridSpec",
     "InputError",
     "MicrotopoError",
     "MicrotopoIOError",
     "MissingDependencyError",
+    "Model",
     "Plane",
     "PointCloud",
     "Raster",
@@ -54,26 +62,32 @@ __all__ = [
     "__version__",
     "as_cloud",
     "block_features",
+    "classify",
     "datasets",
     "estimate_spacing",
+    "evaluate",
     "extract",
     "fit_plane",
     "geometry",
     "io",
+    "learn",
+    "load_model",
     "masked_gaussian",
     "raster",
     "rasterize",
     "read_points",
     "topography",
+    "train",
     "viz",
     "write_points",
 ]
 
 if TYPE_CHECKING:
-    from . import datasets, geometry, io, raster, topography, viz
+    from . import datasets, geometry, io, learn, raster, topography, viz
     from .features import BlockFeatures, block_features
     from .geometry import fit_plane
     from .io import read_points, write_points
+    from .learn import Evaluation, Model, classify, evaluate, load_model, train
     from .raster import estimate_spacing, rasterize
     from .topography import TopographyMaps, extract, masked_gaussian
 

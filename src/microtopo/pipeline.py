@@ -35,6 +35,24 @@ class ExtractOptions:
     plane_method: str = "lstsq"
     gaussian_method: str = "auto"
     mesh_mode: str | None = None
+    #: Support surface: "plane", "cylinder" or "quadric" (``--support``).
+    support: str = "plane"
+    #: Several scales (``--sigma S1,S2,..``, ``--window W1,W2,..``, ``--multiscale``).
+    sigmas: tuple[float, ...] | None = None
+    windows: tuple[float, ...] | None = None
+    multiscale: bool = False
+    #: ``"auto"``: split into quasi-planar patches (``--patches auto``).
+    patches: str | None = None
+
+    @property
+    def is_multiscale(self) -> bool:
+        """Whether the maps are computed at several scales."""
+        return self.multiscale or self.sigmas is not None or self.windows is not None
+
+    @property
+    def in_memory_only(self) -> bool:
+        """Whether these options need the in-memory extraction (no streaming for them)."""
+        return self.is_multiscale or self.patches is not None or self.support != "plane"
 
     def as_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of :func:`microtopo.extract`."""
@@ -47,6 +65,7 @@ class ExtractOptions:
             "plane_method": self.plane_method,
             "gaussian_method": self.gaussian_method,
             "mesh_mode": self.mesh_mode,
+            "support": self.support,
         }
 
 
@@ -63,6 +82,11 @@ def extract_to_folder(
     units: str | None = None,
     extra_metadata: dict[str, Any] | None = None,
     points_format: str = "ply",
+    chunk_size: int | None = None,
+    tile_size: int | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    zarr: bool = False,
 ) -> Path:
     """Read a cloud (or take one), extract its maps and write them per the output contract.
 
@@ -70,12 +94,48 @@ def extract_to_folder(
     With ``points``, the per-point maps go to ``points.<points_format>`` (``"ply"``,
     ``"las"`` or ``"laz"``). A georeferenced input (``cloud.meta["crs"]``, from LAS/LAZ)
     gets georeferenced maps (see :mod:`microtopo.io.geotiff`).
+
+    Out of core (:mod:`microtopo.scale`): ``chunk_size`` or ``tile_size`` streams the file
+    in bounded memory, ``workers`` (a local cluster) or ``scheduler`` (an address) runs the
+    same stages on Dask. A file whose in-memory extraction would not fit in the available
+    memory is streamed without being asked; ``zarr`` also writes ``maps.zarr`` (out of
+    core). See ``DESIGN.md``, "Scale".
     """
     from .io import read_points
     from .io.maps import POINTS_FORMATS, write_maps
     from .topography import extract
 
     check_output_dir(outdir, overwrite=overwrite)
+    scale_args = (chunk_size, tile_size, workers, scheduler, True if zarr else None)
+    if not isinstance(source, PointCloud) and _out_of_core(
+        source, input_format, scale_args, options
+    ):
+        if options.in_memory_only:
+            from .errors import InputError
+
+            raise InputError(
+                "--support cylinder/quadric, --patches and multi-scale maps need the in-memory "
+                "extraction; they are not available out of core (--chunk-size, --tile-size, "
+                "--workers, --scheduler, or a file too large for memory)"
+            )
+        if points:
+            from .errors import InputError
+
+            raise InputError(
+                "--points is not available with the out-of-core extraction (--chunk-size, "
+                "--tile-size, --workers, --scheduler, --zarr, or a file too large for memory)"
+            )
+        return _extract_out_of_core(
+            source,
+            outdir,
+            options,
+            scale_args,
+            overwrite=overwrite,
+            quiet=quiet,
+            input_format=input_format,
+            units=units,
+            extra_metadata=extra_metadata,
+        )
     if points_format not in POINTS_FORMATS:
         from .errors import InputError
 
@@ -104,6 +164,20 @@ def extract_to_folder(
     log.info("%d points, attributes: %s", len(cloud), ", ".join(cloud.attribute_names()) or "-")
     if cloud.faces is not None:
         log.info("mesh of %d triangles", cloud.n_faces)
+    if options.is_multiscale or options.patches is not None:
+        out = _extract_curved_or_multiscale(
+            cloud,
+            outdir,
+            options,
+            progress.step,
+            points=points,
+            figure=figure,
+            overwrite=overwrite,
+            extra_metadata=extra_metadata,
+            points_format=points_format,
+        )
+        progress.done()
+        return out
     maps = extract(cloud, progress=progress.step, **options.as_kwargs())
     maps.timings["read"] = read_s
     progress.step("writing outputs")
@@ -121,3 +195,138 @@ def extract_to_folder(
     maps.timings["write"] = time.perf_counter() - t
     progress.done()
     return out
+
+
+#: Bytes an in-memory extraction needs per input point (the cloud, per-point buffers and,
+#: at the default resolution of about one point per pixel, the maps).
+IN_MEMORY_BYTES_PER_POINT = 170
+
+
+def _out_of_core(
+    source: str | os.PathLike[str],
+    input_format: str | None,
+    scale_args: tuple[Any, ...],
+    options: ExtractOptions,
+) -> bool:
+    """Whether to extract out of core: asked for, or too large for memory."""
+    if any(a is not None for a in scale_args):
+        return True
+    if getattr(options, "in_memory_only", False):
+        return False
+    from .raster import available_memory
+    from .scale._source import is_mesh_file, point_count
+
+    try:
+        n = point_count(source, input_format)
+        if n is None or is_mesh_file(source, input_format):
+            return False
+    except Exception:  # let the in-memory reader report a bad file
+        return False
+    need = n * IN_MEMORY_BYTES_PER_POINT
+    have = available_memory()
+    if need <= 0.8 * have:
+        return False
+    log.info(
+        "%d points need about %.1f GB in memory, %.1f GB are available: streaming out of core",
+        n,
+        need / 2**30,
+        have / 2**30,
+    )
+    return True
+
+
+def _extract_out_of_core(
+    source: str | os.PathLike[str],
+    outdir: str | os.PathLike[str],
+    options: ExtractOptions,
+    scale_args: tuple[Any, ...],
+    **kwargs: Any,
+) -> Path:
+    import dataclasses
+
+    from .errors import InputError
+    from .scale import ScaleOptions, extract_streaming
+    from .scale._stream import DEFAULT_CHUNK_SIZE, DEFAULT_TILE_SIZE
+
+    if getattr(options, "in_memory_only", False):
+        raise InputError(
+            "curved supports, patches and multi-scale maps are extracted in memory only; "
+            "drop --chunk-size / --tile-size / --workers / --scheduler / --zarr, or those "
+            "options"
+        )
+    chunk_size, tile_size, workers, scheduler, zarr = scale_args
+    kw = options.as_kwargs()
+    up = kw.pop("up")
+    known = {f.name for f in dataclasses.fields(ScaleOptions)}
+    kw = {k: v for k, v in kw.items() if k in known}
+    scale = ScaleOptions(
+        **kw,
+        chunk_size=DEFAULT_CHUNK_SIZE if chunk_size is None else int(chunk_size),
+        tile_size=DEFAULT_TILE_SIZE if tile_size is None else int(tile_size),
+        zarr=bool(zarr),
+    )
+    if workers is None and scheduler is None:
+        return extract_streaming(source, outdir, scale, up=up, **kwargs)
+    from .scale import extract_dask
+
+    return extract_dask(
+        source, outdir, scale, workers=workers, scheduler=scheduler, up=up, **kwargs
+    )
+
+
+def _extract_curved_or_multiscale(
+    cloud: PointCloud,
+    outdir: str | os.PathLike[str],
+    options: ExtractOptions,
+    step: Any,
+    *,
+    points: bool,
+    figure: bool,
+    overwrite: bool,
+    extra_metadata: dict[str, Any] | None,
+    points_format: str,
+) -> Path:
+    """``--patches`` (a mosaic of patch maps) or multi-scale maps (multi-band outputs)."""
+    from .errors import InputError
+
+    kw = options.as_kwargs()
+    if options.patches is not None:
+        from .topography import extract_patches
+
+        if options.is_multiscale:
+            raise InputError("--patches and multi-scale maps cannot be combined yet")
+        if options.patches != "auto":
+            raise InputError(f"--patches must be 'auto', got {options.patches!r}")
+        pm = extract_patches(cloud, patches="auto", progress=step, **kw)
+        step("writing outputs")
+        return pm.save(
+            outdir,
+            overwrite=overwrite,
+            cloud=cloud if points else None,
+            figure=figure,
+            points_format=points_format,
+            extra_metadata=extra_metadata,
+        )
+    from .io.multiscale import write_multiscale
+    from .topography import multiscale
+
+    if figure:
+        raise InputError("--figure is not available with multi-scale maps")
+    del kw["sigma"], kw["window"]
+    sigmas = options.sigmas
+    windows = options.windows
+    if sigmas is None and windows is None:
+        if options.sigma is not None:
+            sigmas = (options.sigma,)
+        elif options.window is not None:
+            windows = (options.window,)
+    ms = multiscale(cloud, sigmas=sigmas, windows=windows, progress=step, **kw)
+    step("writing outputs")
+    return write_multiscale(
+        ms,
+        outdir,
+        overwrite=overwrite,
+        cloud=cloud if points else None,
+        points_format=points_format,
+        extra_metadata=extra_metadata,
+    )

@@ -10,12 +10,15 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import InputError
+
+if TYPE_CHECKING:
+    from .geometry import Support
 
 __all__ = ["GridSpec", "Plane", "PointCloud", "Raster", "as_cloud"]
 
@@ -256,6 +259,9 @@ class Plane:
     method: str = "given"
     n_points: int = 0
 
+    #: The kind of support surface (see :mod:`microtopo.geometry`).
+    kind: ClassVar[str] = "plane"
+
     def __post_init__(self) -> None:
         origin = np.asarray(self.origin, dtype=np.float64).reshape(3)
         e1, e2, n = _unit(self.e1), _unit(self.e2), _unit(self.normal)
@@ -291,6 +297,18 @@ class Plane:
             + v_[..., None] * self.e2
             + h_[..., None] * self.normal
         )
+
+    @property
+    def frame(self) -> Plane:
+        """The plane itself (every support surface has a ``frame``)."""
+        return self
+
+    def distortion(
+        self, u: ArrayLike, v: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(area_scale, length_scale)`` of the map against the plane: both 1."""
+        u_, _ = np.broadcast_arrays(np.asarray(u, float), np.asarray(v, float))
+        return np.ones(u_.shape), np.ones(u_.shape)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready description (as stored in ``metadata.json``)."""
@@ -394,6 +412,11 @@ class Raster:
         How the depths of a pixel were combined (``"nearest"`` for faces: the z-buffer).
     mesh_mode : str
         ``"vertices"`` (points aggregated per pixel) or ``"faces"`` (triangles rasterized).
+    support : Support or None
+        The curved support surface the grid lies on (a
+        :class:`~microtopo.geometry.Cylinder`, :class:`~microtopo.geometry.Quadric` or a
+        patch mosaic); ``None`` for the plane. Grid coordinates ``(u, v)`` and the depth
+        (minus ``h``) are then support coordinates and ``plane`` is ``support.frame``.
     """
 
     grid: GridSpec
@@ -405,8 +428,52 @@ class Raster:
     rgb: NDArray[np.uint8] | None = None
     labels: NDArray[np.int16] | None = None
     mesh_mode: str = "vertices"
+    support: Support | None = None
 
     @property
     def valid(self) -> NDArray[np.bool_]:
         """Pixels that received at least one point (or, for faces, one triangle)."""
         return self.count > 0
+
+    @property
+    def surface(self) -> Support:
+        """The support surface: ``support``, else ``plane``."""
+        return self.plane if self.support is None else self.support
+
+    def pixel_to_world(
+        self, row: ArrayLike, col: ArrayLike, depth: ArrayLike | None = None
+    ) -> NDArray[np.float64]:
+        """World coordinates, shape (..., 3), of pixel centres, on any support.
+
+        With ``depth`` (e.g. ``self.depth[row, col]``), the point at that depth below the
+        support (along its normal); without, the point on the support surface.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> import microtopo
+        >>> g = np.mgrid[0:10, 0:10].reshape(2, -1).T * 1.0
+        >>> r = microtopo.rasterize(np.c_[g, np.full(100, 2.0)], resolution=1.0)
+        >>> r.pixel_to_world(0, 0, r.depth[0, 0]).round(6).tolist()
+        [0.0, 9.0, 2.0]
+        """
+        u, v = self.grid.centre_of(row, col)
+        h = 0.0 if depth is None else -np.asarray(depth, dtype=np.float64)
+        return np.asarray(self.surface.to_world(u, v, h), dtype=np.float64)
+
+    def distortion(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """Per-pixel ``(area_scale, length_scale)`` of the map against the support surface.
+
+        Both are 1 for the plane and a cylinder (isometric unrollings); see
+        :mod:`microtopo.geometry` for the definitions and the quadric's bound. NaN where the
+        support has no surface (between the patches of a mosaic).
+        """
+        u, _ = self.grid.centre_of(0, np.arange(self.grid.cols))
+        _, v = self.grid.centre_of(np.arange(self.grid.rows), 0)
+        area = np.empty(self.grid.shape, dtype=np.float32)
+        length = np.empty(self.grid.shape, dtype=np.float32)
+        step = max(1, (1 << 20) // max(1, self.grid.cols))  # about a million pixels at once
+        for r0 in range(0, self.grid.rows, step):
+            a, s = self.surface.distortion(u[None, :], v[r0 : r0 + step, None])
+            area[r0 : r0 + step], length[r0 : r0 + step] = a, s
+        return area, length

@@ -20,7 +20,7 @@ from collections.abc import Sequence
 from .._version import __version__
 from ..errors import MicrotopoError
 
-SUBCOMMANDS = ("demo", "extract", "features", "info", "synth")
+SUBCOMMANDS = ("classify", "demo", "evaluate", "extract", "features", "info", "synth", "train")
 
 EXIT_OK = 0
 EXIT_INTERNAL = 1

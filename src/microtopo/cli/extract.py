@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
-from ._common import add_verbosity, positive_float, resolution_value, vector3
+from ._common import add_verbosity, positive_float, positive_int, resolution_value, vector3
 
 if TYPE_CHECKING:
     from ..pipeline import ExtractOptions
@@ -23,15 +23,17 @@ def add_extract_options(parser: argparse.ArgumentParser) -> None:
     scale = parser.add_mutually_exclusive_group()
     scale.add_argument(
         "--sigma",
-        type=positive_float,
-        metavar="S",
-        help="Gaussian standard deviation in the cloud's unit",
+        type=positive_floats,
+        metavar="S[,S2,...]",
+        help="Gaussian standard deviation in the cloud's unit; several, comma-separated, give "
+        "multi-scale maps (multi-band TIFFs, one band per sigma)",
     )
     scale.add_argument(
         "--window",
-        type=positive_float,
-        metavar="W",
-        help="Gaussian support in pixels, the paper's W (sigma = W/6); default 62",
+        type=positive_floats,
+        metavar="W[,W2,...]",
+        help="Gaussian support in pixels, the paper's W (sigma = W/6); default 62; several, "
+        "comma-separated, give multi-scale maps",
     )
     parser.add_argument(
         "--aggregate",
@@ -63,14 +65,52 @@ def add_extract_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--overwrite", action="store_true", help="replace an existing OUTDIR")
 
 
+def positive_floats(text: str) -> tuple[float, ...]:
+    """Parse ``X[,Y,...]``: one or more finite numbers > 0 (argparse type)."""
+    return tuple(positive_float(part) for part in text.replace(" ", "").split(","))
+
+
+def add_curved_options(parser: argparse.ArgumentParser) -> None:
+    """``--support``, ``--patches``, ``--multiscale``: curved surfaces and several scales."""
+    group = parser.add_argument_group("curved surfaces and scales")
+    group.add_argument(
+        "--support",
+        choices=("plane", "cylinder", "quadric"),
+        default="plane",
+        help="surface the relief is measured from: the plane (default), a fitted cylinder "
+        "unrolled (arc length x axial length) or a quadric height field unrolled along its "
+        "principal axes; writes area_scale.tif and length_scale.tif (the distortion)",
+    )
+    group.add_argument(
+        "--patches",
+        choices=("auto",),
+        default=None,
+        help="split the surface into quasi-planar patches (normal spread <= 15 degrees), "
+        "each with its own support, and write their maps side by side (patch_id.tif says "
+        "which pixel belongs to which patch)",
+    )
+    group.add_argument(
+        "--multiscale",
+        action="store_true",
+        help="maps at several scales (default W = 15.5, 31, 62, 124 px, or the --sigma / "
+        "--window list) as multi-band TIFFs",
+    )
+
+
 def options_from(args: argparse.Namespace) -> ExtractOptions:
     """The :class:`~microtopo.pipeline.ExtractOptions` of parsed arguments."""
     from ..pipeline import ExtractOptions
 
+    sigmas, windows = args.sigma, args.window
     return ExtractOptions(
         resolution=args.resolution,
-        sigma=args.sigma,
-        window=args.window,
+        sigma=sigmas[0] if sigmas is not None and len(sigmas) == 1 else None,
+        window=windows[0] if windows is not None and len(windows) == 1 else None,
+        sigmas=tuple(sigmas) if sigmas is not None and len(sigmas) > 1 else None,
+        windows=tuple(windows) if windows is not None and len(windows) > 1 else None,
+        multiscale=bool(getattr(args, "multiscale", False)),
+        support=getattr(args, "support", "plane"),
+        patches=getattr(args, "patches", None),
         aggregate=args.aggregate,
         up=args.up,
         plane_method=args.plane_method,
@@ -107,8 +147,49 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="format of the per-point output points.<format> (default: ply); implies --points",
     )
     add_extract_options(parser)
+    add_curved_options(parser)
+    add_scale_options(parser)
     add_verbosity(parser)
     parser.set_defaults(func=run)
+
+
+def add_scale_options(parser: argparse.ArgumentParser) -> None:
+    """Out-of-core options: streaming in bounded memory, or Dask."""
+    group = parser.add_argument_group(
+        "out of core",
+        "stream the file in bounded memory (any of these options; also chosen by itself for "
+        "a file too large for memory); uses the exact Gaussian (4 sigma)",
+    )
+    group.add_argument(
+        "--chunk-size",
+        type=positive_int,
+        metavar="N",
+        help="points read at a time (default 2000000)",
+    )
+    group.add_argument(
+        "--tile-size",
+        type=positive_int,
+        metavar="PX",
+        help="tile side in pixels for filtering and the tiled TIFFs, a multiple of 16 "
+        "(default 1024)",
+    )
+    group.add_argument(
+        "--zarr",
+        action="store_true",
+        help="also write maps.zarr, every map as a Zarr array chunked by tile (needs zarr)",
+    )
+    where = group.add_mutually_exclusive_group()
+    where.add_argument(
+        "--workers",
+        type=positive_int,
+        metavar="N",
+        help="run on Dask: start a local cluster of N worker processes",
+    )
+    where.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on Dask: use the dask.distributed scheduler at ADDRESS (tcp://host:8786)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -125,6 +206,11 @@ def run(args: argparse.Namespace) -> int:
         quiet=args.quiet,
         input_format=args.format,
         units=args.units,
+        chunk_size=args.chunk_size,
+        tile_size=args.tile_size,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        zarr=args.zarr,
     )
     if not args.quiet:
         print(f"maps written to {out}")

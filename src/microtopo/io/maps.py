@@ -17,7 +17,13 @@
 - with ``crs`` (the ``meta["crs"]`` of a georeferenced input): ``metadata.json`` gets a
   ``georeferencing`` entry (the plane-frame -> CRS 4x4 matrix) and, for a near-horizontal
   support plane, every TIFF is a GeoTIFF (see :mod:`microtopo.io.geotiff`);
-- ``overview.png`` (with ``figure=True``): the paper's Fig. 2 panels.
+- ``overview.png`` (with ``figure=True``): the paper's Fig. 2 panels;
+- on a curved support (cylinder, quadric, patch mosaic): ``area_scale.tif`` and
+  ``length_scale.tif``, the per-pixel distortion of the map against the support
+  (:meth:`~microtopo.Raster.distortion`; also in ``maps.npz``); georeferencing is then
+  not written (the grid is not a plane of the CRS);
+- ``extra_maps`` (e.g. ``patch_id`` of a patch mosaic): one more TIFF, PNG and NPZ entry
+  each.
 
 Everything is written into a temporary folder that replaces ``OUTDIR`` only when complete.
 """
@@ -62,6 +68,7 @@ def write_maps(
     extra_metadata: Mapping[str, Any] | None = None,
     points_format: str = "ply",
     crs: Mapping[str, Any] | None = None,
+    extra_maps: Mapping[str, NDArray[Any]] | None = None,
 ) -> Path:
     """Write ``maps`` into ``outdir`` (see the module docstring); returns the folder.
 
@@ -86,7 +93,8 @@ def write_maps(
         )
     geo: dict[str, Any] | None = None
     tags: list[Any] = []
-    if crs is not None:
+    curved = maps.raster.support is not None
+    if crs is not None and not curved:
         geo, tags = georeferencing(maps.plane, maps.grid, crs)
     grid_desc = {
         "grid": maps.grid.to_dict(),
@@ -124,6 +132,15 @@ def write_maps(
             shown = np.where(labels >= 0, labels.astype(float), np.nan)
             write_png(tmp / "labels.png", render(shown, cmap="viridis", limits=(0, 1)))
             files += ["labels.tif", "labels.png"]
+        more = dict(extra_maps or {})
+        if curved:
+            more["area_scale"], more["length_scale"] = maps.raster.distortion()
+        for name, values in more.items():
+            write_tiff(tmp / f"{name}.tif", values, description={"map": name, **grid_desc})
+            shown = np.where(values >= 0, values, np.nan) if name == "patch_id" else values
+            write_png(tmp / f"{name}.png", render_map(name, np.asarray(shown, dtype=float)))
+            arrays[name] = values
+            files += [f"{name}.tif", f"{name}.png"]
         write_arrays(tmp / "maps.npz", arrays, compress=True)
         files.append("maps.npz")
         if cloud is not None:

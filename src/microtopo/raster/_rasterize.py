@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 import math
 import os
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numba
 import numpy as np
@@ -15,6 +15,9 @@ from ..errors import InputError, ResourceError
 from ..types import LABEL_NONE, GridSpec, Plane, PointCloud, Raster, as_cloud
 from . import _kernels
 from ._spacing import estimate_spacing
+
+if TYPE_CHECKING:
+    from ..geometry import Support
 
 log = logging.getLogger("microtopo")
 
@@ -98,6 +101,7 @@ def rasterize(
     aggregate: Aggregate = "mean",
     up: ArrayLike | None = None,
     mesh_mode: MeshMode | None = None,
+    support: Support | None = None,
 ) -> Raster:
     """Project points orthographically onto the support plane and aggregate them per pixel.
 
@@ -121,6 +125,14 @@ def rasterize(
     mesh_mode : {"faces", "vertices"}, optional
         For a mesh: ``"faces"`` (the default when the cloud has faces) rasterizes the
         triangles; ``"vertices"`` treats the vertices as a point cloud.
+    support : Support, optional
+        A curved support surface (:class:`~microtopo.geometry.Cylinder`,
+        :class:`~microtopo.geometry.Quadric`, see :func:`~microtopo.geometry.resolve_support`)
+        instead of the plane: the points are expressed in its coordinates ``(u, v, h)``
+        (:func:`~microtopo.geometry.unroll`) and aggregated as above, so the grid lies on
+        the unrolled support and the depth is measured along its normal. The result's
+        ``support`` is set and its ``plane`` is ``support.frame``. A plane given here is
+        used as ``plane``.
 
     Returns
     -------
@@ -173,6 +185,11 @@ def rasterize(
     cloud = as_cloud(cloud)
     if len(cloud) < 3:
         raise InputError(f"rasterizing needs at least 3 points, got {len(cloud)}")
+    if support is not None:
+        if isinstance(support, Plane):
+            plane = support
+        else:
+            return _rasterize_on_support(cloud, support, resolution, aggregate, mesh_mode, plane)
     if aggregate not in AGGREGATES:
         raise InputError(f"aggregate must be one of {', '.join(AGGREGATES)}; got {aggregate!r}")
     mode = _mesh_mode(cloud, mesh_mode)
@@ -227,6 +244,28 @@ def rasterize(
         rgb=rgb,
         labels=labels,
     )
+
+
+def _rasterize_on_support(
+    cloud: PointCloud,
+    support: Support,
+    resolution: float | None,
+    aggregate: Aggregate,
+    mesh_mode: MeshMode | None,
+    plane: Plane | None,
+) -> Raster:
+    """Rasterize the cloud expressed in the coordinates of a curved support."""
+    import dataclasses
+
+    from ..geometry import UNROLLED_FRAME, unroll
+
+    if plane is not None:
+        raise InputError("give a plane or a curved support, not both")
+    flat = unroll(cloud, support)
+    raster = rasterize(
+        flat, plane=UNROLLED_FRAME, resolution=resolution, aggregate=aggregate, mesh_mode=mesh_mode
+    )
+    return dataclasses.replace(raster, plane=support.frame, support=support)
 
 
 def _mesh_mode(cloud: PointCloud, mesh_mode: str | None) -> str:

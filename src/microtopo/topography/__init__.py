@@ -2,12 +2,20 @@
 
 from ._gaussian import gaussian, masked_gaussian
 from ._maps import DEFAULT_WINDOW_PX, MAP_NAMES, TopographyMaps, extract
+from ._multiscale import DEFAULT_WINDOWS_PX, SCALE_MAPS, MultiScaleMaps, multiscale
+from ._patches import PatchMaps, extract_patches
 
 __all__ = [
+    "DEFAULT_WINDOWS_PX",
     "DEFAULT_WINDOW_PX",
     "MAP_NAMES",
+    "SCALE_MAPS",
+    "MultiScaleMaps",
+    "PatchMaps",
     "TopographyMaps",
     "extract",
+    "extract_patches",
     "gaussian",
     "masked_gaussian",
+    "multiscale",
 ]

@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._version import __version__
 from ..errors import InputError
+from ..geometry._support import Support, is_curved
 from ..types import GridSpec, Plane, PointCloud, Raster, as_cloud
 from . import _kernels
 from ._gaussian import RECURSIVE_MIN_SIGMA, GaussianMethod, filter_into
@@ -33,6 +34,10 @@ LOG_FLOOR_FRACTION = 1e-3
 #: Empty pixels get smoothed values where the coverage is at least this fraction of the
 #: typical (median) coverage of the pixels with data.
 MIN_COVERAGE = 0.5
+#: The median coverage is taken over every ``size // COVERAGE_SAMPLE``-th pixel (flat index)
+#: that has data: a fixed sample of the grid, which tiled and streamed extractions
+#: (:mod:`microtopo.scale`) collect tile by tile and so reproduce exactly.
+COVERAGE_SAMPLE = 200_000
 
 #: How the resolution was chosen, as recorded in ``metadata.json``.
 SPACING_SOURCES = {
@@ -204,6 +209,7 @@ class TopographyMaps:
             "pixels_total": int(valid.size),
             "has_rgb": self.raster.rgb is not None,
             "has_labels": self.raster.labels is not None,
+            **support_metadata(self.raster),
             "timings": dict(self.timings),
         }
 
@@ -221,6 +227,39 @@ class TopographyMaps:
         return write_maps(self, outdir, overwrite=overwrite, cloud=cloud, figure=figure)
 
 
+def support_metadata(raster: Raster) -> dict[str, Any]:
+    """``support`` and ``distortion`` entries of ``metadata.json`` (statistics of
+    :meth:`~microtopo.Raster.distortion` over the pixels with data)."""
+    definition = (
+        "area_scale = surface area of the support per unit map area; length_scale = the "
+        "largest factor by which a length on the support differs from its length on the map "
+        "(>= 1); both 1 for an isometric unrolling (plane, cylinder)"
+    )
+    if raster.support is None:
+        one = {"min": 1.0, "max": 1.0, "mean": 1.0}
+        return {
+            "support": {"kind": "plane"},
+            "distortion": {"area_scale": one, "length_scale": dict(one), "definition": definition},
+        }
+    area, length = raster.distortion()
+    valid = raster.count > 0
+
+    def stats(values: NDArray[np.float32]) -> dict[str, float | None]:
+        vals = values[valid & np.isfinite(values)].astype(np.float64)
+        if vals.size == 0:
+            return {"min": None, "max": None, "mean": None}
+        return {"min": float(vals.min()), "max": float(vals.max()), "mean": float(vals.mean())}
+
+    return {
+        "support": raster.support.to_dict(),
+        "distortion": {
+            "area_scale": stats(area),
+            "length_scale": stats(length),
+            "definition": definition,
+        },
+    }
+
+
 def _sigma_px(sigma: float | None, window: float | None, resolution: float) -> float:
     if sigma is not None and window is not None:
         raise InputError("give sigma (cloud units) or window (pixels), not both")
@@ -233,6 +272,79 @@ def _sigma_px(sigma: float | None, window: float | None, resolution: float) -> f
     if not (math.isfinite(sigma) and sigma > 0):
         raise InputError(f"sigma must be a finite length > 0 (cloud units), got {sigma}")
     return float(sigma) / resolution
+
+
+def detrend(
+    depth: NDArray[np.floating],
+    count: NDArray[np.integer],
+    coverage: NDArray[np.floating],
+    num: NDArray[np.floating],
+    min_coverage: float,
+    smoothed: NDArray[np.floating],
+    topography: NDArray[np.floating],
+) -> float:
+    """D^ = num / coverage and T = D - D^ into ``smoothed`` and ``topography``.
+
+    ``coverage`` is G*M and ``num`` G*(D M) at one sigma; empty pixels keep D^ where the
+    coverage is at least ``min_coverage`` times its median over the pixels with data
+    (sampled every ``size // COVERAGE_SAMPLE`` pixels). Returns that threshold.
+    """
+    stride = max(1, coverage.size // COVERAGE_SAMPLE)
+    cov_sample = coverage.ravel()[::stride][count.ravel()[::stride] > 0]
+    threshold = min_coverage * float(np.median(cov_sample)) if cov_sample.size else 0.0
+    _kernels.topography(depth, coverage, num, threshold, smoothed, topography)
+    return threshold
+
+
+def enhance_maps(
+    topography: NDArray[np.floating],
+    coverage: NDArray[np.floating],
+    smoothed: NDArray[np.floating],
+    sigma_px: float,
+    method: str,
+    floor: float,
+    work: NDArray[np.floating],
+    scratch: NDArray[np.floating],
+    filtered: NDArray[np.floating],
+    out: tuple[NDArray[np.floating], ...],
+) -> None:
+    """Smoothed and log valley and peak maps of T at one sigma (two filters).
+
+    ``out`` = (valleys_smoothed, peaks_smoothed, valleys, peaks); ``work``, ``scratch``
+    and ``filtered`` are buffers of the map's shape, overwritten.
+    """
+    vs, ps, valleys, peaks = out
+    for sign, sm, logmap in ((1.0, vs, valleys), (-1.0, ps, peaks)):
+        _kernels.positive_part(topography, sign, work)  # Tv, then Tp (NaN = no data)
+        filter_into(work, sigma_px, method, filtered, scratch)
+        _kernels.enhance(filtered, coverage, smoothed, floor, sm, logmap)
+
+
+def _extract_on_support(
+    cloud: PointCloud,
+    support: Any,
+    step: Callable[[str], None],
+    *,
+    up: ArrayLike | None,
+    plane: Plane | None,
+    plane_method: str,
+    **options: Any,
+) -> TopographyMaps:
+    """:func:`extract` on a curved support: the same stages on the unrolled cloud."""
+    import dataclasses
+
+    from ..geometry import UNROLLED_FRAME, resolve_support, unroll
+
+    t0 = time.perf_counter()
+    step(f"fitting the support surface ({support if isinstance(support, str) else 'given'})")
+    surface = resolve_support(cloud, support, up=up, plane=plane, plane_method=plane_method)
+    log.info("support: %s, rms %.4g", surface.kind, getattr(surface, "rms", math.nan))
+    fit_s = time.perf_counter() - t0
+    maps = extract(unroll(cloud, surface), plane=UNROLLED_FRAME, **options)
+    timings = {"support": fit_s, **maps.timings}
+    timings["total"] = time.perf_counter() - t0
+    raster = dataclasses.replace(maps.raster, plane=surface.frame, support=surface)
+    return dataclasses.replace(maps, raster=raster, timings=timings)
 
 
 def extract(
@@ -250,6 +362,7 @@ def extract(
     min_coverage: float = MIN_COVERAGE,
     progress: Callable[[str], None] | None = None,
     mesh_mode: str | None = None,
+    support: str | Support | None = None,
 ) -> TopographyMaps:
     """Extract the topography maps and enhanced topography maps of a point cloud.
 
@@ -293,6 +406,15 @@ def extract(
         For a mesh (a cloud with ``faces``): rasterize its triangles (``"faces"``, the
         default for meshes: no holes inside the mesh) or treat its vertices as points
         (see :func:`~microtopo.rasterize`).
+    support : {"plane", "cylinder", "quadric"} or Support, optional
+        The surface the relief is measured from (default: the plane). ``"cylinder"`` fits
+        a cylinder (:func:`~microtopo.geometry.fit_cylinder`) and unrolls it (arc length x
+        axial length, exact for a cylinder); ``"quadric"`` fits a quadratic height field
+        over the plane (:func:`~microtopo.geometry.fit_quadric`, unrolled along its
+        principal axes with a bounded distortion). The maps then lie on the unrolled
+        support and the depth is measured along its normal; ``raster.support`` holds the
+        surface and ``raster.distortion()`` its per-pixel distortion. ``plane`` and
+        ``plane_method`` give the quadric's base plane.
 
     Returns
     -------
@@ -321,6 +443,26 @@ def extract(
     if not 0.0 <= min_coverage <= 1.0:
         raise InputError(f"min_coverage must be within [0, 1], got {min_coverage}")
     step = progress or (lambda _stage: None)
+    if isinstance(support, Plane):
+        plane = support
+    elif is_curved(support):
+        return _extract_on_support(
+            cloud,
+            support,
+            step,
+            up=up,
+            plane=plane,
+            plane_method=plane_method,
+            resolution=resolution,
+            sigma=sigma,
+            window=window,
+            aggregate=aggregate,
+            gaussian_method=gaussian_method,
+            log_floor=log_floor,
+            min_coverage=min_coverage,
+            progress=progress,
+            mesh_mode=mesh_mode,
+        )
     if plane is None:
         step("fitting the support plane")
         plane = fit_plane(cloud, method=plane_method, up=up)  # type: ignore[arg-type]
@@ -390,20 +532,25 @@ def extract(
     _kernels.valid_mask(raster.count, work)
     filter_into(work, sigma_px, method, coverage, scratch)
     filter_into(depth, sigma_px, method, num, scratch)  # NaN counts as zero: G * (D M)
-    stride = max(1, coverage.size // 200_000)
-    cov_sample = coverage.ravel()[::stride][raster.count.ravel()[::stride] > 0]
-    threshold = min_coverage * float(np.median(cov_sample)) if cov_sample.size else 0.0
     smoothed, topography = buffer(), buffer()
-    _kernels.topography(depth, coverage, num, threshold, smoothed, topography)
+    detrend(depth, raster.count, coverage, num, min_coverage, smoothed, topography)
     timings["smooth"] = time.perf_counter() - t
 
     t = time.perf_counter()
     step("enhancing valleys and peaks")
     valleys_smoothed, peaks_smoothed, valleys, peaks = buffer(), buffer(), buffer(), buffer()
-    for sign, sm, logmap in ((1.0, valleys_smoothed, valleys), (-1.0, peaks_smoothed, peaks)):
-        _kernels.positive_part(topography, sign, work)  # Tv, then Tp (NaN = no data)
-        filter_into(work, sigma_px, method, num, scratch)
-        _kernels.enhance(num, coverage, smoothed, floor, sm, logmap)
+    enhance_maps(
+        topography,
+        coverage,
+        smoothed,
+        sigma_px,
+        method,
+        floor,
+        work,
+        scratch,
+        num,
+        (valleys_smoothed, peaks_smoothed, valleys, peaks),
+    )
     del work, scratch, num
     timings["enhance"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0

@@ -1,0 +1,264 @@
+"""Benchmark: out-of-core extraction (streaming and Dask) of a large scan on disk.
+
+Generates scan-like point files (a tilted, bent, jittered grid with micro-relief, written in
+scan order, coordinates far from the origin) as binary PLY and LAZ, then extracts them in
+child processes and prints, per run, the wall time, points per second and the peak resident
+memory of the process (and, for Dask, of its worker processes):
+
+- streaming on the large PLY (target: peak RSS <= 2 GB whatever the number of points);
+- streaming on the LAZ;
+- in memory (``gaussian_method="exact"``, the filter the out-of-core paths use) and
+  streaming on the largest size that fits in memory, with the max |difference| / range of
+  every map between the two (target <= 1e-6);
+- Dask ``LocalCluster`` with 1 and 2 worker processes on the large PLY.
+
+    python benchmarks/bench_scale.py [--points 200000000] [--laz-points 20000000]
+        [--inmem-points 30000000] [--dask 1 2] [--workdir /tmp/microtopo-bench-scale]
+
+Files are generated once per size and kept in ``--workdir`` (``--clean`` removes them). Each
+measurement runs in a fresh child process, so the peak RSS is that of the extraction alone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import resource
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+SPACING = 0.05  # mm: a rock panel scanned at 0.05 mm
+
+
+def surface_rows(n_points: int, rows_per_block: int, seed: int = 0):
+    """Blocks of (x, y, z) world points of a scan of ``n_points``, in scan (row) order."""
+    side = math.isqrt(n_points - 1) + 1
+    rng = np.random.default_rng(seed)
+    a, b = np.radians(25.0), np.radians(10.0)
+    rot = np.array([[np.cos(b), -np.sin(b), 0], [np.sin(b), np.cos(b), 0], [0, 0, 1.0]]) @ np.array(
+        [[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]]
+    )
+    done = 0
+    width = side * SPACING
+    for j0 in range(0, side, rows_per_block):
+        j = np.arange(j0, min(side, j0 + rows_per_block), dtype=np.float64)
+        ii, jj = np.meshgrid(np.arange(side, dtype=np.float64), j)
+        ii, jj = ii.ravel(), jj.ravel()
+        take = min(ii.size, n_points - done)
+        if take <= 0:
+            return
+        ii, jj = ii[:take], jj[:take]
+        x = (ii + rng.uniform(-0.3, 0.3, take)) * SPACING
+        y = (jj + rng.uniform(-0.3, 0.3, take)) * SPACING
+        z = 0.02 * ((x - width / 2) ** 2) / width + 0.3 * np.sin(x / 7.0) * np.cos(y / 9.0)
+        z += 0.05 * np.sin(2 * np.pi * x / 1.5) * np.exp(-(((y % 40.0) - 20.0) ** 2) / 8.0)
+        z += 0.01 * rng.standard_normal(take)
+        xyz = np.empty((take, 3))
+        for k in range(3):
+            xyz[:, k] = rot[k, 0] * x + rot[k, 1] * y + rot[k, 2] * z + 1.0e5 * (k + 1)
+        done += take
+        yield xyz
+
+
+def make_ply(path: Path, n_points: int) -> None:
+    header = (
+        "ply\nformat binary_little_endian 1.0\ncomment units mm\n"
+        f"element vertex {n_points}\nproperty double x\nproperty double y\nproperty double z\n"
+        "end_header\n"
+    ).encode()
+    tmp = path.with_suffix(".partial")
+    with open(tmp, "wb") as f:
+        f.write(header)
+        for xyz in surface_rows(n_points, max(1, 4_000_000 // (math.isqrt(n_points) + 1))):
+            f.write(np.ascontiguousarray(xyz).tobytes())
+    os.replace(tmp, path)
+
+
+def make_laz(path: Path, n_points: int) -> None:
+    import laspy
+
+    header = laspy.LasHeader(point_format=6, version="1.4")
+    header.scales = np.array([1e-4, 1e-4, 1e-4])
+    header.offsets = np.array([1.0e5, 2.0e5, 3.0e5])
+    tmp = path.with_suffix(".partial.laz")
+    with laspy.open(tmp, mode="w", header=header, do_compress=True) as writer:
+        for xyz in surface_rows(n_points, max(1, 2_000_000 // (math.isqrt(n_points) + 1))):
+            rec = laspy.ScaleAwarePointRecord.zeros(len(xyz), header=header)
+            rec.x, rec.y, rec.z = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+            writer.write_points(rec)
+    os.replace(tmp, path)
+
+
+def ensure(path: Path, n_points: int, kind: str) -> Path:
+    if not path.exists():
+        t = time.perf_counter()
+        (make_ply if kind == "ply" else make_laz)(path, n_points)
+        print(
+            f"generated {path.name}: {n_points / 1e6:.0f} M points, "
+            f"{path.stat().st_size / 2**30:.2f} GiB, {time.perf_counter() - t:.0f} s",
+            flush=True,
+        )
+    return path
+
+
+# ------------------------------------------------------------------------------ children
+
+
+def child(args: argparse.Namespace) -> None:
+    """Run one extraction in this process and print a JSON line with the measurements."""
+    import microtopo
+    from microtopo.scale import ScaleOptions, extract_dask, extract_streaming
+
+    out = Path(args.out)
+    shutil.rmtree(out, ignore_errors=True)
+    t = time.perf_counter()
+    options = ScaleOptions(chunk_size=args.chunk_size, tile_size=args.tile_size)
+    if args.child == "stream":
+        extract_streaming(args.input, out, options, quiet=True)
+    elif args.child == "dask":
+        extract_dask(args.input, out, options, workers=args.workers, quiet=True)
+    else:
+        from microtopo.pipeline import ExtractOptions, extract_to_folder
+
+        extract_to_folder(args.input, out, ExtractOptions(gaussian_method="exact"), quiet=True)
+    wall = time.perf_counter() - t
+    meta = json.loads((out / "metadata.json").read_text())
+    self_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    kids_rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
+    print(
+        json.dumps(
+            {
+                "wall_s": wall,
+                "n_points": meta["n_points"],
+                "grid": [meta["grid"]["rows"], meta["grid"]["cols"]],
+                "peak_rss": self_rss,
+                "peak_rss_workers": kids_rss,
+                "timings": meta.get("timings", {}),
+                "version": microtopo.__version__,
+            }
+        )
+    )
+
+
+def run_child(mode: str, src: Path, out: Path, args: argparse.Namespace, **extra: object) -> dict:
+    cmd = [
+        sys.executable,
+        __file__,
+        "--child",
+        mode,
+        "--input",
+        str(src),
+        "--out",
+        str(out),
+        "--chunk-size",
+        str(args.chunk_size),
+        "--tile-size",
+        str(args.tile_size),
+    ]
+    for k, v in extra.items():
+        cmd += [f"--{k.replace('_', '-')}", str(v)]
+    res = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if res.returncode != 0:
+        raise SystemExit(f"{mode} on {src.name} failed:\n{res.stderr[-3000:]}")
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def report(label: str, r: dict) -> None:
+    rate = r["n_points"] / r["wall_s"]
+    extra = ""
+    if r.get("peak_rss_workers"):
+        extra = f", worker peak RSS {r['peak_rss_workers'] / 2**30:.2f} GiB"
+    print(
+        f"{label:<34} {r['n_points'] / 1e6:7.1f} M pts  grid {r['grid'][0]} x {r['grid'][1]}  "
+        f"{r['wall_s']:7.1f} s  {rate / 1e6:6.2f} M pts/s  peak RSS "
+        f"{r['peak_rss'] / 2**30:.2f} GiB{extra}",
+        flush=True,
+    )
+    stages = {k: round(v, 1) for k, v in r.get("timings", {}).items() if isinstance(v, float)}
+    if stages:
+        print(f"  stages (s): {stages}", flush=True)
+
+
+def compare(a: Path, b: Path) -> dict[str, float]:
+    from microtopo.io.tiff import read_tiff
+
+    out = {}
+    for name in ("depth", "smoothed", "topography", "valleys", "peaks", "coverage", "count"):
+        x, _ = read_tiff(a / f"{name}.tif")
+        y, _ = read_tiff(b / f"{name}.tif")
+        x, y = x.astype(np.float64), y.astype(np.float64)
+        if not np.array_equal(np.isnan(x), np.isnan(y)):
+            out[name] = math.inf
+            continue
+        rng = float(np.nanmax(y) - np.nanmin(y)) or 1.0
+        out[name] = float(np.nanmax(np.abs(x - y))) / rng
+        del x, y
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--points", type=float, default=200e6)
+    ap.add_argument("--laz-points", type=float, default=20e6)
+    ap.add_argument("--inmem-points", type=float, default=30e6)
+    ap.add_argument("--dask", type=int, nargs="*", default=[1, 2])
+    ap.add_argument("--dask-points", type=float, default=None, help="default: --points")
+    ap.add_argument("--chunk-size", type=int, default=2_000_000)
+    ap.add_argument("--tile-size", type=int, default=1024)
+    ap.add_argument("--workdir", default="/tmp/microtopo-bench-scale")
+    ap.add_argument("--clean", action="store_true", help="remove the generated files at the end")
+    ap.add_argument("--skip", nargs="*", default=[], help="stream laz inmem dask")
+    ap.add_argument("--child", help=argparse.SUPPRESS)
+    ap.add_argument("--input", help=argparse.SUPPRESS)
+    ap.add_argument("--out", help=argparse.SUPPRESS)
+    ap.add_argument("--workers", type=int, default=1, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child:
+        child(args)
+        return
+    work = Path(args.workdir)
+    work.mkdir(parents=True, exist_ok=True)
+    n = int(args.points)
+    print(f"microtopo out-of-core benchmark, {os.cpu_count()} cores, workdir {work}", flush=True)
+    big = ensure(work / f"scan_{n // 10**6}M.ply", n, "ply")
+    if "stream" not in args.skip:
+        report("streaming, binary PLY", run_child("stream", big, work / "out_stream", args))
+    if "laz" not in args.skip:
+        m = int(args.laz_points)
+        laz = ensure(work / f"scan_{m // 10**6}M.laz", m, "laz")
+        report("streaming, LAZ", run_child("stream", laz, work / "out_laz", args))
+    if "inmem" not in args.skip:
+        m = int(args.inmem_points)
+        mid = ensure(work / f"scan_{m // 10**6}M.ply", m, "ply")
+        mem = run_child("inmem", mid, work / "out_inmem", args)
+        report("in memory (exact Gaussian), PLY", mem)
+        st = run_child("stream", mid, work / "out_stream_mid", args)
+        report("streaming, same PLY", st)
+        print(f"  streaming / in-memory time: {st['wall_s'] / mem['wall_s']:.2f}x", flush=True)
+        diffs = compare(work / "out_stream_mid", work / "out_inmem")
+        print(
+            "  max |streaming - in memory| / range: "
+            + ", ".join(f"{k} {v:.1e}" for k, v in diffs.items()),
+            flush=True,
+        )
+    if "dask" not in args.skip:
+        dn = int(args.dask_points or args.points)
+        src = ensure(work / f"scan_{dn // 10**6}M.ply", dn, "ply")
+        for w in args.dask:
+            r = run_child("dask", src, work / f"out_dask{w}", args, workers=w)
+            report(f"dask LocalCluster, {w} worker(s)", r)
+    for out in work.glob("out_*"):
+        shutil.rmtree(out, ignore_errors=True)
+    if args.clean:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,81 @@
+"""``microtopo classify MODEL INPUT -o OUTDIR``: engraving probability maps of a new scan."""
+
+from __future__ import annotations
+
+import argparse
+
+from ._common import add_verbosity, positive_float, vector3
+
+
+def _probability(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a probability between 0 and 1, got {text!r}")
+    return value
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "classify",
+        help="find engravings on a scan with a trained model",
+        description="Extract the scan at the model's resolution and sigma, classify blocks "
+        "placed every STRIDE, and write per-pixel engraving probability and label maps "
+        "(probability.tif, labels.tif, PNG renders, overlay.png on the shaded relief, "
+        "metadata.json; points.ply with --points). A scan the model cannot describe (other "
+        "unit, point spacing, no colours for a colour model) is refused. The model file is "
+        "a pickle: load only files you trust.",
+    )
+    parser.add_argument("model", metavar="MODEL", help="a model written by 'microtopo train'")
+    parser.add_argument("input", metavar="INPUT", help="the scan (any point-cloud format)")
+    parser.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="output folder")
+    parser.add_argument(
+        "--points",
+        action="store_true",
+        help="also write points.ply: every point with its probability and label",
+    )
+    parser.add_argument(
+        "--threshold",
+        type=_probability,
+        default=0.5,
+        metavar="P",
+        help="label a pixel engraved where its probability is at least P (default: 0.5)",
+    )
+    parser.add_argument(
+        "--stride",
+        type=positive_float,
+        metavar="S",
+        help="step between blocks in the cloud's unit (default: half the model's block)",
+    )
+    parser.add_argument(
+        "--up",
+        type=vector3,
+        metavar="X,Y,Z",
+        help="direction out of the surface, toward the scanner (default: +z)",
+    )
+    parser.add_argument("--units", help="length unit of the scan's coordinates, if not stored")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing OUTDIR")
+    add_verbosity(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..learn import classify_to_folder
+
+    out = classify_to_folder(
+        args.model,
+        args.input,
+        args.output,
+        points=args.points,
+        stride=args.stride,
+        threshold=args.threshold,
+        up=args.up,
+        units=args.units,
+        overwrite=args.overwrite,
+        quiet=args.quiet,
+    )
+    if not args.quiet:
+        print(f"maps written to {out}")
+    return 0

@@ -1,0 +1,248 @@
+"""``microtopo evaluate DATASET -o REPORT``: the paper's evaluation protocol, end to end."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from typing import Any
+
+from ._common import add_verbosity, positive_float, positive_int, resolution_value
+
+log = logging.getLogger("microtopo")
+
+
+def nonnegative_float(text: str) -> float:
+    """Parse a finite number >= 0 (argparse type)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (value >= 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return value
+
+
+def jobs(text: str) -> int:
+    """Parse ``--jobs``: an integer >= 1, or -1 for every core (argparse type)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 1 and value != -1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1 or -1, got {text!r}")
+    return value
+
+
+def add_classifier_options(parser: argparse.ArgumentParser) -> None:
+    """``--classifier`` and its parameters (shared by ``evaluate`` and ``train``)."""
+    group = parser.add_argument_group("classifier")
+    group.add_argument(
+        "--classifier",
+        default="rusboost",
+        metavar="NAME",
+        help="rusboost (default: RUSBoost of depth-3 trees without early termination), "
+        "imblearn-rusboost, hgb (gradient boosting with balanced class weights), "
+        "balanced-rf",
+    )
+    group.add_argument(
+        "--n-estimators",
+        type=positive_int,
+        metavar="N",
+        help="boosting rounds / trees (default: the classifier's, 50 for rusboost)",
+    )
+    group.add_argument(
+        "--learning-rate",
+        type=positive_float,
+        metavar="LR",
+        help="learning rate of the boosting classifiers (default: 0.5 for rusboost)",
+    )
+    group.add_argument(
+        "--max-depth",
+        type=positive_int,
+        metavar="D",
+        help="depth of the trees (default: 3 for rusboost)",
+    )
+    group.add_argument("--seed", type=int, default=0, metavar="S", help="seed (default: 0)")
+
+
+def classifier_params(args: argparse.Namespace) -> dict[str, Any]:
+    """The classifier parameters given on the command line."""
+    params: dict[str, Any] = {}
+    if args.n_estimators is not None:
+        key = "max_iter" if args.classifier == "hgb" else "n_estimators"
+        params[key] = args.n_estimators
+    if args.learning_rate is not None:
+        params["learning_rate"] = args.learning_rate
+    if args.max_depth is not None:
+        # imbalanced-learn's RUSBoost takes the depth of its trees through its estimator
+        key = "estimator__max_depth" if args.classifier == "imblearn-rusboost" else "max_depth"
+        params[key] = args.max_depth
+    return params
+
+
+def add_extraction_options(parser: argparse.ArgumentParser) -> None:
+    """Resolution and Gaussian of the data set's extraction (shared with ``train``)."""
+    group = parser.add_argument_group("extraction (the same for every surface)")
+    group.add_argument(
+        "--resolution",
+        type=resolution_value,
+        metavar="R",
+        help="pixel size in the clouds' unit, or 'mean' / 'nn' (default: the median of the "
+        "surfaces' estimated mean point spacings)",
+    )
+    scale = group.add_mutually_exclusive_group()
+    scale.add_argument(
+        "--sigma",
+        type=positive_float,
+        metavar="S",
+        help="Gaussian standard deviation in the clouds' unit",
+    )
+    scale.add_argument(
+        "--window",
+        type=positive_float,
+        metavar="W",
+        help="Gaussian support in pixels, the paper's W (sigma = W/6); default 62",
+    )
+    group.add_argument(
+        "--block",
+        type=positive_float,
+        metavar="B",
+        help="block side in the clouds' unit (default: 3 mm)",
+    )
+
+
+def extract_options(args: argparse.Namespace) -> Any:
+    """The :class:`~microtopo.pipeline.ExtractOptions` of the parsed arguments."""
+    from ..pipeline import ExtractOptions
+
+    return ExtractOptions(resolution=args.resolution, sigma=args.sigma, window=args.window)
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "evaluate",
+        help="the paper's evaluation: representations x features, grouped CV, significance",
+        description="Run the ICIP 2015 paper's experiment on a labelled data set: extract "
+        "every surface once, compute the block features of every method (by default the "
+        "paper's grid: color, depth, dgm, etm x lbp, sift, hog, glcm; etm x ghs, sf, ghs+sf), "
+        "cross-validate each on the training surfaces with spatially grouped folds, score it "
+        "once on the test surfaces, and compare the best method with every other (Fisher's "
+        "randomisation test and the paired t-test). Writes results.csv, summary.md, "
+        "summary.csv, significance.csv, boxplot.png, folds.csv, timings.json and "
+        "evaluation.json into REPORT.",
+    )
+    parser.add_argument(
+        "dataset",
+        metavar="DATASET",
+        help="a folder written by 'microtopo synth' (dataset.json + surface_XX.ply), or a "
+        "folder of labelled point clouds (one surface per file, sorted by name)",
+    )
+    parser.add_argument("-o", "--output", required=True, metavar="REPORT", help="output folder")
+    grid = parser.add_argument_group("methods")
+    grid.add_argument(
+        "--methods",
+        nargs="+",
+        metavar="M",
+        help="methods REP:FEATURE[,REP:FEATURE...] (parts concatenated), 'paper' for the "
+        "paper's grid; e.g. --methods paper etm:ghs+sf,topography:areal",
+    )
+    grid.add_argument(
+        "--representations",
+        nargs="+",
+        metavar="R",
+        help="restrict the grid to these representations (color depth dgm etm etm_valleys "
+        "etm_peaks topography)",
+    )
+    grid.add_argument(
+        "--features",
+        nargs="+",
+        metavar="F",
+        help="restrict the grid to these features (lbp sift hog glcm ghs sf ghs+sf areal); "
+        "with --representations too and no such pair in the grid: their product",
+    )
+    proto = parser.add_argument_group("protocol")
+    proto.add_argument(
+        "--folds",
+        type=positive_int,
+        default=10,
+        metavar="K",
+        help="cross-validation folds on the training surfaces (default: 10)",
+    )
+    proto.add_argument(
+        "--test",
+        nargs="+",
+        metavar="SURFACE",
+        help="test surfaces by name, file name or index (default: the last surface)",
+    )
+    proto.add_argument(
+        "--tile",
+        type=positive_float,
+        metavar="T",
+        help="side of the spatial tiles that group blocks into folds, in the clouds' unit "
+        "(rounded to whole blocks; default: 8 blocks)",
+    )
+    proto.add_argument(
+        "--buffer",
+        type=nonnegative_float,
+        default=0.0,
+        metavar="G",
+        help="drop training blocks within this gap of a test block (default: 0, the touching ones)",
+    )
+    proto.add_argument(
+        "--stride",
+        type=positive_float,
+        metavar="S",
+        help="step between blocks in the clouds' unit (default: the block, no overlap)",
+    )
+    proto.add_argument(
+        "--jobs",
+        type=jobs,
+        default=1,
+        metavar="N",
+        help="parallel fits (processes; -1: every core; default: 1)",
+    )
+    add_classifier_options(parser)
+    add_extraction_options(parser)
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing REPORT")
+    add_verbosity(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..io._atomic import check_output_dir
+    from ..learn import evaluate
+
+    check_output_dir(args.output, overwrite=args.overwrite)
+    if args.folds < 2:
+        from ..errors import InputError
+
+        raise InputError(f"--folds must be at least 2, got {args.folds}")
+    ev = evaluate(
+        args.dataset,
+        methods=args.methods,
+        representations=args.representations,
+        features=args.features,
+        n_folds=args.folds,
+        test=args.test,
+        classifier=args.classifier,
+        classifier_params=classifier_params(args),
+        block=args.block,
+        stride=args.stride,
+        tile=args.tile,
+        buffer=args.buffer,
+        extract_options=extract_options(args),
+        seed=args.seed,
+        n_jobs=args.jobs,
+        quiet=args.quiet,
+    )
+    out = ev.save(args.output, overwrite=args.overwrite)
+    if not args.quiet:
+        best = ev.best
+        f1 = ev.fold_scores(best)
+        print(
+            f"best: {best.name}, f1 {f1.mean():.3f} ± {f1.std(ddof=1):.3f} over {len(f1)} folds, "
+            f"{ev.test_score(best):.3f} on {', '.join(ev.test_surfaces)}; "
+            f"{ev.timings['total']:.0f} s"
+        )
+        print(f"report written to {out} (summary.md)")
+    return 0

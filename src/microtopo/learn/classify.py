@@ -1,0 +1,825 @@
+"""Train a model on a labelled data set, and find engravings on a new scan.
+
+:func:`train` extracts every surface of a data set with one resolution and Gaussian (see
+:mod:`microtopo.learn._data`), computes one method's block features (default ETM GHS+SF)
+with the value ranges of the training surfaces, and fits a classifier
+(:func:`~microtopo.learn.make_classifier`, default RUSBoost). The result is a
+:class:`Model`: the fitted pipeline **and every parameter needed to describe a new scan
+the same way** -- resolution, sigma, aggregation and plane method of the extraction, the
+method (representations and features with their parameters), the block size, the value
+ranges, the feature names -- plus the class labels, a description of the training data
+and the microtopo version.
+
+:func:`classify` applies a model to a new scan: it extracts the scan at the model's
+resolution and sigma, computes the model's block features on blocks placed every
+``stride`` (default half a block, :data:`DEFAULT_STRIDE_FRACTION`), predicts every block's
+engraving probability, and spreads the probabilities to the pixels: **each pixel gets the
+mean probability of the blocks that cover it** (with the default stride, four blocks cover
+a pixel inside the scan; pixels covered by no kept block, and large holes, are NaN). The
+label map is ``probability >= threshold`` (default :data:`DEFAULT_THRESHOLD` = 0.5, the
+classifier's own decision for two classes); -1 where the probability is NaN. For the
+default RUSBoost the "probability" is the ensemble's weighted vote share, not a
+calibrated probability (see :class:`~microtopo.learn.RUSBoost`).
+
+A model refuses an incompatible scan with a message saying why and what to do: a
+different length unit, a point spacing more than :data:`SPACING_TOLERANCE` times finer
+or coarser than the model's resolution, no colours for a colour model, a scan smaller
+than one block.
+
+**Security.** A model file is a joblib pickle: loading it runs code stored in it. Only
+load model files you made or trust.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._progress import Progress
+from .._version import __version__
+from ..errors import FileFormatError, InputError, MicrotopoIOError
+from ..types import PointCloud
+from ._data import (
+    Surface,
+    check_cloud_for,
+    dataset_surfaces,
+    plan_extraction,
+    representations_of,
+    select_surfaces,
+)
+from ._methods import Method, build_block_table
+from .metrics import binary_scores, minority_label
+from .model import DEFAULT_CLASSIFIER, classifier_description, fitted_estimators, make_classifier
+
+if TYPE_CHECKING:
+    from sklearn.pipeline import Pipeline
+
+    from ..topography import TopographyMaps
+
+log = logging.getLogger("microtopo")
+
+__all__ = [
+    "DEFAULT_STRIDE_FRACTION",
+    "DEFAULT_THRESHOLD",
+    "MODEL_FORMAT",
+    "SPACING_TOLERANCE",
+    "Classification",
+    "Model",
+    "classify",
+    "classify_to_folder",
+    "load_model",
+    "train",
+]
+
+#: Default decision threshold on the engraving probability.
+DEFAULT_THRESHOLD = 0.5
+#: Default stride of :func:`classify`, as a fraction of the block.
+DEFAULT_STRIDE_FRACTION = 0.5
+#: A scan whose point spacing differs from the model's resolution by more than this
+#: factor is refused (most pixels empty, or the scan undersampled).
+SPACING_TOLERANCE = 2.0
+#: Identifies a microtopo model file.
+MODEL_FORMAT = "microtopo-model"
+MODEL_FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True, eq=False)
+class Model:
+    """A fitted classifier with the parameters to describe a new scan the same way.
+
+    Attributes
+    ----------
+    estimator : sklearn.pipeline.Pipeline
+        The fitted pipeline (impute -> scale -> classifier).
+    params : dict
+        ``method``, ``representations``, ``feature_params``, ``block``, ``block_px``,
+        ``extraction`` (resolution, sigma, window_px, aggregate, plane_method,
+        gaussian_method, units), ``value_ranges``, ``feature_names``, ``classes``,
+        ``positive``.
+    training : dict
+        The training data: data set, surfaces, blocks, class counts, fitted estimators,
+        seconds.
+    microtopo_version : str
+        The version that trained the model.
+    """
+
+    estimator: Pipeline
+    params: dict[str, Any]
+    training: dict[str, Any] = field(default_factory=dict)
+    microtopo_version: str = __version__
+
+    @property
+    def method(self) -> Method:
+        """The representation(s) and feature(s)."""
+        return Method.parse(self.params["method"])
+
+    @property
+    def resolution(self) -> float:
+        """Pixel size of the extraction, cloud units."""
+        return float(self.params["extraction"]["resolution"])
+
+    @property
+    def sigma(self) -> float:
+        """Gaussian standard deviation of the extraction, cloud units."""
+        return float(self.params["extraction"]["sigma"])
+
+    @property
+    def block(self) -> float:
+        """Block side, cloud units."""
+        return float(self.params["block"])
+
+    @property
+    def units(self) -> str | None:
+        """Length unit of the training data (None: unknown)."""
+        u = self.params["extraction"].get("units")
+        return None if u is None else str(u)
+
+    @property
+    def positive(self) -> int:
+        """The engraving (minority) class."""
+        return int(self.params["positive"])
+
+    def probability(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Probability of the positive class for feature rows ``X`` of shape (n, d)."""
+        if X.shape[1] != len(self.params["feature_names"]):
+            raise InputError(
+                f"the model expects {len(self.params['feature_names'])} features, got {X.shape[1]}"
+            )
+        if X.shape[0] == 0:
+            return np.empty(0)
+        proba = np.asarray(self.estimator.predict_proba(X), dtype=np.float64)
+        classes = list(np.asarray(self.estimator.classes_).tolist())
+        return proba[:, classes.index(self.positive)]
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-ready parameters and training summary (no estimator)."""
+        return {
+            "format": MODEL_FORMAT,
+            "format_version": MODEL_FORMAT_VERSION,
+            "microtopo_version": self.microtopo_version,
+            "params": {k: v for k, v in self.params.items() if k != "feature_names"},
+            "n_features": len(self.params["feature_names"]),
+            "training": self.training,
+        }
+
+    def save(self, path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
+        """Write the model to a joblib file (atomically; see :func:`load_model`)."""
+        import joblib
+
+        from ..io._atomic import atomic_file
+
+        payload = {
+            "format": MODEL_FORMAT,
+            "format_version": MODEL_FORMAT_VERSION,
+            "microtopo_version": self.microtopo_version,
+            "estimator": self.estimator,
+            "params": self.params,
+            "training": self.training,
+        }
+        out = Path(path)
+        with atomic_file(out, overwrite=overwrite) as tmp:
+            joblib.dump(payload, tmp, compress=3)
+        return out
+
+
+def load_model(path: str | os.PathLike[str]) -> Model:
+    """Read a model written by :meth:`Model.save` / ``microtopo train``.
+
+    **Loading runs pickle**: code in the file is executed. Only load files you trust.
+
+    Raises
+    ------
+    MicrotopoIOError
+        Missing or unreadable file.
+    FileFormatError
+        Not a microtopo model, or a format version this microtopo does not know.
+    """
+    import joblib
+
+    p = Path(path)
+    if not p.is_file():
+        raise MicrotopoIOError(f"model file {p} does not exist; train one with microtopo train")
+    try:
+        payload = joblib.load(p)
+    except Exception as exc:
+        raise FileFormatError(
+            f"{p} is not a readable microtopo model ({type(exc).__name__}: {exc}); write one "
+            "with 'microtopo train'"
+        ) from None
+    if not isinstance(payload, dict) or payload.get("format") != MODEL_FORMAT:
+        raise FileFormatError(f"{p} is not a microtopo model file; write one with microtopo train")
+    version = payload.get("format_version")
+    if version != MODEL_FORMAT_VERSION:
+        raise FileFormatError(
+            f"{p} is a model of format version {version}; this microtopo ({__version__}) reads "
+            f"version {MODEL_FORMAT_VERSION}: retrain it"
+        )
+    trained = str(payload.get("microtopo_version"))
+    if trained.split(".")[:2] != __version__.split(".")[:2]:
+        log.warning(
+            "model %s was trained with microtopo %s, this is %s; its features may differ",
+            p.name,
+            trained,
+            __version__,
+        )
+    return Model(
+        estimator=payload["estimator"],
+        params=dict(payload["params"]),
+        training=dict(payload.get("training", {})),
+        microtopo_version=trained,
+    )
+
+
+def _method_of(method: str | Method | None, representation: str, feature: str) -> Method:
+    if method is not None:
+        return method if isinstance(method, Method) else Method.parse(method)
+    return Method.parse(f"{representation}:{feature}")
+
+
+def _reps_of(method: Method) -> list[str]:
+    out: list[str] = []
+    for r, _ in method.parts:
+        if r not in out:
+            out.append(r)
+    return out
+
+
+def train(
+    dataset: str | os.PathLike[str] | Sequence[Surface],
+    *,
+    representation: str = "etm",
+    feature: str = "ghs+sf",
+    method: str | Method | None = None,
+    surfaces: Sequence[str | int] | None = None,
+    classifier: str | Any = DEFAULT_CLASSIFIER,
+    classifier_params: dict[str, Any] | None = None,
+    block: float | None = None,
+    extract_options: Any = None,
+    seed: int = 0,
+    quiet: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> Model:
+    """Fit a model on the labelled surfaces of a data set.
+
+    Parameters
+    ----------
+    dataset : path or list of Surface
+        A data set folder or one labelled file (see :mod:`microtopo.learn._data`).
+    representation, feature : str
+        The method (default ``etm`` with ``ghs+sf``, the paper's proposal).
+    method : str or Method, optional
+        A method ``REP:FEATURE[,REP:FEATURE]`` instead (e.g.
+        ``"etm:ghs+sf,topography:areal"``).
+    surfaces : list of str or int, optional
+        The training surfaces (default: all).
+    classifier, classifier_params
+        See :func:`~microtopo.learn.make_classifier`.
+    block : float, optional
+        Block side, cloud units (default 3 mm).
+    extract_options : microtopo.pipeline.ExtractOptions, optional
+        Resolution, sigma or window, aggregation, plane method.
+    seed : int
+    quiet : bool
+    progress : callable, optional
+
+    Returns
+    -------
+    Model
+
+    Examples
+    --------
+    >>> from microtopo.datasets import synthetic_scan
+    >>> from microtopo.io import write_points
+    >>> import tempfile, pathlib
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "scan.ply"
+    >>> _ = write_points(path, synthetic_scan(seed=2, n_points=60_000, size=(25, 25)))
+    >>> model = train(path, classifier_params={"n_estimators": 10})
+    >>> model.params["method"], round(model.resolution, 3), model.training["n_blocks"] > 20
+    ('etm:ghs+sf', 0.103, True)
+    """
+    from ..features import value_ranges
+
+    t0 = time.perf_counter()
+    meth = _method_of(method, representation, feature)
+    all_s = (
+        list(dataset) if not isinstance(dataset, str | os.PathLike) else dataset_surfaces(dataset)
+    )
+    chosen = all_s if surfaces is None else select_surfaces(all_s, list(surfaces))
+    params = {k: v for k, v in (classifier_params or {}).items() if v is not None}
+    make_classifier(classifier, seed=seed, **params)  # validate first
+    reps_needed = _reps_of(meth)
+    bar = Progress(3 + len(chosen), quiet=quiet or progress is not None)
+    step = progress or bar.step
+    step("choosing the resolution")
+    plan = plan_extraction(chosen, extract_options)
+    per_surface: list[tuple[int, dict[str, Any]]] = []
+    n_points = 0
+    for s in chosen:
+        step(f"extracting {s.name}")
+        cloud = s.read()
+        check_cloud_for(cloud, reps_needed, f"surface {s.name}")
+        n_points += len(cloud)
+        maps = plan.extract(cloud)
+        del cloud
+        per_surface.append((s.index, representations_of(maps, reps_needed)))
+        del maps
+    step("block features")
+    ranges = {r: value_ranges([reps[r] for _, reps in per_surface]) for r in reps_needed}
+    table = build_block_table([meth], per_surface, block=block, stride=None, value_ranges=ranges)
+    del per_surface
+    y = table.labels
+    if len(table) == 0:
+        raise InputError("the training surfaces hold no labelled block; check the labels")
+    positive = minority_label(y)
+    step(f"fitting {meth.name} on {len(table)} blocks")
+    model = make_classifier(classifier, seed=seed, **params)
+    t = time.perf_counter()
+    X = table.X[meth.name]
+    model.fit(X, y)
+    fit_s = time.perf_counter() - t
+    from ..features import parse_features
+
+    block_units = float(table.block)
+    feature_params = {
+        f"{r}:{f}": {p.name: p.params() for p in parse_features(f)} for r, f in meth.parts
+    }
+    classes = [int(c) for c in np.unique(y)]
+    final = model.steps[-1][1]
+    bar.done()
+    return Model(
+        estimator=model,
+        params={
+            "method": meth.name,
+            "representations": reps_needed,
+            "feature_params": feature_params,
+            "block": block_units,
+            "block_px": int(np.median(table.block_px)),
+            "extraction": plan.to_dict(),
+            "value_ranges": {r: {c: list(v) for c, v in rr.items()} for r, rr in ranges.items()},
+            "feature_names": list(table.feature_names[meth.name]),
+            "classes": classes,
+            "positive": positive,
+            "classifier": classifier_description(model),
+            "seed": seed,
+        },
+        training={
+            "dataset": str(dataset) if isinstance(dataset, str | os.PathLike) else None,
+            "surfaces": [s.name for s in chosen],
+            "n_points": n_points,
+            "n_blocks": len(table),
+            "class_counts": {str(c): int(np.sum(y == c)) for c in classes},
+            "n_estimators": fitted_estimators(model),
+            "n_resets": getattr(final, "n_resets_", None),
+            "fit_s": fit_s,
+            "total_s": time.perf_counter() - t0,
+        },
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class Classification:
+    """Per-block and per-pixel engraving probabilities of one scan.
+
+    Attributes
+    ----------
+    maps : TopographyMaps
+        The scan's extraction (at the model's resolution and sigma).
+    probability : ndarray of shape (rows, cols), float32
+        Mean probability of the blocks covering each pixel; NaN where none does or outside
+        the scan.
+    labels : ndarray of shape (rows, cols), int16
+        1 where ``probability >= threshold``, 0 below, -1 where the probability is NaN.
+    block_probability : ndarray of shape (n,)
+    block_origins : ndarray of shape (n, 2), int64
+        Top-left pixel of every classified block.
+    block_px : int
+        Block side, pixels.
+    block_labels : ndarray of shape (n,), int64
+        The blocks' true labels where the scan is labelled (-1: none).
+    threshold, stride : float
+    model : Model
+    timings : dict
+    """
+
+    maps: TopographyMaps
+    probability: NDArray[np.float32]
+    labels: NDArray[np.int16]
+    block_probability: NDArray[np.float64]
+    block_origins: NDArray[np.int64]
+    block_px: int
+    block_labels: NDArray[np.int64]
+    threshold: float
+    stride: float
+    model: Model
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def at_points(self) -> dict[str, NDArray[Any]]:
+        """Per-point ``probability`` (float32, NaN: none) and ``label`` (int32, -1: none)."""
+        pix = self.maps.raster.pixel_of_point
+        return {
+            "probability": self.probability.ravel()[pix],
+            "label": self.labels.ravel()[pix].astype(np.int32),
+        }
+
+    def scores(self, point_labels: NDArray[Any] | None = None) -> dict[str, Any] | None:
+        """Scores against the scan's own labels (blocks, pixels, points), if it has any."""
+        pos = self.model.positive
+        out: dict[str, Any] = {}
+        lab = self.block_labels
+        ok = lab >= 0
+        if ok.any() and len(np.unique(lab[ok])) > 0:
+            pred = (self.block_probability[ok] >= self.threshold).astype(np.int64)
+            out["blocks"] = binary_scores(lab[ok], np.where(pred == 1, pos, 1 - pos), positive=pos)
+        truth = self.maps.raster.labels
+        if truth is not None:
+            m = (truth >= 0) & (self.labels >= 0)
+            if m.any():
+                pred_px = np.where(self.labels[m] == 1, pos, 1 - pos)
+                out["pixels"] = binary_scores(truth[m], pred_px, positive=pos)
+        if point_labels is not None:
+            per = self.at_points()["label"]
+            m = (np.asarray(point_labels) >= 0) & (per >= 0)
+            if m.any():
+                pred_pt = np.where(per[m] == 1, pos, 1 - pos)
+                out["points"] = binary_scores(np.asarray(point_labels)[m], pred_pt, positive=pos)
+        return out or None
+
+    def metadata(self, point_labels: NDArray[Any] | None = None) -> dict[str, Any]:
+        """The ``metadata.json`` of :meth:`save`."""
+        valid = self.labels >= 0
+        return {
+            "microtopo_version": __version__,
+            "input": self.maps.source,
+            "n_points": self.maps.n_points,
+            "units": self.maps.units or "unknown",
+            "model": self.model.describe(),
+            "threshold": self.threshold,
+            "stride": self.stride,
+            "block_px": self.block_px,
+            "n_blocks": int(self.block_probability.size),
+            "pixels_classified": int(valid.sum()),
+            "engraved_fraction": float(np.mean(self.labels[valid] == 1)) if valid.any() else None,
+            "probability_definition": (
+                "mean over the blocks covering the pixel of the classifier's probability of "
+                "the engraving class (RUSBoost: the ensemble's weighted vote share)"
+            ),
+            "label_definition": (
+                f"1 where probability >= {self.threshold:g}, 0 below, -1 where no block "
+                "covers the pixel"
+            ),
+            "grid": self.maps.grid.to_dict(),
+            "plane": self.maps.plane.to_dict(),
+            "resolution": self.maps.resolution,
+            "sigma": self.maps.sigma,
+            "scores": self.scores(point_labels),
+            "timings": dict(self.timings),
+        }
+
+    def save(
+        self,
+        outdir: str | os.PathLike[str],
+        *,
+        cloud: PointCloud | None = None,
+        overwrite: bool = False,
+    ) -> Path:
+        """Write ``probability.tif/.png``, ``labels.tif/.png``, ``overlay.png``,
+        ``metadata.json`` and, with ``cloud``, ``points.ply`` (every point with its
+        ``probability`` and predicted ``label``; the input labels, if any, as
+        ``label_input``)."""
+        from ..io import write_points
+        from ..io._atomic import atomic_output_dir
+        from ..io.tiff import write_tiff
+        from ..viz import render, write_png
+
+        desc = {
+            "grid": self.maps.grid.to_dict(),
+            "plane": self.maps.plane.to_dict(),
+            "units": self.maps.units or "unknown",
+        }
+        with atomic_output_dir(outdir, overwrite=overwrite) as tmp:
+            files = []
+            write_tiff(
+                tmp / "probability.tif",
+                self.probability,
+                description={"map": "probability", **desc},
+            )
+            write_tiff(tmp / "labels.tif", self.labels, description={"map": "labels", **desc})
+            write_png(
+                tmp / "probability.png", render(self.probability, cmap="magma", limits=(0.0, 1.0))
+            )
+            shown = np.where(self.labels >= 0, self.labels.astype(float), np.nan)
+            write_png(tmp / "labels.png", render(shown, cmap="viridis", limits=(0.0, 1.0)))
+            write_png(tmp / "overlay.png", self.overlay())
+            files += [
+                "probability.tif",
+                "labels.tif",
+                "probability.png",
+                "labels.png",
+                "overlay.png",
+            ]
+            point_labels = None
+            if cloud is not None:
+                point_labels = cloud.labels
+                per = self.at_points()
+                fields: dict[str, NDArray[Any]] = {
+                    "probability": per["probability"].astype(np.float32)
+                }
+                if cloud.labels is not None:
+                    fields["label_input"] = cloud.labels
+                out_cloud = PointCloud(
+                    cloud.xyz,
+                    rgb=cloud.rgb,
+                    labels=per["label"],
+                    normals=cloud.normals,
+                    fields={
+                        k: v
+                        for k, v in cloud.fields.items()
+                        if k not in ("probability", "label_input")
+                    },
+                    units=cloud.units,
+                    meta=cloud.meta,
+                )
+                write_points(tmp / "points.ply", out_cloud, fields=fields)
+                files.append("points.ply")
+            meta = self.metadata(point_labels)
+            meta["files"] = sorted([*files, "metadata.json"])
+            (tmp / "metadata.json").write_text(
+                json.dumps(_jsonable(meta), indent=2, allow_nan=False) + "\n", encoding="utf-8"
+            )
+        return Path(outdir)
+
+    def overlay(self) -> NDArray[np.uint8]:
+        """RGBA image: the shaded relief in grey (empty pixels filled with the smoothed
+        depth), engraved pixels tinted red, more strongly the higher their probability."""
+        from ..viz import hillshade
+
+        depth = np.asarray(self.maps.depth, dtype=np.float64)
+        smooth = np.asarray(self.maps.smoothed, dtype=np.float64)
+        relief = np.where(np.isfinite(depth), depth, smooth)  # scattered empty pixels filled
+        shade = hillshade(relief, self.maps.resolution)
+        shown = np.isfinite(shade)
+        grey = np.where(shown, 0.15 + 0.8 * np.nan_to_num(shade, nan=0.0), 0.0)
+        rgb = np.repeat(grey[..., None], 3, axis=2)
+        p = np.nan_to_num(self.probability.astype(np.float64), nan=0.0)
+        engraved = self.labels == 1
+        alpha = np.where(engraved, 0.35 + 0.5 * np.clip(p, 0.0, 1.0), 0.0)[..., None]
+        red = np.array([0.84, 0.15, 0.12])
+        rgb = (1 - alpha) * rgb + alpha * red
+        out = np.empty((*grey.shape, 4), dtype=np.uint8)
+        out[..., :3] = np.clip(np.rint(rgb * 255), 0, 255).astype(np.uint8)
+        out[..., 3] = np.where(shown | (self.labels >= 0), 255, 0)
+        return out
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        return None if not math.isfinite(float(obj)) else float(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+def _check_compatible(model: Model, cloud: PointCloud, up: Any) -> Any:
+    """Refuse a scan the model cannot describe as it was trained (see the module); returns
+    the scan's support plane."""
+    from ..geometry import fit_plane
+    from ..raster import estimate_spacing
+
+    check_cloud_for(cloud, model.params["representations"], "the scan")
+    mu, cu = model.units, cloud.units
+    if mu is not None and cu is not None and str(mu) != str(cu):
+        raise InputError(
+            f"the model was trained on data in {mu} but the scan is in {cu}; convert the scan "
+            f"to {mu} (or pass --units {mu} if its coordinates already are)"
+        )
+    if mu is not None and cu is None:
+        log.info("the scan's unit is unknown; assuming the model's (%s)", mu)
+    method = model.params["extraction"].get("plane_method", "lstsq")
+    plane = fit_plane(cloud, method=method, up=up)
+    spacing = float(estimate_spacing(cloud, plane=plane))
+    ratio = spacing / model.resolution
+    unit = mu or cu or "units"
+    if not (1.0 / SPACING_TOLERANCE <= ratio <= SPACING_TOLERANCE):
+        kind = "coarser" if ratio > 1 else "finer"
+        raise InputError(
+            f"the scan's point spacing ({spacing:.4g} {unit}) is {max(ratio, 1 / ratio):.1f}x "
+            f"{kind} than the model's resolution ({model.resolution:.4g} {unit}); the model "
+            f"accepts spacings within a factor {SPACING_TOLERANCE:g}: classify scans sampled "
+            f"like its training data, or train a model at resolution ~{spacing:.3g}"
+        )
+    return plane
+
+
+def _paint(
+    values: NDArray[np.float64], origins: NDArray[np.int64], side: int, shape: tuple[int, int]
+) -> NDArray[np.float64]:
+    total = np.zeros(shape)
+    count = np.zeros(shape)
+    for (r, c), v in zip(origins.tolist(), values.tolist(), strict=True):
+        total[r : r + side, c : c + side] += v
+        count[r : r + side, c : c + side] += 1.0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, total / count, np.nan)
+
+
+def classify(
+    model: Model | str | os.PathLike[str],
+    source: PointCloud | str | os.PathLike[str],
+    *,
+    stride: float | None = None,
+    threshold: float = DEFAULT_THRESHOLD,
+    up: Any = None,
+    units: str | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> Classification:
+    """Engraving probability and label maps of a scan (see the module docstring).
+
+    Parameters
+    ----------
+    model : Model or path
+        A trained model, or its file (loading runs pickle: trusted files only).
+    source : PointCloud or path
+        The scan.
+    stride : float, optional
+        Step between blocks, cloud units (default: half the model's block).
+    threshold : float
+        Probability at and above which a pixel is labelled engraved (0-1).
+    up : 3-vector, optional
+        The scanner's side of the surface (default +z).
+    units : str, optional
+        The scan's length unit, if its file does not say.
+    progress : callable, optional
+
+    Returns
+    -------
+    Classification
+
+    Raises
+    ------
+    InputError
+        A scan the model cannot describe (unit, spacing, colours, size).
+    """
+    t0 = time.perf_counter()
+    step = progress or (lambda _label: None)
+    mdl = model if isinstance(model, Model) else load_model(model)
+    if not (isinstance(threshold, int | float) and 0.0 <= float(threshold) <= 1.0):
+        raise InputError(f"threshold must be a probability between 0 and 1, got {threshold!r}")
+    if isinstance(source, PointCloud):
+        cloud = source
+    else:
+        from ..io import read_points
+
+        step(f"reading {Path(source).name}")
+        cloud = read_points(source)
+    if units is not None:
+        cloud = PointCloud(
+            cloud.xyz,
+            rgb=cloud.rgb,
+            labels=cloud.labels,
+            normals=cloud.normals,
+            fields=cloud.fields,
+            units=units,
+            meta=cloud.meta,
+            faces=cloud.faces,
+        )
+    up_vec = None if up is None else np.asarray(up, dtype=float)
+    step("checking the scan against the model")
+    plane = _check_compatible(mdl, cloud, up_vec)
+    ext = mdl.params["extraction"]
+    step("extracting the maps")
+    t = time.perf_counter()
+    from ..topography import extract
+
+    support = str(ext.get("support", "plane"))
+    where: dict[str, Any] = {"plane": plane} if support == "plane" else {"support": support}
+    maps = extract(
+        cloud,
+        resolution=mdl.resolution,
+        sigma=mdl.sigma,
+        aggregate=ext.get("aggregate", "mean"),
+        gaussian_method=ext.get("gaussian_method", "auto"),
+        **where,
+    )
+    timings = {"extract": time.perf_counter() - t}
+    step("block features")
+    t = time.perf_counter()
+    meth = mdl.method
+    step_len = mdl.block * DEFAULT_STRIDE_FRACTION if stride is None else float(stride)
+    if not (math.isfinite(step_len) and step_len > 0):
+        raise InputError(f"stride must be a finite length > 0 (cloud units), got {stride!r}")
+    reps = representations_of(maps, mdl.params["representations"])
+    ranges = {
+        r: {c: (float(v[0]), float(v[1])) for c, v in rr.items()}
+        for r, rr in mdl.params["value_ranges"].items()
+    }
+    table = build_block_table(
+        [meth],
+        [(0, reps)],
+        block=mdl.block,
+        stride=step_len,
+        value_ranges=ranges,
+        keep_unlabelled=True,
+    )
+    del reps
+    names = list(table.feature_names[meth.name])
+    if names != list(mdl.params["feature_names"]):
+        raise InputError(
+            "the scan's features do not match the model's (different feature parameters or "
+            "microtopo version); retrain the model with this microtopo"
+        )
+    timings["features"] = time.perf_counter() - t
+    step(f"classifying {len(table)} blocks")
+    t = time.perf_counter()
+    prob = mdl.probability(table.X[meth.name])
+    side = int(table.block_px[0]) if len(table) else int(mdl.params["block_px"])
+    pixel = _paint(prob, table.origins_px, side, maps.grid.shape)
+    pixel[~np.isfinite(maps.smoothed)] = np.nan
+    labels = np.where(np.isfinite(pixel), (pixel >= threshold).astype(np.int16), -1).astype(
+        np.int16
+    )
+    timings["classify"] = time.perf_counter() - t
+    timings["total"] = time.perf_counter() - t0
+    return Classification(
+        maps=maps,
+        probability=pixel.astype(np.float32),
+        labels=labels,
+        block_probability=prob,
+        block_origins=table.origins_px,
+        block_px=side,
+        block_labels=table.labels,
+        threshold=float(threshold),
+        stride=step_len,
+        model=mdl,
+        timings=timings,
+    )
+
+
+def classify_to_folder(
+    model: Model | str | os.PathLike[str],
+    source: str | os.PathLike[str] | PointCloud,
+    outdir: str | os.PathLike[str],
+    *,
+    points: bool = False,
+    stride: float | None = None,
+    threshold: float = DEFAULT_THRESHOLD,
+    up: Any = None,
+    units: str | None = None,
+    overwrite: bool = False,
+    quiet: bool = True,
+) -> Path:
+    """Classify a scan and write the maps (``microtopo classify``); returns the folder.
+
+    The output folder is checked before any work starts; see :meth:`Classification.save`
+    for the files.
+    """
+    from ..io import read_points
+    from ..io._atomic import check_output_dir
+
+    check_output_dir(outdir, overwrite=overwrite)
+    bar = Progress(7, quiet=quiet)
+    mdl = model if isinstance(model, Model) else load_model(model)
+    if isinstance(source, PointCloud):
+        cloud = source
+    else:
+        bar.step(f"reading {Path(source).name}")
+        cloud = read_points(source)
+    if units is not None:
+        cloud = PointCloud(
+            cloud.xyz,
+            rgb=cloud.rgb,
+            labels=cloud.labels,
+            normals=cloud.normals,
+            fields=cloud.fields,
+            units=units,
+            meta=cloud.meta,
+            faces=cloud.faces,
+        )
+    result = classify(mdl, cloud, stride=stride, threshold=threshold, up=up, progress=bar.step)
+    bar.step("writing outputs")
+    out = result.save(outdir, cloud=cloud if points else None, overwrite=overwrite)
+    bar.done()
+    scores = result.scores(cloud.labels)
+    if scores and "pixels" in scores:
+        log.info(
+            "against the scan's labels: pixel f1 %.3f (precision %.3f, recall %.3f)",
+            scores["pixels"]["f1"],
+            scores["pixels"]["precision"],
+            scores["pixels"]["recall"],
+        )
+    return out

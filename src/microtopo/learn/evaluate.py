@@ -1,0 +1,597 @@
+"""The paper's evaluation protocol, end to end: :func:`evaluate`.
+
+1. **Split by surface.** The test surfaces are the ones given, else the last surface of the
+   data set (:data:`DEFAULT_TEST`: the last of ``dataset.json``'s list, or by name); every
+   other surface is a training surface.
+2. **One extraction.** Every surface is read and extracted once, with one resolution and
+   Gaussian for the whole data set (:mod:`microtopo.learn._data`), and each representation
+   and feature is computed once per surface and shared by the methods that use it
+   (``ghs+sf`` reuses the ``ghs`` and ``sf`` columns). The value ranges that GHS bins and
+   GLCM levels need are taken from the training surfaces only. Only the blocks that every
+   method describes (and that hold labelled pixels) take part, so every method is scored
+   on the same blocks.
+3. **Cross-validation** on the training surfaces: ``n_folds`` spatially grouped,
+   stratified folds with a buffer (:func:`~microtopo.learn.spatial_folds`), made once and
+   shared by every method, so fold scores are paired.
+4. **Per fold and method**: a fresh classifier (:func:`~microtopo.learn.make_classifier`)
+   is fitted on the fold's training blocks and scored on its test blocks: precision and
+   recall of both classes, f1 of the minority class (:func:`~microtopo.learn.binary_scores`),
+   the number of fitted ensemble members. **On the test surfaces**, once: fitted on all
+   training blocks, scored on the test surfaces' blocks.
+5. **Significance**: the best method by mean cross-validated f1 against every other, with
+   Fisher's randomisation test and Student's paired t-test on the fold f1 scores
+   (:mod:`microtopo.learn.stats`), alpha = 0.05.
+
+``n_jobs`` fits the (method, fold) pairs in parallel processes (joblib); the features are
+computed in the main process (they are a small part of the time).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._progress import Progress
+from .._version import __version__
+from ..errors import InputError
+from ._data import (
+    Surface,
+    check_cloud_for,
+    dataset_surfaces,
+    plan_extraction,
+    representations_of,
+    select_surfaces,
+)
+from ._methods import (
+    BASELINE_FEATURES,
+    BlockTable,
+    FeatureTimer,
+    Method,
+    build_block_table,
+    resolve_methods,
+)
+from .cv import SpatialFolds, spatial_folds
+from .metrics import SCORE_NAMES, binary_scores, minority_label
+from .model import DEFAULT_CLASSIFIER, classifier_description, fitted_estimators, make_classifier
+from .stats import DEFAULT_ALPHA, compare_paired
+
+log = logging.getLogger("microtopo")
+
+__all__ = ["DEFAULT_FOLDS", "DEFAULT_TEST", "PAPER_PROPOSAL", "Evaluation", "evaluate"]
+
+#: Default number of cross-validation folds (the paper's).
+DEFAULT_FOLDS = 10
+#: Default test split: the last surface of the data set.
+DEFAULT_TEST = -1
+#: The method the paper proposes.
+PAPER_PROPOSAL = "etm:ghs+sf"
+
+
+def _fit_and_score(
+    X: NDArray[np.float64],
+    y: NDArray[np.int64],
+    train: NDArray[np.int64],
+    test: NDArray[np.int64],
+    classifier: Any,
+    params: dict[str, Any],
+    seed: int,
+    positive: int,
+) -> dict[str, Any]:
+    """Fit a fresh pipeline on ``train`` and score it on ``test`` (runs in a worker)."""
+    model = make_classifier(classifier, seed=seed, **params)
+    t = time.perf_counter()
+    model.fit(X[train], y[train])
+    fit_s = time.perf_counter() - t
+    t = time.perf_counter()
+    pred = model.predict(X[test])
+    predict_s = time.perf_counter() - t
+    scores = binary_scores(y[test], pred, positive=positive)
+    final = model.steps[-1][1]
+    return {
+        **scores,
+        "n_train": int(train.size),
+        "n_train_positive": int(np.sum(y[train] == positive)),
+        "n_estimators": fitted_estimators(model),
+        "n_resets": getattr(final, "n_resets_", None),
+        "fit_s": fit_s,
+        "predict_s": predict_s,
+    }
+
+
+@dataclass(frozen=True, eq=False)
+class Evaluation:
+    """The result of :func:`evaluate`.
+
+    Attributes
+    ----------
+    rows : tuple of dict
+        One per method and fold (``split`` ``"cv"``, ``fold`` 0..n-1) and one per method
+        on the test surfaces (``split`` ``"test"``, ``fold`` ``"test"``): the scores of
+        :data:`~microtopo.learn.metrics.SCORE_NAMES`, counts, fitted estimators, seconds.
+    methods : tuple of Method
+    folds : SpatialFolds
+        The cross-validation folds (indices into the training blocks).
+    blocks : BlockTable
+    train_surfaces, test_surfaces : tuple of str
+    positive : int
+        The minority class whose f1 is reported.
+    config : dict
+        Everything needed to reproduce the run.
+    timings : dict
+        Seconds per stage (``extract`` per surface, ``features`` per representation and
+        feature, ``fit`` per method, ``total``).
+    """
+
+    rows: tuple[dict[str, Any], ...]
+    methods: tuple[Method, ...]
+    folds: SpatialFolds
+    blocks: BlockTable
+    train_surfaces: tuple[str, ...]
+    test_surfaces: tuple[str, ...]
+    positive: int
+    config: dict[str, Any]
+    timings: dict[str, Any] = field(default_factory=dict)
+
+    def _method(self, method: str | Method) -> Method:
+        name = method.name if isinstance(method, Method) else Method.parse(method).name
+        for m in self.methods:
+            if m.name == name:
+                return m
+        raise InputError(
+            f"method {name!r} was not evaluated; the methods are "
+            f"{', '.join(m.name for m in self.methods)}"
+        )
+
+    def fold_scores(self, method: str | Method, metric: str = "f1") -> NDArray[np.float64]:
+        """The cross-validated ``metric`` of ``method``, one per fold, in fold order."""
+        m = self._method(method)
+        rows = sorted(
+            (r for r in self.rows if r["method"] == m.name and r["split"] == "cv"),
+            key=lambda r: int(r["fold"]),
+        )
+        return np.array([float(r[metric]) for r in rows])
+
+    def test_score(self, method: str | Method, metric: str = "f1") -> float:
+        """``metric`` of ``method`` on the test surfaces."""
+        m = self._method(method)
+        for r in self.rows:
+            if r["method"] == m.name and r["split"] == "test":
+                return float(r[metric])
+        raise InputError(f"no test-surface result for {m.name}")  # pragma: no cover
+
+    @property
+    def best(self) -> Method:
+        """The method of highest mean cross-validated f1 (ties: the first evaluated)."""
+        means = [float(np.mean(self.fold_scores(m))) for m in self.methods]
+        return self.methods[int(np.argmax(means))]
+
+    def summary(self) -> list[dict[str, Any]]:
+        """Per method: mean and sd over the folds of every score, test scores, estimators."""
+        out = []
+        best = self.best.name
+        for m in self.methods:
+            cv = [r for r in self.rows if r["method"] == m.name and r["split"] == "cv"]
+            row: dict[str, Any] = {
+                "method": m.name,
+                "representation": m.representation,
+                "feature": m.feature,
+                "best": m.name == best,
+                "paper": "proposed" if m.is_proposed else ("baseline" if m.is_baseline else ""),
+            }
+            for s in SCORE_NAMES:
+                vals = np.array([float(r[s]) for r in cv])
+                row[f"{s}_mean"] = float(vals.mean())
+                row[f"{s}_sd"] = float(vals.std(ddof=1)) if vals.size > 1 else 0.0
+            for s in SCORE_NAMES:
+                row[f"test_{s}"] = self.test_score(m, s)
+            ests = [r["n_estimators"] for r in cv if r["n_estimators"] is not None]
+            row["n_estimators_mean"] = float(np.mean(ests)) if ests else None
+            row["n_estimators_min"] = int(min(ests)) if ests else None
+            row["n_estimators_max"] = int(max(ests)) if ests else None
+            row["test_n_estimators"] = next(
+                (
+                    r["n_estimators"]
+                    for r in self.rows
+                    if r["method"] == m.name and r["split"] == "test"
+                ),
+                None,
+            )
+            row["fit_s"] = float(sum(r["fit_s"] for r in self.rows if r["method"] == m.name))
+            out.append(row)
+        return out
+
+    def significance(
+        self, reference: str | Method | None = None, *, metric: str = "f1"
+    ) -> list[dict[str, Any]]:
+        """Both tests of ``reference`` (default: :attr:`best`) against every other method."""
+        ref = self.best if reference is None else self._method(reference)
+        a = self.fold_scores(ref, metric)
+        seed = int(self.config.get("seed", 0))
+        out = []
+        for m in self.methods:
+            if m.name == ref.name:
+                continue
+            c = compare_paired(a, self.fold_scores(m, metric), alpha=DEFAULT_ALPHA, seed=seed)
+            out.append({"method": ref.name, "other": m.name, "metric": metric, **c.to_dict()})
+        return out
+
+    def best_baseline(self) -> Method | None:
+        """The paper's baseline method (LBP/SIFT/HOG/GLCM) of highest mean f1, if any."""
+        base = [m for m in self.methods if m.is_baseline]
+        if not base:
+            return None
+        means = [float(np.mean(self.fold_scores(m))) for m in base]
+        return base[int(np.argmax(means))]
+
+    def paper_check(self) -> dict[str, Any]:
+        """The paper's findings, checked: is ETM GHS+SF best, and significantly better than
+        the best baseline? Which representation ranks first?"""
+        out: dict[str, Any] = {"proposal": PAPER_PROPOSAL, "best": self.best.name}
+        names = [m.name for m in self.methods]
+        base = self.best_baseline()
+        if PAPER_PROPOSAL in names:
+            out["proposal_is_best"] = self.best.name == PAPER_PROPOSAL
+            out["proposal_f1_mean"] = float(np.mean(self.fold_scores(PAPER_PROPOSAL)))
+            out["proposal_test_f1"] = self.test_score(PAPER_PROPOSAL)
+            if base is not None:
+                c = compare_paired(
+                    self.fold_scores(PAPER_PROPOSAL),
+                    self.fold_scores(base),
+                    seed=int(self.config.get("seed", 0)),
+                )
+                out["best_baseline"] = base.name
+                out["best_baseline_f1_mean"] = c.mean_b
+                out["best_baseline_test_f1"] = self.test_score(base)
+                out["proposal_vs_best_baseline"] = c.to_dict()
+                out["proposal_significantly_better"] = bool(
+                    c.mean_difference > 0 and c.significant_randomization and c.significant_t
+                )
+        out["representation_ranking"] = self.representation_ranking()
+        return out
+
+    def representation_ranking(self) -> list[dict[str, Any]]:
+        """Representations ranked by their best method's mean f1; with the mean over the
+        baseline features (LBP, SIFT, HOG, GLCM) that every paper representation has."""
+        groups: dict[str, list[Method]] = {}
+        for m in self.methods:
+            groups.setdefault(m.representation, []).append(m)
+        rows: list[dict[str, Any]] = []
+        for rep, ms in groups.items():
+            means = {m.name: float(np.mean(self.fold_scores(m))) for m in ms}
+            best = max(means, key=lambda k: means[k])
+            base = [means[m.name] for m in ms if m.is_baseline]
+            rows.append(
+                {
+                    "representation": rep,
+                    "best_method": best,
+                    "best_f1_mean": means[best],
+                    "baseline_features_f1_mean": (
+                        float(np.mean(base)) if len(base) == len(BASELINE_FEATURES) else None
+                    ),
+                    "n_methods": len(ms),
+                }
+            )
+        rows.sort(key=lambda r: -float(r["best_f1_mean"]))
+        for i, r in enumerate(rows, start=1):
+            r["rank"] = i
+        return rows
+
+    def save(self, outdir: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
+        """Write the report (see :func:`microtopo.learn.write_report`)."""
+        from .report import write_report
+
+        return write_report(self, outdir, overwrite=overwrite)
+
+
+def _classifier_params(params: dict[str, Any] | None) -> dict[str, Any]:
+    return {k: v for k, v in (params or {}).items() if v is not None}
+
+
+def _task_order(n_methods: int, n_splits: int) -> list[tuple[int, int]]:
+    return [(mi, k) for k in range(n_splits) for mi in range(n_methods)]
+
+
+def evaluate(
+    dataset: str | os.PathLike[str] | Sequence[Surface],
+    *,
+    methods: Sequence[str | Method] | None = None,
+    representations: Sequence[str] | None = None,
+    features: Sequence[str] | None = None,
+    n_folds: int = DEFAULT_FOLDS,
+    test: Sequence[str | int] | None = None,
+    classifier: str | Any = DEFAULT_CLASSIFIER,
+    classifier_params: dict[str, Any] | None = None,
+    block: float | None = None,
+    stride: float | None = None,
+    tile: float | None = None,
+    buffer: float = 0.0,
+    extract_options: Any = None,
+    seed: int = 0,
+    n_jobs: int = 1,
+    quiet: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> Evaluation:
+    """Run the paper's evaluation on a labelled data set (see the module docstring).
+
+    Parameters
+    ----------
+    dataset : path or list of Surface
+        A data set folder (``microtopo synth`` output, or a folder of labelled clouds; see
+        :mod:`microtopo.learn._data`), or its surfaces.
+    methods : list of str, optional
+        ``REP:FEATURE[,REP:FEATURE]`` methods; ``"paper"`` stands for the paper's grid
+        (the default: colour, depth, DGM, ETM x LBP, SIFT, HOG, GLCM; ETM x GHS, SF,
+        GHS+SF).
+    representations, features : list of str, optional
+        Restrict the grid (see :func:`~microtopo.learn.resolve_methods`).
+    n_folds : int
+        Cross-validation folds on the training surfaces.
+    test : list of str or int, optional
+        Test surfaces by name, file name or index (default: the last surface).
+    classifier : str or scikit-learn classifier
+        See :func:`~microtopo.learn.make_classifier` (default ``"rusboost"``).
+    classifier_params : dict, optional
+        Parameters of the classifier (``{"n_estimators": 100}``); None values are ignored.
+    block, stride : float, optional
+        Block side and step, cloud units (default: 3 mm, no overlap).
+    tile, buffer : float
+        Spatial tiles and buffer of the folds (see :func:`~microtopo.learn.spatial_folds`).
+    extract_options : microtopo.pipeline.ExtractOptions, optional
+        Resolution, sigma or window, aggregation, up vector, plane method.
+    seed : int
+        Seeds the folds and the classifiers.
+    n_jobs : int
+        Parallel fits (joblib processes; -1: all cores).
+    quiet : bool
+        No progress report.
+    progress : callable, optional
+        Called with a label at every stage (instead of the built-in report).
+
+    Returns
+    -------
+    Evaluation
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from microtopo.datasets import write_synthetic_dataset
+    >>> folder = pathlib.Path(tempfile.mkdtemp()) / "synth"
+    >>> _ = write_synthetic_dataset(folder, n_surfaces=2, n_points=160_000, seed=1)
+    >>> ev = evaluate(folder, methods=["etm:ghs", "depth:lbp"], n_folds=3,
+    ...               classifier_params={"n_estimators": 5}, tile=6.0)
+    >>> ev.test_surfaces, [r["split"] for r in ev.rows].count("cv")
+    (('surface_01',), 6)
+    >>> sorted(ev.summary()[0])[:3]
+    ['accuracy_mean', 'accuracy_sd', 'balanced_accuracy_mean']
+    """
+    from ..features import value_ranges as compute_ranges
+
+    t_start = time.perf_counter()
+    surfaces = (
+        list(dataset) if not isinstance(dataset, str | os.PathLike) else dataset_surfaces(dataset)
+    )
+    if len(surfaces) < 2:
+        raise InputError(
+            f"the evaluation needs at least 2 surfaces (training and test), got {len(surfaces)}"
+        )
+    test_s = select_surfaces(surfaces, [DEFAULT_TEST] if test is None else list(test))
+    train_s = [s for s in surfaces if s not in test_s]
+    if not train_s:
+        raise InputError("every surface is a test surface; leave at least one for training")
+    chosen = resolve_methods(methods, representations=representations, features=features)
+    if isinstance(n_folds, bool) or not isinstance(n_folds, int) or n_folds < 2:
+        raise InputError(f"n_folds must be an integer >= 2, got {n_folds!r}")
+    if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs == 0 or n_jobs < -1:
+        raise InputError(f"n_jobs must be an integer >= 1 (or -1: every core), got {n_jobs!r}")
+    params = _classifier_params(classifier_params)
+    make_classifier(classifier, seed=seed, **params)  # validate before the long work
+    reps_needed: list[str] = []
+    atoms: list[tuple[str, str]] = []
+    for m in chosen:
+        for a in m.atoms:
+            if a not in atoms:
+                atoms.append(a)
+            if a[0] not in reps_needed:
+                reps_needed.append(a[0])
+    n_splits = n_folds + 1
+    total = 1 + len(surfaces) + len(surfaces) * len(atoms) + len(chosen) * n_splits + 1
+    bar = Progress(total, quiet=quiet or progress is not None)
+    step = progress or bar.step
+    log.info(
+        "evaluating %d methods on %d training and %d test surface(s), %d folds",
+        len(chosen),
+        len(train_s),
+        len(test_s),
+        n_folds,
+    )
+    timings: dict[str, Any] = {"extract": {}, "features": {}, "fit": {}}
+
+    step("choosing the resolution")
+    t = time.perf_counter()
+    plan = plan_extraction(surfaces, extract_options)
+    timings["plan"] = time.perf_counter() - t
+
+    per_surface: list[tuple[int, dict[str, Any]]] = []
+    surface_info: list[dict[str, Any]] = []
+    for s in surfaces:
+        step(f"extracting {s.name}")
+        t = time.perf_counter()
+        cloud = s.read()
+        check_cloud_for(cloud, reps_needed, f"surface {s.name}")
+        maps = plan.extract(cloud)
+        n_points = len(cloud)
+        del cloud
+        reps = representations_of(maps, reps_needed)
+        surface_info.append(
+            {
+                "name": s.name,
+                "file": str(s.path),
+                "index": s.index,
+                "split": "test" if s in test_s else "train",
+                "n_points": n_points,
+                "grid": maps.grid.to_dict(),
+            }
+        )
+        del maps
+        per_surface.append((s.index, reps))
+        timings["extract"][s.name] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    train_ids = {s.index for s in train_s}
+    ranges = {
+        r: compute_ranges([reps[r] for gi, reps in per_surface if gi in train_ids])
+        for r in reps_needed
+    }
+    timings["value_ranges"] = time.perf_counter() - t
+    timer = FeatureTimer()
+    table = build_block_table(
+        chosen,
+        per_surface,
+        block=block,
+        stride=stride,
+        value_ranges=ranges,
+        on_atom=step,
+        timer=timer,
+    )
+    timings["features"] = timer.seconds
+    del per_surface
+
+    is_train = np.isin(table.groups, list(train_ids))
+    train_idx = np.flatnonzero(is_train)
+    test_idx = np.flatnonzero(~is_train)
+    if train_idx.size == 0 or test_idx.size == 0:
+        raise InputError("the training or the test surfaces hold no labelled block")
+    positive = minority_label(table.labels[train_idx])
+    for name, idx in (("training", train_idx), ("test", test_idx)):
+        present = set(np.unique(table.labels[idx]).tolist())
+        if len(present) < 2:
+            raise InputError(
+                f"the {name} surfaces hold blocks of class {sorted(present)} only; both "
+                "engraved and natural blocks are needed"
+            )
+    t = time.perf_counter()
+    folds = spatial_folds(
+        table.centres[train_idx],
+        table.groups[train_idx],
+        block=table.sides[train_idx],
+        labels=table.labels[train_idx],
+        n_folds=n_folds,
+        tile=tile,
+        buffer=buffer,
+        seed=seed,
+    )
+    timings["folds"] = time.perf_counter() - t
+
+    splits: list[tuple[NDArray[np.int64], NDArray[np.int64]]] = [
+        (train_idx[tr], train_idx[te]) for tr, te in folds
+    ]
+    splits.append((train_idx, test_idx))
+    order = _task_order(len(chosen), n_splits)
+    y = table.labels
+
+    def task_args(mi: int, k: int) -> tuple[Any, ...]:
+        tr, te = splits[k]
+        return (table.X[chosen[mi].name], y, tr, te, classifier, params, seed, positive)
+
+    t_fit = time.perf_counter()
+    results: dict[tuple[int, int], dict[str, Any]] = {}
+
+    def label(mi: int, k: int) -> str:
+        return f"{chosen[mi].name} {'test' if k == n_folds else f'fold {k + 1}'}"
+
+    if n_jobs == 1:
+        for mi, k in order:
+            step(f"fitting {label(mi, k)}")
+            results[(mi, k)] = _fit_and_score(*task_args(mi, k))
+    else:
+        from joblib import Parallel, delayed
+
+        jobs = Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
+            delayed(_indexed)(mi, k, *task_args(mi, k)) for mi, k in order
+        )
+        for mi, k, res in jobs:
+            step(f"fitted {label(mi, k)}")
+            results[(mi, k)] = res
+    timings["fit_total"] = time.perf_counter() - t_fit
+
+    rows: list[dict[str, Any]] = []
+    for mi, m in enumerate(chosen):
+        for k in range(n_splits):
+            res = results[(mi, k)]
+            te = splits[k][1]
+            rows.append(
+                {
+                    "method": m.name,
+                    "representation": m.representation,
+                    "feature": m.feature,
+                    "split": "test" if k == n_folds else "cv",
+                    "fold": "test" if k == n_folds else k,
+                    "n_test": int(te.size),
+                    **res,
+                }
+            )
+        timings["fit"][m.name] = float(sum(results[(mi, k)]["fit_s"] for k in range(n_splits)))
+    bad = [r for r in rows if r["split"] == "cv" and r["n_positive"] == 0]
+    if bad:
+        log.warning(
+            "%d of %d fold results have no minority-class block in their test set (f1 = 0)",
+            len(bad),
+            len(rows),
+        )
+    timings["total"] = time.perf_counter() - t_start
+    step("evaluation done")
+    bar.done()
+    config = {
+        "microtopo_version": __version__,
+        "dataset": str(dataset) if isinstance(dataset, str | os.PathLike) else None,
+        "surfaces": surface_info,
+        "train_surfaces": [s.name for s in train_s],
+        "test_surfaces": [s.name for s in test_s],
+        "methods": [m.name for m in chosen],
+        "n_folds": n_folds,
+        "folds": folds.summary(),
+        "classifier": classifier if isinstance(classifier, str) else None,
+        "classifier_params": params,
+        "classifier_description": classifier_description(
+            make_classifier(classifier, seed=seed, **params)
+        ),
+        "block": None if block is None else float(block),
+        "stride": None if stride is None else float(stride),
+        "block_px": sorted({round(s / plan.resolution) for s in table.sides.tolist()}),
+        "extraction": plan.to_dict(),
+        "value_ranges": {r: {c: list(v) for c, v in rr.items()} for r, rr in ranges.items()},
+        "positive_class": positive,
+        "n_blocks": len(table),
+        "n_blocks_train": int(train_idx.size),
+        "n_blocks_test": int(test_idx.size),
+        "positive_fraction_train": float(np.mean(y[train_idx] == positive)),
+        "positive_fraction_test": float(np.mean(y[test_idx] == positive)),
+        "n_blocks_unlabelled": table.n_unlabelled,
+        "n_blocks_not_common": table.n_dropped,
+        "seed": seed,
+        "n_jobs": n_jobs,
+        "alpha": DEFAULT_ALPHA,
+    }
+    return Evaluation(
+        rows=tuple(rows),
+        methods=tuple(chosen),
+        folds=folds,
+        blocks=table,
+        train_surfaces=tuple(s.name for s in train_s),
+        test_surfaces=tuple(s.name for s in test_s),
+        positive=positive,
+        config=config,
+        timings=timings,
+    )
+
+
+def _indexed(mi: int, k: int, *args: Any) -> tuple[int, int, dict[str, Any]]:
+    return mi, k, _fit_and_score(*args)

@@ -1,0 +1,131 @@
+"""Scores of a block classification: precision and recall of both classes, f1 of the minority.
+
+The paper reports the f1 score of the minority class (engravings: 16.6 % of its points),
+with precision and recall of both classes. A class absent from both the truth and the
+predictions of a fold has no precision or recall; they are reported as 0 (and a warning
+is logged by :func:`~microtopo.learn.evaluate`), as ``sklearn.metrics`` does with
+``zero_division=0`` -- prefer folds that hold both classes (the spatial folds are
+stratified where possible).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import InputError
+
+__all__ = ["SCORE_NAMES", "binary_scores", "minority_label"]
+
+#: The scores of :func:`binary_scores`, in column order.
+SCORE_NAMES = (
+    "f1",
+    "precision",
+    "recall",
+    "precision_majority",
+    "recall_majority",
+    "f1_majority",
+    "accuracy",
+    "balanced_accuracy",
+)
+
+
+def minority_label(labels: ArrayLike) -> int:
+    """The label of the smallest class among ``labels`` >= 0 (ties: the larger label).
+
+    Examples
+    --------
+    >>> minority_label([0, 0, 0, 1, 1, -1])
+    1
+    """
+    y = np.asarray(labels)
+    y = y[y >= 0]
+    if y.size == 0:
+        raise InputError("no labelled sample: cannot tell the minority class")
+    counts = np.bincount(y.astype(np.int64))
+    present = np.flatnonzero(counts)
+    if present.size < 2:
+        raise InputError(
+            f"the labels hold only class {int(present[0])}; a classifier needs both engraved "
+            "(1) and natural (0) samples"
+        )
+    smallest = counts[present].min()
+    return int(present[counts[present] == smallest].max())
+
+
+def _as_labels(name: str, values: ArrayLike) -> NDArray[np.int64]:
+    arr = np.asarray(values)
+    if arr.ndim != 1:
+        raise InputError(f"{name} must be one label per sample (1D), got shape {arr.shape}")
+    integral = np.issubdtype(arr.dtype, np.integer) or arr.dtype == bool
+    if arr.size and not integral and not np.all(np.isfinite(arr) & (arr == np.round(arr))):
+        raise InputError(f"{name} must hold integer class labels, got {arr.dtype}")
+    return arr.astype(np.int64)
+
+
+def binary_scores(
+    y_true: ArrayLike, y_pred: ArrayLike, *, positive: int = 1, negative: int | None = None
+) -> dict[str, Any]:
+    """Precision and recall of both classes and the f1 of ``positive`` (the minority).
+
+    Parameters
+    ----------
+    y_true, y_pred : array-like of shape (n,)
+        True and predicted class of every sample.
+    positive : int
+        The class whose f1, precision and recall are ``f1``, ``precision``, ``recall``
+        (the minority class: engravings, 1).
+    negative : int, optional
+        The other class (default: 0 when ``positive`` is 1, else 1); its scores are
+        ``*_majority``.
+
+    Returns
+    -------
+    dict
+        ``f1 precision recall precision_majority recall_majority f1_majority accuracy
+        balanced_accuracy`` (0 where undefined) and the counts ``n``, ``n_positive``,
+        ``n_predicted_positive``.
+
+    Examples
+    --------
+    >>> s = binary_scores([1, 1, 0, 0, 0, 0], [1, 0, 1, 0, 0, 0])
+    >>> s["precision"], s["recall"], s["f1"], s["recall_majority"]
+    (0.5, 0.5, 0.5, 0.75)
+    """
+    t = _as_labels("y_true", y_true)
+    p = _as_labels("y_pred", y_pred)
+    if t.shape != p.shape:
+        raise InputError(f"y_true and y_pred differ in length: {t.size} and {p.size}")
+    if t.size == 0:
+        raise InputError("no sample to score")
+    neg = (0 if positive == 1 else 1) if negative is None else int(negative)
+    if neg == positive:
+        raise InputError(f"positive and negative classes must differ, both are {positive}")
+
+    def prf(c: int) -> tuple[float, float, float]:
+        tp = float(np.sum((p == c) & (t == c)))
+        pred = float(np.sum(p == c))
+        true = float(np.sum(t == c))
+        precision = tp / pred if pred else 0.0
+        recall = tp / true if true else 0.0
+        f1 = 2 * tp / (pred + true) if pred + true else 0.0
+        return precision, recall, f1
+
+    pp, rp, fp = prf(int(positive))
+    pn, rn, fn = prf(neg)
+    present = [r for r, c in ((rp, positive), (rn, neg)) if np.any(t == c)]
+    return {
+        "f1": fp,
+        "precision": pp,
+        "recall": rp,
+        "precision_majority": pn,
+        "recall_majority": rn,
+        "f1_majority": fn,
+        "accuracy": float(np.mean(t == p)),
+        "balanced_accuracy": float(np.mean(present)) if present else 0.0,
+        "n": int(t.size),
+        "n_positive": int(np.sum(t == positive)),
+        "n_predicted_positive": int(np.sum(p == positive)),
+    }

@@ -1,0 +1,55 @@
+"""Out-of-core extraction: streaming in bounded memory, seamless tiles, Dask.
+
+The same stages as :func:`microtopo.extract`, reorganised so that no stage holds all the
+points or the whole grid:
+
+- :func:`extract_streaming` streams a file three times (plane moments and sample; extent;
+  points bucketed by row band of the grid), aggregates each band alone, then filters the
+  grid tile by tile with a halo of twice the Gaussian's radius and writes tiled TIFFs;
+- :func:`extract_dask` runs the same stages on Dask: point partitions reduced into the
+  plane moments and bounds, shuffled by row band and aggregated per band, filters with
+  ``map_overlap``, the coverage sample with ``map_blocks``; on a ``dask.distributed``
+  cluster given by its address, or a local one started for the job.
+
+Both equal the in-memory extraction with ``gaussian_method="exact"`` (the recursive
+Gaussian has infinite support, so no finite halo reproduces it); see ``DESIGN.md``,
+"Scale". Building blocks: :class:`Moments` (Chan's combinable moments), :class:`Survey`,
+:func:`halo_pixels`, :func:`kernel_radius`.
+
+Examples
+--------
+>>> halo_pixels(62 / 6)  # the paper's W = 62 px: sigma 10.3 px, radius 41 px
+82
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from ._stream import DEFAULT_CHUNK_SIZE, DEFAULT_TILE_SIZE, ScaleOptions, extract_streaming
+from ._survey import Moments, Survey, plane_of
+from ._tiles import halo_pixels, kernel_radius
+
+if TYPE_CHECKING:
+    from ._dask import extract_dask
+
+__all__ = [
+    "DEFAULT_CHUNK_SIZE",
+    "DEFAULT_TILE_SIZE",
+    "Moments",
+    "ScaleOptions",
+    "Survey",
+    "extract_dask",
+    "extract_streaming",
+    "halo_pixels",
+    "kernel_radius",
+    "plane_of",
+]
+
+
+def __getattr__(name: str) -> Any:
+    if name == "extract_dask":
+        from ._dask import extract_dask
+
+        return extract_dask
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

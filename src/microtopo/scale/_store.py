@@ -1,0 +1,247 @@
+"""Scratch storage of an out-of-core extraction: raw grids on disk and point buckets.
+
+Grids are plain row-major binary files read and written a band of rows at a time with
+ordinary file I/O (no memory map: mapped pages would count as resident memory), so the
+memory used is that of one band, whatever the size of the grid.
+
+Points are bucketed by **row band** of the final grid: pass 3 appends every chunk's
+``(pixel within the band, depth[, rgb][, label])`` records to the band's file, in input
+order. All points of a pixel therefore land in one band file, in the order the in-memory
+path sees them, so every aggregate, the median included, is computed per band exactly as
+:func:`microtopo.rasterize` computes it for the whole cloud.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any, cast
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..types import LABEL_NONE, GridSpec
+
+__all__ = ["Bands", "BucketWriter", "RawGrid", "aggregate_band", "record_dtype"]
+
+
+class RawGrid:
+    """A ``rows x cols`` (x ``channels``) array in a raw file, accessed by row bands."""
+
+    def __init__(
+        self, path: Path, rows: int, cols: int, dtype: Any, channels: int = 1, fill: Any = None
+    ) -> None:
+        self.path = Path(path)
+        self.rows, self.cols, self.channels = int(rows), int(cols), int(channels)
+        self.dtype = np.dtype(dtype)
+        self.row_bytes = self.cols * self.channels * self.dtype.itemsize
+        with open(self.path, "wb") as f:
+            f.truncate(self.rows * self.row_bytes)
+        if fill is not None and fill != 0:
+            block = max(1, (64 << 20) // max(self.row_bytes, 1))
+            for r0 in range(0, self.rows, block):
+                r1 = min(self.rows, r0 + block)
+                self.write(r0, np.full(self._shape(r1 - r0), fill, dtype=self.dtype))
+
+    def _shape(self, nrows: int) -> tuple[int, ...]:
+        if self.channels == 1:
+            return (nrows, self.cols)
+        return (nrows, self.cols, self.channels)
+
+    def write(self, r0: int, values: NDArray[Any]) -> None:
+        """Write full-width rows starting at ``r0``."""
+        arr = np.ascontiguousarray(values, dtype=self.dtype)
+        with open(self.path, "r+b") as f:
+            f.seek(r0 * self.row_bytes)
+            f.write(memoryview(cast(Any, arr)).cast("B"))
+
+    def read(self, r0: int, r1: int) -> NDArray[Any]:
+        """Rows ``r0:r1`` (full width)."""
+        r0, r1 = max(0, r0), min(self.rows, r1)
+        out = np.empty(self._shape(max(0, r1 - r0)), dtype=self.dtype)
+        if out.size:
+            with open(self.path, "rb") as f:
+                f.seek(r0 * self.row_bytes)
+                f.readinto(memoryview(cast(Any, out)).cast("B"))
+        return out
+
+    def read_strided(self, step: int) -> NDArray[Any]:
+        """Every ``step``-th row and column (a preview), reading one row at a time."""
+        rows = range(0, self.rows, step)
+        ncols = len(range(0, self.cols, step))
+        shape = (len(rows), ncols) if self.channels == 1 else (len(rows), ncols, self.channels)
+        out = np.empty(shape, dtype=self.dtype)
+        for i, r in enumerate(rows):
+            out[i] = self.read(r, r + 1)[0, ::step]
+        return out
+
+    def tiles(self, size: int) -> Iterator[NDArray[Any]]:
+        """Tiles of ``size`` x ``size`` in TIFF order (row-major), a band of rows at a time."""
+        for r0 in range(0, self.rows, size):
+            band = self.read(r0, r0 + size)
+            for c0 in range(0, self.cols, size):
+                yield band[:, c0 : c0 + size]
+
+    def remove(self) -> None:
+        self.path.unlink(missing_ok=True)
+
+
+class Bands:
+    """Row bands of the grid: ``starts[b] <= row < starts[b + 1]``."""
+
+    def __init__(self, starts: list[int]) -> None:
+        self.starts = np.asarray(starts, dtype=np.int64)
+
+    @property
+    def count(self) -> int:
+        return int(self.starts.size - 1)
+
+    def __iter__(self) -> Iterator[tuple[int, int, int]]:
+        for b in range(self.count):
+            yield b, int(self.starts[b]), int(self.starts[b + 1])
+
+    @classmethod
+    def plan(
+        cls,
+        grid: GridSpec,
+        row_points: NDArray[np.float64],
+        *,
+        tile_size: int,
+        budget: int,
+        bytes_per_point: int,
+        bytes_per_pixel: int,
+    ) -> Bands:
+        """Bands of whole tile rows whose estimated points and pixels fit ``budget`` bytes.
+
+        ``row_points``: the estimated points per grid row (from the pass-1 sample).
+        """
+        starts = [0]
+        cost = 0.0
+        for r0 in range(0, grid.rows, tile_size):
+            r1 = min(grid.rows, r0 + tile_size)
+            step = float(row_points[r0:r1].sum()) * bytes_per_point
+            step += (r1 - r0) * grid.cols * bytes_per_pixel
+            if cost > 0 and cost + step > budget:
+                starts.append(r0)
+                cost = 0.0
+            cost += step
+        starts.append(grid.rows)
+        return cls(starts)
+
+    def band_of_rows(self, rows: NDArray[np.int64]) -> NDArray[np.intp]:
+        return np.searchsorted(self.starts, rows, side="right") - 1
+
+
+def record_dtype(*, rgb: bool, labels: bool) -> np.dtype[Any]:
+    """The packed record of a bucketed point: pixel within its band, depth, rgb, label."""
+    fields: list[tuple[str, Any] | tuple[str, Any, tuple[int]]] = [("pix", "<i4"), ("depth", "<f8")]
+    if rgb:
+        fields.append(("rgb", "u1", (3,)))
+    if labels:
+        fields.append(("label", "<i4"))
+    return np.dtype(fields)
+
+
+def split_by_band(
+    pix: NDArray[np.int64],
+    depth: NDArray[np.float64],
+    rgb: NDArray[np.uint8] | None,
+    labels: NDArray[np.int32] | None,
+    grid: GridSpec,
+    bands: Bands,
+    dtype: np.dtype[Any],
+) -> Iterator[tuple[int, NDArray[Any]]]:
+    """The records of one chunk grouped by band, input order kept within each band."""
+    rows = pix // grid.cols
+    band = bands.band_of_rows(rows).astype(np.uint16 if bands.count < 2**16 else np.int64)
+    order = np.argsort(band, kind="stable")
+    sorted_band = band[order]
+    edges = np.searchsorted(sorted_band, np.arange(bands.count + 1))
+    for b in range(bands.count):
+        lo, hi = int(edges[b]), int(edges[b + 1])
+        if lo == hi:
+            continue
+        sel = order[lo:hi]
+        rec = np.empty(hi - lo, dtype=dtype)
+        rec["pix"] = pix[sel] - bands.starts[b] * grid.cols
+        rec["depth"] = depth[sel]
+        if rgb is not None:
+            rec["rgb"] = rgb[sel]
+        if labels is not None:
+            rec["label"] = labels[sel]
+        yield b, rec
+
+
+class BucketWriter:
+    """Appends point records to one file per band."""
+
+    def __init__(self, folder: Path, bands: Bands, dtype: np.dtype[Any]) -> None:
+        self.folder = Path(folder)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.bands = bands
+        self.dtype = dtype
+        self.counts = np.zeros(bands.count, dtype=np.int64)
+        for b in range(bands.count):
+            self.path(b).write_bytes(b"")
+
+    def path(self, band: int) -> Path:
+        return self.folder / f"band{band:05d}.bin"
+
+    def append(self, band: int, records: NDArray[Any]) -> None:
+        with open(self.path(band), "ab") as f:
+            f.write(memoryview(cast(Any, np.ascontiguousarray(records))).cast("B"))
+        self.counts[band] += len(records)
+
+    def read(self, band: int) -> NDArray[Any]:
+        return np.fromfile(self.path(band), dtype=self.dtype)
+
+    def remove(self, band: int) -> None:
+        self.path(band).unlink(missing_ok=True)
+
+    def bytes_written(self) -> int:
+        return int(self.counts.sum()) * self.dtype.itemsize
+
+
+def aggregate_band(
+    records: NDArray[Any], nrows: int, cols: int, aggregate: str
+) -> dict[str, NDArray[Any]]:
+    """Depth, count (and rgb, labels) of one band from its records, exactly as
+    :func:`microtopo.rasterize` aggregates (same kernels, same order of the points)."""
+    from ..raster import _kernels as rk
+    from ..raster._rasterize import _aggregate, _majority
+
+    size = nrows * cols
+    pix = records["pix"].astype(np.int64)
+    depth, count = _aggregate(pix, np.ascontiguousarray(records["depth"]), size, aggregate)
+    out: dict[str, NDArray[Any]] = {
+        "depth": depth.reshape(nrows, cols),
+        "count": count.reshape(nrows, cols),
+    }
+    names = records.dtype.names or ()
+    if "rgb" in names:
+        valid = count > 0
+        total = np.zeros((size, 3), dtype=np.uint64)
+        rk.accumulate_rgb(pix, np.ascontiguousarray(records["rgb"]), total)
+        flat = np.zeros((size, 3), dtype=np.uint8)
+        flat[valid] = np.rint(total[valid] / count[valid, None]).astype(np.uint8)
+        out["rgb"] = flat.reshape(nrows, cols, 3)
+    if "label" in names:
+        labels = np.ascontiguousarray(records["label"])
+        if labels.size:
+            out["labels"] = _majority(pix, labels, size).reshape(nrows, cols)
+        else:
+            out["labels"] = np.full((nrows, cols), LABEL_NONE, dtype=np.int16)
+    return out
+
+
+def scratch_folder(parent: Path) -> Path:
+    """A new hidden scratch folder in ``parent``."""
+    import tempfile
+
+    return Path(tempfile.mkdtemp(prefix=".microtopo-scratch-", dir=parent))
+
+
+def disk_free(path: Path) -> int:
+    st = os.statvfs(path)
+    return int(st.f_bavail * st.f_frsize)

@@ -1,0 +1,692 @@
+"""Streaming out-of-core extraction: bounded memory on one machine.
+
+Three passes over the file, then two over the grid, all in bounded memory:
+
+1. **survey** (pass 1): per chunk, the count, mean and centred covariance (merged with
+   Chan's formula), sums of normals and the resolution sample -> plane, resolution;
+2. **bounds** (pass 2): per chunk, the extent in the plane frame -> the grid, exactly the
+   grid :func:`microtopo.rasterize` builds for the whole cloud;
+3. **bucket** (pass 3): per chunk, pixel and depth of every point (the in-memory kernel),
+   appended to the file of the point's row band; then each band is aggregated alone
+   (every aggregate, the median included: a pixel's points are all in one band) into raw
+   depth / count (rgb, labels) grids on disk;
+4. **coverage** (grid pass 1): G*M tile by tile with a halo of the kernel radius, to
+   collect the coverage sample whose median sets the hole threshold;
+5. **maps** (grid pass 2): the whole chain tile by tile with a halo of twice the radius,
+   into raw float32 grids; then the tiled TIFFs are written from them tile by tile.
+
+Peak memory is set by ``chunk_size`` (points), ``tile_size`` and the grid's width (a band
+of rows), and ``band_budget`` (points and pixels of one band): not by the number of
+points.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import shutil
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .._progress import Progress
+from ..errors import InputError
+from ..types import GridSpec, Plane, PointCloud
+from . import _tiles
+from ._output import NPZ_MAX_PIXELS, write_outputs
+from ._store import (
+    Bands,
+    BucketWriter,
+    RawGrid,
+    aggregate_band,
+    disk_free,
+    record_dtype,
+    scratch_folder,
+    split_by_band,
+)
+from ._survey import Survey, grid_of, merge_bounds, plane_of, resolution_of, uv_bounds
+
+log = logging.getLogger("microtopo")
+
+__all__ = ["ScaleOptions", "extract_streaming"]
+
+#: Default points per chunk.
+DEFAULT_CHUNK_SIZE = 2_000_000
+#: Default tile side in pixels (a multiple of 16: TIFF tiles).
+DEFAULT_TILE_SIZE = 1024
+#: Default bytes for one band of bucketed points and its grid.
+DEFAULT_BAND_BUDGET = 512 * 2**20
+#: Bytes per bucketed point during a band's aggregation (record, int64 pixel, sort order).
+_BYTES_PER_POINT = 40
+#: Bytes per pixel during a band's aggregation (sum, count, depth copy, rgb sums).
+_BYTES_PER_PIXEL = 24
+
+
+@dataclass(frozen=True)
+class ScaleOptions:
+    """Options of an out-of-core extraction (those of :func:`microtopo.extract` + scale).
+
+    ``gaussian_method`` must be ``"exact"`` or ``"auto"`` (which means exact here): the
+    recursive filter has infinite support, so no finite halo reproduces it.
+    """
+
+    resolution: float | str | None = None
+    sigma: float | None = None
+    window: float | None = None
+    aggregate: str = "mean"
+    up: tuple[float, float, float] | None = None
+    plane: Plane | None = None
+    plane_method: str = "lstsq"
+    gaussian_method: str = "exact"
+    log_floor: float | None = None
+    min_coverage: float = 0.5
+    mesh_mode: str | None = None
+    chunk_size: int = DEFAULT_CHUNK_SIZE
+    tile_size: int = DEFAULT_TILE_SIZE
+    band_budget: int = DEFAULT_BAND_BUDGET
+    npz_max_pixels: int = NPZ_MAX_PIXELS
+    zarr: bool = False
+    scratch_dir: str | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def validated(self) -> ScaleOptions:
+        """Check the options that the out-of-core path cannot honour, with the fix."""
+        from ..raster import AGGREGATES
+
+        if self.gaussian_method not in ("auto", "exact"):
+            raise InputError(
+                f"gaussian_method={self.gaussian_method!r} cannot be tiled: the recursive "
+                "Gaussian has an infinite impulse response, so tiles with a finite halo cannot "
+                "reproduce it; out-of-core extraction uses the exact Gaussian truncated at 4 "
+                "sigma (--gaussian exact, equal to the in-memory --gaussian exact)"
+            )
+        if self.plane_method != "lstsq":
+            raise InputError(
+                f"plane_method={self.plane_method!r} needs many passes over every point; the "
+                "out-of-core extraction fits the least-squares plane from combinable moments. "
+                "Fit a robust plane on a subsample and pass it as plane=..., or use lstsq"
+            )
+        if self.aggregate not in AGGREGATES:
+            raise InputError(
+                f"aggregate must be one of {', '.join(AGGREGATES)}; got {self.aggregate!r}"
+            )
+        if self.mesh_mode == "faces":
+            raise InputError(
+                "mesh_mode='faces' rasterizes whole triangles, which the out-of-core path does "
+                "not do (it streams points); use mesh_mode='vertices' or the in-memory path"
+            )
+        if not 0.0 <= self.min_coverage <= 1.0:
+            raise InputError(f"min_coverage must be within [0, 1], got {self.min_coverage}")
+        if isinstance(self.chunk_size, bool) or int(self.chunk_size) < 1:
+            raise InputError(f"chunk_size must be a whole number >= 1, got {self.chunk_size!r}")
+        _tiles.check_tile_size(self.tile_size)
+        if self.zarr:
+            from ._dask import import_optional
+
+            import_optional("zarr", "pip install 'microtopo[scale]'  (or: pip install zarr)")
+        return replace(self, gaussian_method="exact")
+
+
+@dataclass
+class Job:
+    """State shared by the stages of one out-of-core extraction."""
+
+    path: Path
+    options: ScaleOptions
+    input_format: str | None
+    units: str | None
+    quiet: bool
+    n_expected: int | None = None
+    timings: dict[str, float] = field(default_factory=dict)
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def chunks(self) -> Iterator[PointCloud]:
+        from ..io import iter_points
+        from ._source import first_rgb_mode, is_binary_ply, read_range
+
+        size = int(self.options.chunk_size)
+        if self.n_expected is not None and is_binary_ply(self.path, self.input_format):
+            mode = first_rgb_mode(self.path, size, self.input_format)
+            return (
+                read_range(self.path, s, s + size, format=self.input_format, rgb_mode=mode)
+                for s in range(0, self.n_expected, size)
+            )
+        return iter_points(self.path, chunk_size=size, format=self.input_format)
+
+    @property
+    def n_chunks(self) -> int:
+        if self.n_expected is None:
+            return 0
+        return max(1, math.ceil(self.n_expected / int(self.options.chunk_size)))
+
+    def bar(self, label: str) -> Callable[[int], None]:
+        """Progress of one pass over the chunks: call it with the number of chunks done,
+        then with 0 when the pass ends."""
+        total = self.n_chunks
+        progress = Progress(total or 1, quiet=self.quiet)
+        every = max(1, total // 20) if total else 10
+
+        def step(k: int) -> None:
+            if k == 0:
+                progress.done()
+            elif k % every == 0 or k == total:
+                progress.count = min(max(0, k - 1), progress.total - 1)
+                progress.step(f"{label} {k}/{total or '?'}")
+
+        return step
+
+
+# ------------------------------------------------------------------------------ passes
+
+
+def survey_stream(job: Job) -> Survey:
+    """Pass 1 over the chunks."""
+    step = job.bar("pass 1/3: plane moments and sample, chunk")
+    survey = Survey()
+    start = 0
+    for k, chunk in enumerate(job.chunks()):
+        survey = survey.merge(Survey.of(chunk, start=start, n_expected=job.n_expected, order=k))
+        start += len(chunk)
+        step(k + 1)
+    step(0)
+    if job.n_expected is not None and start != job.n_expected:
+        raise InputError(
+            f"{job.path} declares {job.n_expected} points but {start} were read; the file is "
+            "truncated or its header is wrong"
+        )
+    return survey
+
+
+def bounds_stream(job: Job, plane: Plane) -> tuple[float, float, float, float]:
+    """Pass 2: the extent in the plane frame."""
+    step = job.bar("pass 2/3: extent in the plane frame, chunk")
+    bounds = (math.inf, -math.inf, math.inf, -math.inf)
+    for k, chunk in enumerate(job.chunks()):
+        bounds = merge_bounds(bounds, uv_bounds(chunk.xyz, plane))
+        step(k + 1)
+    step(0)
+    return bounds
+
+
+def chunk_pixels(xyz: np.ndarray, plane: Plane, grid: GridSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Flat pixel and depth of every point (the kernel :func:`microtopo.rasterize` uses)."""
+    from ..raster import _kernels as rk
+
+    pts = np.ascontiguousarray(xyz, dtype=np.float64)
+    n = pts.shape[0]
+    pix = np.empty(n, dtype=np.int64)
+    depth = np.empty(n, dtype=np.float64)
+    rk.pixel_depth(
+        pts,
+        plane.origin,
+        plane.e1,
+        plane.e2,
+        plane.normal,
+        grid.u0,
+        grid.v0,
+        grid.resolution,
+        grid.rows,
+        grid.cols,
+        pix,
+        depth,
+    )
+    return pix, depth
+
+
+def plan_bands(survey: Survey, plane: Plane, grid: GridSpec, options: ScaleOptions) -> Bands:
+    """Row bands sized from the sample's distribution of points over the rows."""
+    u, v, _ = plane.project(survey.sample)
+    rows, _ = grid.pixel_of(u, v)
+    rows = np.clip(rows, 0, grid.rows - 1)
+    per_row = np.bincount(rows, minlength=grid.rows).astype(np.float64)
+    if len(survey.sample):
+        per_row *= survey.n_points / len(survey.sample)
+    return Bands.plan(
+        grid,
+        per_row,
+        tile_size=int(options.tile_size),
+        budget=int(options.band_budget),
+        bytes_per_point=_BYTES_PER_POINT,
+        bytes_per_pixel=_BYTES_PER_PIXEL,
+    )
+
+
+def new_grids(scratch: Path, grid: GridSpec, rgb: bool, labels: bool) -> dict[str, RawGrid]:
+    """The raw depth / count (rgb, labels) grids of a job."""
+    from ..types import LABEL_NONE
+
+    raws = {
+        "depth": RawGrid(scratch / "depth.f64", grid.rows, grid.cols, np.float64),
+        "count": RawGrid(scratch / "count.i32", grid.rows, grid.cols, np.int32),
+    }
+    if rgb:
+        raws["rgb"] = RawGrid(scratch / "rgb.u8", grid.rows, grid.cols, np.uint8, channels=3)
+    if labels:
+        raws["labels"] = RawGrid(
+            scratch / "labels.i16", grid.rows, grid.cols, np.int16, fill=LABEL_NONE
+        )
+    return raws
+
+
+def store_band(raws: dict[str, RawGrid], r0: int, band: dict[str, np.ndarray]) -> int:
+    """Write a band's aggregates; returns its pixels with data."""
+    for name, values in band.items():
+        raws[name].write(r0, values)
+    return int((band["count"] > 0).sum())
+
+
+def rasterize_stream(
+    job: Job, survey: Survey, plane: Plane, grid: GridSpec, scratch: Path
+) -> dict[str, RawGrid]:
+    """Pass 3 (bucket the points by row band) and the aggregation of each band."""
+    first = survey.first
+    has_rgb = first is not None and first.rgb is not None
+    has_labels = first is not None and first.labels is not None
+    bands = plan_bands(survey, plane, grid, job.options)
+    dtype = record_dtype(rgb=has_rgb, labels=has_labels)
+    writer = BucketWriter(scratch / "buckets", bands, dtype)
+    step = job.bar(f"pass 3/3: bucketing points into {bands.count} row bands, chunk")
+    for k, chunk in enumerate(job.chunks()):
+        pix, depth = chunk_pixels(chunk.xyz, plane, grid)
+        for b, rec in split_by_band(pix, depth, chunk.rgb, chunk.labels, grid, bands, dtype):
+            writer.append(b, rec)
+        del pix, depth
+        step(k + 1)
+    step(0)
+    job.info["bands"] = bands.count
+    job.info["bucket_bytes"] = writer.bytes_written()
+    raws = new_grids(scratch, grid, has_rgb, has_labels)
+    with_data = 0
+    progress = Progress(bands.count, quiet=job.quiet)
+    for b, r0, r1 in bands:
+        progress.step(f"aggregating band {b + 1}/{bands.count}")
+        band = aggregate_band(writer.read(b), r1 - r0, grid.cols, job.options.aggregate)
+        writer.remove(b)
+        with_data += store_band(raws, r0, band)
+        del band
+    progress.done()
+    job.info["pixels_with_data"] = with_data
+    return raws
+
+
+def maps_stream(
+    job: Job,
+    raws: dict[str, RawGrid],
+    grid: GridSpec,
+    sigma_px: float,
+    floor: float,
+    scratch: Path,
+) -> float:
+    """Grid passes: coverage sample (halo r), then the chain (halo 2r); returns the
+    coverage threshold. The maps go to raw float32 grids added to ``raws``."""
+    size = int(job.options.tile_size)
+    radius = _tiles.kernel_radius(sigma_px)
+    halo = 2 * radius
+    stride = _tiles.coverage_stride(grid.size)
+    samples: list[np.ndarray] = []
+    rows_t = math.ceil(grid.rows / size)
+    progress = Progress(rows_t, quiet=job.quiet)
+    for i, r0 in enumerate(range(0, grid.rows, size)):
+        progress.step(f"coverage, tile row {i + 1}/{rows_t}")
+        r1 = min(grid.rows, r0 + size)
+        w0, w1 = max(0, r0 - radius), min(grid.rows, r1 + radius)
+        count = raws["count"].read(w0, w1)
+        for c0 in range(0, grid.cols, size):
+            tile = _tiles.Tile(r0, r1, c0, min(grid.cols, c0 + size))
+            win = _tiles.window_of(tile, radius, grid.rows, grid.cols)
+            cnt = count[:, win.c0 : win.c1]
+            cov = _tiles.coverage_window(cnt, sigma_px)
+            sl = (slice(tile.r0 - w0, tile.r1 - w0), slice(tile.c0 - win.c0, tile.c1 - win.c0))
+            samples.append(
+                _tiles.coverage_sample(cov[sl], cnt[sl], tile.r0, tile.c0, grid.cols, stride)
+            )
+        del count
+    progress.done()
+    threshold = _tiles.threshold_of(samples, job.options.min_coverage)
+    del samples
+    for name in _tiles.CHAIN_MAPS:
+        raws[name] = RawGrid(scratch / f"{name}.f32", grid.rows, grid.cols, np.float32)
+    progress = Progress(rows_t, quiet=job.quiet)
+    for i, r0 in enumerate(range(0, grid.rows, size)):
+        progress.step(f"maps, tile row {i + 1}/{rows_t}")
+        r1 = min(grid.rows, r0 + size)
+        w0, w1 = max(0, r0 - halo), min(grid.rows, r1 + halo)
+        depth = raws["depth"].read(w0, w1)
+        count = raws["count"].read(w0, w1)
+        out = {n: np.empty((r1 - r0, grid.cols), dtype=np.float32) for n in _tiles.CHAIN_MAPS}
+        for c0 in range(0, grid.cols, size):
+            tile = _tiles.Tile(r0, r1, c0, min(grid.cols, c0 + size))
+            win = _tiles.window_of(tile, halo, grid.rows, grid.cols)
+            maps = _tiles.chain(
+                depth[:, win.c0 : win.c1], count[:, win.c0 : win.c1], sigma_px, threshold, floor
+            )
+            sl = (slice(tile.r0 - w0, tile.r1 - w0), slice(tile.c0 - win.c0, tile.c1 - win.c0))
+            for name in _tiles.CHAIN_MAPS:
+                out[name][:, tile.c0 : tile.c1] = maps[name][sl]
+            del maps
+        for name in _tiles.CHAIN_MAPS:
+            raws[name].write(r0, out[name])
+        del depth, count, out
+    progress.done()
+    return threshold
+
+
+# ------------------------------------------------------------------------------ the job
+
+
+def resolve_scale(options: ScaleOptions, survey: Survey, plane: Plane) -> tuple[float, str, float]:
+    """Resolution, its source and sigma in pixels, validated as :func:`extract` does."""
+    from ..topography._maps import SPACING_SOURCES, _sigma_px
+
+    resolution = options.resolution
+    source = "given"
+    if resolution is None or isinstance(resolution, str):
+        how = resolution or "mean"
+        if how not in ("mean", "nn"):
+            raise InputError(f"resolution must be a length > 0, 'mean' or 'nn'; got {resolution!r}")
+        resolution = resolution_of(survey, plane, how)
+        source = SPACING_SOURCES[how] + ", from the pass-1 sample"
+        log.info("resolution: %.6g (%s)", resolution, source)
+    resolution = float(resolution)
+    if not (math.isfinite(resolution) and resolution > 0):
+        raise InputError(f"resolution must be a finite length > 0, got {resolution}")
+    sigma_px = _sigma_px(options.sigma, options.window, resolution)
+    if sigma_px < 0.5:
+        raise InputError(
+            f"sigma is {sigma_px:.3g} pixels, less than half a pixel: smoothing would do "
+            "nothing and the topography would be zero; use a larger sigma or a finer resolution"
+        )
+    return resolution, source, sigma_px
+
+
+def log_floor_of(options: ScaleOptions, resolution: float) -> float:
+    from ..topography._maps import LOG_FLOOR_FRACTION
+
+    floor = (
+        LOG_FLOOR_FRACTION * resolution if options.log_floor is None else float(options.log_floor)
+    )
+    if not (math.isfinite(floor) and floor > 0):
+        raise InputError(f"log_floor must be a finite number > 0, got {options.log_floor}")
+    return floor
+
+
+def base_metadata(
+    job: Job,
+    survey: Survey,
+    plane: Plane,
+    grid: GridSpec,
+    resolution: float,
+    resolution_source: str,
+    sigma_px: float,
+    floor: float,
+    threshold: float,
+    mode: str,
+) -> dict[str, Any]:
+    """``metadata.json`` with the keys of the in-memory extraction, plus ``scale``."""
+    from ..topography._maps import LOG_FLOOR_FRACTION, WINDOW_SIGMAS
+
+    options = job.options
+    first = survey.first
+    units = job.units or survey.units
+    radius = _tiles.kernel_radius(sigma_px)
+    meta: dict[str, Any] = {
+        "input": str(survey.meta.get("source", job.path)),
+        "n_points": survey.n_points,
+        "units": units or "unknown",
+        "plane": plane.to_dict(),
+        "resolution": resolution,
+        "resolution_source": resolution_source,
+        "sigma": sigma_px * resolution,
+        "sigma_px": sigma_px,
+        "window_px": WINDOW_SIGMAS * sigma_px,
+        "window_definition": "W = 6 sigma (support +-3 sigma)",
+        "gaussian_method": "exact",
+        "grid": grid.to_dict(),
+        "aggregate": options.aggregate,
+        "log_floor": floor,
+        "log_floor_definition": (
+            "valleys = ln(max(valleys_smoothed, log_floor)); log_floor defaults to "
+            f"{LOG_FLOOR_FRACTION:g} x resolution: relief below a thousandth of a pixel "
+            "is not resolved by the scan"
+        ),
+        "min_coverage": options.min_coverage,
+        "sign": "depth = -(height above the plane); topography > 0 is a valley",
+        "pixels_with_data": int(job.info.get("pixels_with_data", 0)),
+        "pixels_total": grid.size,
+        "has_rgb": first is not None and first.rgb is not None,
+        "has_labels": first is not None and first.labels is not None,
+        "timings": dict(job.timings),
+        "mesh_mode": "vertices",
+        "support": {"kind": "plane"},
+        "scale": {
+            "mode": mode,
+            "chunk_size": int(options.chunk_size),
+            "tile_size": int(options.tile_size),
+            "kernel": "exact Gaussian truncated at 4 sigma (scipy.ndimage.gaussian_filter)",
+            "kernel_radius_px": radius,
+            "halo_px": 2 * radius,
+            "halo_definition": "2 x kernel radius: D -> D^ -> T -> Tv -> G*Tv chains two filters",
+            "coverage_threshold": threshold,
+            "coverage_sample_stride": _tiles.coverage_stride(grid.size),
+            "row_bands": job.info.get("bands"),
+            "bucket_bytes": job.info.get("bucket_bytes"),
+            "points_output": "not produced by out-of-core extractions",
+        },
+    }
+    return meta
+
+
+def extract_streaming(
+    path: str | os.PathLike[str],
+    outdir: str | os.PathLike[str],
+    options: ScaleOptions = ScaleOptions(),
+    *,
+    overwrite: bool = False,
+    quiet: bool = True,
+    input_format: str | None = None,
+    units: str | None = None,
+    extra_metadata: dict[str, Any] | None = None,
+    up: ArrayLike | None = None,
+) -> Path:
+    """Extract the maps of a point file of any size in bounded memory, into ``outdir``.
+
+    The outputs are those of :func:`microtopo.pipeline.extract_to_folder` (tiled TIFFs; see
+    :mod:`microtopo.scale` for the differences) and equal to the in-memory extraction run
+    with ``gaussian_method="exact"`` (``options.gaussian_method`` must be ``"exact"`` or
+    ``"auto"``, which means exact here).
+
+    Parameters
+    ----------
+    path : path-like
+        A point file; LAS/LAZ, binary PLY and text formats stream, others are read whole.
+    outdir : path-like
+        Output folder, written atomically (checked before any work starts).
+    options : ScaleOptions
+        Extraction and scale options.
+    overwrite, quiet, input_format, units, extra_metadata
+        As for :func:`microtopo.pipeline.extract_to_folder`.
+    up : 3-vector, optional
+        Overrides ``options.up``.
+
+    Returns
+    -------
+    Path
+        ``outdir``.
+    """
+    return run_job(
+        path,
+        outdir,
+        options,
+        backend=StreamBackend(),
+        overwrite=overwrite,
+        quiet=quiet,
+        input_format=input_format,
+        units=units,
+        extra_metadata=extra_metadata,
+        up=up,
+    )
+
+
+class StreamBackend:
+    """Runs the passes in this process, chunk by chunk and tile by tile."""
+
+    mode = "streaming"
+
+    def survey(self, job: Job) -> Survey:
+        return survey_stream(job)
+
+    def bounds(self, job: Job, plane: Plane) -> tuple[float, float, float, float]:
+        return bounds_stream(job, plane)
+
+    def rasterize(
+        self, job: Job, survey: Survey, plane: Plane, grid: GridSpec, scratch: Path
+    ) -> dict[str, RawGrid]:
+        return rasterize_stream(job, survey, plane, grid, scratch)
+
+    def maps(
+        self,
+        job: Job,
+        raws: dict[str, RawGrid],
+        grid: GridSpec,
+        sigma_px: float,
+        floor: float,
+        scratch: Path,
+    ) -> float:
+        return maps_stream(job, raws, grid, sigma_px, floor, scratch)
+
+    def close(self) -> None:
+        return None
+
+
+def run_job(
+    path: str | os.PathLike[str],
+    outdir: str | os.PathLike[str],
+    options: ScaleOptions,
+    *,
+    backend: Any,
+    overwrite: bool,
+    quiet: bool,
+    input_format: str | None,
+    units: str | None,
+    extra_metadata: dict[str, Any] | None,
+    up: ArrayLike | None,
+) -> Path:
+    """The stages of an out-of-core extraction, with ``backend`` running the heavy ones."""
+    from ..io._atomic import atomic_output_dir, check_output_dir
+    from ..io._common import check_readable
+    from ._source import is_mesh_file, point_count
+
+    out = check_output_dir(outdir, overwrite=overwrite)
+    options = options.validated()
+    p = check_readable(path)
+    if options.mesh_mode is None and is_mesh_file(p, input_format):
+        raise InputError(
+            f"{p.name} is a mesh; the in-memory path rasterizes its triangles, the out-of-core "
+            "path streams points: pass mesh_mode='vertices' (--mesh-mode vertices) to treat "
+            "its vertices as points, or extract it in memory"
+        )
+    job = Job(p, options, input_format, units, quiet, n_expected=point_count(p, input_format))
+    t0 = time.perf_counter()
+    survey = backend.survey(job)
+    if survey.n_points < 3:
+        raise InputError(f"extracting topography needs at least 3 points, got {survey.n_points}")
+    up_vec = up if up is not None else options.up
+    plane = options.plane if options.plane is not None else plane_of(survey, up=up_vec)
+    job.timings["pass1_survey"] = time.perf_counter() - t0
+    resolution, res_source, sigma_px = resolve_scale(options, survey, plane)
+    t = time.perf_counter()
+    bounds = backend.bounds(job, plane)
+    grid = grid_of(bounds, resolution)
+    job.timings["pass2_bounds"] = time.perf_counter() - t
+    if sigma_px > 2 * max(grid.rows, grid.cols):
+        raise InputError(
+            f"sigma is {sigma_px:.4g} pixels but the map is only {grid.rows} x {grid.cols} "
+            "pixels; the smoothed surface would be a plane: use a sigma below the size of the scan"
+        )
+    floor = log_floor_of(options, resolution)
+    log.info(
+        "grid %d x %d (%.1f M pixels), sigma %.4g px, halo %d px, %s",
+        grid.rows,
+        grid.cols,
+        grid.size / 1e6,
+        sigma_px,
+        _tiles.halo_pixels(sigma_px),
+        backend.mode,
+    )
+    parent = Path(options.scratch_dir) if options.scratch_dir else out.absolute().parent
+    check_scratch_space(parent, survey, grid)
+    scratch = scratch_folder(parent)
+    try:
+        t = time.perf_counter()
+        raws = backend.rasterize(job, survey, plane, grid, scratch)
+        job.timings["pass3_rasterize"] = time.perf_counter() - t
+        t = time.perf_counter()
+        threshold = backend.maps(job, raws, grid, sigma_px, floor, scratch)
+        job.timings["maps"] = time.perf_counter() - t
+        t = time.perf_counter()
+        meta = base_metadata(
+            job,
+            survey,
+            plane,
+            grid,
+            resolution,
+            res_source,
+            sigma_px,
+            floor,
+            threshold,
+            backend.mode,
+        )
+        meta["scale"].update(backend_info(backend))
+        if extra_metadata:
+            meta.update(extra_metadata)
+        crs = survey.meta.get("crs")
+        with atomic_output_dir(out, overwrite=overwrite) as tmp:
+            job.timings["total_before_writing"] = time.perf_counter() - t0
+            meta["timings"] = dict(job.timings)
+            write_outputs(
+                tmp,
+                raws,
+                plane=plane,
+                grid=grid,
+                tile_size=int(options.tile_size),
+                metadata=meta,
+                crs=crs if isinstance(crs, dict) else None,
+                npz_max_pixels=int(options.npz_max_pixels),
+                zarr=bool(options.zarr),
+            )
+        log.info("outputs written in %.1f s", time.perf_counter() - t)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+        backend.close()
+    return out
+
+
+def check_scratch_space(parent: Path, survey: Survey, grid: GridSpec) -> None:
+    """Refuse a job whose scratch files would not fit on the disk, before writing any."""
+    from ..errors import ResourceError
+    from ..raster._rasterize import _human
+
+    first = survey.first
+    rgb = first is not None and first.rgb is not None
+    labels = first is not None and first.labels is not None
+    per_point = record_dtype(rgb=rgb, labels=labels).itemsize
+    per_pixel = 8 + 4 + 4 * len(_tiles.CHAIN_MAPS) + (3 if rgb else 0) + (2 if labels else 0)
+    need = survey.n_points * per_point + grid.size * (per_pixel + 4 * len(_tiles.CHAIN_MAPS))
+    have = disk_free(parent)
+    if need > have:
+        raise ResourceError(
+            f"the out-of-core extraction needs about {_human(need)} of scratch and output "
+            f"space in {parent} but only {_human(have)} are free; free space there, pass "
+            "scratch_dir=... on another disk, or use a coarser resolution"
+        )
+
+
+def backend_info(backend: Any) -> dict[str, Any]:
+    info = getattr(backend, "info", None)
+    return dict(info()) if callable(info) else {}

@@ -1,0 +1,196 @@
+"""The topography chain on one tile with its halo, and the tile layout.
+
+A tile of the output needs the depth map around it out to the *total* support of the
+chained filters. With the exact Gaussian truncated at ``EXACT_TRUNCATE`` sigmas the kernel
+radius is ``r = int(4 sigma + 0.5)`` pixels (scipy's rule), and:
+
+- G*M and G*D at a pixel read D within r;
+- D^ and T = D - D^ therefore read D within r;
+- G*Tv (and G*Tp) read T within r, hence D within **2r**.
+
+So a tile computed on a window that extends ``halo = 2r`` pixels beyond it on each side
+(clipped at the grid's border, where the filter's own zero padding then equals the
+in-memory zero padding) gives *the same numbers* as the whole map filtered at once: each
+output pixel is the same weighted sum, in the same order, of the same inputs. Tiles may be
+smaller than the halo.
+
+The recursive (Deriche) Gaussian has an infinite impulse response, so no finite halo
+reproduces it; tiled and streamed extractions use the exact truncated filter (see
+``DESIGN.md``, "Scale").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import InputError
+from ..topography import _kernels as tk
+from ..topography._gaussian import EXACT_TRUNCATE, filter_into
+
+__all__ = [
+    "CHAIN_MAPS",
+    "Tile",
+    "chain",
+    "coverage_sample",
+    "coverage_stride",
+    "halo_pixels",
+    "kernel_radius",
+    "tiles",
+]
+
+#: The float32 maps a tile computation produces, in this order.
+CHAIN_MAPS: tuple[str, ...] = (
+    "smoothed",
+    "topography",
+    "valleys_smoothed",
+    "peaks_smoothed",
+    "valleys",
+    "peaks",
+    "coverage",
+)
+MAP_DTYPE = np.float32
+
+
+def kernel_radius(sigma_px: float) -> int:
+    """Radius in pixels of the truncated Gaussian (``int(4 sigma + 0.5)``, as scipy)."""
+    return int(EXACT_TRUNCATE * float(sigma_px) + 0.5)
+
+
+def halo_pixels(sigma_px: float) -> int:
+    """Halo a tile needs for the whole chain D -> D^ -> T -> Tv -> G*Tv: twice the radius.
+
+    Examples
+    --------
+    >>> kernel_radius(62 / 6), halo_pixels(62 / 6)
+    (41, 82)
+    """
+    return 2 * kernel_radius(sigma_px)
+
+
+def coverage_stride(size: int) -> int:
+    """Stride (in flat pixel index) of the coverage sample, as :func:`microtopo.extract`."""
+    from ..topography._maps import COVERAGE_SAMPLE
+
+    return max(1, int(size) // COVERAGE_SAMPLE)
+
+
+@dataclass(frozen=True)
+class Tile:
+    """Rows ``r0:r1`` and columns ``c0:c1`` of the grid."""
+
+    r0: int
+    r1: int
+    c0: int
+    c1: int
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (self.r1 - self.r0, self.c1 - self.c0)
+
+
+def tiles(rows: int, cols: int, size: int) -> Iterator[Tile]:
+    """Tiles of ``size`` x ``size`` pixels in row-major order (TIFF tile order)."""
+    for r0 in range(0, rows, size):
+        for c0 in range(0, cols, size):
+            yield Tile(r0, min(rows, r0 + size), c0, min(cols, c0 + size))
+
+
+def check_tile_size(tile_size: int) -> int:
+    """Validated tile size: a whole multiple of 16 (TIFF tiles), at least 16."""
+    if isinstance(tile_size, bool) or not isinstance(tile_size, int | np.integer):
+        raise InputError(f"tile_size must be a whole number of pixels, got {tile_size!r}")
+    if tile_size < 16 or tile_size % 16:
+        raise InputError(
+            f"tile_size must be a multiple of 16 pixels (TIFF tiles), at least 16; got {tile_size}"
+        )
+    return int(tile_size)
+
+
+def _mask(count: NDArray[np.integer]) -> NDArray[np.float32]:
+    work = np.empty(count.shape, dtype=MAP_DTYPE)
+    tk.valid_mask(np.ascontiguousarray(count), work)
+    return work
+
+
+def coverage_window(count: NDArray[np.integer], sigma_px: float) -> NDArray[np.float32]:
+    """G*M on a window of the count map (float32, as ``extract`` stores it)."""
+    cov = np.empty(count.shape, dtype=MAP_DTYPE)
+    filter_into(_mask(count), sigma_px, "exact", cov, None)
+    return cov
+
+
+def coverage_sample(
+    coverage: NDArray[np.float32],
+    count: NDArray[np.integer],
+    r0: int,
+    c0: int,
+    cols: int,
+    stride: int,
+) -> NDArray[np.float32]:
+    """The coverage of the pixels of a tile (origin ``r0, c0``) that ``extract`` samples:
+    flat index a multiple of ``stride``, with data."""
+    rows_t, cols_t = coverage.shape
+    if stride == 1:
+        return coverage[count > 0].astype(MAP_DTYPE, copy=False)
+    flat = (np.arange(r0, r0 + rows_t)[:, None] * cols) + np.arange(c0, c0 + cols_t)[None, :]
+    pick = (flat % stride == 0) & (count > 0)
+    return coverage[pick].astype(MAP_DTYPE, copy=False)
+
+
+def threshold_of(
+    samples: list[NDArray[np.float32]] | NDArray[np.float32], min_coverage: float
+) -> float:
+    """``min_coverage`` x the median of the coverage sample (0 without data)."""
+    arr = np.concatenate(samples) if isinstance(samples, list) else np.asarray(samples)
+    if arr.size == 0:
+        return 0.0
+    return min_coverage * float(np.median(arr.astype(MAP_DTYPE, copy=False)))
+
+
+def chain(
+    depth: NDArray[np.float64],
+    count: NDArray[np.integer],
+    sigma_px: float,
+    threshold: float,
+    floor: float,
+) -> dict[str, NDArray[np.float32]]:
+    """The maps of :func:`microtopo.extract` on a window, with its kernels and dtypes.
+
+    Valid (equal to the whole-map result) on the window less a margin of
+    :func:`halo_pixels` on each side that is not the grid's border.
+    """
+    depth = np.ascontiguousarray(depth, dtype=np.float64)
+    shape = depth.shape
+
+    def buffer() -> NDArray[np.float32]:
+        return np.empty(shape, dtype=MAP_DTYPE)
+
+    work = _mask(count)
+    scratch, num, coverage = buffer(), buffer(), buffer()
+    filter_into(work, sigma_px, "exact", coverage, scratch)
+    filter_into(depth, sigma_px, "exact", num, scratch)
+    smoothed, topography = buffer(), buffer()
+    tk.topography(depth, coverage, num, threshold, smoothed, topography)
+    out = {"smoothed": smoothed, "topography": topography, "coverage": coverage}
+    for sign, name in ((1.0, "valleys"), (-1.0, "peaks")):
+        sm, logmap = buffer(), buffer()
+        tk.positive_part(topography, sign, work)
+        filter_into(work, sigma_px, "exact", num, scratch)
+        tk.enhance(num, coverage, smoothed, floor, sm, logmap)
+        out[f"{name}_smoothed"] = sm
+        out[name] = logmap
+    return out
+
+
+def window_of(tile: Tile, halo: int, rows: int, cols: int) -> Tile:
+    """The tile grown by ``halo`` on each side, clipped to the grid."""
+    return Tile(
+        max(0, tile.r0 - halo),
+        min(rows, tile.r1 + halo),
+        max(0, tile.c0 - halo),
+        min(cols, tile.c1 + halo),
+    )

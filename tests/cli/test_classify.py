@@ -1,0 +1,92 @@
+"""``microtopo train`` and ``microtopo classify`` end to end, and their refusals."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from microtopo import PointCloud
+from microtopo.cli import main
+from microtopo.io import read_points, write_points
+from microtopo.io.tiff import read_tiff
+from microtopo.learn import binary_scores
+from tests.learn.helpers import BLOCK, small_dataset
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    root = tmp_path_factory.mktemp("cli-classify")
+    data = small_dataset(root / "synth", seed=7)
+    model = root / "model.joblib"
+    argv = ["train", str(data), "-o", str(model), "--surfaces", "0", "1", "--block", str(BLOCK),
+            "--n-estimators", "30", "-q"]  # fmt: skip
+    assert main(argv) == 0
+    return data, model
+
+
+def test_train_writes_a_model_and_refuses_to_overwrite(trained, capsys) -> None:
+    data, model = trained
+    assert model.is_file()
+    argv = ["train", str(data), "-o", str(model), "--block", str(BLOCK), "-q"]
+    assert main(argv) == 2
+    assert "already exists" in capsys.readouterr().err
+
+
+def test_classify_writes_maps_and_points_that_find_the_engravings(trained, tmp_path) -> None:
+    data, model = trained
+    out = tmp_path / "found"
+    assert main(["classify", str(model), str(data / "surface_02.ply"), "-o", str(out),
+                 "--points", "-q"]) == 0  # fmt: skip
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted([
+        "labels.png", "labels.tif", "metadata.json", "overlay.png", "points.ply",
+        "probability.png", "probability.tif",
+    ])  # fmt: skip
+    prob, desc = read_tiff(out / "probability.tif")
+    labels, _ = read_tiff(out / "labels.tif")
+    assert prob.dtype == np.float32 and labels.dtype == np.int16 and prob.shape == labels.shape
+    assert desc["units"] == "mm" and desc["grid"]["rows"] == prob.shape[0]
+    assert set(np.unique(labels).tolist()) <= {-1, 0, 1}
+    with Image.open(out / "overlay.png") as img:
+        assert img.size == (prob.shape[1], prob.shape[0])
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["threshold"] == 0.5 and meta["model"]["params"]["method"] == "etm:ghs+sf"
+    assert meta["scores"]["points"]["f1"] > 0.45
+    pts = read_points(out / "points.ply")
+    truth = read_points(data / "surface_02.ply").labels
+    assert np.array_equal(pts.fields["label_input"], truth)
+    assert pts.fields["probability"].dtype == np.float32
+    ok = pts.labels >= 0
+    assert binary_scores(truth[ok], pts.labels[ok])["f1"] > max(0.45, 2.5 * truth.mean())
+
+
+def test_classify_refuses_a_mismatched_scan(trained, tmp_path, capsys) -> None:
+    data, model = trained
+    scan = read_points(data / "surface_02.ply")
+    metres = write_points(tmp_path / "metres.ply", PointCloud(scan.xyz, units="m"))
+    assert main(["classify", str(model), str(metres), "-o", str(tmp_path / "a"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "trained on data in mm but the scan is in m" in err and err.count("\n") == 1
+    coarse = write_points(tmp_path / "coarse.ply", scan.subset(np.arange(0, len(scan), 16)))
+    assert main(["classify", str(model), str(coarse), "-o", str(tmp_path / "b"), "-q"]) == 2
+    assert "coarser than the model's resolution" in capsys.readouterr().err
+    not_a_model = tmp_path / "model.joblib"
+    not_a_model.write_text("not a model")
+    argv = ["classify", str(not_a_model), str(data / "surface_02.ply"), "-o", str(tmp_path / "c")]
+    assert main([*argv, "-q"]) == 2
+    assert "not a readable microtopo model" in capsys.readouterr().err
+    assert not any((tmp_path / n).exists() for n in "abc")
+
+
+def test_classify_refuses_an_existing_output(trained, tmp_path, capsys) -> None:
+    data, model = trained
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    argv = ["classify", str(model), str(data / "surface_02.ply"), "-o", str(out), "-q"]
+    assert main(argv) == 2
+    assert "already exists" in capsys.readouterr().err
+    assert (out / "keep.txt").read_text() == "mine"

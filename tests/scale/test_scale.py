@@ -1,0 +1,382 @@
+"""Out-of-core extraction: combinable summaries, and equality with the in-memory path."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import microtopo
+from microtopo.errors import InputError, MissingDependencyError
+from microtopo.io import read_points, write_points
+from microtopo.io.tiff import read_tiff
+from microtopo.pipeline import ExtractOptions, extract_to_folder
+from microtopo.raster import estimate_spacing, grid_for
+from microtopo.scale import Moments, ScaleOptions, Survey, extract_streaming, plane_of
+from microtopo.scale._survey import grid_of, resolution_of
+from microtopo.scale._tiles import halo_pixels, kernel_radius
+
+MAPS = ("depth", "smoothed", "topography", "valleys", "peaks", "coverage", "count")
+WINDOW = 20.0  # px: sigma 3.3 px, kernel radius 13 px, halo 26 px (> the 16-px tiles)
+TOLERANCE = 1e-6
+
+
+def scan(n: int = 16_000, seed: int = 0, *, rgb: bool = False, labels: bool = False):
+    """A tilted, bent scan far from the origin, with a hole and ragged borders."""
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(0.0, 12.0, (n, 2))
+    hole = (xy[:, 0] - 7.0) ** 2 + (xy[:, 1] - 5.0) ** 2 < 2.0
+    notch = (xy[:, 0] < 2.0) & (xy[:, 1] > 9.0)
+    xy = xy[~(hole | notch)]
+    z = 0.3 * np.sin(xy[:, 0] / 2.0) + 0.05 * np.sin(6.0 * xy[:, 1]) + 0.1 * xy[:, 0]
+    z += 0.01 * rng.standard_normal(len(xy))
+    xyz = np.c_[xy, z] + np.array([3.0e5, 5.0e6, 120.0])
+    extra = {}
+    if rgb:
+        extra["rgb"] = rng.integers(0, 256, (len(xyz), 3)).astype(np.uint8)
+    if labels:
+        extra["labels"] = (rng.random(len(xyz)) < 0.2).astype(np.int32)
+    return microtopo.PointCloud(xyz, units="mm", **extra)
+
+
+@pytest.fixture(scope="module")
+def ply(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_points(tmp_path_factory.mktemp("scan") / "scan.ply", scan())
+
+
+@pytest.fixture(scope="module")
+def in_memory(ply: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """In-memory outputs (exact Gaussian) for each aggregate, computed once."""
+    base = tmp_path_factory.mktemp("inmem")
+    outs = {}
+    for agg in ("mean", "median"):
+        options = ExtractOptions(window=WINDOW, gaussian_method="exact", aggregate=agg)
+        outs[agg] = extract_to_folder(ply, base / agg, options, quiet=True)
+    return outs
+
+
+def assert_same_maps(a: Path, b: Path, names=MAPS, tol: float = TOLERANCE) -> dict[str, float]:
+    """Same NaN layout and max |a - b| <= tol x the range of each map; returns the ratios."""
+    ratios = {}
+    for name in names:
+        x, meta_x = read_tiff(a / f"{name}.tif")
+        y, meta_y = read_tiff(b / f"{name}.tif")
+        assert x.shape == y.shape and x.dtype == y.dtype, name
+        same_grid(meta_x["grid"], meta_y["grid"])
+        x, y = x.astype(np.float64), y.astype(np.float64)
+        np.testing.assert_array_equal(np.isnan(x), np.isnan(y), err_msg=name)
+        span = float(np.nanmax(y) - np.nanmin(y)) or 1.0
+        ratios[name] = float(np.nanmax(np.abs(x - y))) / span
+        assert ratios[name] <= tol, (name, ratios[name])
+    return ratios
+
+
+def same_grid(a: dict, b: dict) -> None:
+    """Same pixels; origin and resolution equal to the last bits of the plane (chunked
+    moments are summed in another order than the in-memory fit)."""
+    assert (a["rows"], a["cols"]) == (b["rows"], b["cols"])
+    np.testing.assert_allclose(a["origin"], b["origin"], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(a["resolution"], b["resolution"], rtol=1e-12)
+
+
+# --------------------------------------------------------------- combinable summaries
+
+
+def test_moments_merge_is_chan_and_precise_far_from_origin() -> None:
+    rng = np.random.default_rng(3)
+    xyz = rng.normal(0.0, 1e-2, (5000, 3)) + np.array([1e6, -2e6, 3e5])
+    parts = np.array_split(xyz, 7)
+    merged = Moments.empty()
+    for p in parts:
+        merged = merged.merge(Moments.of(p))
+    tree = (
+        Moments.of(parts[0])
+        .merge(Moments.of(parts[1]))
+        .merge(Moments.of(parts[2]).merge(Moments.of(np.concatenate(parts[3:]))))
+    )
+    ref = np.cov((xyz - xyz.mean(axis=0)).T, bias=True)
+    for m in (merged, tree):
+        assert m.n == len(xyz)
+        np.testing.assert_allclose(m.mean, xyz.mean(axis=0), rtol=0, atol=1e-8)
+        np.testing.assert_allclose(m.cov, ref, rtol=1e-9, atol=1e-9 * float(ref.max()))
+
+
+def test_one_chunk_plane_is_fit_plane_exactly() -> None:
+    cloud = scan(4000)
+    survey = Survey.of(cloud, start=0, n_expected=len(cloud), order=0)
+    a, b = plane_of(survey), microtopo.fit_plane(cloud)
+    for name in ("origin", "e1", "e2", "normal"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    assert a.rms == b.rms
+
+
+@pytest.mark.parametrize("n", [5000, 250_000])
+def test_index_sample_gives_the_in_memory_resolution(n: int) -> None:
+    cloud = scan(n, seed=1)
+    plane = microtopo.fit_plane(cloud)
+    survey = Survey()
+    step = math.ceil(len(cloud) / 3)
+    for k, start in enumerate(range(0, len(cloud), step)):
+        chunk = cloud.subset(np.arange(start, min(len(cloud), start + step)))
+        survey = survey.merge(Survey.of(chunk, start=start, n_expected=len(cloud), order=k))
+    assert resolution_of(survey, plane) == estimate_spacing(cloud, plane=plane)
+
+
+def test_grid_of_is_grid_for() -> None:
+    for bounds, res in (((-1.23, 4.56, 0.5, 7.89), 0.07), ((1e5, 1e5 + 3, -2.0, -1.0), 0.01)):
+        assert grid_of(bounds, res) == grid_for(bounds, res)
+
+
+def test_halo_is_twice_the_radius() -> None:
+    assert kernel_radius(10.0) == 40
+    assert halo_pixels(10.0) == 80
+    assert halo_pixels(WINDOW / 6) == 26
+
+
+# ------------------------------------------------------------------ streaming equality
+
+
+@pytest.mark.parametrize("n_chunks", [1, 2, 4])
+def test_streaming_equals_in_memory(
+    ply: Path, in_memory: dict[str, Path], tmp_path: Path, n_chunks: int
+) -> None:
+    n = len(read_points(ply))
+    options = ScaleOptions(window=WINDOW, chunk_size=math.ceil(n / n_chunks), tile_size=16)
+    out = extract_streaming(ply, tmp_path / "out", options)
+    ratios = assert_same_maps(out, in_memory["mean"])
+    if n_chunks == 1:  # same plane, same sums: the same numbers
+        assert max(ratios.values()) == 0.0
+    meta = json.loads((out / "metadata.json").read_text())
+    ref = json.loads((in_memory["mean"] / "metadata.json").read_text())
+    contract = {"microtopo_version", "input", "n_points", "plane", "resolution", "sigma"}
+    contract |= {"window_px", "grid", "units", "aggregate", "log_floor", "timings", "files"}
+    assert contract <= set(meta)
+    for key in ("n_points", "pixels_with_data", "units", "aggregate", "min_coverage"):
+        assert meta[key] == ref[key], key
+    same_grid(meta["grid"], ref["grid"])
+    np.testing.assert_allclose(meta["sigma_px"], ref["sigma_px"], rtol=1e-12)
+    assert meta["gaussian_method"] == ref["gaussian_method"] == "exact"
+    assert meta["scale"]["halo_px"] == 26 and meta["scale"]["tile_size"] == 16
+    with np.load(out / "maps.npz") as got, np.load(in_memory["mean"] / "maps.npz") as want:
+        assert sorted(got.files) == sorted(want.files)
+
+
+def test_streaming_many_bands_and_median(
+    ply: Path, in_memory: dict[str, Path], tmp_path: Path
+) -> None:
+    """The median is exact per band; tiny bands and tiles still give the same maps."""
+    options = ScaleOptions(
+        window=WINDOW, aggregate="median", chunk_size=3000, tile_size=16, band_budget=1
+    )
+    out = extract_streaming(ply, tmp_path / "out", options)
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["scale"]["row_bands"] > 4
+    assert_same_maps(out, in_memory["median"])
+
+
+@pytest.mark.parametrize("aggregate", ["min", "max", "count"])
+def test_streaming_other_aggregates(tmp_path: Path, aggregate: str) -> None:
+    cloud = scan(6000, seed=2, rgb=True, labels=True)
+    path = write_points(tmp_path / "c.ply", cloud)
+    options = ExtractOptions(window=WINDOW, gaussian_method="exact", aggregate=aggregate)
+    ref = extract_to_folder(path, tmp_path / "ref", options, quiet=True)
+    out = extract_to_folder(path, tmp_path / "out", options, chunk_size=1700, tile_size=32)
+    assert_same_maps(out, ref, names=(*MAPS, "labels"))
+    for png in ("color.png", "labels.png"):
+        assert (out / png).read_bytes() == (ref / png).read_bytes()
+
+
+def test_streaming_text_file_with_given_resolution(tmp_path: Path) -> None:
+    """No point count in the header: a reservoir sample; a given resolution, same grid."""
+    cloud = scan(5000, seed=4)
+    path = write_points(tmp_path / "c.xyz", cloud)
+    options = ExtractOptions(window=WINDOW, gaussian_method="exact", resolution=0.1)
+    ref = extract_to_folder(path, tmp_path / "ref", options, quiet=True)
+    out = extract_to_folder(path, tmp_path / "out", options, chunk_size=1200, tile_size=16)
+    assert_same_maps(out, ref)
+
+
+def test_large_files_are_streamed_by_default(
+    ply: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr("microtopo.raster.available_memory", lambda: 10_000)
+    out = extract_to_folder(ply, tmp_path / "out", ExtractOptions(window=WINDOW), quiet=True)
+    assert json.loads((out / "metadata.json").read_text())["scale"]["mode"] == "streaming"
+
+
+@pytest.mark.parametrize(
+    ("options", "match"),
+    [
+        (ScaleOptions(gaussian_method="recursive"), "infinite impulse response"),
+        (ScaleOptions(plane_method="robust"), "many passes"),
+        (ScaleOptions(resolution="nn"), "windows"),
+        (ScaleOptions(tile_size=20), "multiple of 16"),
+        (ScaleOptions(mesh_mode="faces"), "triangles"),
+    ],
+)
+def test_refusals(ply: Path, tmp_path: Path, options: ScaleOptions, match: str) -> None:
+    with pytest.raises(InputError, match=match):
+        extract_streaming(ply, tmp_path / "out", options)
+    assert not (tmp_path / "out").exists()
+
+
+def test_points_output_and_meshes_are_refused(ply: Path, tmp_path: Path) -> None:
+    with pytest.raises(InputError, match="--points"):
+        extract_to_folder(ply, tmp_path / "o", points=True, chunk_size=1000)
+    mesh = microtopo.PointCloud(
+        [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.1]], faces=[[0, 1, 2], [0, 2, 3]]
+    )
+    path = write_points(tmp_path / "m.ply", mesh)
+    with pytest.raises(InputError, match="mesh"):
+        extract_streaming(path, tmp_path / "o2", ScaleOptions())
+
+
+# ------------------------------------------------------------------------------ CLI
+
+
+def test_cli_streaming(ply: Path, in_memory: dict[str, Path], tmp_path: Path) -> None:
+    from microtopo.cli import main
+
+    out = tmp_path / "cli"
+    argv = [
+        "extract", str(ply), "-o", str(out), "--window", str(WINDOW), "--gaussian", "exact",
+        "--chunk-size", "5000", "--tile-size", "32", "--quiet",
+    ]  # fmt: skip
+    assert main(argv) == 0
+    assert_same_maps(out, in_memory["mean"])
+    import tifffile
+
+    with tifffile.TiffFile(out / "depth.tif") as tif:
+        assert tif.pages.first.is_tiled and tif.pages.first.tilewidth == 32
+
+
+def test_cli_workers_and_scheduler_exclusive(ply: Path, tmp_path: Path) -> None:
+    from microtopo.cli import main
+
+    argv = ["extract", str(ply), "-o", str(tmp_path / "o"), "--workers", "2"]
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--scheduler", "tcp://127.0.0.1:1"])
+    assert exc.value.code == 2
+
+
+# ------------------------------------------------------------------------------ Dask
+
+
+def test_dask_missing_gives_install_hint(monkeypatch: pytest.MonkeyPatch) -> None:
+    import builtins
+
+    from microtopo.scale import _dask
+
+    real = builtins.__import__
+
+    def fake(name: str, *args, **kwargs):  # type: ignore[no-untyped-def]
+        if name.split(".")[0] in ("dask", "distributed"):
+            raise ImportError(f"No module named {name!r}")
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", fake)
+    with pytest.raises(MissingDependencyError, match=r"microtopo\[scale\]"):
+        _dask._import_dask()
+
+
+@pytest.fixture(scope="module")
+def client():
+    pytest.importorskip("dask", reason="the Dask backend needs dask (pip install '.[scale]')")
+    distributed = pytest.importorskip("distributed", reason="needs dask.distributed")
+    cluster = distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=":0"
+    )
+    with distributed.Client(cluster) as c:
+        yield c
+    cluster.close()
+
+
+@pytest.mark.parametrize(("n_chunks", "tile"), [(1, 64), (4, 16)])
+def test_dask_equals_in_memory(
+    client, ply: Path, in_memory: dict[str, Path], tmp_path: Path, n_chunks: int, tile: int
+) -> None:
+    from microtopo.scale import extract_dask
+
+    n = len(read_points(ply))
+    options = ScaleOptions(window=WINDOW, chunk_size=math.ceil(n / n_chunks), tile_size=tile)
+    out = extract_dask(ply, tmp_path / "out", options, client=client)
+    assert_same_maps(out, in_memory["mean"])
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["scale"]["mode"] == "dask" and meta["scale"]["dask_workers"] == 2
+
+
+def test_dask_median_and_scattered_text_chunks(client, tmp_path: Path) -> None:
+    """Text input (no random access): chunks read by the client and scattered."""
+    from microtopo.scale import extract_dask
+
+    cloud = scan(5000, seed=5)
+    path = write_points(tmp_path / "c.xyz", cloud)
+    options = ExtractOptions(
+        window=WINDOW, gaussian_method="exact", resolution=0.1, aggregate="median"
+    )
+    ref = extract_to_folder(path, tmp_path / "ref", options, quiet=True)
+    scale = ScaleOptions(
+        window=WINDOW, resolution=0.1, aggregate="median", chunk_size=1500, tile_size=32
+    )
+    out = extract_dask(path, tmp_path / "out", scale, client=client)
+    assert_same_maps(out, ref)
+
+
+def test_zarr_store_holds_the_maps(ply: Path, tmp_path: Path) -> None:
+    zarr = pytest.importorskip("zarr", reason="maps.zarr needs zarr (pip install '.[scale]')")
+    options = ScaleOptions(window=WINDOW, chunk_size=6000, tile_size=32, zarr=True)
+    out = extract_streaming(ply, tmp_path / "out", options)
+    group = zarr.open_group(str(out / "maps.zarr"), mode="r")
+    assert group.attrs["grid"] == json.loads((out / "metadata.json").read_text())["grid"]
+    for name in ("depth", "count", "topography", "valleys"):
+        want, _ = read_tiff(out / f"{name}.tif")
+        got = np.asarray(group[name][:])
+        assert group[name].chunks == (32, 32)
+        np.testing.assert_array_equal(got.astype(want.dtype), want)
+
+
+@pytest.mark.parametrize("suffix", ["ply", "las", "laz"])
+def test_partitions_read_by_range_equal_the_chunks(tmp_path: Path, suffix: str) -> None:
+    from microtopo.io import iter_points
+    from microtopo.scale._source import first_rgb_mode, random_access, read_range
+
+    rng = np.random.default_rng(0)
+    xyz = np.c_[rng.uniform(0, 10, (3000, 2)), rng.uniform(0, 0.1, 3000)]
+    rgb = rng.integers(0, 65535, (3000, 3)).astype(np.uint16)
+    cloud = microtopo.PointCloud(xyz, rgb=rgb, labels=(rng.random(3000) < 0.3).astype(int))
+    path = write_points(tmp_path / f"c.{suffix}", cloud)
+    assert random_access(path)
+    mode = first_rgb_mode(path, 700, None)
+    for k, chunk in enumerate(iter_points(path, chunk_size=700)):
+        part = read_range(path, 700 * k, 700 * k + len(chunk), rgb_mode=mode)
+        np.testing.assert_array_equal(part.xyz, chunk.xyz)
+        np.testing.assert_array_equal(part.rgb, chunk.rgb)
+        np.testing.assert_array_equal(part.labels, chunk.labels)
+        assert sorted(part.fields) == sorted(chunk.fields)
+
+
+def test_scratch_space_is_checked_before_writing(
+    ply: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from microtopo.errors import ResourceError
+
+    monkeypatch.setattr("microtopo.scale._stream.disk_free", lambda _path: 1000)
+    with pytest.raises(ResourceError, match="scratch"):
+        extract_streaming(ply, tmp_path / "out", ScaleOptions(window=WINDOW))
+    assert not list(tmp_path.iterdir())
+
+
+def test_cli_scheduler_address(
+    client, ply: Path, in_memory: dict[str, Path], tmp_path: Path
+) -> None:
+    from microtopo.cli import main
+
+    out = tmp_path / "cli"
+    address = client.scheduler.address
+    argv = ["extract", str(ply), "-o", str(out), "--window", str(WINDOW), "--quiet"]
+    assert main([*argv, "--scheduler", address, "--chunk-size", "6000"]) == 0
+    assert_same_maps(out, in_memory["mean"])
+    assert json.loads((out / "metadata.json").read_text())["scale"]["mode"] == "dask"
