@@ -150,16 +150,7 @@ def extract_to_folder(
         progress.step(f"reading {Path(source).name}")
         cloud = read_points(source, format=input_format)
     if units is not None:
-        cloud = PointCloud(
-            cloud.xyz,
-            rgb=cloud.rgb,
-            labels=cloud.labels,
-            normals=cloud.normals,
-            fields=cloud.fields,
-            units=units,
-            meta=cloud.meta,
-            faces=cloud.faces,
-        )
+        cloud = cloud.with_units(units)
     read_s = time.perf_counter() - t0
     log.info("%d points, attributes: %s", len(cloud), ", ".join(cloud.attribute_names()) or "-")
     if cloud.faces is not None:

@@ -7,6 +7,7 @@ have to) and validate shapes, so a :class:`PointCloud` is always consistent.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -162,6 +163,17 @@ class PointCloud:
     def n_faces(self) -> int:
         """Number of triangles (0 for a point cloud)."""
         return 0 if self.faces is None else int(self.faces.shape[0])
+
+    def with_units(self, units: str | None) -> PointCloud:
+        """The same cloud (arrays shared, not copied) with another length unit recorded.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> PointCloud(np.zeros((3, 3))).with_units("mm").units
+        'mm'
+        """
+        return dataclasses.replace(self, units=units)
 
     def subset(self, index: ArrayLike) -> PointCloud:
         """Return a new cloud with the points selected by a boolean mask or index array.

@@ -688,16 +688,7 @@ def classify(
         step(f"reading {Path(source).name}")
         cloud = read_points(source)
     if units is not None:
-        cloud = PointCloud(
-            cloud.xyz,
-            rgb=cloud.rgb,
-            labels=cloud.labels,
-            normals=cloud.normals,
-            fields=cloud.fields,
-            units=units,
-            meta=cloud.meta,
-            faces=cloud.faces,
-        )
+        cloud = cloud.with_units(units)
     up_vec = None if up is None else np.asarray(up, dtype=float)
     step("checking the scan against the model")
     plane = _check_compatible(mdl, cloud, up_vec)
@@ -800,16 +791,7 @@ def classify_to_folder(
         bar.step(f"reading {Path(source).name}")
         cloud = read_points(source)
     if units is not None:
-        cloud = PointCloud(
-            cloud.xyz,
-            rgb=cloud.rgb,
-            labels=cloud.labels,
-            normals=cloud.normals,
-            fields=cloud.fields,
-            units=units,
-            meta=cloud.meta,
-            faces=cloud.faces,
-        )
+        cloud = cloud.with_units(units)
     result = classify(mdl, cloud, stride=stride, threshold=threshold, up=up, progress=bar.step)
     bar.step("writing outputs")
     out = result.save(outdir, cloud=cloud if points else None, overwrite=overwrite)

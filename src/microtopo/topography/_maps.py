@@ -63,8 +63,29 @@ MAP_NAMES: tuple[str, ...] = (
 )
 
 
+class RasterView:
+    """Shortcuts to the grid and plane of ``self.raster``, for maps built on one raster."""
+
+    raster: Raster
+
+    @property
+    def grid(self) -> GridSpec:
+        """The pixel grid."""
+        return self.raster.grid
+
+    @property
+    def plane(self) -> Plane:
+        """The support plane (``support.frame`` on a curved support)."""
+        return self.raster.plane
+
+    @property
+    def resolution(self) -> float:
+        """Pixel size in the cloud's unit."""
+        return self.raster.grid.resolution
+
+
 @dataclass(frozen=True, eq=False)
-class TopographyMaps:
+class TopographyMaps(RasterView):
     """The maps of one extraction, on the grid of ``raster``.
 
     Every map is an ndarray of shape (rows, cols), NaN where there is no data; ``depth`` is
@@ -103,21 +124,6 @@ class TopographyMaps:
     units: str | None = None
     source: str | None = None
     timings: dict[str, float] = field(default_factory=dict)
-
-    @property
-    def grid(self) -> GridSpec:
-        """The pixel grid."""
-        return self.raster.grid
-
-    @property
-    def plane(self) -> Plane:
-        """The support plane."""
-        return self.raster.plane
-
-    @property
-    def resolution(self) -> float:
-        """Pixel size in the cloud's unit."""
-        return self.raster.grid.resolution
 
     @property
     def sigma_px(self) -> float:

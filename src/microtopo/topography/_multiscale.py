@@ -50,6 +50,7 @@ from ._maps import (
     MAP_DTYPE,
     MIN_COVERAGE,
     WINDOW_SIGMAS,
+    RasterView,
     TopographyMaps,
     detrend,
     enhance_maps,
@@ -82,7 +83,7 @@ BYTES_PER_PIXEL_SCALE = 4 * len(SCALE_MAPS)
 
 
 @dataclass(frozen=True, eq=False)
-class MultiScaleMaps:
+class MultiScaleMaps(RasterView):
     """The maps of one raster at several Gaussian scales.
 
     Every scale-dependent map (:data:`SCALE_MAPS`) is an ndarray of shape
@@ -114,21 +115,6 @@ class MultiScaleMaps:
     def n_scales(self) -> int:
         """Number of scales."""
         return len(self.sigmas)
-
-    @property
-    def grid(self) -> GridSpec:
-        """The pixel grid."""
-        return self.raster.grid
-
-    @property
-    def plane(self) -> Plane:
-        """The support plane (``support.frame`` on a curved support)."""
-        return self.raster.plane
-
-    @property
-    def resolution(self) -> float:
-        """Pixel size in the cloud's unit."""
-        return self.raster.grid.resolution
 
     @property
     def sigmas_px(self) -> tuple[float, ...]:
