@@ -90,3 +90,17 @@ def test_classify_refuses_an_existing_output(trained, tmp_path, capsys) -> None:
     assert main(argv) == 2
     assert "already exists" in capsys.readouterr().err
     assert (out / "keep.txt").read_text() == "mine"
+
+
+def test_a_multi_scale_model_trains_and_classifies(trained, tmp_path) -> None:
+    data, _ = trained
+    model, out = tmp_path / "ms.joblib", tmp_path / "found"
+    argv = ["train", str(data), "-o", str(model), "--surfaces", "0", "1", "--block", str(BLOCK),
+            "--n-estimators", "30", "--method", "etm_ms:ghs+sf", "-q"]  # fmt: skip
+    assert main(argv) == 0
+    assert main(["classify", str(model), str(data / "surface_02.ply"), "-o", str(out),
+                 "--points", "-q"]) == 0  # fmt: skip
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["model"]["params"]["method"] == "etm_ms:ghs+sf"
+    assert meta["model"]["params"]["representations"] == ["etm_ms"]
+    assert meta["scores"]["points"]["f1"] > 0.45

@@ -10,6 +10,7 @@ from microtopo import GridSpec, InputError, PointCloud
 from microtopo.features import (
     DEFAULT_BLOCK_MM,
     GLCM,
+    MULTISCALE_FACTORS,
     Representation,
     block_features,
     block_grid,
@@ -125,16 +126,19 @@ def test_depth_gradient_is_hole_aware():
     assert finite.sum() == d.size - 5
 
 
-def _small_maps(**kw):
+def _small_cloud():
     xyz = grid_cloud(90, 0.1, lambda x, y: 0.02 * np.sin(4 * x) * np.cos(3 * y), jitter=0.3)
     rng = np.random.default_rng(3)
-    cloud = PointCloud(
+    return PointCloud(
         xyz,
         rgb=rng.integers(0, 256, (len(xyz), 3)),
         labels=(xyz[:, 0] > 4.5).astype(int),
         units="mm",
     )
-    return microtopo.extract(cloud, resolution=0.1, sigma=0.6, **kw)
+
+
+def _small_maps(**kw):
+    return microtopo.extract(_small_cloud(), resolution=0.1, sigma=0.6, **kw)
 
 
 def test_every_representation_of_an_extraction():
@@ -158,6 +162,28 @@ def test_every_representation_of_an_extraction():
     assert all(np.array_equal(b.origins_px, bfs["etm"].origins_px) for b in bfs.values())
     assert np.allclose(bfs["etm"].X, np.c_[bfs["etm_valleys"].X, bfs["etm_peaks"].X])
     assert set(bfs["etm"].labels.tolist()) == {0, 1}
+
+
+def test_the_multi_scale_etm_representation():
+    maps = _small_maps()
+    ms = representation(maps, "etm_ms")
+    k = len(MULTISCALE_FACTORS)
+    assert ms.channel_names == tuple(
+        [f"valleys_s{i}" for i in range(k)] + [f"peaks_s{i}" for i in range(k)]
+    )
+    # the scale of factor 1 is the extraction's own ETM, bit for bit
+    one = MULTISCALE_FACTORS.index(1.0)
+    etm = representation(maps, "etm")
+    for ch in ("valleys", "peaks"):
+        assert np.array_equal(ms.channels[f"{ch}_s{one}"], etm.channels[ch], equal_nan=True)
+    # the finest scale is extract's at that sigma (same raster: same grid and points)
+    fine = microtopo.extract(_small_cloud(), resolution=0.1, sigma=0.6 * MULTISCALE_FACTORS[0])
+    assert np.array_equal(ms.channels["valleys_s0"], fine.valleys.astype(float), equal_nan=True)
+    assert not np.array_equal(ms.channels["valleys_s0"], etm.channels["valleys"], equal_nan=True)
+    bf_ms = block_features(ms, feature="ghs+sf", block=1.5)
+    bf = block_features(etm, feature="ghs+sf", block=1.5)
+    assert bf_ms.X.shape == (bf.X.shape[0], k * bf.X.shape[1])
+    assert np.array_equal(bf_ms.origins_px, bf.origins_px)
 
 
 def test_colour_needs_colours():

@@ -10,12 +10,17 @@ import pytest
 from PIL import Image
 
 from microtopo.errors import InputError, MicrotopoIOError
-from microtopo.features import block_features, representation, value_ranges
+from microtopo.features import (
+    MULTISCALE_FACTORS,
+    block_features,
+    representation,
+    value_ranges,
+)
 from microtopo.learn import REPORT_FILES, Method, dataset_surfaces, evaluate, plan_extraction
 from microtopo.learn._methods import build_block_table
 from tests.learn.helpers import BLOCK, TILE, small_dataset
 
-METHODS = ["etm:ghs+sf", "depth:lbp", "etm:ghs,topography:areal"]
+METHODS = ["etm:ghs+sf", "depth:lbp", "etm:ghs,topography:areal", "etm_ms:ghs+sf"]
 FOLDS = 3
 
 
@@ -67,6 +72,9 @@ def test_protocol_rows_folds_and_pairing(ev) -> None:
         assert not set(ev.folds.tiles[train]) & set(ev.folds.tiles[test])
     assert ev.positive == 1
     assert ev.config["block_px"] == [21]
+    # the multi-scale ETM: GHS+SF of every scale's valleys and peaks on the same blocks
+    width = ev.blocks.X["etm:ghs+sf"].shape[1]
+    assert ev.blocks.X["etm_ms:ghs+sf"].shape[1] == len(MULTISCALE_FACTORS) * width
 
 
 def test_summary_best_significance_and_paper_check(ev) -> None:
@@ -87,7 +95,7 @@ def test_summary_best_significance_and_paper_check(ev) -> None:
     assert check["proposal"] == "etm:ghs+sf" and check["best_baseline"] == "depth:lbp"
     assert check["proposal_is_best"] == (ev.best.name == "etm:ghs+sf")
     ranks = [r["representation"] for r in check["representation_ranking"]]
-    assert sorted(ranks) == ["depth", "etm", "etm+topography"]
+    assert sorted(ranks) == ["depth", "etm", "etm+topography", "etm_ms"]
     # the engravings are found: f1 well above chance (about the prevalence, 0.2) on easy data
     assert ev.fold_scores("etm:ghs+sf").mean() > 0.5
     assert ev.test_score("etm:ghs+sf") > ev.config["positive_fraction_test"]

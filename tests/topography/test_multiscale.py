@@ -10,6 +10,7 @@ import pytest
 import microtopo
 from microtopo import InputError, PointCloud
 from microtopo.cli import main
+from microtopo.features import read_representation
 from microtopo.io.tiff import read_tiff
 from microtopo.topography import DEFAULT_WINDOWS_PX, SCALE_MAPS, multiscale
 from tests.conftest import grid_cloud
@@ -147,6 +148,9 @@ def test_write_multiscale_writes_multi_band_tiffs(cloud, tmp_path):
         assert list(npz["sigmas"]) == [0.3, 0.6, 1.2]
     pts = microtopo.read_points(out / "points.ply")
     assert {"valleys_s0", "valleys_s2", "peaks_s1", "topography_s2"} <= set(pts.fields)
+    # the bands of the stacks are the channels of the multi-scale ETM representation
+    with pytest.raises(InputError, match="valleys_s3"):  # three scales written, four needed
+        read_representation(out, "etm_ms")
     for name in ("valleys_s0.png", "topography_s2.png", "count.png"):
         assert (out / name).is_file()
     out2 = tmp_path / "ms2"

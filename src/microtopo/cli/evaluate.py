@@ -138,6 +138,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "folder of labelled point clouds (one surface per file, sorted by name)",
     )
     parser.add_argument("-o", "--output", required=True, metavar="REPORT", help="output folder")
+    from ..features import FEATURES, REPRESENTATIONS
+
     grid = parser.add_argument_group("methods")
     grid.add_argument(
         "--methods",
@@ -150,15 +152,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--representations",
         nargs="+",
         metavar="R",
-        help="restrict the grid to these representations (color depth dgm etm etm_valleys "
-        "etm_peaks topography)",
+        help=f"restrict the grid to these representations ({' '.join(REPRESENTATIONS)})",
     )
     grid.add_argument(
         "--features",
         nargs="+",
         metavar="F",
-        help="restrict the grid to these features (lbp sift hog glcm ghs sf ghs+sf areal); "
-        "with --representations too and no such pair in the grid: their product",
+        help=f"restrict the grid to these features ({' '.join(FEATURES)} and joins such as "
+        "ghs+sf); with --representations too and no such pair in the grid: their product",
     )
     proto = parser.add_argument_group("protocol")
     proto.add_argument(

@@ -53,6 +53,7 @@ from .blocks import (
     stack_block_features,
 )
 from .representations import (
+    MULTISCALE_FACTORS,
     REPRESENTATIONS,
     Representation,
     depth_gradient,
@@ -73,6 +74,7 @@ __all__ = [
     "HOG",
     "LBP",
     "MIN_BLOCK_PX",
+    "MULTISCALE_FACTORS",
     "REPRESENTATIONS",
     "SF",
     "SIFT",

@@ -19,6 +19,12 @@ channel is a float64 map of shape (rows, cols) with NaN where it has no value:
 ``etm_valleys``           Ev alone.
 ``etm_peaks``             Ep alone.
 ``topography``            T = D - D^ (beyond the paper; what the ISO 25178 parameters use).
+``etm_ms``                the multi-scale ETM (the paper's future work): Ev and Ep at the
+                          sigmas ``MULTISCALE_FACTORS`` x the extraction's sigma (W = 15.5,
+                          31, 62 and 124 px for the default 62 px), eight channels
+                          ``valleys_s0 .. valleys_s3, peaks_s0 .. peaks_s3``, computed from
+                          the extraction's raster by :func:`microtopo.multiscale` (scale
+                          s2 is the extraction's own ETM).
 ========================  ================================================================
 
 ``data`` marks the pixels where points fell (``count > 0``); block validity is measured on
@@ -43,9 +49,10 @@ from ..types import GridSpec
 from . import _kernels
 
 if TYPE_CHECKING:
-    from ..topography import TopographyMaps
+    from ..topography import MultiScaleMaps, TopographyMaps
 
 __all__ = [
+    "MULTISCALE_FACTORS",
     "REPRESENTATIONS",
     "Representation",
     "depth_gradient",
@@ -55,6 +62,8 @@ __all__ = [
     "value_ranges",
 ]
 
+#: The scales of ``etm_ms``, as multiples of the extraction's sigma.
+MULTISCALE_FACTORS = (0.25, 0.5, 1.0, 2.0)
 #: Representation names and their channels.
 REPRESENTATIONS: dict[str, tuple[str, ...]] = {
     "color": ("grey",),
@@ -64,7 +73,11 @@ REPRESENTATIONS: dict[str, tuple[str, ...]] = {
     "etm_valleys": ("valleys",),
     "etm_peaks": ("peaks",),
     "topography": ("topography",),
+    "etm_ms": tuple(
+        f"{m}_s{k}" for m in ("valleys", "peaks") for k in range(len(MULTISCALE_FACTORS))
+    ),
 }
+
 #: Weights of R, G, B in the grey level (those of ``skimage.color.rgb2gray``).
 GREY_WEIGHTS = (0.2125, 0.7154, 0.0721)
 #: Default robust value range: these percentiles of the finite values.
@@ -209,14 +222,18 @@ def depth_gradient(depth: ArrayLike, resolution: float) -> NDArray[np.float64]:
     return out
 
 
-def representation(maps: TopographyMaps, name: str = "etm") -> Representation:
+def representation(maps: TopographyMaps | MultiScaleMaps, name: str = "etm") -> Representation:
     """Build the representation ``name`` of an extraction.
 
     Parameters
     ----------
-    maps : TopographyMaps
-        The result of :func:`microtopo.extract`.
-    name : {"color", "depth", "dgm", "etm", "etm_valleys", "etm_peaks", "topography"}
+    maps : TopographyMaps or MultiScaleMaps
+        The result of :func:`microtopo.extract` (or of :func:`microtopo.multiscale`).
+    name : {"color", "depth", "dgm", "etm", "etm_valleys", "etm_peaks", "topography", \
+"etm_ms"}
+        ``etm_ms`` of single-scale maps runs :func:`microtopo.multiscale` on their raster
+        at :data:`MULTISCALE_FACTORS` x their sigma (same log floor and coverage rule);
+        of multi-scale maps it takes their first four scales' ETM as they are.
 
     Returns
     -------
@@ -233,7 +250,18 @@ def representation(maps: TopographyMaps, name: str = "etm") -> Representation:
     >>> rep = representation(maps, "etm")
     >>> rep.channel_names
     ('valleys', 'peaks')
+    >>> representation(maps, "etm_ms").channel_names[:2]
+    ('valleys_s0', 'valleys_s1')
     """
+    from ..topography import TopographyMaps, multiscale
+
+    if name == "etm_ms" and isinstance(maps, TopographyMaps):
+        maps = multiscale(
+            maps.raster,
+            sigmas=[f * maps.sigma for f in MULTISCALE_FACTORS],
+            log_floor=maps.log_floor,
+            min_coverage=maps.min_coverage,
+        )
     return _from_arrays(name, _MapsAccess(maps), maps.grid, maps.units)
 
 
@@ -299,7 +327,12 @@ class _MapsAccess:
     def get(self, key: str) -> NDArray[Any] | None:
         src = self.source
         if isinstance(src, Mapping):
-            return None if key not in src else np.asarray(src[key])
+            if key in src:
+                return np.asarray(src[key])
+            base, _, k = key.rpartition("_s")  # one band of a multi-scale stack
+            if k.isdigit() and base in src and np.ndim(src[base]) == 3 and int(k) < len(src[base]):
+                return np.asarray(src[base][int(k)])
+            return None
         if key == "rgb":
             return src.raster.rgb
         if key == "labels":
