@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from ..errors import InputError
 from ..topography import _kernels as tk
 from ..topography._gaussian import EXACT_TRUNCATE, filter_into
+from ..topography._maps import enhance_maps
 
 __all__ = [
     "CHAIN_MAPS",
@@ -110,16 +111,10 @@ def check_tile_size(tile_size: int) -> int:
     return int(tile_size)
 
 
-def _mask(count: NDArray[np.integer]) -> NDArray[np.float32]:
-    work = np.empty(count.shape, dtype=MAP_DTYPE)
-    tk.valid_mask(np.ascontiguousarray(count), work)
-    return work
-
-
 def coverage_window(count: NDArray[np.integer], sigma_px: float) -> NDArray[np.float32]:
     """G*M on a window of the count map (float32, as ``extract`` stores it)."""
     cov = np.empty(count.shape, dtype=MAP_DTYPE)
-    filter_into(_mask(count), sigma_px, "exact", cov, None)
+    filter_into(np.ascontiguousarray(count), sigma_px, "exact", cov, None, tk.INDICATOR)
     return cov
 
 
@@ -169,21 +164,26 @@ def chain(
     def buffer() -> NDArray[np.float32]:
         return np.empty(shape, dtype=MAP_DTYPE)
 
-    work = _mask(count)
+    count = np.ascontiguousarray(count)
     scratch, num, coverage = buffer(), buffer(), buffer()
-    filter_into(work, sigma_px, "exact", coverage, scratch)
+    filter_into(count, sigma_px, "exact", coverage, scratch, tk.INDICATOR)
     filter_into(depth, sigma_px, "exact", num, scratch)
     smoothed, topography = buffer(), buffer()
     tk.topography(depth, coverage, num, threshold, smoothed, topography)
-    out = {"smoothed": smoothed, "topography": topography, "coverage": coverage}
-    for sign, name in ((1.0, "valleys"), (-1.0, "peaks")):
-        sm, logmap = buffer(), buffer()
-        tk.positive_part(topography, sign, work)
-        filter_into(work, sigma_px, "exact", num, scratch)
-        tk.enhance(num, coverage, smoothed, floor, sm, logmap)
-        out[f"{name}_smoothed"] = sm
-        out[name] = logmap
-    return out
+    names = ("valleys_smoothed", "peaks_smoothed", "valleys", "peaks")
+    out = {name: buffer() for name in names}
+    enhance_maps(
+        topography,
+        coverage,
+        smoothed,
+        sigma_px,
+        "exact",
+        floor,
+        scratch,
+        num,
+        tuple(out[name] for name in names),
+    )
+    return {"smoothed": smoothed, "topography": topography, "coverage": coverage, **out}
 
 
 def window_of(tile: Tile, halo: int, rows: int, cols: int) -> Tile:

@@ -108,19 +108,29 @@ def gaussian(
 
 
 def filter_into(
-    src: NDArray[np.floating],
+    src: NDArray[np.number],
     sigma: float,
     method: str,
     out: NDArray[np.floating],
     scratch: NDArray[np.floating] | None,
+    what: int = _kernels.AS_IS,
 ) -> NDArray[np.floating]:
     """:func:`gaussian` without validation, into ``out``; ``scratch`` (same shape) is
-    reused between calls by callers that filter several maps."""
+    reused between calls by callers that filter several maps. ``what`` filters a
+    transform of ``src`` instead (``_kernels.POSITIVE``: its positive part,
+    ``NEGATIVE``: that of ``-src``, ``INDICATOR``: ``src > 0``; NaN counts as zero)."""
     if method == "exact":
         from scipy import ndimage
 
+        if what == _kernels.INDICATOR:
+            image = (src > 0).astype(np.float64)
+        elif what in (_kernels.POSITIVE, _kernels.NEGATIVE):
+            with np.errstate(invalid="ignore"):
+                image = np.maximum(what * np.nan_to_num(src, nan=0.0), 0.0)
+        else:
+            image = np.nan_to_num(src, nan=0.0)
         ndimage.gaussian_filter(
-            np.nan_to_num(src, nan=0.0),
+            image,
             sigma,
             output=out,
             mode="constant",
@@ -130,7 +140,7 @@ def filter_into(
         return out
     coef = iir_coefficients(sigma)
     tmp = np.empty(src.shape, dtype=np.float64) if scratch is None else scratch
-    _kernels.iir_rows(src, tmp, coef)
+    _kernels.iir_rows(src, tmp, coef, what)
     _kernels.iir_cols(tmp, out, coef)
     return out
 

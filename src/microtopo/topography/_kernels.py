@@ -58,23 +58,42 @@ def _backward(x, y, s0, s1, s2, s3, coef):
         s2[j], s3[j] = v + zr1 * c - zi1 * d, zr1 * d + zi1 * c
 
 
+#: What :func:`iir_rows` filters: ``src`` as it is, its positive part, the positive part
+#: of ``-src``, or the indicator ``src > 0`` (NaN counts as zero in every case).
+AS_IS, POSITIVE, NEGATIVE, INDICATOR = 0, 1, -1, 2
+
+
+@numba.njit(inline="always")
+def _input(x, what):
+    """One sample of the filter's input (see :data:`AS_IS` ...)."""
+    if what == INDICATOR:
+        return 1.0 if x > 0 else 0.0
+    v = np.float64(x)
+    if what == POSITIVE:
+        return v if v > 0.0 else 0.0
+    if what == NEGATIVE:
+        return -v if v < 0.0 else 0.0
+    return 0.0 if v != v else v
+
+
 @jit(parallel=True)
-def iir_rows(src, dst, coef):
-    """Filter every row of ``src`` (axis 1) into ``dst``; NaN counts as zero.
+def iir_rows(src, dst, coef, what):
+    """Filter every row of ``src`` (axis 1), transformed as ``what`` says, into ``dst``.
 
     A block of rows is copied into a transposed buffer (in cache) and filtered like
     columns: the recursion along one line is a chain of dependent multiply-adds, so the
-    lines of a block are stepped together, which vectorises.
+    lines of a block are stepped together, which vectorises. The copy applies ``what``
+    (no separate pass over the image for a positive part or a mask).
     """
     rows, cols = src.shape
     for blk in prange((rows + _ROW_BLOCK - 1) // _ROW_BLOCK):
         r0 = blk * _ROW_BLOCK
         h = min(_ROW_BLOCK, rows - r0)
-        xt = np.zeros((cols, _ROW_BLOCK), dtype=src.dtype)
+        xt = np.zeros((cols, _ROW_BLOCK), dtype=src.dtype)  # exact for every `what`
         yt = np.empty((cols, _ROW_BLOCK), dtype=dst.dtype)
         for c in range(cols):
             for j in range(h):
-                xt[c, j] = src[r0 + j, c]
+                xt[c, j] = _input(src[r0 + j, c], what)
         s0, s1 = np.zeros(_ROW_BLOCK), np.zeros(_ROW_BLOCK)
         s2, s3 = np.zeros(_ROW_BLOCK), np.zeros(_ROW_BLOCK)
         for c in range(cols):
@@ -121,25 +140,6 @@ def topography(depth, coverage, num, threshold, smoothed, topo):
                 s = num[r, c] / w
             smoothed[r, c] = s
             topo[r, c] = d - s
-
-
-@jit(parallel=True)
-def valid_mask(count, out):
-    """``out = 1`` where ``count > 0``, else 0."""
-    rows, cols = count.shape
-    for r in prange(rows):
-        for c in range(cols):
-            out[r, c] = 1.0 if count[r, c] > 0 else 0.0
-
-
-@jit(parallel=True)
-def positive_part(values, sign, out):
-    """``out = max(sign * values, 0)``, NaN where ``values`` is NaN."""
-    rows, cols = values.shape
-    for r in prange(rows):
-        for c in range(cols):
-            v = sign * values[r, c]
-            out[r, c] = v if (v > 0.0 or v != v) else 0.0
 
 
 _LN2 = 0.6931471805599453

@@ -309,20 +309,18 @@ def enhance_maps(
     sigma_px: float,
     method: str,
     floor: float,
-    work: NDArray[np.floating],
     scratch: NDArray[np.floating],
     filtered: NDArray[np.floating],
     out: tuple[NDArray[np.floating], ...],
 ) -> None:
     """Smoothed and log valley and peak maps of T at one sigma (two filters).
 
-    ``out`` = (valleys_smoothed, peaks_smoothed, valleys, peaks); ``work``, ``scratch``
-    and ``filtered`` are buffers of the map's shape, overwritten.
+    ``out`` = (valleys_smoothed, peaks_smoothed, valleys, peaks); ``scratch`` and
+    ``filtered`` are buffers of the map's shape, overwritten.
     """
     vs, ps, valleys, peaks = out
-    for sign, sm, logmap in ((1.0, vs, valleys), (-1.0, ps, peaks)):
-        _kernels.positive_part(topography, sign, work)  # Tv, then Tp (NaN = no data)
-        filter_into(work, sigma_px, method, filtered, scratch)
+    for part, sm, logmap in ((_kernels.POSITIVE, vs, valleys), (_kernels.NEGATIVE, ps, peaks)):
+        filter_into(topography, sigma_px, method, filtered, scratch, part)  # G * Tv, G * Tp
         _kernels.enhance(filtered, coverage, smoothed, floor, sm, logmap)
 
 
@@ -534,9 +532,8 @@ def extract(
         return np.empty(shape, dtype=MAP_DTYPE)
 
     # the filters compute in float64 and store float32 (the TIFFs' type): half the memory
-    scratch, work, num, coverage = buffer(), buffer(), buffer(), buffer()
-    _kernels.valid_mask(raster.count, work)
-    filter_into(work, sigma_px, method, coverage, scratch)
+    scratch, num, coverage = buffer(), buffer(), buffer()
+    filter_into(raster.count, sigma_px, method, coverage, scratch, _kernels.INDICATOR)  # G * M
     filter_into(depth, sigma_px, method, num, scratch)  # NaN counts as zero: G * (D M)
     smoothed, topography = buffer(), buffer()
     detrend(depth, raster.count, coverage, num, min_coverage, smoothed, topography)
@@ -552,12 +549,11 @@ def extract(
         sigma_px,
         method,
         floor,
-        work,
         scratch,
         num,
         (valleys_smoothed, peaks_smoothed, valleys, peaks),
     )
-    del work, scratch, num
+    del scratch, num
     timings["enhance"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
     return TopographyMaps(

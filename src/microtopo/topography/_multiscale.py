@@ -43,8 +43,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError, ResourceError
 from ..types import GridSpec, Plane, PointCloud, Raster, as_cloud
-from . import _kernels
 from ._gaussian import RECURSIVE_MIN_SIGMA, GaussianMethod, filter_into
+from ._kernels import INDICATOR
 from ._maps import (
     LOG_FLOOR_FRACTION,
     MAP_DTYPE,
@@ -391,7 +391,6 @@ min_coverage, progress, mesh_mode
     _check_memory(raster.grid, k_scales, cascade, sig[-1])
     stacks = {name: np.empty((k_scales, rows, cols), dtype=MAP_DTYPE) for name in SCALE_MAPS}
     methods = [_method(s, gaussian_method) for s in sig]
-    work = np.empty((rows, cols), dtype=MAP_DTYPE)
     scratch = np.empty((rows, cols), dtype=MAP_DTYPE)
     num = np.empty((rows, cols), dtype=MAP_DTYPE)
     depth, count = raster.depth, raster.count
@@ -417,7 +416,6 @@ min_coverage, progress, mesh_mode
             sig[k],
             methods[k],
             floor,
-            work,
             scratch,
             num,
             out,
@@ -435,8 +433,7 @@ min_coverage, progress, mesh_mode
     else:
         for k in range(start, k_scales):
             step(f"scale {k + 1} of {k_scales} (W = {WINDOW_SIGMAS * sig[k]:.3g} px)")
-            _kernels.valid_mask(count, work)
-            filter_into(work, sig[k], methods[k], stacks["coverage"][k], scratch)
+            filter_into(count, sig[k], methods[k], stacks["coverage"][k], scratch, INDICATOR)
             filter_into(depth, sig[k], methods[k], num, scratch)  # G * (D M)
             finish(k)
     timings["scales"] = time.perf_counter() - t
