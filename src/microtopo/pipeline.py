@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from ._progress import Progress
-from .io._atomic import check_output_dir
+from .io._atomic import check_inputs_kept, check_output_dir
 from .types import PointCloud
 
 log = logging.getLogger("microtopo")
@@ -98,14 +98,18 @@ def extract_to_folder(
     Out of core (:mod:`microtopo.scale`): ``chunk_size`` or ``tile_size`` streams the file
     in bounded memory, ``workers`` (a local cluster) or ``scheduler`` (an address) runs the
     same stages on Dask. A file whose in-memory extraction would not fit in the available
-    memory is streamed without being asked; ``zarr`` also writes ``maps.zarr`` (out of
-    core). See ``DESIGN.md``, "Scale".
+    memory is streamed without being asked (one that needs the in-memory path -- a mesh
+    rasterized by its faces, a curved support, patches, several scales -- is refused with
+    a ResourceError before it is read); ``zarr`` also writes ``maps.zarr`` (out of core).
+    See ``DESIGN.md``, "Scale".
     """
     from .io import read_points
     from .io.maps import POINTS_FORMATS, write_maps
     from .topography import extract
 
     check_output_dir(outdir, overwrite=overwrite)
+    if not isinstance(source, PointCloud):
+        check_inputs_kept(outdir, [source])
     scale_args = (chunk_size, tile_size, workers, scheduler, True if zarr else None)
     if not isinstance(source, PointCloud) and _out_of_core(
         source, input_format, scale_args, options
@@ -199,24 +203,39 @@ def _out_of_core(
     scale_args: tuple[Any, ...],
     options: ExtractOptions,
 ) -> bool:
-    """Whether to extract out of core: asked for, or too large for memory."""
+    """Whether to extract out of core: asked for, or too large for memory (refused when
+    the options need the in-memory path)."""
     if any(a is not None for a in scale_args):
         return True
-    if getattr(options, "in_memory_only", False):
-        return False
+    from .errors import ResourceError
     from .raster import available_memory
+    from .raster._rasterize import _human
     from .scale._source import is_mesh_file, point_count
 
     try:
         n = point_count(source, input_format)
-        if n is None or is_mesh_file(source, input_format):
-            return False
+        faces = n is not None and options.mesh_mode != "vertices"
+        mesh = faces and is_mesh_file(source, input_format)
     except Exception:  # let the in-memory reader report a bad file
+        return False
+    if n is None:
         return False
     need = n * IN_MEMORY_BYTES_PER_POINT
     have = available_memory()
     if need <= 0.8 * have:
         return False
+    if mesh or options.in_memory_only:
+        why = (
+            "a mesh is rasterized by its triangles in memory (--mesh-mode vertices streams "
+            "its vertices instead)"
+            if mesh
+            else "curved supports, patches and multi-scale maps are computed in memory only"
+        )
+        raise ResourceError(
+            f"{source}: {n:,} points need about {_human(need)} in memory but only "
+            f"{_human(have)} are available, and {why}; crop or subsample the scan, or drop "
+            "those options so that it is extracted out of core"
+        )
     log.info(
         "%d points need about %.1f GB in memory, %.1f GB are available: streaming out of core",
         n,
@@ -235,16 +254,9 @@ def _extract_out_of_core(
 ) -> Path:
     import dataclasses
 
-    from .errors import InputError
     from .scale import ScaleOptions, extract_streaming
     from .scale._stream import DEFAULT_CHUNK_SIZE, DEFAULT_TILE_SIZE
 
-    if getattr(options, "in_memory_only", False):
-        raise InputError(
-            "curved supports, patches and multi-scale maps are extracted in memory only; "
-            "drop --chunk-size / --tile-size / --workers / --scheduler / --zarr, or those "
-            "options"
-        )
     chunk_size, tile_size, workers, scheduler, zarr = scale_args
     kw = options.as_kwargs()
     up = kw.pop("up")

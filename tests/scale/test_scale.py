@@ -202,7 +202,8 @@ def test_streaming_text_file_with_given_resolution(tmp_path: Path) -> None:
 def test_large_files_are_streamed_by_default(
     ply: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr("microtopo.raster.available_memory", lambda: 10_000)
+    # as if every point needed 10 MB in memory: the in-memory path cannot hold the file
+    monkeypatch.setattr("microtopo.pipeline.IN_MEMORY_BYTES_PER_POINT", 10 * 2**20)
     out = extract_to_folder(ply, tmp_path / "out", ExtractOptions(window=WINDOW), quiet=True)
     assert json.loads((out / "metadata.json").read_text())["scale"]["mode"] == "streaming"
 

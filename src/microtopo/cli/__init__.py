@@ -4,6 +4,9 @@ One module per subcommand; each defines ``add_parser(subparsers)`` and ``run(arg
 and imports the heavy parts of the library only inside ``run``. Errors raised on purpose
 (:class:`~microtopo.errors.MicrotopoError`) print one line and exit with status 2; any other
 failure prints one line with the path of a log holding the traceback and exits with 1.
+SIGINT and SIGTERM interrupt a run cleanly (temporary outputs removed, previous outputs
+kept; :mod:`microtopo._signals`): one line, exit status 130 or 143. An output that is an
+input, or a folder holding one, is refused before any work.
 """
 
 from __future__ import annotations
@@ -55,19 +58,40 @@ def _setup_logging(args: argparse.Namespace) -> None:
     logger.propagate = False
 
 
+def _one_line(text: object) -> str:
+    """``text`` on one line (messages quoting file contents may hold line breaks)."""
+    return " ".join(str(text).splitlines())
+
+
+def _check_inputs_kept(args: argparse.Namespace) -> None:
+    """Refuse an output (``-o``, ``OUTDIR``) that is an input or a folder holding one."""
+    from ..io._atomic import check_inputs_kept
+
+    output = getattr(args, "output", None) or getattr(args, "outdir", None)
+    inputs = [getattr(args, k, None) for k in ("input", "dataset", "model")]
+    if isinstance(output, str):
+        check_inputs_kept(output, [i for i in inputs if isinstance(i, str)])
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
+    from .._signals import exit_status, interrupts_raise
+
     parser = build_parser()
     args = parser.parse_args(argv)
     _setup_logging(args)
+    name = f"microtopo {args.command}"
     try:
-        return int(args.func(args))
+        with interrupts_raise():
+            _check_inputs_kept(args)
+            return int(args.func(args))
     except MicrotopoError as exc:
-        print(f"microtopo {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{name}: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print(f"microtopo {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        signame = getattr(exc, "name", "SIGINT")
+        print(f"{name}: interrupted by {signame}; no partial output left", file=sys.stderr)
+        return exit_status(exc)
     except Exception as exc:  # an internal fault: keep the traceback, show one line
         with tempfile.NamedTemporaryFile(
             "w",
@@ -77,7 +101,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         ) as fh:
             traceback.print_exc(file=fh)
         print(
-            f"microtopo {args.command}: internal error: {type(exc).__name__}: {exc} "
+            f"{name}: internal error: {type(exc).__name__}: {_one_line(exc)} "
             f"(traceback in {fh.name}; please report it)",
             file=sys.stderr,
         )

@@ -107,18 +107,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import os
-    import tempfile
     from pathlib import Path
 
-    from ..errors import MicrotopoIOError
     from ..features import block_features, read_representation, representation
+    from ..io._atomic import atomic_file, check_inputs_kept, check_output_file
 
     out = Path(args.output)
     if out.suffix != ".npz":
         out = out.with_name(out.name + ".npz")
-    if out.exists() and not args.overwrite:
-        raise MicrotopoIOError(f"{out} exists; pass --overwrite to replace it")
+    check_output_file(out, overwrite=args.overwrite)
+    check_inputs_kept(out, [args.input])
     src = Path(args.input)
     if src.is_dir():
         rep = read_representation(src, args.representation)
@@ -138,15 +136,8 @@ def run(args: argparse.Namespace) -> int:
         group=args.group,
         value_range=args.value_range,
     )
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".npz", dir=out.parent)
-    os.close(fd)
-    try:
+    with atomic_file(out, overwrite=args.overwrite) as tmp:
         bf.save(tmp)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     if not args.quiet:
         print(
             f"{len(bf)} blocks x {bf.X.shape[1]} features ({bf.representation}, {bf.feature}; "

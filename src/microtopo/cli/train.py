@@ -64,18 +64,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from ..errors import MicrotopoIOError
+    from ..io._atomic import check_output_file
     from ..learn import train
 
-    out = Path(args.output)
-    if out.exists() and not args.overwrite:
-        raise MicrotopoIOError(f"{out} already exists; pass --overwrite to replace it")
-    if out.is_dir():
-        raise MicrotopoIOError(f"{out} is a folder; give a file name such as model.joblib")
-    if not out.absolute().parent.is_dir():
-        raise MicrotopoIOError(f"cannot write {out}: folder {out.absolute().parent} does not exist")
+    out = check_output_file(args.output, overwrite=args.overwrite)
     model = train(
         args.dataset,
         representation=args.representation,

@@ -383,7 +383,13 @@ def _refine(
         grad = jac.T @ e
         improved = False
         while damping < 1e12:
-            step = np.linalg.solve(jtj + damping * np.diag(np.diag(jtj)), -grad)
+            try:
+                step = np.linalg.solve(jtj + damping * np.diag(np.diag(jtj)), -grad)
+            except np.linalg.LinAlgError:  # the points leave a parameter free
+                raise InputError(
+                    "the points do not determine a cylinder (too few distinct positions, or "
+                    "their normals do not pin down an axis); use support='plane'"
+                ) from None
             a_new = axis + step[0] * b1 + step[1] * b2
             a_new /= np.linalg.norm(a_new)
             c_new = recentre(centre + step[2] * b1 + step[3] * b2, a_new)

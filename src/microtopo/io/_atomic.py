@@ -3,37 +3,157 @@
 A failed or interrupted job therefore leaves either the previous outputs or none, never a
 half-written file or folder under the final name. Existing outputs are replaced only when
 ``overwrite=True``.
+
+Temporary names are hidden and say whose they are: ``.NAME.partial-HOST-PID-XXXX`` (the
+output being written), ``.NAME.old-HOST-PID-XXXX`` (the previous output, for the instant of
+the swap). A job that fails or is interrupted (SIGINT, SIGTERM: see
+:mod:`microtopo._signals`) removes its own; one killed outright (SIGKILL, out of memory)
+cannot, and the next job writing ``NAME`` removes those of processes of this host that no
+longer run (:func:`remove_stale`), putting back previous outputs that a kill caught between
+the two renames of the swap. File-system errors (a full disk, a read-only folder) raise
+:class:`~microtopo.errors.MicrotopoIOError` naming the output and the reason.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
+import logging
 import os
+import re
 import shutil
+import socket
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-from ..errors import MicrotopoIOError
+from .._signals import signals_deferred
+from ..errors import MicrotopoError, MicrotopoIOError
 
-__all__ = ["atomic_file", "atomic_output_dir", "check_output_dir"]
+log = logging.getLogger("microtopo")
+
+__all__ = [
+    "atomic_file",
+    "atomic_output_dir",
+    "check_inputs_kept",
+    "check_output_dir",
+    "check_output_file",
+    "io_error",
+    "remove_stale",
+    "temp_prefix",
+]
+
+_REASONS = {
+    errno.ENOSPC: "the disk is full",
+    errno.EDQUOT: "the disk quota is exceeded",
+    errno.EACCES: "permission denied",
+    errno.EPERM: "operation not permitted",
+    errno.EROFS: "the file system is read-only",
+}
+
+
+def io_error(action: str, path: str | os.PathLike[str], exc: OSError) -> MicrotopoIOError:
+    """A one-line :class:`MicrotopoIOError` for an ``OSError`` met while doing ``action``
+    (``"write"``, ``"read"``...) on ``path``."""
+    code = exc.errno if isinstance(exc.errno, int) else -1
+    reason = _REASONS.get(code) or exc.strerror or str(exc)
+    name = errno.errorcode.get(code)
+    detail = ", ".join(str(x) for x in (name, exc.filename) if x)
+    fix = {
+        errno.ENOSPC: "free space there or choose another output",
+        errno.EDQUOT: "free space there or choose another output",
+        errno.EROFS: "choose an output on a writable file system",
+    }.get(code, "check the path and its permissions, or choose another output")
+    return MicrotopoIOError(
+        f"cannot {action} {path}: {reason}{f' ({detail})' if detail else ''}; {fix}"
+    )
+
+
+def _host() -> str:
+    return re.sub(r"[^A-Za-z0-9.]", "_", socket.gethostname()) or "host"
+
+
+def temp_prefix(stem: str) -> str:
+    """``stem`` + ``HOST-PID-``: the prefix of a temporary name of this process."""
+    return f"{stem}{_host()}-{os.getpid()}-"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists, but belongs to someone else
+        return True
+    return True
+
+
+def _stale(parent: Path, stem: str) -> list[Path]:
+    """Entries of ``parent`` named by :func:`temp_prefix` (``stem``) for processes of this
+    host that no longer run."""
+    pattern = re.compile(re.escape(stem) + r"(?P<host>[^-]+)-(?P<pid>\d+)-[^-]+")
+    host = _host()
+    try:
+        names = sorted(os.listdir(parent))
+    except OSError:
+        return []
+    out = []
+    for name in names:
+        m = pattern.fullmatch(name)
+        if m and m["host"] == host and not _alive(int(m["pid"])):
+            out.append(parent / name)
+    return out
+
+
+def remove_stale(parent: Path, stem: str) -> list[Path]:
+    """Remove what killed jobs left in ``parent`` under names made with ``stem``; returns
+    the removed paths."""
+    removed = _stale(parent, stem)
+    for path in removed:
+        log.info("removing %s, left by an interrupted job", path)
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            with contextlib.suppress(OSError):
+                path.unlink()
+    return removed
+
+
+def _recover(out: Path) -> None:
+    """Clean up after jobs killed while writing ``out``: previous outputs caught between
+    the two renames of a swap go back in place; temporary folders are removed."""
+    parent = out.absolute().parent
+    for old in _stale(parent, f".{out.name}.old-"):
+        kept = old / out.name
+        if not out.exists() and kept.is_dir():
+            log.warning("putting back %s, left aside by an interrupted job", out)
+            with contextlib.suppress(OSError):
+                os.replace(kept, out)
+    remove_stale(parent, f".{out.name}.old-")
+    remove_stale(parent, f".{out.name}.partial-")
 
 
 def check_output_dir(path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
     """Validate that ``path`` can become an output folder; returns it as a Path.
 
     An existing non-empty folder is refused unless ``overwrite``; a file in the way is
-    always refused.
+    always refused. What killed jobs left beside ``path`` is cleaned up first.
     """
     out = Path(path)
+    parent = out.absolute().parent
+    if parent.is_dir():
+        _recover(out)
     if out.exists() and not out.is_dir():
         raise MicrotopoIOError(f"output {out} exists and is not a folder; choose another -o path")
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
+    try:
+        non_empty = out.is_dir() and any(out.iterdir())
+    except OSError as exc:
+        raise io_error("look into the output folder", out, exc) from None
+    if non_empty and not overwrite:
         raise MicrotopoIOError(
             f"output folder {out} already exists and is not empty; "
             "pass --overwrite (overwrite=True) to replace it, or choose another folder"
         )
-    parent = out.absolute().parent
     if not parent.is_dir():
         raise MicrotopoIOError(f"cannot create {out}: its parent folder {parent} does not exist")
     if not os.access(parent, os.W_OK):
@@ -41,28 +161,66 @@ def check_output_dir(path: str | os.PathLike[str], *, overwrite: bool = False) -
     return out
 
 
+def check_inputs_kept(output: str | os.PathLike[str], inputs: list[str | os.PathLike[str]]) -> None:
+    """Refuse an output that is one of the inputs or a folder holding one: replacing it
+    (``--overwrite``) would destroy the input."""
+    out = Path(output).resolve()
+    for src in inputs:
+        s = Path(src).resolve()
+        if s == out or out in s.parents:
+            raise MicrotopoIOError(
+                f"the output {output} would replace the input {src}; choose an output that is "
+                "neither the input nor a folder holding it"
+            )
+
+
 @contextlib.contextmanager
 def atomic_output_dir(path: str | os.PathLike[str], *, overwrite: bool = False) -> Iterator[Path]:
     """Yield a temporary folder beside ``path``; on success it replaces ``path``.
 
-    On any exception the temporary folder is removed and ``path`` is left as it was.
+    On any exception the temporary folder is removed and ``path`` is left as it was; an
+    ``OSError`` (a full disk...) becomes a :class:`MicrotopoIOError`.
     """
     out = check_output_dir(path, overwrite=overwrite)
     parent = out.absolute().parent
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=parent))
+    try:
+        tmp = Path(tempfile.mkdtemp(prefix=temp_prefix(f".{out.name}.partial-"), dir=parent))
+    except OSError as exc:
+        raise io_error("write", out, exc) from None
+    old: list[Path] = []
     try:
         yield tmp
-        if out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=parent))
-            os.replace(out, old / out.name)
-            os.replace(tmp, out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, out)
-        os.chmod(out, 0o777 & ~_umask())
+        with signals_deferred():  # an interruption waits until the swap is done
+            _swap(tmp, out, old)
+    except MicrotopoError:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise io_error("write", out, exc) from exc
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    finally:
+        for folder in old:
+            shutil.rmtree(folder, ignore_errors=True)
+
+
+def _swap(tmp: Path, out: Path, old: list[Path]) -> None:
+    """Rename ``tmp`` to ``out``; a previous ``out`` is first moved into a new folder,
+    appended to ``old`` (to be removed)."""
+    if out.exists():
+        aside = Path(tempfile.mkdtemp(prefix=temp_prefix(f".{out.name}.old-"), dir=tmp.parent))
+        old.append(aside)
+        os.replace(out, aside / out.name)
+        try:
+            os.replace(tmp, out)
+        except BaseException:
+            os.replace(aside / out.name, out)  # put the previous outputs back
+            raise
+    else:
+        os.replace(tmp, out)
+    os.chmod(out, 0o777 & ~_umask())
 
 
 def _umask() -> int:
@@ -71,24 +229,47 @@ def _umask() -> int:
     return mask
 
 
-@contextlib.contextmanager
-def atomic_file(path: str | os.PathLike[str], *, overwrite: bool = False) -> Iterator[Path]:
-    """Yield a temporary file name beside ``path``; on success it is renamed to ``path``."""
+def check_output_file(path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
+    """Validate that ``path`` can become an output file; returns it as a Path."""
     out = Path(path)
+    parent = out.absolute().parent
+    if out.is_dir():
+        raise MicrotopoIOError(f"cannot write {out}: it is a folder; give a file name")
     if out.exists() and not overwrite:
         raise MicrotopoIOError(
             f"{out} already exists; pass --overwrite (overwrite=True) to replace it"
         )
-    if not out.absolute().parent.is_dir():
-        raise MicrotopoIOError(f"cannot write {out}: folder {out.absolute().parent} does not exist")
-    fd, name = tempfile.mkstemp(prefix=f".{out.name}.partial-", dir=out.absolute().parent)
+    if not parent.is_dir():
+        raise MicrotopoIOError(f"cannot write {out}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise MicrotopoIOError(f"cannot write {out}: folder {parent} is not writable")
+    return out
+
+
+@contextlib.contextmanager
+def atomic_file(path: str | os.PathLike[str], *, overwrite: bool = False) -> Iterator[Path]:
+    """Yield a temporary file name beside ``path``; on success it is renamed to ``path``.
+
+    On any exception the temporary file is removed; an ``OSError`` becomes a
+    :class:`MicrotopoIOError`.
+    """
+    out = check_output_file(path, overwrite=overwrite)
+    parent = out.absolute().parent
+    stem = f".{out.name}.partial-"
+    remove_stale(parent, stem)
+    try:
+        fd, name = tempfile.mkstemp(prefix=temp_prefix(stem), dir=parent)
+    except OSError as exc:
+        raise io_error("write", out, exc) from None
     os.close(fd)
     tmp = Path(name)
     try:
         yield tmp
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, out)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
+        if isinstance(exc, OSError) and not isinstance(exc, MicrotopoError):
+            raise io_error("write", out, exc) from exc
         raise

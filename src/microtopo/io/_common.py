@@ -124,6 +124,34 @@ def check_readable(path: str | os.PathLike[str]) -> Path:
     return p
 
 
+#: Bytes of memory a whole read needs per byte of file, by format: binary records become
+#: float64 columns (float32 coordinates double) and are copied once into the cloud; text
+#: parses into about its own size. Compressed files (LAZ, ``.gz``, NPZ) are not estimated
+#: from their size (LAS/LAZ check their header's point count).
+READ_BYTES_PER_FILE_BYTE = {"ply": 2.0, "npy": 2.0, "pcd": 2.0, "stl": 2.0, "e57": 2.0,
+                            "xyz": 1.0, "csv": 1.0, "obj": 1.0}  # fmt: skip
+
+
+def check_read_memory(p: Path, format_name: str) -> None:
+    """Refuse to read ``p`` whole when that would need more than the available memory."""
+    from ..errors import ResourceError
+    from ..raster import available_memory
+    from ..raster._rasterize import _human
+
+    factor = READ_BYTES_PER_FILE_BYTE.get(format_name)
+    if factor is None or p.name.lower().endswith(".gz"):
+        return
+    need = factor * p.stat().st_size
+    have = available_memory()
+    if need > 0.8 * have:
+        raise ResourceError(
+            f"reading {p} ({_human(p.stat().st_size)}) whole needs about {_human(need)} of "
+            f"memory but only {_human(have)} are available; extract it out of core "
+            "(microtopo extract --chunk-size N streams PLY, LAS/LAZ and text files), read it "
+            "in chunks with microtopo.io.iter_points, or subsample it"
+        )
+
+
 def clean_name(name: str) -> str:
     """A header/property name as matched against the known names (lower case, no ``//``)."""
     return name.strip().lstrip("/#").strip().lower()

@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike
 
 from ..errors import FileFormatError, InputError, MicrotopoError, MicrotopoIOError, ResourceError
 from ..types import PointCloud
-from ._common import LabelColumn, check_readable
+from ._common import LabelColumn, check_read_memory, check_readable
 
 __all__ = [
     "PointFormat",
@@ -281,6 +281,7 @@ def read_points(
     p = check_readable(path)
     fmt = get_format(format) if format is not None else format_for_path(p)
     reader = fmt.get_reader()
+    check_read_memory(p, fmt.name)
     try:
         return reader(p, label_column=label_column)
     except MicrotopoError:

@@ -37,6 +37,7 @@ from ._common import (
     LabelColumn,
     assign_roles,
     build_cloud,
+    check_read_memory,
     check_readable,
     format_text_rows,
     units_from_comments,
@@ -999,6 +1000,7 @@ def _ply_chunks(
     source = str(p)
     vertex = header.element("vertex")
     if header.format == "ascii" or vertex is None or vertex.count == 0:
+        check_read_memory(p, "xyz")  # read whole: as much memory as a text file
         cloud = read_ply(p, label_column=label_column, faces=False)
         yield cloud.subset(np.arange(min(len(cloud), chunk_size)))
         for start in range(chunk_size, len(cloud), chunk_size):

@@ -34,8 +34,37 @@ BYTES_PER_PIXEL = 128
 MAX_PIXELS = 2**31 - 1
 
 
+#: Environment variable capping :func:`available_memory` (``4G``, ``500M``, bytes).
+MEMORY_LIMIT_ENV = "MICROTOPO_MEMORY_LIMIT"
+
+
 def available_memory() -> int:
-    """Bytes of memory available to this process (MemAvailable on Linux)."""
+    """Bytes of memory available to this process (MemAvailable on Linux), at most
+    ``$MICROTOPO_MEMORY_LIMIT`` when set (a size such as ``4G``, ``500M`` or bytes): a cap
+    for shared machines and containers, where MemAvailable shows the whole host."""
+    limit = os.environ.get(MEMORY_LIMIT_ENV, "").strip()
+    if limit:
+        return min(_parse_size(limit), _system_memory())
+    return _system_memory()
+
+
+def _parse_size(text: str) -> int:
+    units = {"": 1, "K": 2**10, "M": 2**20, "G": 2**30, "T": 2**40}
+    body = text.upper().removesuffix("B").removesuffix("I")
+    suffix = body[-1:] if body[-1:] in units else ""
+    try:
+        value = float(body[: len(body) - len(suffix)]) * units[suffix]
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise InputError(
+            f"{MEMORY_LIMIT_ENV} must be a size such as 4G, 500M or a number of bytes, "
+            f"got {text!r}"
+        )
+    return int(value)
+
+
+def _system_memory() -> int:
     try:
         with open("/proc/meminfo") as fh:
             for line in fh:
@@ -67,11 +96,16 @@ def grid_for(bounds: tuple[float, float, float, float], resolution: float) -> Gr
     umin, umax, vmin, vmax = bounds
     if not (math.isfinite(resolution) and resolution > 0):
         raise InputError(f"resolution must be a finite number > 0, got {resolution}")
+    extent = f"{umax - umin:.6g} x {vmax - vmin:.6g}"
+    if not max(umax - umin, vmax - vmin) / resolution < MAX_PIXELS:
+        raise ResourceError(
+            f"resolution {resolution:g} gives more than {MAX_PIXELS} pixels across a cloud "
+            f"spanning {extent}; use a coarser resolution or crop the cloud"
+        )
     u0 = math.floor(umin / resolution) * resolution
     v0 = math.ceil(vmax / resolution) * resolution
     cols = math.floor((umax - u0) / resolution) + 1
     rows = math.floor((v0 - vmin) / resolution) + 1
-    extent = f"{umax - umin:.6g} x {vmax - vmin:.6g}"
     if max(rows, cols) < 3:
         raise InputError(
             f"resolution {resolution:g} gives a grid of only {rows} x {cols} pixels for a cloud "

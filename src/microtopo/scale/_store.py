@@ -25,6 +25,9 @@ from ..types import LABEL_NONE, GridSpec
 
 __all__ = ["Bands", "BucketWriter", "RawGrid", "aggregate_band", "record_dtype"]
 
+#: Name stem of the scratch folders (see :func:`scratch_folder`).
+SCRATCH_STEM = ".microtopo-scratch-"
+
 
 class RawGrid:
     """A ``rows x cols`` (x ``channels``) array in a raw file, accessed by row bands."""
@@ -236,10 +239,17 @@ def aggregate_band(
 
 
 def scratch_folder(parent: Path) -> Path:
-    """A new hidden scratch folder in ``parent``."""
+    """A new hidden scratch folder in ``parent`` (``.microtopo-scratch-HOST-PID-XXXX``);
+    those of killed jobs (their process no longer runs) are removed first."""
     import tempfile
 
-    return Path(tempfile.mkdtemp(prefix=".microtopo-scratch-", dir=parent))
+    from ..io._atomic import io_error, remove_stale, temp_prefix
+
+    remove_stale(parent, SCRATCH_STEM)
+    try:
+        return Path(tempfile.mkdtemp(prefix=temp_prefix(SCRATCH_STEM), dir=parent))
+    except OSError as exc:
+        raise io_error("create a scratch folder in", parent, exc) from None
 
 
 def disk_free(path: Path) -> int:

@@ -36,7 +36,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .._progress import Progress
-from ..errors import InputError
+from ..errors import InputError, MicrotopoError
+from ..io._atomic import io_error
 from ..types import GridSpec, Plane, PointCloud
 from . import _tiles
 from ._output import NPZ_MAX_PIXELS, write_outputs
@@ -620,6 +621,7 @@ def run_job(
         backend.mode,
     )
     parent = Path(options.scratch_dir) if options.scratch_dir else out.absolute().parent
+    check_stream_memory(options, grid, sigma_px, survey.n_points)
     check_scratch_space(parent, survey, grid)
     scratch = scratch_folder(parent)
     try:
@@ -661,10 +663,70 @@ def run_job(
                 zarr=bool(options.zarr),
             )
         log.info("outputs written in %.1f s", time.perf_counter() - t)
+    except OSError as exc:
+        if isinstance(exc, MicrotopoError):
+            raise
+        raise io_error("write the scratch files in", scratch, exc) from exc
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
         backend.close()
     return out
+
+
+#: Bytes per point of a chunk in memory: the reader's columns, the cloud, the pixel,
+#: depth and order arrays, the records split by band.
+CHUNK_BYTES_PER_POINT = 150
+#: Bytes per pixel of a tile's window during the chain: a float64 depth, ten float32
+#: buffers (mask, scratch, numerator, coverage, smoothed, topography, two maps per side)
+#: and the filter's own temporaries.
+CHAIN_BYTES_PER_PIXEL = 64
+
+
+def stream_memory(
+    options: ScaleOptions, grid: GridSpec, sigma_px: float, n_points: int
+) -> dict[str, int]:
+    """Bytes the out-of-core passes of ``n_points`` hold at a time: a chunk of points, a
+    band, and a row of tiles with its halo (rows of depth and count, the float32 output
+    rows, one tile's window through the chain)."""
+    tile = min(int(options.tile_size), grid.rows)
+    halo = _tiles.halo_pixels(sigma_px)
+    rows = min(grid.rows, tile + 2 * halo)
+    side = min(grid.cols, int(options.tile_size)) + 2 * halo
+    tile_row = (
+        rows * grid.cols * (8 + 4)
+        + len(_tiles.CHAIN_MAPS) * tile * grid.cols * 4
+        + rows * min(grid.cols, side) * CHAIN_BYTES_PER_PIXEL
+    )
+    return {
+        "chunk": min(int(options.chunk_size), n_points) * CHUNK_BYTES_PER_POINT,
+        "band": min(
+            int(options.band_budget), n_points * _BYTES_PER_POINT + grid.size * _BYTES_PER_PIXEL
+        ),
+        "tile_row": int(tile_row),
+    }
+
+
+def check_stream_memory(
+    options: ScaleOptions, grid: GridSpec, sigma_px: float, n_points: int
+) -> None:
+    """Refuse a job whose chunks, bands or tile rows would not fit in the available
+    memory, before any is allocated."""
+    from ..errors import ResourceError
+    from ..raster import available_memory
+    from ..raster._rasterize import _human
+
+    need = stream_memory(options, grid, sigma_px, n_points)
+    have = available_memory()
+    if max(need.values()) <= 0.8 * have:
+        return
+    raise ResourceError(
+        f"the out-of-core extraction holds up to {_human(max(need.values()))} in memory at a "
+        f"time (a chunk of points: {_human(need['chunk'])}; a band: "
+        f"{_human(need['band'])}; a row of {int(options.tile_size)}-pixel tiles across the "
+        f"{grid.cols:,}-pixel-wide grid: {_human(need['tile_row'])}) but only {_human(have)} "
+        "are available; use a smaller --chunk-size or --tile-size (chunk_size=, tile_size=, "
+        "band_budget=), or a coarser resolution"
+    )
 
 
 def check_scratch_space(parent: Path, survey: Survey, grid: GridSpec) -> None:
