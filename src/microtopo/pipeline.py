@@ -313,8 +313,6 @@ def _extract_curved_or_multiscale(
     from .io.multiscale import write_multiscale
     from .topography import multiscale
 
-    if figure:
-        raise InputError("--figure is not available with multi-scale maps")
     del kw["sigma"], kw["window"]
     sigmas = options.sigmas
     windows = options.windows
@@ -332,4 +330,5 @@ def _extract_curved_or_multiscale(
         cloud=cloud if points else None,
         points_format=points_format,
         extra_metadata=extra_metadata,
+        figure=figure,
     )

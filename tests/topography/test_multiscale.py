@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from PIL import Image
 
 import microtopo
 from microtopo import InputError, PointCloud
@@ -13,6 +14,7 @@ from microtopo.cli import main
 from microtopo.features import read_representation
 from microtopo.io.tiff import read_tiff
 from microtopo.topography import DEFAULT_WINDOWS_PX, SCALE_MAPS, multiscale
+from microtopo.viz import multiscale_figure
 from tests.conftest import grid_cloud
 
 SPACING = 0.1
@@ -159,3 +161,20 @@ def test_write_multiscale_writes_multi_band_tiffs(cloud, tmp_path):
         == 0
     )
     assert json.loads((out2 / "metadata.json").read_text())["window_px"] == list(DEFAULT_WINDOWS_PX)
+
+
+def test_the_multi_scale_overview_figure(cloud, tmp_path):
+    src = tmp_path / "scan.ply"
+    microtopo.write_points(src, PointCloud(cloud[::4], units="mm"))
+    out = tmp_path / "ms"
+    argv = ["extract", str(src), "-o", str(out), "--resolution", "0.2", "--sigma", "0.6,1.2,2.4",
+            "--figure", "-q"]  # fmt: skip
+    assert main(argv) == 0
+    with Image.open(out / "overview.png") as img:
+        assert img.size[0] > 1000 and img.size[1] > 300
+    assert "overview.png" in json.loads((out / "metadata.json").read_text())["files"]
+    ms = multiscale(cloud, resolution=0.2, sigmas=[0.6, 1.2, 2.4])
+    fig = multiscale_figure(ms)
+    titles = [ax.get_title() for ax in fig.axes if ax.get_title()]
+    assert len(titles) == 4 and titles[0] == "shaded relief"
+    assert [t.split("(W = ")[1] for t in titles[1:]] == ["18 px)", "36 px)", "72 px)"]

@@ -7,7 +7,7 @@
   scale (band k, 1-based as GDAL counts, is ``sigma[k-1]`` of ``metadata.json``), NaN = no
   data, row 0 at the top; ``depth.tif``, ``count.tif`` (and ``labels.tif``) single-band;
 - ``{map}_s{k}.png`` (k from 0): 8-bit renders of every band, ``depth.png``, ``count.png``
-  (and ``color.png``, ``labels.png``);
+  (and ``color.png``, ``labels.png``); ``overview.png`` with ``figure=True`` (``--figure``);
 - ``maps.npz``: the stacks of shape (scales, rows, cols) by name, ``depth``, ``count``,
   ``rgb``, ``labels`` and ``sigmas``;
 - ``metadata.json``: the single-scale metadata with ``sigma``, ``sigma_px``, ``window_px``
@@ -92,8 +92,12 @@ def write_multiscale(
     cloud: PointCloud | None = None,
     points_format: str = "ply",
     extra_metadata: Mapping[str, Any] | None = None,
+    figure: bool = False,
 ) -> Path:
     """Write ``maps`` into ``outdir`` (see the module docstring); returns the folder.
+
+    ``figure`` adds ``overview.png`` (:func:`microtopo.viz.multiscale_figure`: the
+    appearance and the valleys at every scale).
 
     Examples
     --------
@@ -169,6 +173,11 @@ def write_multiscale(
             name = f"points.{points_format}"
             write_points(tmp / name, cloud, fields=fields)
             files.append(name)
+        if figure:
+            from ..viz import multiscale_figure
+
+            multiscale_figure(maps).savefig(tmp / "overview.png", metadata={"Software": None})
+            files.append("overview.png")
         meta = maps.metadata()
         meta["mesh_mode"] = raster.mesh_mode
         if extra_metadata:

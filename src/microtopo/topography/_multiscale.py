@@ -240,11 +240,12 @@ class MultiScaleMaps(RasterView):
         *,
         overwrite: bool = False,
         cloud: PointCloud | None = None,
+        figure: bool = False,
     ) -> Path:
         """Write the maps (see :func:`microtopo.io.multiscale.write_multiscale`)."""
         from ..io.multiscale import write_multiscale
 
-        return write_multiscale(self, outdir, overwrite=overwrite, cloud=cloud)
+        return write_multiscale(self, outdir, overwrite=overwrite, cloud=cloud, figure=figure)
 
 
 def _scales_px(

@@ -15,15 +15,17 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from ..topography import TopographyMaps
+    from ..topography import MultiScaleMaps, TopographyMaps
 
-__all__ = ["PANELS", "overview_figure"]
+__all__ = ["PANELS", "multiscale_figure", "overview_figure"]
 
 #: Panels :func:`overview_figure` can draw: "appearance" and "labels" besides map names.
 PANELS = ("appearance", "labels", *STYLES)
 
 
-def _draw(fig: Figure, ax: Axes, maps: TopographyMaps, name: str, extent: tuple) -> None:
+def _draw(
+    fig: Figure, ax: Axes, maps: TopographyMaps, name: str, extent: tuple, title: str = ""
+) -> None:
     unit = maps.units or "units"
     shown: dict[str, Any] = {"interpolation": "antialiased", "extent": extent}
     if name == "appearance":
@@ -52,7 +54,7 @@ def _draw(fig: Figure, ax: Axes, maps: TopographyMaps, name: str, extent: tuple)
         "valleys": "enhanced valleys Ev = log(Tv * G)",
         "peaks": "enhanced peaks Ep = log(Tp * G)",
     }
-    ax.set_title(titles.get(name, name))
+    ax.set_title(title or titles.get(name, name))
     fig.colorbar(im, ax=ax, shrink=0.8)
 
 
@@ -77,25 +79,85 @@ def overview_figure(
     matplotlib.figure.Figure
         Not attached to pyplot; save it with ``fig.savefig(path)``.
     """
-    from matplotlib.figure import Figure
-
     if len(panels) != 4 or any(p not in PANELS for p in panels):
         raise InputError(f"panels must be four of {', '.join(PANELS)}; got {list(panels)}")
-    grid = maps.grid
-    unit = maps.units or "units"
-    extent = (0.0, grid.cols * grid.resolution, 0.0, grid.rows * grid.resolution)
-    aspect = grid.rows / max(grid.cols, 1)
-    fig = Figure(figsize=(11, 11 * aspect * 0.92 + 0.8), dpi=dpi, layout="constrained")
-    axes = fig.subplots(2, 2, sharex=True, sharey=True)
+    fig, axes = _panel_grid(maps, 2, 2, dpi)
+    extent = _extent(maps)
     for ax, name in zip(axes.ravel(), panels, strict=True):
         _draw(fig, ax, maps, name, extent)
-    for ax in axes[1]:
+    fig.suptitle(
+        f"{_title(maps)}, sigma {maps.sigma:.4g} {maps.units or 'units'} "
+        f"(W = {maps.window_px:.0f} px)"
+    )
+    return fig
+
+
+def multiscale_figure(maps: MultiScaleMaps, *, dpi: int = 110) -> Figure:
+    """The appearance (or shaded relief) and the enhanced valleys Ev at every scale.
+
+    Parameters
+    ----------
+    maps : MultiScaleMaps
+    dpi : int
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Panels in rows of three, finest scale first; not attached to pyplot.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from microtopo.topography import multiscale
+    >>> g = np.mgrid[0:60, 0:60].reshape(2, -1).T * 0.1
+    >>> ms = multiscale(np.c_[g, 0.02 * np.sin(4 * g[:, 0])], resolution=0.1, sigmas=[0.3, 0.6])
+    >>> len(multiscale_figure(ms).axes)  # three panels and two colour bars
+    5
+    """
+    n = maps.n_scales + 1
+    ncols = min(n, 3)
+    fig, axes = _panel_grid(maps, -(-n // ncols), ncols, dpi)
+    extent = _extent(maps)
+    unit = maps.units or "units"
+    flat = axes.ravel()
+    _draw(fig, flat[0], maps.scale(0), "appearance", extent)
+    for k in range(maps.n_scales):
+        title = f"valleys Ev, sigma {maps.sigmas[k]:.4g} {unit} (W = {maps.windows_px[k]:.0f} px)"
+        _draw(fig, flat[k + 1], maps.scale(k), "valleys", extent, title)
+    for ax in flat[n:]:
+        ax.set_visible(False)
+    fig.suptitle(f"{_title(maps)}, {maps.n_scales} scales")
+    return fig
+
+
+def _extent(maps: TopographyMaps | MultiScaleMaps) -> tuple[float, float, float, float]:
+    grid = maps.grid
+    return (0.0, grid.cols * grid.resolution, 0.0, grid.rows * grid.resolution)
+
+
+def _title(maps: TopographyMaps | MultiScaleMaps) -> str:
+    grid, unit = maps.grid, maps.units or "units"
+    return (
+        f"{Path(maps.source).name if maps.source else 'point cloud'}: {maps.n_points:,} points, "
+        f"{grid.rows} x {grid.cols} px at {grid.resolution:.4g} {unit}"
+    )
+
+
+def _panel_grid(
+    maps: TopographyMaps | MultiScaleMaps, nrows: int, ncols: int, dpi: int
+) -> tuple[Figure, Any]:
+    """A figure of ``nrows x ncols`` map panels sharing their axes, labelled in cloud units."""
+    from matplotlib.figure import Figure
+
+    grid, unit = maps.grid, maps.units or "units"
+    aspect = grid.rows / max(grid.cols, 1)
+    width = 5.5 * ncols
+    fig = Figure(
+        figsize=(width, width / ncols * nrows * aspect * 0.92 + 0.8), dpi=dpi, layout="constrained"
+    )
+    axes = np.asarray(fig.subplots(nrows, ncols, sharex=True, sharey=True, squeeze=False))
+    for ax in axes[-1]:
         ax.set_xlabel(f"e1 ({unit})")
     for ax in axes[:, 0]:
         ax.set_ylabel(f"e2 ({unit})")
-    fig.suptitle(
-        f"{Path(maps.source).name if maps.source else 'point cloud'}: {maps.n_points:,} points, "
-        f"{grid.rows} x {grid.cols} px at {grid.resolution:.4g} {unit}, "
-        f"sigma {maps.sigma:.4g} {unit} (W = {maps.window_px:.0f} px)"
-    )
-    return fig
+    return fig, axes
