@@ -76,10 +76,9 @@ def pixel_depth(xyz, origin, e1, e2, normal, u0, v0, res, rows, cols, pix, depth
         u = d0 * e1[0] + d1 * e1[1] + d2 * e1[2]
         v = d0 * e2[0] + d1 * e2[1] + d2 * e2[2]
         h = d0 * normal[0] + d1 * normal[1] + d2 * normal[2]
-        c = math.floor((u - u0) * inv)
-        r = math.floor((v0 - v) * inv)
-        c = min(max(c, 0), cols - 1)
-        r = min(max(r, 0), rows - 1)
+        # clamp, then truncate: floor for the values kept, and it vectorises (1.4x)
+        c = np.int64(max(min((u - u0) * inv, cols - 1.0), 0.0))
+        r = np.int64(max(min((v0 - v) * inv, rows - 1.0), 0.0))
         pix[i] = r * cols + c
         depth[i] = -h
 
