@@ -42,7 +42,16 @@ _LAZY = {
     "load_model": "microtopo.learn",
     "Model": "microtopo.learn",
 }
-_SUBMODULES = {"datasets", "geometry", "io", "learn", "raster", "topography", "viz"}
+_SUBMODULES = {
+    "datasets",
+    "descriptors3d",
+    "geometry",
+    "io",
+    "learn",
+    "raster",
+    "topography",
+    "viz",
+}
 
 __all__ = [
     "BlockFeatures",
@@ -64,6 +73,7 @@ __all__ = [
     "block_features",
     "classify",
     "datasets",
+    "descriptors3d",
     "estimate_spacing",
     "evaluate",
     "extract",
@@ -83,7 +93,7 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:
-    from . import datasets, geometry, io, learn, raster, topography, viz
+    from . import datasets, descriptors3d, geometry, io, learn, raster, topography, viz
     from .features import BlockFeatures, block_features
     from .geometry import fit_plane
     from .io import read_points, write_points
