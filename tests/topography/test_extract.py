@@ -3,6 +3,7 @@ import pytest
 
 import microtopo
 from microtopo import InputError, PointCloud, extract
+from microtopo.topography import gaussian
 from tests.conftest import grid_cloud, rotation
 
 SPACING = 0.1
@@ -55,6 +56,30 @@ def test_a_bump_is_a_peak():
     r, c = np.unravel_index(np.nanargmin(maps.depth), maps.grid.shape)
     assert maps.topography[r, c] < -0.2
     assert maps.peaks[r, c] == pytest.approx(np.nanmax(maps.peaks), abs=0.05)
+
+
+def test_the_enhanced_maps_are_the_log_of_the_smoothed_parts():
+    xyz = grid_cloud(150, SPACING, shaped, jitter=0.2)
+    xyz = xyz[np.hypot(xyz[:, 0] - 7, xyz[:, 1] - 7) > 1.5]  # a hole: NaN must stay NaN
+    maps = extract(xyz, resolution=SPACING, sigma=SIGMA, log_floor=0.004)
+    for smoothed, logged in (
+        (maps.valleys_smoothed, maps.valleys),
+        (maps.peaks_smoothed, maps.peaks),
+    ):
+        assert np.array_equal(np.isnan(smoothed), np.isnan(logged)) and np.isnan(logged).any()
+        ok = np.isfinite(smoothed)
+        ref = np.log(np.maximum(smoothed[ok].astype(np.float64), np.float32(maps.log_floor)))
+        # the fast log is within one float32 step of np.log (|values| < 16: 9.5e-7)
+        assert np.abs(logged[ok] - ref).max() <= 9.6e-7
+        # below the floor the log is the floor's
+        low = ok & (smoothed <= maps.log_floor)
+        assert low.any() and np.allclose(logged[low], np.log(maps.log_floor), atol=1e-6)
+    # and the smoothed parts are G*Tv / G*M, G*Tp / G*M (Tv = max(T, 0), Tp = max(-T, 0))
+    cov = maps.coverage.astype(np.float64)
+    tv = np.nan_to_num(np.maximum(maps.topography.astype(np.float64), 0.0))
+    g = gaussian(tv, maps.sigma_px)
+    ok = np.isfinite(maps.valleys_smoothed)
+    assert np.allclose(maps.valleys_smoothed[ok], (g / cov)[ok], rtol=1e-5, atol=1e-9)
 
 
 def test_rigid_motion_leaves_the_maps_unchanged():
