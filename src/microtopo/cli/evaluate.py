@@ -146,7 +146,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         nargs="+",
         metavar="M",
         help="methods REP:FEATURE[,REP:FEATURE...] (parts concatenated), 'paper' for the "
-        "paper's grid; e.g. --methods paper etm:ghs+sf,topography:areal",
+        "paper's grid, '3d' for the dense 3D descriptors (3d:pfh 3d:fpfh 3d:shot 3d:3dsc, "
+        "on the same blocks); e.g. --methods paper 3d etm:ghs+sf,topography:areal",
     )
     grid.add_argument(
         "--representations",

@@ -39,7 +39,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description="Cut a 2D representation of a scan (its maps) into square blocks and "
         "write one feature vector per block, with the block's label, centre and data "
         "fraction, to an .npz file (X, labels, centres, groups, valid_fraction, ..., and "
-        "'metadata' as JSON text).",
+        "'metadata' as JSON text). Representation 3d describes the same blocks with dense "
+        "3D descriptors of the points (PFH, FPFH, SHOT, 3DSC).",
     )
     parser.add_argument(
         "input",
@@ -57,7 +58,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--feature",
         default="ghs+sf",
         metavar="F",
-        help="lbp, sift, hog, glcm, ghs, sf, areal, or several joined by + (default: ghs+sf)",
+        help="lbp, sift, hog, glcm, ghs, sf, areal, or several joined by + (default: ghs+sf); "
+        "with --representation 3d (a point cloud input): pfh, fpfh, shot, 3dsc",
     )
     parser.add_argument(
         "--block",
@@ -109,7 +111,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from ..features import block_features, read_representation, representation
+    from ..errors import InputError
+    from ..features import (
+        CLOUD_REPRESENTATION,
+        CloudRepresentation,
+        Representation,
+        block_features,
+        cloud_representation,
+        read_representation,
+        representation,
+    )
     from ..io._atomic import atomic_file, check_inputs_kept, check_output_file
 
     out = Path(args.output)
@@ -118,7 +129,13 @@ def run(args: argparse.Namespace) -> int:
     check_output_file(out, overwrite=args.overwrite)
     check_inputs_kept(out, [args.input])
     src = Path(args.input)
+    rep: Representation | CloudRepresentation
     if src.is_dir():
+        if args.representation == CLOUD_REPRESENTATION:
+            raise InputError(
+                f"representation {CLOUD_REPRESENTATION!r} describes the points: give the point "
+                f"cloud, not the folder of its maps ({src})"
+            )
         rep = read_representation(src, args.representation)
     else:
         from ..io import read_points
@@ -126,7 +143,10 @@ def run(args: argparse.Namespace) -> int:
 
         cloud = read_points(src, format=args.format)
         maps = extract(cloud, resolution=args.resolution, window=args.window)
-        rep = representation(maps, args.representation)
+        if args.representation == CLOUD_REPRESENTATION:
+            rep = cloud_representation(cloud, maps)
+        else:
+            rep = representation(maps, args.representation)
     bf = block_features(
         rep,
         feature=args.feature,

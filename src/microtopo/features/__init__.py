@@ -9,6 +9,9 @@ and describes every block with LBP, SIFT, HOG, GLCM, the paper's GHS and SF, or 
 ISO 25178 height parameters (``areal``), returning a :class:`BlockFeatures` (X, labels,
 centres, groups, valid_fraction, ...). :func:`value_ranges` fixes the histogram range of a
 whole data set once; :func:`stack_block_features` joins the blocks of several surfaces.
+The ``3d`` representation (:func:`cloud_representation`) is the scan's points on the same
+grid: the same blocks described by the dense 3D descriptors PFH, FPFH, SHOT and 3DSC
+(:mod:`microtopo.descriptors3d`), the paper's other baseline.
 
 **Missing values** are never turned into zeros. Statistics of the values (GHS, GLCM, the
 ISO 25178 parameters) use a block's finite pixels only: the histogram is normalised by
@@ -37,6 +40,16 @@ Examples
 
 from ._areal import AREAL_PARAMETERS, Areal
 from ._base import Feature
+from ._cloud import (
+    CLOUD_REPRESENTATION,
+    FPFH,
+    PFH,
+    SHOT,
+    CloudRepresentation,
+    Descriptor3D,
+    ShapeContext3D,
+    cloud_representation,
+)
 from ._gradient import HOG, SIFT
 from ._spectral import GHS, SF
 from ._texture import GLCM, GLCM_PROPERTIES, LBP
@@ -65,9 +78,11 @@ from .representations import (
 
 __all__ = [
     "AREAL_PARAMETERS",
+    "CLOUD_REPRESENTATION",
     "DEFAULT_BLOCK_MM",
     "DEFAULT_MIN_VALID",
     "FEATURES",
+    "FPFH",
     "GHS",
     "GLCM",
     "GLCM_PROPERTIES",
@@ -75,16 +90,22 @@ __all__ = [
     "LBP",
     "MIN_BLOCK_PX",
     "MULTISCALE_FACTORS",
+    "PFH",
     "REPRESENTATIONS",
     "SF",
+    "SHOT",
     "SIFT",
     "Areal",
     "BlockFeatures",
     "BlockGrid",
+    "CloudRepresentation",
+    "Descriptor3D",
     "Feature",
     "Representation",
+    "ShapeContext3D",
     "block_features",
     "block_grid",
+    "cloud_representation",
     "depth_gradient",
     "grey_level",
     "parse_features",

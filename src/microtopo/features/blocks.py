@@ -68,6 +68,15 @@ from ..types import GridSpec
 from . import _kernels
 from ._areal import Areal
 from ._base import ChannelBlocks, Feature, block_means
+from ._cloud import (
+    FPFH,
+    PFH,
+    SHOT,
+    CloudRepresentation,
+    Descriptor3D,
+    ShapeContext3D,
+    cloud_columns,
+)
 from ._gradient import HOG, SIFT
 from ._spectral import GHS, SF
 from ._texture import GLCM, LBP
@@ -106,6 +115,10 @@ FEATURES: dict[str, type[Feature]] = {
     "ghs": GHS,
     "sf": SF,
     "areal": Areal,
+    "pfh": PFH,
+    "fpfh": FPFH,
+    "shot": SHOT,
+    "3dsc": ShapeContext3D,
 }
 #: Millimetres per unit, to convert the default block size.
 _MM_PER_UNIT = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "um": 1e-3, "µm": 1e-3, "in": 25.4}
@@ -438,7 +451,7 @@ def _resolve_ranges(rep: Representation, value_range: Any) -> dict[str, tuple[fl
 
 
 def block_features(
-    source: TopographyMaps | Representation,
+    source: TopographyMaps | Representation | CloudRepresentation,
     *,
     representation: str | None = None,
     feature: FeatureSpec = "ghs+sf",
@@ -448,22 +461,26 @@ def block_features(
     group: int = 0,
     value_range: tuple[float, float] | Mapping[str, tuple[float, float]] | None = None,
 ) -> BlockFeatures:
-    """Features of square blocks of a 2D representation of a scan.
+    """Features of square blocks of a 2D representation of a scan, or of its points.
 
     Parameters
     ----------
-    source : TopographyMaps or Representation
+    source : TopographyMaps, Representation or CloudRepresentation
         An extraction (:func:`microtopo.extract`), or a representation already built
-        (:func:`~microtopo.features.representation`, or one of your own arrays).
+        (:func:`~microtopo.features.representation`, or one of your own arrays), or the
+        scan's points on the extraction's grid (:func:`~microtopo.features.cloud_representation`,
+        the ``3d`` representation: same blocks, dense 3D descriptors).
     representation : {"color", "depth", "dgm", "etm", "etm_valleys", "etm_peaks", \
-"topography"}, optional
+"topography", "etm_ms"}, optional
         Which representation of ``source`` (default ``"etm"``; leave it out when
         ``source`` is a :class:`Representation`). With several channels (``etm``: Ev and
         Ep) the features of every channel are concatenated.
     feature : str, Feature or sequence
         ``"lbp"``, ``"sift"``, ``"hog"``, ``"glcm"``, ``"ghs"``, ``"sf"``, ``"areal"``, or
         several joined by ``+`` (``"ghs+sf"``, the default, the paper's proposal), or
-        instances with other parameters (``LBP(points=16, radius=2)``).
+        instances with other parameters (``LBP(points=16, radius=2)``); on the ``3d``
+        representation ``"pfh"``, ``"fpfh"``, ``"shot"``, ``"3dsc"`` (see
+        :mod:`microtopo.features._cloud` for the radii and the pooling).
     block : float, optional
         Block side in cloud units (default 3 mm in the source's unit, see the module
         docstring).
@@ -500,8 +517,23 @@ def block_features(
     >>> bf.X.shape, bf.feature_names[0], bf.feature_names[-1]
     ((36, 188), 'valleys:ghs[0]', 'peaks:sf[7,7]')
     """
-    rep = as_representation(source, representation)
+    if isinstance(source, CloudRepresentation):
+        if representation not in (None, source.name):
+            raise InputError(
+                f"the source is the {source.name!r} representation (the points), but "
+                f"representation={representation!r} was asked; leave representation out"
+            )
+        rep: Representation | CloudRepresentation = source
+    else:
+        rep = as_representation(source, representation)
     feats = parse_features(feature)
+    cloud = isinstance(rep, CloudRepresentation)
+    if cloud and not all(isinstance(f, Descriptor3D) for f in feats):
+        raise InputError(
+            f"representation {rep.name!r} takes the dense 3D descriptors "
+            f"({', '.join(k for k, v in FEATURES.items() if issubclass(v, Descriptor3D))}); "
+            f"{'+'.join(f.name for f in feats)!r} describes 2D maps"
+        )
     if not 0.0 <= float(min_valid) <= 1.0:
         raise InputError(f"min_valid must be a fraction within [0, 1], got {min_valid!r}")
     if isinstance(group, bool) or not isinstance(group, int | np.integer):
@@ -518,8 +550,24 @@ def block_features(
     _kernels.block_counts(rep.data_mask, layout.origins, b, counts)
     valid_fraction = counts / float(b * b)
     keep = valid_fraction >= float(min_valid)
-    for arr in rep.channels.values():
-        keep &= np.isfinite(block_means(arr, layout.origins, b))
+    if isinstance(rep, CloudRepresentation):
+        kept = np.flatnonzero(keep)
+        X, names, described = cloud_columns(
+            rep,
+            [f for f in feats if isinstance(f, Descriptor3D)],
+            layout.origins[kept],
+            b,
+            layout.stride,
+            layout.centres(layout.origins[kept]),
+        )
+        finite = np.isfinite(X).all(axis=1)
+        if not finite.all():
+            log.info("%d blocks skipped: no finite descriptor", int((~finite).sum()))
+            keep[kept[~finite]] = False
+            X = np.ascontiguousarray(X[finite])
+    else:
+        for arr in rep.channels.values():
+            keep &= np.isfinite(block_means(arr, layout.origins, b))
     origins = np.ascontiguousarray(layout.origins[keep])
     n = int(origins.shape[0])
     log.info(
@@ -538,16 +586,23 @@ def block_features(
     if rep.labels is not None and n and int(rep.labels.max()) >= 0:
         _kernels.block_labels(rep.labels, origins, b, int(rep.labels.max()) + 1, labels, purity)
 
-    needs_range = any(f.uses_range for f in feats)
-    ranges = _resolve_ranges(rep, value_range) if needs_range else None
-    columns: list[NDArray[np.float64]] = []
-    names: list[str] = []
-    for ch, values in rep.channels.items():
-        cb = ChannelBlocks(rep.name, ch, values, origins, b, None if ranges is None else ranges[ch])
-        for f in feats:
-            columns.append(f.compute(cb) if n else np.empty((0, f.n_values)))
-            names += [f"{ch}:{v}" for v in f.value_names()]
-    X = np.ascontiguousarray(np.concatenate(columns, axis=1))
+    ranges = None
+    extra: dict[str, Any] = {}
+    if isinstance(rep, CloudRepresentation):
+        extra["descriptors3d"] = described
+    else:
+        if any(f.uses_range for f in feats):
+            ranges = _resolve_ranges(rep, value_range)
+        columns: list[NDArray[np.float64]] = []
+        names = []
+        for ch, values in rep.channels.items():
+            cb = ChannelBlocks(
+                rep.name, ch, values, origins, b, None if ranges is None else ranges[ch]
+            )
+            for f in feats:
+                columns.append(f.compute(cb) if n else np.empty((0, f.n_values)))
+                names += [f"{ch}:{v}" for v in f.value_names()]
+        X = np.ascontiguousarray(np.concatenate(columns, axis=1))
     return BlockFeatures(
         X=X,
         labels=labels,
@@ -571,6 +626,7 @@ def block_features(
             "features": {f.name: f.params() for f in feats},
             "block_px": {str(int(group)): b},
             "stride_px": {str(int(group)): layout.stride},
+            **extra,
         },
     )
 

@@ -25,6 +25,9 @@ channel is a float64 map of shape (rows, cols) with NaN where it has no value:
                           ``valleys_s0 .. valleys_s3, peaks_s0 .. peaks_s3``, computed from
                           the extraction's raster by :func:`microtopo.multiscale` (scale
                           s2 is the extraction's own ETM).
+``3d``                    not a map: the scan's points on the extraction's grid, for the
+                          dense 3D descriptors (PFH, FPFH, SHOT, 3DSC) on the same blocks;
+                          built from the cloud by :func:`~microtopo.features.cloud_representation`.
 ========================  ================================================================
 
 ``data`` marks the pixels where points fell (``count > 0``); block validity is measured on
@@ -76,6 +79,7 @@ REPRESENTATIONS: dict[str, tuple[str, ...]] = {
     "etm_ms": tuple(
         f"{m}_s{k}" for m in ("valleys", "peaks") for k in range(len(MULTISCALE_FACTORS))
     ),
+    "3d": ("cloud",),
 }
 
 #: Weights of R, G, B in the grey level (those of ``skimage.color.rgb2gray``).
@@ -315,6 +319,11 @@ def _check_name(name: str) -> None:
     if name not in REPRESENTATIONS:
         raise InputError(
             f"unknown representation {name!r}; choose from {', '.join(REPRESENTATIONS)}"
+        )
+    if name == "3d":
+        raise InputError(
+            "representation '3d' is the point cloud, not a map: build it from the cloud and "
+            "its extraction with microtopo.features.cloud_representation(cloud, maps)"
         )
 
 

@@ -30,10 +30,12 @@ from ._boost import RUSBoost
 from ._data import ExtractionPlan, Surface, dataset_surfaces, plan_extraction, select_surfaces
 from ._methods import (
     BASELINE_FEATURES,
+    DENSE3D_FEATURES,
     PAPER_REPRESENTATIONS,
     PROPOSED_FEATURES,
     BlockTable,
     Method,
+    dense3d_methods,
     paper_methods,
     resolve_methods,
 )
@@ -68,6 +70,7 @@ __all__ = [
     "DEFAULT_FOLDS",
     "DEFAULT_THRESHOLD",
     "DEFAULT_TILE_BLOCKS",
+    "DENSE3D_FEATURES",
     "PAPER_PROPOSAL",
     "PAPER_REPRESENTATIONS",
     "PROPOSED_FEATURES",
@@ -90,6 +93,7 @@ __all__ = [
     "classify_to_folder",
     "compare_paired",
     "dataset_surfaces",
+    "dense3d_methods",
     "evaluate",
     "fitted_estimators",
     "load_model",

@@ -35,7 +35,7 @@ from ..errors import FileFormatError, InputError, MicrotopoIOError
 from ..types import PointCloud
 
 if TYPE_CHECKING:
-    from ..features import Representation
+    from ..features import CloudRepresentation, Representation
     from ..pipeline import ExtractOptions
     from ..topography import TopographyMaps
 
@@ -306,8 +306,19 @@ def check_cloud_for(cloud: PointCloud, representations: Sequence[str], what: str
         )
 
 
-def representations_of(maps: TopographyMaps, names: Sequence[str]) -> dict[str, Representation]:
-    """The representations ``names`` of an extraction (float64 copies of its maps)."""
-    from ..features import representation
+def representations_of(
+    maps: TopographyMaps, names: Sequence[str], *, cloud: PointCloud | None = None
+) -> dict[str, Representation | CloudRepresentation]:
+    """The representations ``names`` of an extraction (float64 copies of its maps; for
+    ``3d``, the points of ``cloud``, the cloud ``maps`` was extracted from)."""
+    from ..features import CLOUD_REPRESENTATION, cloud_representation, representation
 
-    return {r: representation(maps, r) for r in names}
+    out: dict[str, Representation | CloudRepresentation] = {}
+    for r in names:
+        if r != CLOUD_REPRESENTATION:
+            out[r] = representation(maps, r)
+        elif cloud is None:
+            raise InputError(f"representation {r!r} needs the point cloud of the maps")
+        else:
+            out[r] = cloud_representation(cloud, maps)
+    return out

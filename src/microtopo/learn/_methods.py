@@ -7,7 +7,10 @@ the topography). ``FEATURE`` may join several features with ``+``; the columns c
 order :func:`microtopo.features.block_features` gives them (per channel, per feature).
 
 The paper's grid (:func:`paper_methods`): colour, depth, DGM and ETM with each of LBP,
-SIFT, HOG and GLCM (the baselines), and ETM with GHS, SF and GHS+SF (the proposal).
+SIFT, HOG and GLCM (the baselines), and ETM with GHS, SF and GHS+SF (the proposal). The
+dense 3D group (:func:`dense3d_methods`, the word ``3d`` in a method list): the ``3d``
+representation (the points) with PFH, FPFH, SHOT and 3DSC, the paper's other baseline,
+on the same blocks.
 """
 
 from __future__ import annotations
@@ -25,17 +28,19 @@ from numpy.typing import NDArray
 from ..errors import InputError
 
 if TYPE_CHECKING:
-    from ..features import BlockFeatures, Representation
+    from ..features import BlockFeatures, CloudRepresentation, Representation
 
 log = logging.getLogger("microtopo")
 
 __all__ = [
     "BASELINE_FEATURES",
+    "DENSE3D_FEATURES",
     "PAPER_REPRESENTATIONS",
     "PROPOSED_FEATURES",
     "BlockTable",
     "Method",
     "build_block_table",
+    "dense3d_methods",
     "paper_methods",
     "resolve_methods",
 ]
@@ -48,6 +53,10 @@ BASELINE_FEATURES = ("lbp", "sift", "hog", "glcm")
 PROPOSED_FEATURES = ("ghs", "sf", "ghs+sf")
 #: The representation of the proposed features.
 PROPOSED_REPRESENTATION = "etm"
+#: The dense 3D descriptors, computed on the points (representation ``3d``).
+DENSE3D_FEATURES = ("pfh", "fpfh", "shot", "3dsc")
+#: The representation of the dense 3D descriptors.
+DENSE3D_REPRESENTATION = "3d"
 
 
 def _norm_feature(text: str) -> str:
@@ -65,6 +74,20 @@ def _norm_representation(text: str) -> str:
             f"unknown representation {text.strip()!r}; choose from {', '.join(REPRESENTATIONS)}"
         )
     return key
+
+
+def _check_part(rep: str, feat: str) -> None:
+    """Refuse a dense 3D descriptor on a map, or a map feature on the points, up front."""
+    from ..features import FEATURES, Descriptor3D
+
+    for single in feat.split("+"):
+        if issubclass(FEATURES[single], Descriptor3D):
+            FEATURES[single]().check(0, rep)  # refuses a representation other than 3d
+        elif rep == DENSE3D_REPRESENTATION:
+            raise InputError(
+                f"feature {single!r} describes 2D maps; the representation "
+                f"{DENSE3D_REPRESENTATION!r} takes {', '.join(DENSE3D_FEATURES)}"
+            )
 
 
 @dataclass(frozen=True)
@@ -98,6 +121,7 @@ class Method:
                 )
             rep, feat = chunk.split(":", 1)
             part = (_norm_representation(rep), _norm_feature(feat))
+            _check_part(*part)
             if part in parts:
                 raise InputError(f"method {text!r} names {part[0]}:{part[1]} twice")
             parts.append(part)
@@ -155,6 +179,15 @@ class Method:
         """Part of the paper's grid."""
         return self.is_proposed or self.is_baseline
 
+    @property
+    def is_dense3d(self) -> bool:
+        """A dense 3D descriptor alone: ``3d`` with PFH, FPFH, SHOT or 3DSC."""
+        return (
+            len(self.parts) == 1
+            and self.parts[0][0] == DENSE3D_REPRESENTATION
+            and self.parts[0][1] in DENSE3D_FEATURES
+        )
+
     def __str__(self) -> str:
         return self.name
 
@@ -180,6 +213,17 @@ def paper_methods(
     ]
 
 
+def dense3d_methods() -> list[Method]:
+    """The dense 3D group: ``3d`` with PFH, FPFH, SHOT and 3DSC.
+
+    Examples
+    --------
+    >>> [m.name for m in dense3d_methods()]
+    ['3d:pfh', '3d:fpfh', '3d:shot', '3d:3dsc']
+    """
+    return [Method(((DENSE3D_REPRESENTATION, f),)) for f in DENSE3D_FEATURES]
+
+
 def resolve_methods(
     methods: Sequence[str | Method] | None = None,
     *,
@@ -192,13 +236,16 @@ def resolve_methods(
       ``representations`` / ``features`` restrict it. Given both, and when the grid has no
       such pair, their full product is taken instead (``etm`` x ``areal`` is refused
       by the feature, not here).
-    - ``methods`` given: those, where the word ``paper`` stands for the (restricted) grid.
+    - ``methods`` given: those, where the word ``paper`` stands for the (restricted) grid
+      and the word ``3d`` for the dense 3D group (:func:`dense3d_methods`).
 
     Examples
     --------
     >>> [m.name for m in resolve_methods(["paper", "etm:ghs+sf,topography:areal"],
     ...                                   representations=["etm"], features=["ghs+sf"])]
     ['etm:ghs+sf', 'etm:ghs+sf,topography:areal']
+    >>> [m.name for m in resolve_methods(["etm:ghs+sf", "3d"])]
+    ['etm:ghs+sf', '3d:pfh', '3d:fpfh', '3d:shot', '3d:3dsc']
     >>> [m.name for m in resolve_methods(representations=["topography"], features=["areal"])]
     ['topography:areal']
     """
@@ -220,11 +267,13 @@ def resolve_methods(
 
     out: list[Method] = []
     for item in ["paper"] if methods is None else list(methods):
-        found = (
-            grid()
-            if isinstance(item, str) and item.strip().lower() == "paper"
-            else [item if isinstance(item, Method) else Method.parse(item)]
-        )
+        word = item.strip().lower() if isinstance(item, str) else None
+        if word == "paper":
+            found = grid()
+        elif word == DENSE3D_REPRESENTATION:
+            found = dense3d_methods()
+        else:
+            found = [item if isinstance(item, Method) else Method.parse(item)]
         for m in found:
             if m not in out:
                 out.append(m)
@@ -316,7 +365,7 @@ def _assemble(
 
 def build_block_table(
     methods: Sequence[Method],
-    surfaces: Sequence[tuple[int, Mapping[str, Representation]]],
+    surfaces: Sequence[tuple[int, Mapping[str, Representation | CloudRepresentation]]],
     *,
     block: float | None,
     stride: float | None,

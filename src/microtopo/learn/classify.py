@@ -307,7 +307,7 @@ def train(
     >>> model.params["method"], round(model.resolution, 3), model.training["n_blocks"] > 20
     ('etm:ghs+sf', 0.103, True)
     """
-    from ..features import value_ranges
+    from ..features import CLOUD_REPRESENTATION, value_ranges
 
     t0 = time.perf_counter()
     meth = _method_of(method, representation, feature)
@@ -330,11 +330,14 @@ def train(
         check_cloud_for(cloud, reps_needed, f"surface {s.name}")
         n_points += len(cloud)
         maps = plan.extract(cloud)
-        del cloud
-        per_surface.append((s.index, representations_of(maps, reps_needed)))
-        del maps
+        per_surface.append((s.index, representations_of(maps, reps_needed, cloud=cloud)))
+        del cloud, maps
     step("block features")
-    ranges = {r: value_ranges([reps[r] for _, reps in per_surface]) for r in reps_needed}
+    ranges = {
+        r: value_ranges([reps[r] for _, reps in per_surface])
+        for r in reps_needed
+        if r != CLOUD_REPRESENTATION
+    }
     table = build_block_table([meth], per_surface, block=block, stride=None, value_ranges=ranges)
     del per_surface
     y = table.labels
@@ -714,7 +717,7 @@ def classify(
     step_len = mdl.block * DEFAULT_STRIDE_FRACTION if stride is None else float(stride)
     if not (math.isfinite(step_len) and step_len > 0):
         raise InputError(f"stride must be a finite length > 0 (cloud units), got {stride!r}")
-    reps = representations_of(maps, mdl.params["representations"])
+    reps = representations_of(maps, mdl.params["representations"], cloud=cloud)
     ranges = {
         r: {c: (float(v[0]), float(v[1])) for c, v in rr.items()}
         for r, rr in mdl.params["value_ranges"].items()

@@ -126,8 +126,11 @@ class Evaluation:
     config : dict
         Everything needed to reproduce the run.
     timings : dict
-        Seconds per stage (``extract`` per surface, ``features`` per representation and
-        feature, ``fit`` per method, ``total``).
+        Seconds per stage (``extract`` per surface: reading, extraction and the
+        representations; ``features`` per representation and feature, the dense 3D
+        descriptors ``3d:...`` included; ``fit`` per method; ``total``), and
+        ``us_per_point``: the extraction and every feature in microseconds per point of
+        the data set (the cost of the dense 3D descriptors next to the ETM's).
     """
 
     rows: tuple[dict[str, Any], ...]
@@ -184,7 +187,15 @@ class Evaluation:
                 "representation": m.representation,
                 "feature": m.feature,
                 "best": m.name == best,
-                "paper": "proposed" if m.is_proposed else ("baseline" if m.is_baseline else ""),
+                "paper": (
+                    "proposed"
+                    if m.is_proposed
+                    else "baseline"
+                    if m.is_baseline
+                    else "dense 3D"
+                    if m.is_dense3d
+                    else ""
+                ),
             }
             for s in SCORE_NAMES:
                 vals = np.array([float(r[s]) for r in cv])
@@ -223,9 +234,10 @@ class Evaluation:
             out.append({"method": ref.name, "other": m.name, "metric": metric, **c.to_dict()})
         return out
 
-    def best_baseline(self) -> Method | None:
-        """The paper's baseline method (LBP/SIFT/HOG/GLCM) of highest mean f1, if any."""
-        base = [m for m in self.methods if m.is_baseline]
+    def best_baseline(self, *, dense3d: bool = False) -> Method | None:
+        """The paper's baseline method (LBP/SIFT/HOG/GLCM; with ``dense3d``, the dense 3D
+        descriptors) of highest mean f1, if any."""
+        base = [m for m in self.methods if (m.is_dense3d if dense3d else m.is_baseline)]
         if not base:
             return None
         means = [float(np.mean(self.fold_scores(m))) for m in base]
@@ -233,25 +245,34 @@ class Evaluation:
 
     def paper_check(self) -> dict[str, Any]:
         """The paper's findings, checked: is ETM GHS+SF best, and significantly better than
-        the best baseline? Which representation ranks first?"""
+        the best baseline (and the best dense 3D descriptor)? Which representation ranks
+        first?"""
         out: dict[str, Any] = {"proposal": PAPER_PROPOSAL, "best": self.best.name}
         names = [m.name for m in self.methods]
-        base = self.best_baseline()
         if PAPER_PROPOSAL in names:
             out["proposal_is_best"] = self.best.name == PAPER_PROPOSAL
             out["proposal_f1_mean"] = float(np.mean(self.fold_scores(PAPER_PROPOSAL)))
             out["proposal_test_f1"] = self.test_score(PAPER_PROPOSAL)
-            if base is not None:
+            for key, better, base in (
+                ("best_baseline", "proposal_significantly_better", self.best_baseline()),
+                (
+                    "best_dense3d",
+                    "proposal_significantly_better_than_dense3d",
+                    self.best_baseline(dense3d=True),
+                ),
+            ):
+                if base is None:
+                    continue
                 c = compare_paired(
                     self.fold_scores(PAPER_PROPOSAL),
                     self.fold_scores(base),
                     seed=int(self.config.get("seed", 0)),
                 )
-                out["best_baseline"] = base.name
-                out["best_baseline_f1_mean"] = c.mean_b
-                out["best_baseline_test_f1"] = self.test_score(base)
-                out["proposal_vs_best_baseline"] = c.to_dict()
-                out["proposal_significantly_better"] = bool(
+                out[key] = base.name
+                out[f"{key}_f1_mean"] = c.mean_b
+                out[f"{key}_test_f1"] = self.test_score(base)
+                out[f"proposal_vs_{key}"] = c.to_dict()
+                out[better] = bool(
                     c.mean_difference > 0 and c.significant_randomization and c.significant_t
                 )
         out["representation_ranking"] = self.representation_ranking()
@@ -372,6 +393,7 @@ def evaluate(
     >>> sorted(ev.summary()[0])[:3]
     ['accuracy_mean', 'accuracy_sd', 'balanced_accuracy_mean']
     """
+    from ..features import CLOUD_REPRESENTATION
     from ..features import value_ranges as compute_ranges
 
     t_start = time.perf_counter()
@@ -428,8 +450,8 @@ def evaluate(
         check_cloud_for(cloud, reps_needed, f"surface {s.name}")
         maps = plan.extract(cloud)
         n_points = len(cloud)
+        reps = representations_of(maps, reps_needed, cloud=cloud)
         del cloud
-        reps = representations_of(maps, reps_needed)
         surface_info.append(
             {
                 "name": s.name,
@@ -449,6 +471,7 @@ def evaluate(
     ranges = {
         r: compute_ranges([reps[r] for gi, reps in per_surface if gi in train_ids])
         for r in reps_needed
+        if r != CLOUD_REPRESENTATION
     }
     timings["value_ranges"] = time.perf_counter() - t
     timer = FeatureTimer()
@@ -463,6 +486,11 @@ def evaluate(
     )
     timings["features"] = timer.seconds
     del per_surface
+    n_points_all = sum(int(info["n_points"]) for info in surface_info)
+    timings["us_per_point"] = {
+        "extract": 1e6 * sum(timings["extract"].values()) / n_points_all,
+        **{k: 1e6 * v / n_points_all for k, v in timer.seconds.items()},
+    }
 
     is_train = np.isin(table.groups, list(train_ids))
     train_idx = np.flatnonzero(is_train)

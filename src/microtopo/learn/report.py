@@ -26,7 +26,9 @@ place; an existing non-empty ``REPORT`` is replaced only with ``overwrite``):
     The training blocks: surface, block origin (row, col), centre (u, v), label, spatial
     tile and the fold each is tested in.
 ``timings.json``, ``evaluation.json``
-    Seconds per stage; the configuration, the folds and the paper check (JSON).
+    Seconds per stage and microseconds per point of the extraction and of every feature
+    (dense 3D descriptors included); the configuration, the folds and the paper check
+    (JSON).
 """
 
 from __future__ import annotations
@@ -82,6 +84,7 @@ _COLOURS = {
     "etm_valleys": "#e7298a",
     "etm_peaks": "#a6761d",
     "topography": "#66a61e",
+    "3d": "#666666",
 }
 
 
@@ -250,17 +253,22 @@ def _summary_md(
             f"**{'yes' if check['proposal_is_best'] else 'no'}** (best: `{check['best']}`; "
             f"ETM GHS+SF f1 {check['proposal_f1_mean']:.3f}, test {check['proposal_test_f1']:.3f})."
         )
-        if "best_baseline" in check:
-            cmp = check["proposal_vs_best_baseline"]
-            verdict = (
-                "significantly better"
-                if check["proposal_significantly_better"]
-                else "not significantly better"
-            )
+        for key, better, what in (
+            ("best_baseline", "proposal_significantly_better", "the best baseline"),
+            (
+                "best_dense3d",
+                "proposal_significantly_better_than_dense3d",
+                "the best dense 3D descriptor",
+            ),
+        ):
+            if key not in check:
+                continue
+            cmp = check[f"proposal_vs_{key}"]
+            verdict = "significantly better" if check[better] else "not significantly better"
             lines.append(
-                f"- Against the best baseline `{check['best_baseline']}` "
-                f"(f1 {check['best_baseline_f1_mean']:.3f}, test "
-                f"{check['best_baseline_test_f1']:.3f}): difference "
+                f"- Against {what} `{check[key]}` "
+                f"(f1 {check[f'{key}_f1_mean']:.3f}, test "
+                f"{check[f'{key}_test_f1']:.3f}): difference "
                 f"{cmp['mean_difference']:+.3f}; randomisation p = {_p(cmp['randomization_p'])}"
                 f" ({'exact' if cmp['randomization_exact'] else 'sampled'}, "
                 f"{cmp['randomization_resamples']} assignments), paired t = "
@@ -311,8 +319,17 @@ def _summary_md(
         "Per representation and feature (all surfaces): "
         + ", ".join(f"{k} {v:.1f}" for k, v in t.get("features", {}).items())
         + ".",
-        "",
     ]
+    per_point = t.get("us_per_point", {})
+    if per_point:
+        lines += [
+            "",
+            "Microseconds per point of the data set (read + extract + representations, then "
+            "each representation and feature; `3d:` are the dense 3D descriptors): "
+            + ", ".join(f"{k} {v:.3g}" for k, v in per_point.items())
+            + ".",
+        ]
+    lines.append("")
     return "\n".join(lines)
 
 
