@@ -112,7 +112,10 @@ class PointCloud:
 
     def __post_init__(self) -> None:
         try:
-            xyz = np.asarray(self.xyz, dtype=np.float64)
+            raw = np.asarray(self.xyz)
+            if np.iscomplexobj(raw):
+                raise TypeError("got complex numbers")
+            xyz = np.asarray(raw, dtype=np.float64)
         except (TypeError, ValueError) as exc:
             raise InputError(f"xyz must be a numeric (P, 3) array: {exc}") from None
         if xyz.ndim != 2 or xyz.shape[1] != 3:

@@ -38,7 +38,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
 from ..types import GridSpec, Plane, PointCloud, as_cloud
-from ._plane import MIN_UP_COSINE, resolve_up
+from ._plane import MIN_UP_COSINE, _check_degenerate, resolve_up
 from ._support import Support
 
 __all__ = [
@@ -175,6 +175,8 @@ def split_patches(
     if n < 3:
         raise InputError(f"splitting into patches needs at least 3 points, got {n}")
     xyz = cloud.xyz
+    centre, evals, _ = _principal(xyz)
+    _check_degenerate(evals, centre, n)  # identical or collinear points: say so first
     out: list[NDArray[np.int64]] = []
     stack: list[tuple[NDArray[np.int64], int]] = [(np.arange(n, dtype=np.int64), 0)]
     while stack:

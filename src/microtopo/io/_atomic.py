@@ -63,7 +63,11 @@ def io_error(action: str, path: str | os.PathLike[str], exc: OSError) -> Microto
         errno.ENOSPC: "free space there or choose another output",
         errno.EDQUOT: "free space there or choose another output",
         errno.EROFS: "choose an output on a writable file system",
-    }.get(code, "check the path and its permissions, or choose another output")
+    }.get(
+        code,
+        "check the path and its permissions"
+        + ("" if action == "read" else ", or choose another output"),
+    )
     return MicrotopoIOError(
         f"cannot {action} {path}: {reason}{f' ({detail})' if detail else ''}; {fix}"
     )

@@ -24,8 +24,9 @@ from typing import Any, cast
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..errors import FileFormatError, InputError, MicrotopoError, MicrotopoIOError, ResourceError
+from ..errors import FileFormatError, InputError, MicrotopoError, ResourceError
 from ..types import PointCloud
+from ._atomic import io_error
 from ._common import LabelColumn, check_read_memory, check_readable
 
 __all__ = [
@@ -292,7 +293,7 @@ def read_points(
             "use a machine with more memory or subsample the file first"
         ) from exc
     except OSError as exc:
-        raise MicrotopoIOError(f"cannot read {p}: {exc}") from exc
+        raise io_error("read", p, exc) from exc
 
 
 def iter_points(
@@ -372,7 +373,7 @@ def _iterate(
             "chunk_size"
         ) from exc
     except OSError as exc:
-        raise MicrotopoIOError(f"cannot read {p}: {exc}") from exc
+        raise io_error("read", p, exc) from exc
 
 
 def write_points(
@@ -424,7 +425,7 @@ def write_points(
     except MicrotopoError:
         raise
     except OSError as exc:
-        raise MicrotopoIOError(f"cannot write {path}: {exc}") from exc
+        raise io_error("write", path, exc) from exc
 
 
 register_format(

@@ -72,11 +72,12 @@ def write_multiband_tiff(
     arr = np.asarray(bands)
     if arr.ndim != 3:
         raise ValueError(f"bands must have shape (bands, rows, cols), got {arr.shape}")
+    one = arr.shape[0] == 1  # tifffile refuses a "separate" page of one sample
     tifffile.imwrite(
         path,
-        arr.astype(np.float32),
+        (arr[0] if one else arr).astype(np.float32),
         photometric="minisblack",
-        planarconfig="separate",
+        planarconfig=None if one else "separate",
         compression="zlib",
         description=json.dumps(dict(description or {}), sort_keys=True),
         metadata=None,

@@ -572,6 +572,16 @@ def _read_binary_vertices(
     path: Path, header: PlyHeader, vertex: PlyElement, source: str
 ) -> NDArray[Any]:
     offset, dtype = _binary_vertex_layout(path, header, vertex, source)
+    extra = path.stat().st_size - offset - vertex.count * dtype.itemsize
+    if vertex is header.elements[-1] and extra > 0:
+        log.warning(
+            "%s: %d bytes (%.4g vertices) follow the %d vertices the header declares; they "
+            "are not read - is the count right?",
+            source,
+            extra,
+            extra / dtype.itemsize,
+            vertex.count,
+        )
     if vertex.count == 0:
         return np.zeros(0, dtype=dtype)
     return np.fromfile(path, dtype=dtype, count=vertex.count, offset=offset)

@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .._progress import Progress
-from ..errors import InputError, MissingDependencyError
+from ..errors import InputError, MissingDependencyError, ResourceError
 from ..types import GridSpec, Plane, PointCloud
 from . import _tiles
 from ._store import Bands, RawGrid, aggregate_band, record_dtype, split_by_band
@@ -491,6 +491,7 @@ def extract_dask(
     from ..io._atomic import check_output_dir
 
     check_output_dir(outdir, overwrite=overwrite)
+    _, distributed = _import_dask()
     backend = DaskBackend(
         client=client,
         scheduler=scheduler,
@@ -511,5 +512,11 @@ def extract_dask(
             extra_metadata=extra_metadata,
             up=up,
         )
+    except distributed.KilledWorker as exc:
+        raise ResourceError(
+            f"Dask workers died while running the job ({exc}); nothing was written to "
+            f"{outdir} (previous outputs there are kept). Workers are restarted when they pass "
+            "their memory limit: give them more memory, use a smaller --chunk-size, or rerun"
+        ) from None
     finally:
         backend.close()
