@@ -405,6 +405,23 @@ class BlockFeatures:
         return out
 
 
+def _check_table_memory(n_blocks: int, n_columns: int) -> None:
+    """Refuse a feature table that would not fit in memory, before computing it (the
+    columns and the table they are joined into; the blocks' pixels go in chunks)."""
+    from ..errors import ResourceError
+    from ..raster import available_memory
+    from ..raster._rasterize import _human
+
+    need = 2 * n_blocks * n_columns * 8
+    have = available_memory()
+    if need > 0.8 * have:
+        raise ResourceError(
+            f"{n_blocks:,} blocks x {n_columns} features need about {_human(need)} but only "
+            f"{_human(have)} of memory are available; use a larger stride or block, or fewer "
+            "features"
+        )
+
+
 def _default_block(units: str | None) -> float:
     key = (units or "").strip().lower()
     if key not in _MM_PER_UNIT:
@@ -591,6 +608,7 @@ def block_features(
     if isinstance(rep, CloudRepresentation):
         extra["descriptors3d"] = described
     else:
+        _check_table_memory(n, len(rep.channels) * sum(f.n_values for f in feats))
         if any(f.uses_range for f in feats):
             ranges = _resolve_ranges(rep, value_range)
         columns: list[NDArray[np.float64]] = []
