@@ -9,8 +9,9 @@ The output contract of ``microtopo extract`` holds, with these differences (reco
 - the PNGs are renders of the map at full resolution when it has at most
   ``PREVIEW_MAX_SIDE`` pixels on its long side (then identical to the in-memory PNGs),
   otherwise of every k-th row and column (a preview, ``png_step`` in the metadata);
-- ``maps.npz`` is written when the grid has at most ``npz_max_pixels`` pixels (it holds
-  every map whole); otherwise it is left out and ``scale.npz`` says why;
+- ``maps.npz`` is written when the grid has at most ``npz_max_pixels`` pixels and its
+  maps, held whole, fit in the available memory; otherwise it is left out and
+  ``scale.npz`` says why;
 - ``points.ply`` (``--points``) is not produced;
 - with ``zarr=True`` (``--zarr``): ``maps.zarr``, a Zarr group with every grid (depth,
   count, the maps, rgb and labels when present) chunked by tile.
@@ -119,6 +120,8 @@ def write_outputs(
     from ..io.geotiff import georeferencing
     from ..io.maps import TIFF_MAPS
     from ..io.numpy_formats import write_arrays
+    from ..raster import available_memory
+    from ..raster._rasterize import _human
     from ..topography import MAP_NAMES
     from ..viz import render, render_map, write_png
 
@@ -150,7 +153,16 @@ def write_outputs(
         files.append("color.png")
     scale = metadata.setdefault("scale", {})
     scale["png_step"] = step
-    if grid.size <= npz_max_pixels:
+    # every map whole, plus valleys_raw and peaks_raw (float32) derived from topography
+    npz_bytes = grid.size * (sum(r.dtype.itemsize * r.channels for r in raws.values()) + 8)
+    have = available_memory()
+    if grid.size <= npz_max_pixels and npz_bytes > 0.8 * have:
+        scale["npz"] = (
+            f"not written: holding the maps whole needs about {_human(npz_bytes)} of memory "
+            f"but {_human(have)} were available; the tiled TIFFs hold the same maps"
+        )
+        log.warning("maps.npz %s", scale["npz"])
+    elif grid.size <= npz_max_pixels:
         arrays: dict[str, NDArray[Any]] = {}
         for name in MAP_NAMES:
             if name in ("valleys_raw", "peaks_raw"):

@@ -621,7 +621,7 @@ def run_job(
         backend.mode,
     )
     parent = Path(options.scratch_dir) if options.scratch_dir else out.absolute().parent
-    check_stream_memory(options, grid, sigma_px, survey.n_points)
+    job.options = options = fit_memory(options, grid, sigma_px, survey.n_points)
     check_scratch_space(parent, survey, grid)
     scratch = scratch_folder(parent)
     try:
@@ -706,26 +706,31 @@ def stream_memory(
     }
 
 
-def check_stream_memory(
+def fit_memory(
     options: ScaleOptions, grid: GridSpec, sigma_px: float, n_points: int
-) -> None:
-    """Refuse a job whose chunks, bands or tile rows would not fit in the available
-    memory, before any is allocated."""
+) -> ScaleOptions:
+    """``options`` with the band budget lowered to half of the usable memory if it is
+    larger; refuses a job whose chunks or tile rows would not fit, before any is
+    allocated."""
     from ..errors import ResourceError
     from ..raster import available_memory
     from ..raster._rasterize import _human
 
-    need = stream_memory(options, grid, sigma_px, n_points)
     have = available_memory()
+    budget = int(0.4 * have)
+    if options.band_budget > budget:
+        log.info("band budget lowered to %s (%s available)", _human(budget), _human(have))
+        options = replace(options, band_budget=budget)
+    need = stream_memory(options, grid, sigma_px, n_points)
     if max(need.values()) <= 0.8 * have:
-        return
+        return options
     raise ResourceError(
         f"the out-of-core extraction holds up to {_human(max(need.values()))} in memory at a "
         f"time (a chunk of points: {_human(need['chunk'])}; a band: "
         f"{_human(need['band'])}; a row of {int(options.tile_size)}-pixel tiles across the "
         f"{grid.cols:,}-pixel-wide grid: {_human(need['tile_row'])}) but only {_human(have)} "
-        "are available; use a smaller --chunk-size or --tile-size (chunk_size=, tile_size=, "
-        "band_budget=), or a coarser resolution"
+        "are available; use a smaller --chunk-size or --tile-size (chunk_size=, tile_size=), "
+        "or a coarser resolution"
     )
 
 

@@ -462,6 +462,7 @@ min_coverage, progress, mesh_mode
 
 def _check_memory(grid: GridSpec, k_scales: int, cascade: bool, sigma_max_px: float) -> None:
     from ..raster import available_memory
+    from ..raster._rasterize import _human
 
     need = grid.size * BYTES_PER_PIXEL_SCALE * k_scales
     if cascade:
@@ -471,7 +472,7 @@ def _check_memory(grid: GridSpec, k_scales: int, cascade: bool, sigma_max_px: fl
     if need > 0.8 * have:
         raise ResourceError(
             f"{k_scales} scales of a {grid.rows} x {grid.cols} grid need about "
-            f"{need / 2**30:.1f} GB for the maps but {have / 2**30:.1f} GB are available; use "
+            f"{_human(need)} for the maps but {_human(have)} are available; use "
             "fewer scales or a coarser resolution"
         )
 
