@@ -146,12 +146,13 @@ def test_a_streamed_grid_too_large_to_hold_skips_maps_npz(
     capsys: pytest.CaptureFixture[str],
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    """Tiles and bands fit in 8 MB (the band budget shrinks to it), the whole maps of a
-    360 000-pixel grid for maps.npz do not: the TIFFs are written, maps.npz is not, and
+    """Tiles and bands fit in 4 MB (the band budget shrinks to it), the whole maps of a
+    90 000-pixel grid for maps.npz do not: the TIFFs are written, maps.npz is not, and
     the metadata and a warning say why."""
-    monkeypatch.setenv(LIMIT, "8M")
+    monkeypatch.setenv(LIMIT, "4M")
     out = tmp_path / "out"
-    argv = ["extract", scan, "-o", out, "--resolution", "0.005", "--tile-size", "16", "-q"]
+    argv = ["extract", scan, "-o", out, "--resolution", "0.01", "--sigma", "0.05"]
+    argv += ["--tile-size", "64", "-q"]
     result = cli(argv, capsys)
     assert result.code == 0, result.err
     assert "maps.npz not written: holding the maps whole needs" in result.err
