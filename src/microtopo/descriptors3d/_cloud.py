@@ -144,21 +144,29 @@ class PointSet:
 
         Returns ``(nbr, cnt)``: ``nbr`` of shape (n, K) sorted by distance (missing
         entries hold ``len(self)``), ``cnt`` the number of valid entries of each row.
+        Rows that fill the first width are searched again, wider, on their own.
         """
-        width = self._width.get(radius) or self._first_width(radius)
+        n_all = len(self)
+        k = max(2, min(self._width.get(radius) or self._first_width(radius), n_all))
         query = self.points[indices]
-        while True:
-            k = max(2, min(width, len(self)))
-            dist, idx = self.tree.query(query, k=k, distance_upper_bound=radius, workers=-1)
-            cnt = np.isfinite(dist).sum(axis=1).astype(np.int64)
-            if k == len(self) or not (cnt == k).any():
-                break
-            width *= 2
-        self._width[radius] = max(int(cnt.max(initial=0)) + 8, self._width.get(radius, 0))
+        dist, idx = self.tree.query(query, k=k, distance_upper_bound=radius, workers=-1)
+        cnt = np.isfinite(dist).sum(axis=1).astype(np.int64)
+        full = np.flatnonzero(cnt == k) if k < n_all else np.empty(0, dtype=np.int64)
+        while full.size:
+            wider = min(2 * k, n_all)
+            d2, i2 = self.tree.query(query[full], k=wider, distance_upper_bound=radius, workers=-1)
+            grown = np.full((idx.shape[0], wider), n_all, dtype=np.int64)
+            grown[:, :k] = idx
+            grown[full] = i2
+            idx, k = grown, wider
+            cnt[full] = np.isfinite(d2).sum(axis=1)
+            full = full[cnt[full] == k] if k < n_all else np.empty(0, dtype=np.int64)
+        top = int(cnt.max(initial=0))
+        self._width[radius] = max(top + 8, self._width.get(radius, 0))
         stats = self.neighbour_stats.setdefault(radius, [0, 0])
         stats[0] += int(cnt.sum())
         stats[1] += int(cnt.shape[0])
-        return np.ascontiguousarray(idx, dtype=np.int64), cnt
+        return np.ascontiguousarray(idx[:, : max(top, 1)], dtype=np.int64), cnt
 
     def chunks(
         self, indices: NDArray[np.int64], radius: float, row_size: int = 0
