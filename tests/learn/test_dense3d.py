@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 
 import numpy as np
 import pytest
@@ -78,13 +79,51 @@ def test_report_lists_the_dense_3d_comparison(ev, tmp_path) -> None:
     assert timings["us_per_point"]["3d:fpfh"] > 0
 
 
-def test_train_and_classify_with_a_3d_method(dataset) -> None:
-    model = train(dataset, method="3d:fpfh", classifier_params={"n_estimators": 5}, block=BLOCK)
+def test_mean_pooling_in_the_evaluation(dataset, ev) -> None:
+    pooled = evaluate(
+        dataset,
+        methods=["3d:fpfh"],
+        n_folds=3,
+        block=BLOCK,
+        tile=TILE,
+        classifier_params={"n_estimators": 5},
+        feature_params={"fpfh": {"pooling": "mean"}},
+    )
+    assert pooled.config["feature_params"]["fpfh"]["pooling"] == "mean"
+    a, b = pooled.blocks.X["3d:fpfh"], ev.blocks.X["3d:fpfh"]
+    assert a.shape == b.shape and not np.allclose(a, b)
+    # a mean over a block's points is smoother than one point's descriptor
+    assert a.std(axis=0).mean() < b.std(axis=0).mean()
+    with pytest.raises(InputError, match="unknown feature"):
+        evaluate(dataset, methods=["3d:fpfh"], feature_params={"nothing": {}})
+    with pytest.raises(InputError, match="bad parameters"):
+        evaluate(dataset, methods=["3d:fpfh"], feature_params={"fpfh": {"size": 3}})
+
+
+def test_train_and_classify_with_a_3d_method(dataset, monkeypatch) -> None:
+    model = train(
+        dataset,
+        method="3d:fpfh",
+        classifier_params={"n_estimators": 5},
+        feature_params={"fpfh": {"radius": 0.25}},
+        block=BLOCK,
+    )
     assert model.params["representations"] == ["3d"] and model.params["value_ranges"] == {}
+    assert model.params["feature_params"]["3d:fpfh"]["fpfh"]["radius"] == 0.25
     assert len(model.params["feature_names"]) == 33
+    classify_module = sys.modules["microtopo.learn.classify"]
+    seen = []
+    real = classify_module.build_block_table
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs["features"])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(classify_module, "build_block_table", spy)
     scan = sorted(dataset.glob("surface_*.ply"))[0]
     result = classify(model, scan)
     assert np.isfinite(result.block_probability).all() and len(result.block_probability) > 10
+    assert seen[0]["fpfh"].radius == 0.25  # the scan is described as the training data was
 
 
 def test_representations_need_the_cloud(dataset) -> None:
@@ -99,7 +138,8 @@ def test_representations_need_the_cloud(dataset) -> None:
 def test_cli_evaluate_with_the_3d_group(dataset, tmp_path, capsys) -> None:
     out = tmp_path / "cli"
     argv = ["evaluate", str(dataset), "-o", str(out), "--methods", "etm:ghs", "3d:pfh", *FAST]
-    assert main([*argv, "-q"]) == 0
+    assert main([*argv, "-q", "--descriptor-radius", "0.25"]) == 0
     info = json.loads((out / "evaluation.json").read_text())
     assert info["methods"] == ["etm:ghs", "3d:pfh"]
+    assert info["feature_params"]["pfh"]["radius"] == 0.25
     assert capsys.readouterr().err == ""

@@ -80,6 +80,41 @@ def classifier_params(args: argparse.Namespace) -> dict[str, Any]:
     return params
 
 
+def add_descriptor_options(parser: argparse.ArgumentParser) -> None:
+    """Radii and pooling of the dense 3D descriptors (representation ``3d``)."""
+    group = parser.add_argument_group("dense 3D descriptors (3d:pfh, 3d:fpfh, 3d:shot, 3d:3dsc)")
+    group.add_argument(
+        "--descriptor-radius",
+        type=positive_float,
+        metavar="R",
+        help="support radius in the clouds' unit (default: about 50 points, sqrt(50/pi) pixels)",
+    )
+    group.add_argument(
+        "--normal-radius",
+        type=positive_float,
+        metavar="R",
+        help="radius of the normal estimation (default: 0.63 x the descriptor radius)",
+    )
+    group.add_argument(
+        "--pooling",
+        choices=("centre", "mean"),
+        default="centre",
+        help="a block's descriptor: of the point nearest its centre (default), or the mean "
+        "over its points (every point described: far slower)",
+    )
+
+
+def descriptor_params(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
+    """``feature_params`` of the dense 3D descriptors given on the command line."""
+    from ..learn import DENSE3D_FEATURES
+
+    given = {"radius": args.descriptor_radius, "normal_radius": args.normal_radius}
+    params = {k: v for k, v in given.items() if v is not None}
+    if args.pooling != "centre":
+        params["pooling"] = args.pooling
+    return {name: params for name in DENSE3D_FEATURES} if params else {}
+
+
 def add_extraction_options(parser: argparse.ArgumentParser) -> None:
     """Resolution and Gaussian of the data set's extraction (shared with ``train``)."""
     group = parser.add_argument_group("extraction (the same for every surface)")
@@ -205,6 +240,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     add_classifier_options(parser)
     add_extraction_options(parser)
+    add_descriptor_options(parser)
     parser.add_argument("--overwrite", action="store_true", help="replace an existing REPORT")
     add_verbosity(parser)
     parser.set_defaults(func=run)
@@ -228,6 +264,7 @@ def run(args: argparse.Namespace) -> int:
         test=args.test,
         classifier=args.classifier,
         classifier_params=classifier_params(args),
+        feature_params=descriptor_params(args),
         block=args.block,
         stride=args.stride,
         tile=args.tile,

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from ..errors import InputError
 
 if TYPE_CHECKING:
-    from ..features import BlockFeatures, CloudRepresentation, Representation
+    from ..features import BlockFeatures, CloudRepresentation, Feature, Representation
 
 log = logging.getLogger("microtopo")
 
@@ -41,6 +41,7 @@ __all__ = [
     "Method",
     "build_block_table",
     "dense3d_methods",
+    "make_features",
     "paper_methods",
     "resolve_methods",
 ]
@@ -282,6 +283,29 @@ def resolve_methods(
     return out
 
 
+def make_features(params: Mapping[str, Mapping[str, Any]] | None) -> dict[str, Feature]:
+    """Feature instances with the given parameters, by feature name (the others keep their
+    defaults).
+
+    Examples
+    --------
+    >>> make_features({"fpfh": {"pooling": "mean"}})
+    {'fpfh': FPFH(radius=None, normal_radius=None, pooling='mean')}
+    """
+    from ..features import FEATURES
+
+    out: dict[str, Feature] = {}
+    for name, kwargs in (params or {}).items():
+        key = str(name).strip().lower()
+        if key not in FEATURES:
+            raise InputError(f"feature_params names an unknown feature {name!r}")
+        try:
+            out[key] = FEATURES[key](**dict(kwargs))
+        except TypeError as exc:
+            raise InputError(f"bad parameters for feature {key!r}: {exc}") from None
+    return out
+
+
 @dataclass(frozen=True, eq=False)
 class BlockTable:
     """The blocks every method describes (the same rows for all, so scores pair up).
@@ -373,13 +397,15 @@ def build_block_table(
     on_atom: Callable[[str], None] | None = None,
     timer: FeatureTimer | None = None,
     keep_unlabelled: bool = False,
+    features: Mapping[str, Feature] | None = None,
 ) -> BlockTable:
     """Compute every (representation, feature) once per surface and assemble the methods.
 
     ``surfaces`` holds ``(group id, {representation: Representation})``; the blocks kept
     by every representation and feature of a surface are the table's rows (others are
     counted in ``n_dropped``); unlabelled blocks (label -1) are left out unless
-    ``keep_unlabelled``.
+    ``keep_unlabelled``. ``features`` gives the instance to use for a feature name
+    (:func:`make_features`; default: the feature's defaults).
     """
     from ..features import REPRESENTATIONS, block_features
 
@@ -403,7 +429,7 @@ def build_block_table(
             t = time.perf_counter()
             atoms[(rep, feat)] = block_features(
                 reps[rep],
-                feature=feat,
+                feature=(features or {}).get(feat, feat),
                 block=block,
                 stride=stride,
                 group=int(group),

@@ -37,7 +37,7 @@ import logging
 import math
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -57,7 +57,7 @@ from ._data import (
     representations_of,
     select_surfaces,
 )
-from ._methods import Method, build_block_table
+from ._methods import Method, build_block_table, make_features
 from .metrics import binary_scores, minority_label
 from .model import DEFAULT_CLASSIFIER, classifier_description, fitted_estimators, make_classifier
 
@@ -263,6 +263,7 @@ def train(
     surfaces: Sequence[str | int] | None = None,
     classifier: str | Any = DEFAULT_CLASSIFIER,
     classifier_params: dict[str, Any] | None = None,
+    feature_params: Mapping[str, Mapping[str, Any]] | None = None,
     block: float | None = None,
     extract_options: Any = None,
     seed: int = 0,
@@ -284,6 +285,9 @@ def train(
         The training surfaces (default: all).
     classifier, classifier_params
         See :func:`~microtopo.learn.make_classifier`.
+    feature_params : dict of str to dict, optional
+        Parameters of features by name (``{"fpfh": {"radius": 0.3}}``); stored in the
+        model, and :func:`classify` describes new scans with them.
     block : float, optional
         Block side, cloud units (default 3 mm).
     extract_options : microtopo.pipeline.ExtractOptions, optional
@@ -317,6 +321,7 @@ def train(
     chosen = all_s if surfaces is None else select_surfaces(all_s, list(surfaces))
     params = {k: v for k, v in (classifier_params or {}).items() if v is not None}
     make_classifier(classifier, seed=seed, **params)  # validate first
+    feature_set = make_features(feature_params)
     reps_needed = _reps_of(meth)
     bar = Progress(3 + len(chosen), quiet=quiet or progress is not None)
     step = progress or bar.step
@@ -338,7 +343,9 @@ def train(
         for r in reps_needed
         if r != CLOUD_REPRESENTATION
     }
-    table = build_block_table([meth], per_surface, block=block, stride=None, value_ranges=ranges)
+    table = build_block_table(
+        [meth], per_surface, block=block, stride=None, value_ranges=ranges, features=feature_set
+    )
     del per_surface
     y = table.labels
     if len(table) == 0:
@@ -353,8 +360,9 @@ def train(
     from ..features import parse_features
 
     block_units = float(table.block)
-    feature_params = {
-        f"{r}:{f}": {p.name: p.params() for p in parse_features(f)} for r, f in meth.parts
+    used = {
+        f"{r}:{f}": {p.name: feature_set.get(p.name, p).params() for p in parse_features(f)}
+        for r, f in meth.parts
     }
     classes = [int(c) for c in np.unique(y)]
     final = model.steps[-1][1]
@@ -364,7 +372,7 @@ def train(
         params={
             "method": meth.name,
             "representations": reps_needed,
-            "feature_params": feature_params,
+            "feature_params": used,
             "block": block_units,
             "block_px": int(np.median(table.block_px)),
             "extraction": plan.to_dict(),
@@ -729,6 +737,9 @@ def classify(
         stride=step_len,
         value_ranges=ranges,
         keep_unlabelled=True,
+        features=make_features(
+            {k: v for part in mdl.params["feature_params"].values() for k, v in part.items()}
+        ),
     )
     del reps
     names = list(table.feature_names[meth.name])

@@ -31,7 +31,7 @@ from __future__ import annotations
 import logging
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -56,6 +56,7 @@ from ._methods import (
     FeatureTimer,
     Method,
     build_block_table,
+    make_features,
     resolve_methods,
 )
 from .cv import SpatialFolds, spatial_folds
@@ -330,6 +331,7 @@ def evaluate(
     test: Sequence[str | int] | None = None,
     classifier: str | Any = DEFAULT_CLASSIFIER,
     classifier_params: dict[str, Any] | None = None,
+    feature_params: Mapping[str, Mapping[str, Any]] | None = None,
     block: float | None = None,
     stride: float | None = None,
     tile: float | None = None,
@@ -350,7 +352,8 @@ def evaluate(
     methods : list of str, optional
         ``REP:FEATURE[,REP:FEATURE]`` methods; ``"paper"`` stands for the paper's grid
         (the default: colour, depth, DGM, ETM x LBP, SIFT, HOG, GLCM; ETM x GHS, SF,
-        GHS+SF).
+        GHS+SF), ``"3d"`` for the dense 3D descriptors (``3d:pfh``, ``3d:fpfh``,
+        ``3d:shot``, ``3d:3dsc``) on the same blocks.
     representations, features : list of str, optional
         Restrict the grid (see :func:`~microtopo.learn.resolve_methods`).
     n_folds : int
@@ -361,6 +364,9 @@ def evaluate(
         See :func:`~microtopo.learn.make_classifier` (default ``"rusboost"``).
     classifier_params : dict, optional
         Parameters of the classifier (``{"n_estimators": 100}``); None values are ignored.
+    feature_params : dict of str to dict, optional
+        Parameters of features by name, e.g. ``{"fpfh": {"pooling": "mean", "radius": 0.3}}``
+        (the others keep their defaults; see :mod:`microtopo.features`).
     block, stride : float, optional
         Block side and step, cloud units (default: 3 mm, no overlap).
     tile, buffer : float
@@ -415,6 +421,7 @@ def evaluate(
         raise InputError(f"n_jobs must be an integer >= 1 (or -1: every core), got {n_jobs!r}")
     params = _classifier_params(classifier_params)
     make_classifier(classifier, seed=seed, **params)  # validate before the long work
+    feature_set = make_features(feature_params)
     reps_needed: list[str] = []
     atoms: list[tuple[str, str]] = []
     for m in chosen:
@@ -483,6 +490,7 @@ def evaluate(
         value_ranges=ranges,
         on_atom=step,
         timer=timer,
+        features=feature_set,
     )
     timings["features"] = timer.seconds
     del per_surface
@@ -588,6 +596,7 @@ def evaluate(
         "folds": folds.summary(),
         "classifier": classifier if isinstance(classifier, str) else None,
         "classifier_params": params,
+        "feature_params": {k: f.params() for k, f in feature_set.items()},
         "classifier_description": classifier_description(
             make_classifier(classifier, seed=seed, **params)
         ),
