@@ -267,3 +267,28 @@ def dead_pid() -> int:
     proc = subprocess.Popen([sys.executable, "-c", "pass"])
     proc.wait()
     return proc.pid
+
+
+try:
+    from distributed import WorkerPlugin
+except ImportError:  # without dask.distributed the tests that use it are skipped
+    WorkerPlugin = object
+
+
+class KillOnce(WorkerPlugin):  # type: ignore[misc,valid-type]
+    """A Dask worker plugin: the worker that starts the first task whose key contains
+    ``key_part`` dies at once (``os._exit``), as a worker killed by the system does; the
+    ``marker`` file makes it happen once for the whole cluster."""
+
+    def __init__(self, key_part: str, marker: str) -> None:
+        self.key_part = key_part
+        self.marker = marker
+
+    def transition(self, key: Any, start: str, finish: str, **kwargs: Any) -> None:
+        if finish == "executing" and self.key_part in str(key):
+            try:
+                fd = os.open(self.marker, os.O_CREAT | os.O_EXCL)
+            except FileExistsError:
+                return
+            os.close(fd)
+            os._exit(1)
