@@ -70,13 +70,13 @@ def _check_maps(maps: Any) -> None:
         assert np.isfinite(values[data]).all(), name
 
 
-@examples(60)
+@examples(100)
 @given(
     xyz=clouds(),
     resolution=LENGTHS,
     sigma=LENGTHS,
     aggregate=st.sampled_from([*AGGREGATES, "bogus"]),
-    method=st.sampled_from(["auto", "exact", "recursive"]),
+    method=st.sampled_from(["auto", "exact", "recursive", "bogus"]),
 )
 def test_extract(
     xyz: np.ndarray, resolution: float | None, sigma: float | None, aggregate: str, method: str
@@ -144,6 +144,7 @@ JUNK: dict[str, Callable[[], Any]] = {
     ),
     "a string": lambda: microtopo.extract("not a cloud"),
     "no points": lambda: microtopo.extract(np.zeros((0, 3))),
+    "unknown Gaussian": lambda: microtopo.extract(grid_cloud(20, 0.1), gaussian_method="fast"),
 }
 
 

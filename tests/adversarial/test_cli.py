@@ -56,7 +56,7 @@ def _hostile_run(
 
 
 @pytest.mark.parametrize("name", FUZZED)
-@examples(6)
+@examples(10)
 @given(
     edits=st.lists(st.tuples(st.floats(0, 1, exclude_max=True), st.integers(0, 255)), max_size=5),
     cut=st.one_of(st.none(), st.floats(0, 1)),

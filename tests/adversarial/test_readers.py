@@ -61,7 +61,7 @@ def test_every_sample_reads() -> None:
 
 
 @pytest.mark.parametrize("name", sorted(SAMPLES))
-@examples(25)
+@examples(40)
 @given(
     edits=st.lists(st.tuples(st.floats(0, 1, exclude_max=True), st.integers(0, 255)), max_size=6),
     cut=st.one_of(st.none(), st.floats(0, 1)),

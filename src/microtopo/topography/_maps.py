@@ -446,6 +446,10 @@ def extract(
         raise InputError(f"extracting topography needs at least 3 points, got {len(cloud)}")
     if not 0.0 <= min_coverage <= 1.0:
         raise InputError(f"min_coverage must be within [0, 1], got {min_coverage}")
+    if gaussian_method not in ("auto", "recursive", "exact"):
+        raise InputError(
+            f"gaussian_method must be 'auto', 'recursive' or 'exact', got {gaussian_method!r}"
+        )
     step = progress or (lambda _stage: None)
     if isinstance(support, Plane):
         plane = support
