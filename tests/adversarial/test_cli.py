@@ -211,6 +211,10 @@ CASES: dict[str, tuple[str, str]] = {
         "features {no-colour.ply} -o {out}.npz --representation color",
         "colour",
     ),
+    "features inverted value range": (
+        "features {grid.ply} -o {out}.npz --value-range 1,0",
+        "LO < HI",
+    ),
     "features output parent missing": ("features {grid.ply} -o {out}/a/f.npz", "does not exist"),
     "features output is the input": (
         "features {points.npz} -o {points.npz} --overwrite",
