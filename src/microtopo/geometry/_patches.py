@@ -175,14 +175,14 @@ def split_patches(
     if n < 3:
         raise InputError(f"splitting into patches needs at least 3 points, got {n}")
     xyz = cloud.xyz
-    centre, evals, _ = _principal(xyz)
-    _check_degenerate(evals, centre, n)  # identical or collinear points: say so first
     out: list[NDArray[np.int64]] = []
     stack: list[tuple[NDArray[np.int64], int]] = [(np.arange(n, dtype=np.int64), 0)]
     while stack:
         idx, depth = stack.pop()
         pts = xyz[idx]
         centre, evals, evecs = _principal(pts)
+        if depth == 0:
+            _check_degenerate(evals, centre, n)  # identical or collinear: say so first
         split = len(idx) >= 2 * min_points and depth < MAX_DEPTH
         if split:
             too_rough = max_rms is not None and math.sqrt(max(evals[0], 0.0)) > max_rms
