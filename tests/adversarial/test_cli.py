@@ -188,6 +188,9 @@ CASES: dict[str, tuple[str, str]] = {
         "would replace the input",
     ),
     "extract output is the input": ("extract {grid.ply} -o {grid.ply} --overwrite", "replace"),
+    # demo
+    "demo output is a file": ("demo -o {two.xyz}", "not a folder"),
+    "demo no points": ("demo -o {out} --n-points 0", "integer >= 1"),
     # info
     "info missing": ("info {grid.ply}.missing", "does not exist"),
     "info truncated": ("info {truncated.ply}", "truncated|bytes"),

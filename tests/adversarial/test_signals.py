@@ -54,9 +54,14 @@ def stalled(target: str, marker: Path, args: list[object]) -> subprocess.Popen[s
 
 def interrupt(proc: subprocess.Popen[str], marker: Path, sig: int) -> tuple[int, list[str]]:
     """Wait until the child reaches the stall, signal it; its status and stderr lines."""
-    wait_for(marker.exists, proc, "stall")
-    proc.send_signal(sig)
-    _, err = proc.communicate(timeout=HANG_SECONDS)
+    try:
+        wait_for(marker.exists, proc, "stall")
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=HANG_SECONDS)
+    finally:
+        if proc.poll() is None:  # it did not end: do not leave it behind
+            proc.kill()
+            proc.wait()
     return proc.returncode, [ln for ln in err.splitlines() if ln.strip()]
 
 
@@ -167,9 +172,14 @@ def test_an_unstaged_interruption_never_leaves_a_mix(
          "--overwrite", "-q"],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    wait_for(lambda: any(".out.partial-" in n for n in leftovers(tmp_path)), proc, "outputs")
-    proc.send_signal(signal.SIGINT)
-    proc.communicate(timeout=HANG_SECONDS)
+    try:
+        wait_for(lambda: any(".out.partial-" in n for n in leftovers(tmp_path)), proc, "outputs")
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=HANG_SECONDS)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
     now = _outputs(out)
     meta = json.loads(now["metadata.json"])
     if proc.returncode == 0:

@@ -49,10 +49,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..datasets import synthetic_scan
+    from ..io._atomic import check_output_dir
     from ..pipeline import extract_to_folder
 
     out = Path(args.output)
     overwrite = args.overwrite or _is_previous_demo(out)
+    check_output_dir(out, overwrite=overwrite)  # before generating the scan
     cloud = synthetic_scan(seed=args.seed, n_points=args.n_points)
     path = extract_to_folder(
         cloud,
