@@ -58,8 +58,7 @@ def _parse_size(text: str) -> int:
         value = math.nan
     if not (math.isfinite(value) and value > 0):
         raise InputError(
-            f"{MEMORY_LIMIT_ENV} must be a size such as 4G, 500M or a number of bytes, "
-            f"got {text!r}"
+            f"{MEMORY_LIMIT_ENV} must be a size such as 4G, 500M or a number of bytes, got {text!r}"
         )
     return int(value)
 
