@@ -623,9 +623,9 @@ def shape_context(
     min_radius : float, optional
         Default radius / 10 (PCL's test setting).
     density_radius : float, optional
-        Default radius / 2: with the default radius of about 4 point spacings it counts
-        about 12 points (PCL's test, radius / 5 of a radius of 20 spacings, counts about
-        as many; radius / 5 here would count 1-3).
+        Default radius / 2: with microtopo's default radius of about 4 point spacings it
+        counts about 12 points (PCL's test takes radius / 5 of a radius of 20 spacings,
+        about 50 points; radius / 5 here would count 1-3, too few for a density).
     reference, fallback : 3-vector or ndarray of shape (n, 3)
         The azimuth origin before projection, and its fallback (one per query allowed).
     indices : array of int, optional
