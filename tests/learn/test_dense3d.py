@@ -39,6 +39,9 @@ def test_the_3d_group() -> None:
     assert names == ["3d:pfh", "3d:fpfh", "3d:shot", "3d:3dsc", "etm:ghs"]
     assert Method.parse("3d:fpfh").is_dense3d and not Method.parse("3d:fpfh").is_baseline
     assert not Method.parse("3d:fpfh+shot").is_dense3d
+    grid = [m.name for m in resolve_methods(representations=["etm", "3d"], features=["sf", "pfh"])]
+    assert grid == ["etm:sf", "3d:pfh"]
+    assert len(resolve_methods(representations=["3d"])) == 4
     with pytest.raises(InputError, match="representation '3d'"):
         resolve_methods(["etm:fpfh"])
     with pytest.raises(InputError, match="describes 2D maps"):

@@ -234,9 +234,9 @@ def resolve_methods(
     """The methods to evaluate.
 
     - ``methods`` None (the default): the paper's grid (:func:`paper_methods`);
-      ``representations`` / ``features`` restrict it. Given both, and when the grid has no
-      such pair, their full product is taken instead (``etm`` x ``areal`` is refused
-      by the feature, not here).
+      ``representations`` / ``features`` restrict it (``representations`` naming ``3d``
+      adds the dense 3D group). Given both, and when the grid has no such pair, their full
+      product is taken instead (``etm`` x ``areal`` is refused by the feature, not here).
     - ``methods`` given: those, where the word ``paper`` stands for the (restricted) grid
       and the word ``3d`` for the dense 3D group (:func:`dense3d_methods`).
 
@@ -247,12 +247,18 @@ def resolve_methods(
     ['etm:ghs+sf', 'etm:ghs+sf,topography:areal']
     >>> [m.name for m in resolve_methods(["etm:ghs+sf", "3d"])]
     ['etm:ghs+sf', '3d:pfh', '3d:fpfh', '3d:shot', '3d:3dsc']
+    >>> [m.name for m in resolve_methods(representations=["3d"], features=["fpfh", "shot"])]
+    ['3d:fpfh', '3d:shot']
     >>> [m.name for m in resolve_methods(representations=["topography"], features=["areal"])]
     ['topography:areal']
     """
 
     def grid() -> list[Method]:
         chosen = paper_methods(representations, features)
+        reps = {_norm_representation(r) for r in representations or ()}
+        if DENSE3D_REPRESENTATION in reps:  # the dense 3D group joins a grid restricted to 3d
+            feats = None if features is None else {_norm_feature(f) for f in features}
+            chosen += [m for m in dense3d_methods() if feats is None or m.feature in feats]
         if not chosen and representations is not None and features is not None:
             chosen = [
                 Method(((_norm_representation(r), _norm_feature(f)),))
