@@ -1,4 +1,4 @@
-"""Numba kernels for plane fitting: moments of large clouds in one or two passes.
+"""Numba kernels for plane fitting: weighted moments of large clouds in one pass.
 
 Private: arrays and scalars only, no validation (see ``_plane.py``).
 """
@@ -10,26 +10,6 @@ import numpy as np
 from .._jit import jit, prange
 
 _CHUNK = 1 << 16
-
-
-@jit(parallel=True)
-def shifted_sum(xyz, shift):
-    """Sum of ``xyz - shift`` (shifting keeps far-from-origin clouds precise)."""
-    n = xyz.shape[0]
-    nchunk = (n + _CHUNK - 1) // _CHUNK
-    part = np.zeros((nchunk, 3))
-    for c in prange(nchunk):
-        s0 = 0.0
-        s1 = 0.0
-        s2 = 0.0
-        for i in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
-            s0 += xyz[i, 0] - shift[0]
-            s1 += xyz[i, 1] - shift[1]
-            s2 += xyz[i, 2] - shift[2]
-        part[c, 0] = s0
-        part[c, 1] = s1
-        part[c, 2] = s2
-    return part.sum(axis=0)
 
 
 @jit(parallel=True)

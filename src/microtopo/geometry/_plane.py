@@ -116,6 +116,16 @@ def _moments(
     return centre + mean_d, cov, float(np.sqrt(max(wr2 / w, 0.0))), int(n_used)
 
 
+def centroid_covariance(
+    xyz: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Centroid and covariance of ``xyz`` (P >= 1) in one pass: the moments are summed about
+    the first point, so the cancellation in ``E[d d^T] - E[d] E[d]^T`` is that of the
+    cloud's extent, not of its distance from the origin (1e6 offsets keep 0.01 detail)."""
+    centre, cov, _, _ = _moments(xyz, xyz[0].copy(), np.array([0.0, 0.0, 1.0]), 0.0)
+    return centre, cov
+
+
 def _check_degenerate(evals: NDArray[np.floating], centre: NDArray[np.float64], n: int) -> None:
     span = float(np.sqrt(max(evals[2], 0.0)))
     if span <= 1e-12 * (1.0 + float(np.abs(centre).max())):
@@ -143,7 +153,7 @@ def fit_plane(
         The points.
     method : {"lstsq", "robust"}
         ``"lstsq"``: least squares, i.e. the principal axes of the centred covariance,
-        computed in two passes about a point of the cloud, so clouds far from the origin
+        computed in one pass about a point of the cloud, so clouds far from the origin
         (coordinates of 1e6 with 0.01 detail) keep their precision. ``"robust"``: a
         least-median-of-squares start on a subsample, refined by iteratively reweighted
         least squares with Tukey's biweight on every point, so outliers and isolated
@@ -178,9 +188,7 @@ def fit_plane(
         raise InputError(f"method must be 'lstsq' or 'robust', got {method!r}")
     up_vec = resolve_up(cloud, up)
     xyz = cloud.xyz
-    shift = xyz[0].copy()
-    centre = shift + _kernels.shifted_sum(xyz, shift) / n
-    centre, cov, _, _ = _moments(xyz, centre, up_vec, 0.0)
+    centre, cov = centroid_covariance(xyz)
     evals = np.linalg.eigvalsh(cov)
     _check_degenerate(evals, centre, n)
     if method == "robust":

@@ -74,19 +74,16 @@ class Moments:
 
     @classmethod
     def of(cls, xyz: ArrayLike) -> Moments:
-        """Moments of one chunk, computed as :func:`microtopo.fit_plane` does: the sum about
-        the first point, then the covariance about the centroid (two passes)."""
-        from ..geometry import _kernels
+        """Moments of one chunk, computed as :func:`microtopo.fit_plane` does (one pass
+        about the chunk's first point)."""
+        from ..geometry._plane import centroid_covariance
 
         pts = np.ascontiguousarray(xyz, dtype=np.float64)
         n = int(pts.shape[0])
         if n == 0:
             return cls.empty()
-        shift = pts[0].copy()
-        centre = shift + _kernels.shifted_sum(pts, shift) / n
-        w, m1, m2, _, _ = _kernels.weighted_moments(pts, centre, np.array([0.0, 0.0, 1.0]), 0.0)
-        mean_d = m1 / w
-        return cls(n, centre + mean_d, m2 / w - np.outer(mean_d, mean_d))
+        centre, cov = centroid_covariance(pts)
+        return cls(n, centre, cov)
 
     def merge(self, other: Moments) -> Moments:
         """Moments of the union of the two point sets."""
