@@ -165,23 +165,15 @@ def chain(
         return np.empty(shape, dtype=MAP_DTYPE)
 
     count = np.ascontiguousarray(count)
-    scratch, num, coverage = buffer(), buffer(), buffer()
-    filter_into(count, sigma_px, "exact", coverage, scratch, tk.INDICATOR)
-    filter_into(depth, sigma_px, "exact", num, scratch)
-    smoothed, topography = buffer(), buffer()
-    tk.topography(depth, coverage, num, threshold, smoothed, topography)
     names = ("valleys_smoothed", "peaks_smoothed", "valleys", "peaks")
     out = {name: buffer() for name in names}
+    coverage, smoothed, topography = buffer(), buffer(), buffer()
+    # as in extract: G * (D M) in valleys_smoothed, the scratch in valleys, until computed
+    filter_into(count, sigma_px, "exact", coverage, out["valleys"], tk.INDICATOR)
+    filter_into(depth, sigma_px, "exact", out["valleys_smoothed"], out["valleys"])
+    tk.topography(depth, coverage, out["valleys_smoothed"], threshold, smoothed, topography)
     enhance_maps(
-        topography,
-        coverage,
-        smoothed,
-        sigma_px,
-        "exact",
-        floor,
-        scratch,
-        num,
-        tuple(out[name] for name in names),
+        topography, coverage, smoothed, sigma_px, "exact", floor, tuple(out[n] for n in names)
     )
     return {"smoothed": smoothed, "topography": topography, "coverage": coverage, **out}
 

@@ -309,19 +309,18 @@ def enhance_maps(
     sigma_px: float,
     method: str,
     floor: float,
-    scratch: NDArray[np.floating],
-    filtered: NDArray[np.floating],
     out: tuple[NDArray[np.floating], ...],
 ) -> None:
     """Smoothed and log valley and peak maps of T at one sigma (two filters).
 
-    ``out`` = (valleys_smoothed, peaks_smoothed, valleys, peaks); ``scratch`` and
-    ``filtered`` are buffers of the map's shape, overwritten.
+    ``out`` = (valleys_smoothed, peaks_smoothed, valleys, peaks), float32. Each filter
+    writes into its smoothed map, using the log map as its scratch buffer, and the log is
+    taken in place: no temporary maps (fresh memory is slow to touch).
     """
     vs, ps, valleys, peaks = out
     for part, sm, logmap in ((_kernels.POSITIVE, vs, valleys), (_kernels.NEGATIVE, ps, peaks)):
-        filter_into(topography, sigma_px, method, filtered, scratch, part)  # G * Tv, G * Tp
-        _kernels.enhance(filtered, coverage, smoothed, floor, sm, logmap)
+        filter_into(topography, sigma_px, method, sm, logmap, part)  # G * Tv, G * Tp
+        _kernels.enhance(sm, coverage, smoothed, floor, sm, logmap)
 
 
 def _extract_on_support(
@@ -536,16 +535,16 @@ def extract(
         return np.empty(shape, dtype=MAP_DTYPE)
 
     # the filters compute in float64 and store float32 (the TIFFs' type): half the memory
-    scratch, num, coverage = buffer(), buffer(), buffer()
-    filter_into(raster.count, sigma_px, method, coverage, scratch, _kernels.INDICATOR)  # G * M
-    filter_into(depth, sigma_px, method, num, scratch)  # NaN counts as zero: G * (D M)
-    smoothed, topography = buffer(), buffer()
-    detrend(depth, raster.count, coverage, num, min_coverage, smoothed, topography)
+    coverage, smoothed, topography = buffer(), buffer(), buffer()
+    valleys_smoothed, peaks_smoothed, valleys, peaks = buffer(), buffer(), buffer(), buffer()
+    # the valley maps serve as the temporaries until they are computed: G * (D M) goes into
+    # valleys_smoothed, the filters' scratch is valleys (see enhance_maps)
+    filter_into(raster.count, sigma_px, method, coverage, valleys, _kernels.INDICATOR)  # G * M
+    filter_into(depth, sigma_px, method, valleys_smoothed, valleys)  # NaN counts as 0: G * (D M)
+    detrend(depth, raster.count, coverage, valleys_smoothed, min_coverage, smoothed, topography)
     timings["smooth"] = time.perf_counter() - t
-
     t = time.perf_counter()
     step("enhancing valleys and peaks")
-    valleys_smoothed, peaks_smoothed, valleys, peaks = buffer(), buffer(), buffer(), buffer()
     enhance_maps(
         topography,
         coverage,
@@ -553,11 +552,8 @@ def extract(
         sigma_px,
         method,
         floor,
-        scratch,
-        num,
         (valleys_smoothed, peaks_smoothed, valleys, peaks),
     )
-    del scratch, num
     timings["enhance"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
     return TopographyMaps(

@@ -392,17 +392,16 @@ min_coverage, progress, mesh_mode
     _check_memory(raster.grid, k_scales, cascade, sig[-1])
     stacks = {name: np.empty((k_scales, rows, cols), dtype=MAP_DTYPE) for name in SCALE_MAPS}
     methods = [_method(s, gaussian_method) for s in sig]
-    scratch = np.empty((rows, cols), dtype=MAP_DTYPE)
-    num = np.empty((rows, cols), dtype=MAP_DTYPE)
     depth, count = raster.depth, raster.count
 
     def finish(k: int) -> None:
-        """D^, T, Ev, Ep of scale k from its coverage (stacks) and numerator (num)."""
+        """D^, T, Ev, Ep of scale k from its coverage and its numerator G*(D M), which is
+        in valleys_smoothed until that is computed (as in extract)."""
         detrend(
             depth,
             count,
             stacks["coverage"][k],
-            num,
+            stacks["valleys_smoothed"][k],
             min_coverage,
             stacks["smoothed"][k],
             stacks["topography"][k],
@@ -411,16 +410,9 @@ min_coverage, progress, mesh_mode
             stacks[n][k] for n in ("valleys_smoothed", "peaks_smoothed", "valleys", "peaks")
         )
         enhance_maps(
-            stacks["topography"][k],
-            stacks["coverage"][k],
-            stacks["smoothed"][k],
-            sig[k],
-            methods[k],
-            floor,
-            scratch,
-            num,
-            out,
-        )
+            stacks["topography"][k], stacks["coverage"][k], stacks["smoothed"][k], sig[k],
+            methods[k], floor, out,
+        )  # fmt: skip
 
     t = time.perf_counter()
     start = 0
@@ -430,12 +422,13 @@ min_coverage, progress, mesh_mode
         start = 1
         del first
     if cascade:
-        _cascade(raster, sig, gaussian_method, stacks, num, finish, start, step)
+        _cascade(raster, sig, gaussian_method, stacks, finish, start, step)
     else:
         for k in range(start, k_scales):
             step(f"scale {k + 1} of {k_scales} (W = {WINDOW_SIGMAS * sig[k]:.3g} px)")
+            scratch = stacks["valleys"][k]  # written last (see enhance_maps)
             filter_into(count, sig[k], methods[k], stacks["coverage"][k], scratch, INDICATOR)
-            filter_into(depth, sig[k], methods[k], num, scratch)  # G * (D M)
+            filter_into(depth, sig[k], methods[k], stacks["valleys_smoothed"][k], scratch)
             finish(k)
     timings["scales"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
@@ -482,7 +475,6 @@ def _cascade(
     sig: list[float],
     gaussian_method: str,
     stacks: dict[str, NDArray[np.float32]],
-    num: NDArray[np.float32],
     finish: Callable[[int], None],
     start: int,
     step: Callable[[str], None],
@@ -508,5 +500,5 @@ def _cascade(
             continue  # the first scale came from extract
         step(f"scale {k + 1} of {len(sig)} (W = {WINDOW_SIGMAS * s:.3g} px, cascade)")
         stacks["coverage"][k] = weight[inner]
-        num[...] = numer[inner]
+        stacks["valleys_smoothed"][k] = numer[inner]
         finish(k)
