@@ -64,7 +64,8 @@ MAP_NAMES: tuple[str, ...] = (
 
 
 class RasterView:
-    """Shortcuts to the grid and plane of ``self.raster``, for maps built on one raster."""
+    """Shortcuts to the grid, plane, depth and count of ``self.raster``, for maps built on one
+    raster."""
 
     raster: Raster
 
@@ -82,6 +83,21 @@ class RasterView:
     def resolution(self) -> float:
         """Pixel size in the cloud's unit."""
         return self.raster.grid.resolution
+
+    @property
+    def depth(self) -> NDArray[np.float64]:
+        """Depth map D (the raster's; the same at every scale)."""
+        return self.raster.depth
+
+    @property
+    def count(self) -> NDArray[np.int32]:
+        """Number of points per pixel."""
+        return self.raster.count
+
+    @property
+    def n_points(self) -> int:
+        """Number of input points."""
+        return int(self.raster.pixel_of_point.shape[0])
 
 
 @dataclass(frozen=True, eq=False)
@@ -144,21 +160,6 @@ class TopographyMaps(RasterView):
     def peaks_raw(self) -> NDArray[np.float32]:
         """Tp = max(-T, 0) (computed on access)."""
         return np.maximum(-self.topography, 0.0)
-
-    @property
-    def depth(self) -> NDArray[np.float64]:
-        """Depth map D."""
-        return self.raster.depth
-
-    @property
-    def count(self) -> NDArray[np.int32]:
-        """Number of points per pixel."""
-        return self.raster.count
-
-    @property
-    def n_points(self) -> int:
-        """Number of input points."""
-        return int(self.raster.pixel_of_point.shape[0])
 
     def map(self, name: str) -> NDArray[Any]:
         """The map called ``name`` (one of :data:`MAP_NAMES` or ``"count"``)."""

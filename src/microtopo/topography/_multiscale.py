@@ -126,21 +126,6 @@ class MultiScaleMaps(RasterView):
         """The paper's window W = 6 sigma, in pixels, per scale."""
         return tuple(WINDOW_SIGMAS * s for s in self.sigmas_px)
 
-    @property
-    def depth(self) -> NDArray[np.float64]:
-        """Depth map D (the same at every scale)."""
-        return self.raster.depth
-
-    @property
-    def count(self) -> NDArray[np.int32]:
-        """Number of points per pixel."""
-        return self.raster.count
-
-    @property
-    def n_points(self) -> int:
-        """Number of input points."""
-        return int(self.raster.pixel_of_point.shape[0])
-
     def scale(self, k: int) -> TopographyMaps:
         """Scale ``k`` as single-scale maps (views of the stacks, no copy).
 
