@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 
 import microtopo
-from microtopo.errors import InputError, MissingDependencyError
+from microtopo.errors import InputError, MissingDependencyError, ResourceError
 from microtopo.io import read_points, write_points
 from microtopo.io.tiff import read_tiff
 from microtopo.pipeline import ExtractOptions, extract_to_folder
 from microtopo.raster import estimate_spacing, grid_for
 from microtopo.scale import Moments, ScaleOptions, Survey, extract_streaming, plane_of
-from microtopo.scale._survey import grid_of, resolution_of
+from microtopo.scale._survey import resolution_of
 from microtopo.scale._tiles import halo_pixels, kernel_radius
 
 MAPS = ("depth", "smoothed", "topography", "valleys", "peaks", "coverage", "count")
@@ -125,9 +125,16 @@ def test_index_sample_gives_the_in_memory_resolution(n: int) -> None:
     assert resolution_of(survey, plane) == estimate_spacing(cloud, plane=plane)
 
 
-def test_grid_of_is_grid_for() -> None:
-    for bounds, res in (((-1.23, 4.56, 0.5, 7.89), 0.07), ((1e5, 1e5 + 3, -2.0, -1.0), 0.01)):
-        assert grid_of(bounds, res) == grid_for(bounds, res)
+def test_the_out_of_core_grid_is_the_in_memory_one_without_the_memory_check(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    cases = (((-1.23, 4.56, 0.5, 7.89), 0.07), ((1e5, 1e5 + 3, -2.0, -1.0), 0.01))
+    grids = [grid_for(bounds, res) for bounds, res in cases]
+    monkeypatch.setenv("MICROTOPO_MEMORY_LIMIT", "1K")
+    for (bounds, res), grid in zip(cases, grids, strict=True):
+        assert grid_for(bounds, res, in_memory=False) == grid
+        with pytest.raises(ResourceError, match="does not fit"):
+            grid_for(bounds, res)
 
 
 def test_halo_is_twice_the_radius() -> None:

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numba
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError, ResourceError
 from ..types import LABEL_NONE, GridSpec, Plane, PointCloud, Raster, as_cloud
@@ -85,12 +85,15 @@ def _human(nbytes: float) -> str:
     raise AssertionError  # pragma: no cover
 
 
-def grid_for(bounds: tuple[float, float, float, float], resolution: float) -> GridSpec:
+def grid_for(
+    bounds: tuple[float, float, float, float], resolution: float, *, in_memory: bool = True
+) -> GridSpec:
     """The grid covering ``(umin, umax, vmin, vmax)`` at ``resolution``.
 
     Pixel edges sit on integer multiples of the resolution in the plane frame, so grids of
     the same plane and resolution line up whatever part of the cloud they cover. A grid
-    that would not fit in memory is refused here, before anything is allocated.
+    that would not fit in memory is refused here, before anything is allocated (unless
+    ``in_memory`` is false: the out-of-core paths never hold it whole).
     """
     umin, umax, vmin, vmax = bounds
     if not (math.isfinite(resolution) and resolution > 0):
@@ -113,8 +116,8 @@ def grid_for(bounds: tuple[float, float, float, float], resolution: float) -> Gr
         )
     pixels = rows * cols
     need = pixels * BYTES_PER_PIXEL
-    have = available_memory()
-    if pixels > MAX_PIXELS or need > 0.8 * have:
+    have = available_memory() if in_memory else math.inf
+    if in_memory and (pixels > MAX_PIXELS or need > 0.8 * have):
         limit = min(MAX_PIXELS, 0.8 * have / BYTES_PER_PIXEL)
         fix = resolution * math.sqrt(pixels / limit) * 1.05
         raise ResourceError(
@@ -124,6 +127,31 @@ def grid_for(bounds: tuple[float, float, float, float], resolution: float) -> Gr
             "or crop the cloud"
         )
     return GridSpec(u0=u0, v0=v0, resolution=float(resolution), rows=rows, cols=cols)
+
+
+def point_pixels(
+    xyz: NDArray[np.float64], plane: Plane, grid: GridSpec
+) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Flat pixel index (clamped into ``grid``) and depth of every point, (P, 3) C-ordered
+    float64 ``xyz`` (one parallel pass; also the kernel of the out-of-core paths)."""
+    n = xyz.shape[0]
+    pix = np.empty(n, dtype=np.int64)
+    depth = np.empty(n, dtype=np.float64)
+    _kernels.pixel_depth(
+        xyz,
+        plane.origin,
+        plane.e1,
+        plane.e2,
+        plane.normal,
+        grid.u0,
+        grid.v0,
+        grid.resolution,
+        grid.rows,
+        grid.cols,
+        pix,
+        depth,
+    )
+    return pix, depth
 
 
 def rasterize(
@@ -234,23 +262,7 @@ def rasterize(
     xyz = cloud.xyz
     bounds = _kernels.bounds_uv(xyz, plane.origin, plane.e1, plane.e2)
     grid = grid_for(bounds, resolution)
-    n = len(cloud)
-    pix = np.empty(n, dtype=np.int64)
-    depth_pts = np.empty(n, dtype=np.float64)
-    _kernels.pixel_depth(
-        xyz,
-        plane.origin,
-        plane.e1,
-        plane.e2,
-        plane.normal,
-        grid.u0,
-        grid.v0,
-        grid.resolution,
-        grid.rows,
-        grid.cols,
-        pix,
-        depth_pts,
-    )
+    pix, depth_pts = point_pixels(xyz, plane, grid)
     if mode == "faces":
         del depth_pts
         return _rasterize_faces(cloud, plane, grid, pix, aggregate)

@@ -32,13 +32,13 @@ from numpy.typing import ArrayLike
 
 from .._progress import Progress
 from ..errors import InputError, MissingDependencyError, ResourceError
+from ..raster._rasterize import point_pixels
 from ..types import GridSpec, Plane, PointCloud
 from . import _tiles
 from ._store import Bands, RawGrid, aggregate_band, record_dtype, split_by_band
 from ._stream import (
     Job,
     ScaleOptions,
-    chunk_pixels,
     new_grids,
     plan_bands,
     run_job,
@@ -108,7 +108,7 @@ def _bucket_task(
     cloud: PointCloud, plane: Plane, grid: GridSpec, starts: Sequence[int], dtype: np.dtype[Any]
 ) -> dict[int, np.ndarray]:
     bands = Bands(list(starts))
-    pix, depth = chunk_pixels(cloud.xyz, plane, grid)
+    pix, depth = point_pixels(np.ascontiguousarray(cloud.xyz, dtype=np.float64), plane, grid)
     return dict(split_by_band(pix, depth, cloud.rgb, cloud.labels, grid, bands, dtype))
 
 

@@ -38,6 +38,7 @@ from numpy.typing import ArrayLike
 from .._progress import Progress
 from ..errors import InputError, MicrotopoError
 from ..io._atomic import io_error
+from ..raster._rasterize import grid_for, point_pixels
 from ..types import GridSpec, Plane, PointCloud
 from . import _tiles
 from ._output import NPZ_MAX_PIXELS, write_outputs
@@ -51,7 +52,7 @@ from ._store import (
     scratch_folder,
     split_by_band,
 )
-from ._survey import Survey, grid_of, merge_bounds, plane_of, resolution_of, uv_bounds
+from ._survey import Survey, merge_bounds, plane_of, resolution_of, uv_bounds
 
 log = logging.getLogger("microtopo")
 
@@ -215,31 +216,6 @@ def bounds_stream(job: Job, plane: Plane) -> tuple[float, float, float, float]:
     return bounds
 
 
-def chunk_pixels(xyz: np.ndarray, plane: Plane, grid: GridSpec) -> tuple[np.ndarray, np.ndarray]:
-    """Flat pixel and depth of every point (the kernel :func:`microtopo.rasterize` uses)."""
-    from ..raster import _kernels as rk
-
-    pts = np.ascontiguousarray(xyz, dtype=np.float64)
-    n = pts.shape[0]
-    pix = np.empty(n, dtype=np.int64)
-    depth = np.empty(n, dtype=np.float64)
-    rk.pixel_depth(
-        pts,
-        plane.origin,
-        plane.e1,
-        plane.e2,
-        plane.normal,
-        grid.u0,
-        grid.v0,
-        grid.resolution,
-        grid.rows,
-        grid.cols,
-        pix,
-        depth,
-    )
-    return pix, depth
-
-
 def plan_bands(survey: Survey, plane: Plane, grid: GridSpec, options: ScaleOptions) -> Bands:
     """Row bands sized from the sample's distribution of points over the rows."""
     u, v, _ = plane.project(survey.sample)
@@ -294,7 +270,7 @@ def rasterize_stream(
     writer = BucketWriter(scratch / "buckets", bands, dtype)
     step = job.bar(f"pass 3/3: bucketing points into {bands.count} row bands, chunk")
     for k, chunk in enumerate(job.chunks()):
-        pix, depth = chunk_pixels(chunk.xyz, plane, grid)
+        pix, depth = point_pixels(np.ascontiguousarray(chunk.xyz, dtype=np.float64), plane, grid)
         for b, rec in split_by_band(pix, depth, chunk.rgb, chunk.labels, grid, bands, dtype):
             writer.append(b, rec)
         del pix, depth
@@ -603,7 +579,7 @@ def run_job(
     resolution, res_source, sigma_px = resolve_scale(options, survey, plane)
     t = time.perf_counter()
     bounds = backend.bounds(job, plane)
-    grid = grid_of(bounds, resolution)
+    grid = grid_for(bounds, resolution, in_memory=False)
     job.timings["pass2_bounds"] = time.perf_counter() - t
     if sigma_px > 2 * max(grid.rows, grid.cols):
         raise InputError(

@@ -23,13 +23,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
-from ..types import GridSpec, Plane, PointCloud
+from ..types import Plane, PointCloud
 
 __all__ = [
     "DENSITY_SAMPLE",
     "Moments",
     "Survey",
-    "grid_of",
     "merge_bounds",
     "plane_of",
     "resolution_of",
@@ -316,22 +315,3 @@ def uv_bounds(xyz: ArrayLike, plane: Plane) -> Bounds:
 def merge_bounds(a: Bounds, b: Bounds) -> Bounds:
     """Bounds of the union."""
     return (min(a[0], b[0]), max(a[1], b[1]), min(a[2], b[2]), max(a[3], b[3]))
-
-
-def grid_of(bounds: Bounds, resolution: float) -> GridSpec:
-    """:func:`~microtopo.raster.grid_for` without its memory check (the grid is never held
-    whole here); the same arithmetic, so the same pixels."""
-    umin, umax, vmin, vmax = bounds
-    if not (math.isfinite(resolution) and resolution > 0):
-        raise InputError(f"resolution must be a finite number > 0, got {resolution}")
-    u0 = math.floor(umin / resolution) * resolution
-    v0 = math.ceil(vmax / resolution) * resolution
-    cols = math.floor((umax - u0) / resolution) + 1
-    rows = math.floor((v0 - vmin) / resolution) + 1
-    if max(rows, cols) < 3:
-        raise InputError(
-            f"resolution {resolution:g} gives a grid of only {rows} x {cols} pixels for a cloud "
-            f"spanning {umax - umin:.6g} x {vmax - vmin:.6g}; choose a resolution well below the "
-            "cloud's extent (omit it to use the estimated point spacing)"
-        )
-    return GridSpec(u0=u0, v0=v0, resolution=float(resolution), rows=rows, cols=cols)
