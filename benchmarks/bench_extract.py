@@ -6,7 +6,7 @@ resolution and sigma, a straightforward numpy/scipy implementation of the same s
 ``scipy.ndimage.gaussian_filter``), then prints both times, their ratio, the JIT compile
 time (measured with an empty numba cache) and the peak memory.
 
-    python benchmarks/bench_extract.py [--points 12300000] [--repeat 3] [--data synthetic]
+    python benchmarks/bench_extract.py [--points 12300000] [--repeat 7] [--data synthetic]
 
 The cloud (``--data synthetic``: one surface of microtopo's synthetic rock-art generator at
 0.07 mm spacing; ``--data grid``: a tilted, bent, jittered grid) is generated first and
@@ -14,6 +14,8 @@ saved; the measurement runs in a child process that only loads it, so the peak R
 is that of the extraction (plus the cloud it holds), not of the generator.
 
 Targets on a 2-core machine: >= 10x the straightforward version, <= 1.5 s, <= 3 GB.
+The best of several runs is reported: on a virtual machine a run whose fresh maps land on
+memory the host must back again can take twice as long (see DESIGN.md, "Speed").
 """
 
 from __future__ import annotations
@@ -153,7 +155,7 @@ def measure(path: str, repeat: int) -> int:
 def main() -> int:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--points", type=int, default=12_300_000)
-    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--repeat", type=int, default=7)
     parser.add_argument("--data", choices=("synthetic", "grid"), default="synthetic")
     parser.add_argument("--measure", metavar="NPY", help=argparse.SUPPRESS)
     args = parser.parse_args()
