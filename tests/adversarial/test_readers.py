@@ -292,3 +292,27 @@ def test_data_beyond_the_declared_count_is_reported(
     with caplog.at_level("WARNING", logger="microtopo"):
         assert len(read_points(path)) == 9
     assert "12 bytes (1 vertices) follow the 9 vertices" in caplog.text
+
+
+@pytest.mark.parametrize("fmt", ["ply", "pcd", "npy"])
+def test_signalling_nan_coordinates(fmt: str, tmp_path: Path) -> None:
+    """A signalling NaN (a flipped bit of a float32 in a binary file) is a NaN like any
+    other: no 'invalid value' warning from the float32 -> float64 cast."""
+    xyz = np.random.default_rng(0).random((20, 3)).astype("<f4")
+    xyz.view("<u4")[3, 1] = 0x7F800001  # exponent all ones, quiet bit clear
+    path = tmp_path / f"a.{fmt}"
+    if fmt == "npy":
+        np.save(path, xyz)
+    elif fmt == "ply":
+        path.write_bytes(
+            _ply(f"format binary_little_endian 1.0\nelement vertex 20\n{XYZ3}", xyz.tobytes())
+        )
+    else:
+        head = "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 20\n"
+        path.write_bytes((head + "HEIGHT 1\nPOINTS 20\nDATA binary\n").encode() + xyz.tobytes())
+    try:
+        cloud = read_points(path)
+    except InputError as exc:
+        assert "1 of 20 points" in str(exc)
+    else:
+        assert fmt == "pcd" and len(cloud) == 19

@@ -221,3 +221,28 @@ def test_absurd_compressed_count_and_corrupt_laz(tmp_path: Path) -> None:
     (tmp_path / "bad.laz").write_bytes(bytes(bad[: len(good) - 100]))
     with pytest.raises(FileFormatError):
         read_las(tmp_path / "bad.laz")
+
+
+@pytest.mark.parametrize("point_format", [6, 7, 8])
+def test_a_corrupt_layer_size_is_refused_before_decoding(tmp_path: Path, point_format: int) -> None:
+    """LAZ 1.4 (point formats 6-10) stores a size per layer; one flipped size made the
+    decoder allocate gigabytes for a 100 KB file before failing."""
+    header = laspy.LasHeader(point_format=point_format, version="1.4")
+    header.add_extra_dims([laspy.ExtraBytesParams(name="w", type=np.float32)])
+    las = laspy.LasData(header)
+    rng = np.random.default_rng(0)
+    las.x, las.y, las.z = rng.uniform(0, 10, (3, 120_000))  # three chunks of 50 000
+    path = tmp_path / "ok.laz"
+    las.write(path)
+    assert len(read_las(path)) == 120_000  # the walk over every chunk accepts a good file
+    good = path.read_bytes()
+    start = read_las_header(path)["offset_to_points"] + 8  # the first chunk
+    record = header.point_format.size
+    bad = bytearray(good)
+    bad[start + record + 4 : start + record + 8] = struct.pack("<I", 2**31)  # first layer
+    (tmp_path / "bad.laz").write_bytes(bytes(bad))
+    with pytest.raises(FileFormatError, match="chunk 0 declares layers"):
+        read_las(tmp_path / "bad.laz")
+    (tmp_path / "cut.laz").write_bytes(good[: start + record + 6])
+    with pytest.raises(FileFormatError):
+        read_las(tmp_path / "cut.laz")

@@ -306,8 +306,9 @@ def _native(a: NDArray[Any]) -> NDArray[Any]:
 
 def _stack3(cols: Sequence[NDArray[Any]], dtype: Any) -> NDArray[Any]:
     out = np.empty((len(cols[0]), 3), dtype=dtype)
-    for j, c in enumerate(cols):
-        out[:, j] = c
+    with np.errstate(invalid="ignore"):  # a signalling NaN in the file: the checks name it
+        for j, c in enumerate(cols):
+            out[:, j] = c
     return out
 
 

@@ -257,6 +257,50 @@ def _check_chunk_table(
             f"the LAZ chunk table (version {version}, {n_chunks} chunks) does not match "
             f"{count} points in chunks of {chunk_size}; the file is corrupt",
         )
+    layers = _layer_count(laszip)
+    if layers:
+        (record_length,) = struct.unpack_from("<H", head, 105)
+        _check_layers(f, source, offset + 8, table, n_chunks, record_length, layers)
+
+
+#: Layers of each LASzip 1.4 item type in a layered chunk (BYTE14: one per extra byte).
+_LAYERS = {10: 9, 11: 1, 12: 2, 13: 1}
+
+
+def _layer_count(laszip: bytes) -> int:
+    """Layers per chunk of a layered (point formats 6-10) LAZ, 0 for other compressors."""
+    compressor, n_items = struct.unpack_from("<H", laszip, 0)[0], 0
+    if compressor != 3 or len(laszip) < 34:
+        return 0
+    (n_items,) = struct.unpack_from("<H", laszip, 32)
+    total = 0
+    for k in range(min(n_items, (len(laszip) - 34) // 6)):
+        kind, item_size, _ = struct.unpack_from("<HHH", laszip, 34 + 6 * k)
+        total += item_size if kind == 14 else _LAYERS.get(kind, 0)
+    return total
+
+
+def _check_layers(
+    f: Any, source: str, start: int, end: int, n_chunks: int, record_length: int, layers: int
+) -> None:
+    """Walk the layered chunks (a raw first point, the point count, one size per layer,
+    the layers): a corrupt layer size would make the decoder allocate that many bytes
+    (gigabytes from one flipped byte of a small file) before it fails."""
+    pos = start
+    for k in range(n_chunks):
+        f.seek(pos + record_length)
+        raw = f.read(4 + 4 * layers)
+        if len(raw) < 4 + 4 * layers or pos + record_length + len(raw) > end:
+            raise _fail(source, f"LAZ chunk {k} runs past the compressed data; it is truncated")
+        sizes = struct.unpack_from(f"<{layers}I", raw, 4)
+        pos += record_length + len(raw) + sum(sizes)
+        if pos > end:
+            raise _fail(
+                source,
+                f"LAZ chunk {k} declares layers of {sum(sizes)} bytes, more than the "
+                f"{end - (pos - sum(sizes))} bytes left before the chunk table; the file is "
+                "corrupt",
+            )
 
 
 def _check_memory(source: str, header: Mapping[str, Any]) -> None:

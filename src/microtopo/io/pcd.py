@@ -471,8 +471,9 @@ def read_pcd(path: str | os.PathLike[str], *, label_column: LabelColumn = None) 
                 names.append(f"{f.name}_{k}")
                 cols.append(np.ascontiguousarray(values[:, k]))
     roles = assign_roles(names, label_column=label_column, what="PCD fields", source=source)
-    xyz = np.stack([cols[i] for i in roles.xyz], axis=1) if len(cols) else np.zeros((0, 3))
-    finite = np.isfinite(xyz.astype(np.float64)).all(axis=1)
+    with np.errstate(invalid="ignore"):  # signalling NaNs (missing points) are dropped here
+        xyz = np.stack([cols[i] for i in roles.xyz], axis=1) if len(cols) else np.zeros((0, 3))
+        finite = np.isfinite(xyz).all(axis=1)
     dropped = int((~finite).sum())
     if dropped:
         cols = [c[finite] for c in cols]
