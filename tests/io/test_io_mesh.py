@@ -269,3 +269,16 @@ def test_stl_bad_input(tmp_path: Path, data: bytes, match: str) -> None:
     path.write_bytes(data)
     with pytest.raises(FileFormatError, match=match):
         read_stl(path)
+
+
+def test_binary_stl_with_more_triangles_than_declared_warns(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    tri = np.random.default_rng(0).random((10, 12)).astype("<f4")
+    body = b"".join(t.tobytes() + b"\0\0" for t in tri)
+    path = tmp_path / "extra.stl"
+    path.write_bytes(b"\0" * 80 + struct.pack("<I", 9) + body)  # declares 9 of 10
+    with caplog.at_level("WARNING", logger="microtopo"):
+        mesh = read_stl(path)
+    assert mesh.faces is not None and len(mesh.faces) == 9
+    assert "50 bytes (1 triangles) follow the 9 triangles" in caplog.text

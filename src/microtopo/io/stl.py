@@ -13,6 +13,7 @@ writers start their 80-byte header with it): a file whose size is exactly
 
 from __future__ import annotations
 
+import logging
 import os
 import re
 from typing import Any
@@ -25,6 +26,8 @@ from ..types import PointCloud
 from ._common import LabelColumn, check_readable
 
 __all__ = ["read_stl"]
+
+log = logging.getLogger("microtopo")
 
 _RECORD = np.dtype([("normal", "<f4", (3,)), ("corners", "<f4", (9,)), ("attr", "<u2")])
 _VERTEX = re.compile(rb"vertex[ \t]+(\S+)[ \t]+(\S+)[ \t]+(\S+)", re.IGNORECASE)
@@ -43,6 +46,15 @@ def _corners_binary(data: bytes, source: str) -> NDArray[np.float32]:
             source,
             f"the binary STL header declares {n} triangles ({need} bytes) but the file has "
             f"only {len(data)} bytes; it is truncated",
+        )
+    if len(data) > need:
+        log.warning(
+            "%s: %d bytes (%.4g triangles) follow the %d triangles the header declares; "
+            "they are not read - is the count right?",
+            source,
+            len(data) - need,
+            (len(data) - need) / 50,
+            n,
         )
     rec = np.frombuffer(data, dtype=_RECORD, count=n, offset=84)
     return rec["corners"].reshape(-1, 3)
