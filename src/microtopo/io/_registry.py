@@ -17,6 +17,7 @@ from __future__ import annotations
 import importlib
 import os
 from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
@@ -283,17 +284,12 @@ def read_points(
     fmt = get_format(format) if format is not None else format_for_path(p)
     reader = fmt.get_reader()
     check_read_memory(p, fmt.name)
-    try:
+    memory = (
+        f"not enough memory to read {p} ({p.stat().st_size / 2**20:.0f} MiB on disk); "
+        "use a machine with more memory or subsample the file first"
+    )
+    with _errors_as_microtopo("read", p, memory):
         return reader(p, label_column=label_column)
-    except MicrotopoError:
-        raise
-    except MemoryError as exc:
-        raise ResourceError(
-            f"not enough memory to read {p} ({p.stat().st_size / 2**20:.0f} MiB on disk); "
-            "use a machine with more memory or subsample the file first"
-        ) from exc
-    except OSError as exc:
-        raise io_error("read", p, exc) from exc
 
 
 def iter_points(
@@ -355,7 +351,10 @@ def iter_points(
 def _iterate(
     p: Path, fmt: PointFormat, chunk_size: int, label_column: LabelColumn
 ) -> Iterator[PointCloud]:
-    try:
+    memory = (
+        f"not enough memory to read {p} in chunks of {chunk_size} points; use a smaller chunk_size"
+    )
+    with _errors_as_microtopo("read", p, memory):
         chunks = fmt.get_chunk_reader()
         if chunks is not None:
             yield from chunks(p, chunk_size=chunk_size, label_column=label_column)
@@ -365,15 +364,24 @@ def _iterate(
             yield cloud.subset(np.arange(0))
         for start in range(0, len(cloud), chunk_size):
             yield cloud.subset(np.arange(start, min(start + chunk_size, len(cloud))))
+
+
+@contextmanager
+def _errors_as_microtopo(
+    action: str, path: str | os.PathLike[str], memory: str | None = None
+) -> Iterator[None]:
+    """Let MicrotopoErrors through; an OSError becomes a one-line MicrotopoIOError, a
+    MemoryError the ResourceError ``memory`` (when given)."""
+    try:
+        yield
     except MicrotopoError:
         raise
     except MemoryError as exc:
-        raise ResourceError(
-            f"not enough memory to read {p} in chunks of {chunk_size} points; use a smaller "
-            "chunk_size"
-        ) from exc
+        if memory is None:
+            raise
+        raise ResourceError(memory) from exc
     except OSError as exc:
-        raise io_error("read", p, exc) from exc
+        raise io_error(action, path, exc) from exc
 
 
 def write_points(
@@ -420,12 +428,8 @@ def write_points(
     """
     fmt = get_format(format) if format is not None else format_for_path(path, writing=True)
     writer = fmt.get_writer()
-    try:
+    with _errors_as_microtopo("write", path):
         return writer(path, cloud, fields=fields, overwrite=overwrite)
-    except MicrotopoError:
-        raise
-    except OSError as exc:
-        raise io_error("write", path, exc) from exc
 
 
 register_format(

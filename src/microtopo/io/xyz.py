@@ -15,7 +15,7 @@ import os
 import re
 import warnings
 import zlib
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -218,29 +218,37 @@ def _diagnose(path: Path, lay: _Layout, source: str, detail: str) -> FileFormatE
 
 def _find_bad_line(path: Path, lay: _Layout, source: str, detail: str) -> FileFormatError:
     with _open_text(path) as f:
-        for lineno, raw in enumerate(f, start=1):
-            if lineno < lay.first_line:
-                continue
-            content = _strip_comment(raw)
-            if not content:
-                continue
-            tokens = _split(content, lay.delimiter)
-            if len(tokens) != lay.ncols:
+        found = _bad_line(enumerate(f, start=1), lay, source)
+    return found or _fail(source, f"could not parse the data: {detail}")
+
+
+def _bad_line(
+    numbered: Iterable[tuple[int, str]], lay: _Layout, source: str
+) -> FileFormatError | None:
+    """The error for the first data line (of ``(line number, text)``) that is not ``ncols``
+    numbers, or None."""
+    for lineno, raw in numbered:
+        if lineno < lay.first_line:
+            continue
+        content = _strip_comment(raw)
+        if not content:
+            continue
+        tokens = _split(content, lay.delimiter)
+        if len(tokens) != lay.ncols:
+            return _fail(
+                source,
+                f"line {lineno} has {len(tokens)} values but line {lay.first_line} has "
+                f"{lay.ncols}; every line must have the same number of columns",
+            )
+        for j, tok in enumerate(tokens):
+            if not _is_number(tok):
+                hint = ""
+                if lay.delimiter == ";" and re.fullmatch(r"[+-]?\d*,\d+", tok):
+                    hint = " (decimal commas are not supported; use points)"
                 return _fail(
-                    source,
-                    f"line {lineno} has {len(tokens)} values but line {lay.first_line} has "
-                    f"{lay.ncols}; every line must have the same number of columns",
+                    source, f"line {lineno}, column {j + 1}: {tok[:40]!r} is not a number{hint}"
                 )
-            for j, tok in enumerate(tokens):
-                if not _is_number(tok):
-                    hint = ""
-                    if lay.delimiter == ";" and re.fullmatch(r"[+-]?\d*,\d+", tok):
-                        hint = " (decimal commas are not supported; use points)"
-                    return _fail(
-                        source,
-                        f"line {lineno}, column {j + 1}: {tok[:40]!r} is not a number{hint}",
-                    )
-    return _fail(source, f"could not parse the data: {detail}")
+    return None
 
 
 def _loadtxt(path: Path, lay: _Layout, source: str) -> NDArray[np.float64]:
@@ -451,28 +459,8 @@ def _parse_lines(lines: list[str], lay: _Layout, source: str, first: int) -> NDA
             return data if data.shape[0] else np.zeros((0, lay.ncols))
         except (ValueError, TypeError, OverflowError) as exc:
             last = exc
-    for k, raw in enumerate(lines):
-        content = _strip_comment(raw)
-        if not content:
-            continue
-        tokens = _split(content, lay.delimiter)
-        if len(tokens) != lay.ncols:
-            return _raise(
-                source,
-                f"line {first + k} has {len(tokens)} values but line "
-                f"{lay.first_line} has {lay.ncols}; every line must have the same "
-                "number of columns",
-            )
-        for j, tok in enumerate(tokens):
-            if not _is_number(tok):
-                return _raise(
-                    source, f"line {first + k}, column {j + 1}: {tok[:40]!r} is not a number"
-                )
-    return _raise(source, f"could not parse the data: {last}")
-
-
-def _raise(source: str, message: str) -> NDArray[np.float64]:
-    raise _fail(source, message)
+    found = _bad_line(((first + k, raw) for k, raw in enumerate(lines)), lay, source)
+    raise found or _fail(source, f"could not parse the data: {last}")
 
 
 def iter_xyz(

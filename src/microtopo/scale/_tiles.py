@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from ..errors import InputError
 from ..topography import _kernels as tk
 from ..topography._gaussian import EXACT_TRUNCATE, filter_into
-from ..topography._maps import enhance_maps
+from ..topography._maps import DERIVED_MAPS, MAP_DTYPE, enhance_maps
 
 __all__ = [
     "CHAIN_MAPS",
@@ -43,17 +43,8 @@ __all__ = [
     "tiles",
 ]
 
-#: The float32 maps a tile computation produces, in this order.
-CHAIN_MAPS: tuple[str, ...] = (
-    "smoothed",
-    "topography",
-    "valleys_smoothed",
-    "peaks_smoothed",
-    "valleys",
-    "peaks",
-    "coverage",
-)
-MAP_DTYPE = np.float32
+#: The float32 maps a tile computation produces, in this order: those of extract.
+CHAIN_MAPS: tuple[str, ...] = DERIVED_MAPS
 
 
 def kernel_radius(sigma_px: float) -> int:

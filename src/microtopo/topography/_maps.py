@@ -47,6 +47,18 @@ SPACING_SOURCES = {
 
 #: Storage type of the derived maps (computation is in float64).
 MAP_DTYPE = np.float32
+#: The maps an extraction derives from the depth map (stored as MAP_DTYPE); those that
+#: depend on sigma, so also the stacks of a multi-scale extraction, the maps a patch
+#: mosaic assembles and the maps an out-of-core tile computes.
+DERIVED_MAPS: tuple[str, ...] = (
+    "smoothed",
+    "topography",
+    "valleys",
+    "peaks",
+    "valleys_smoothed",
+    "peaks_smoothed",
+    "coverage",
+)
 
 #: The float maps of a :class:`TopographyMaps`, in the order they are written.
 MAP_NAMES: tuple[str, ...] = (

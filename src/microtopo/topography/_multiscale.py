@@ -46,6 +46,7 @@ from ..types import GridSpec, Plane, PointCloud, Raster, as_cloud
 from ._gaussian import RECURSIVE_MIN_SIGMA, GaussianMethod, filter_into
 from ._kernels import INDICATOR
 from ._maps import (
+    DERIVED_MAPS,
     LOG_FLOOR_FRACTION,
     MAP_DTYPE,
     MIN_COVERAGE,
@@ -67,15 +68,7 @@ __all__ = ["DEFAULT_WINDOWS_PX", "SCALE_MAPS", "MultiScaleMaps", "multiscale"]
 #: Default scales: the paper's W = 62 px times 2^k, k = -2..1 (sigma = W / 6).
 DEFAULT_WINDOWS_PX: tuple[float, ...] = (15.5, 31.0, 62.0, 124.0)
 #: The maps that depend on the scale, stacked as (scales, rows, cols) float32.
-SCALE_MAPS: tuple[str, ...] = (
-    "smoothed",
-    "topography",
-    "valleys",
-    "peaks",
-    "valleys_smoothed",
-    "peaks_smoothed",
-    "coverage",
-)
+SCALE_MAPS: tuple[str, ...] = DERIVED_MAPS
 #: The cascade pads the grid by this many sigmas of the largest scale.
 CASCADE_PAD_SIGMAS = 4.0
 #: Bytes per pixel and extra scale (seven float32 maps).

@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
 from ..types import LABEL_NONE, GridSpec, PointCloud, Raster, as_cloud
-from ._maps import MAP_DTYPE, MIN_COVERAGE, SPACING_SOURCES, TopographyMaps, extract
+from ._maps import DERIVED_MAPS, MAP_DTYPE, MIN_COVERAGE, SPACING_SOURCES, TopographyMaps, extract
 
 if TYPE_CHECKING:
     from ..geometry import PatchMosaic, Support
@@ -39,16 +39,6 @@ if TYPE_CHECKING:
 log = logging.getLogger("microtopo")
 
 __all__ = ["PatchMaps", "extract_patches"]
-
-_MOSAIC_MAPS = (
-    "smoothed",
-    "topography",
-    "valleys_smoothed",
-    "peaks_smoothed",
-    "valleys",
-    "peaks",
-    "coverage",
-)
 
 
 @dataclass(frozen=True, eq=False)
@@ -344,7 +334,7 @@ def _mosaic(
 ) -> dict[str, Any]:
     """The mosaic arrays (maps, depth, count, rgb, labels, patch_id, pixel_of_point)."""
     shape = grid.shape
-    out: dict[str, Any] = {name: np.full(shape, np.nan, dtype=MAP_DTYPE) for name in _MOSAIC_MAPS}
+    out: dict[str, Any] = {name: np.full(shape, np.nan, dtype=MAP_DTYPE) for name in DERIVED_MAPS}
     out["depth"] = np.full(shape, np.nan)
     out["count"] = np.zeros(shape, dtype=np.int32)
     out["patch_id"] = np.full(shape, -1, dtype=np.int32)
@@ -356,7 +346,7 @@ def _mosaic(
     for p, (m, idx, (r0, c0)) in enumerate(zip(maps, parts, offsets, strict=True)):
         r, c = m.grid.shape
         win = (slice(r0, r0 + r), slice(c0, c0 + c))
-        for name in _MOSAIC_MAPS:
+        for name in DERIVED_MAPS:
             out[name][win] = getattr(m, name)
         out["depth"][win] = m.depth
         out["count"][win] = m.count
@@ -386,5 +376,5 @@ def _view(whole: TopographyMaps, m: TopographyMaps, offset: tuple[int, int]) -> 
         rgb=None if big.rgb is None else big.rgb[win],
         labels=None if big.labels is None else big.labels[win],
     )
-    arrays = {name: getattr(whole, name)[win] for name in _MOSAIC_MAPS}
+    arrays = {name: getattr(whole, name)[win] for name in DERIVED_MAPS}
     return dataclasses.replace(m, raster=raster, **arrays)
