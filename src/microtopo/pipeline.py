@@ -104,7 +104,7 @@ def extract_to_folder(
     See ``DESIGN.md``, "Scale".
     """
     from .io import read_points
-    from .io.maps import POINTS_FORMATS, write_maps
+    from .io.maps import check_points_format, write_maps
     from .topography import extract
 
     check_output_dir(outdir, overwrite=overwrite)
@@ -140,12 +140,7 @@ def extract_to_folder(
             units=units,
             extra_metadata=extra_metadata,
         )
-    if points_format not in POINTS_FORMATS:
-        from .errors import InputError
-
-        raise InputError(
-            f"points_format must be one of {', '.join(POINTS_FORMATS)}, got {points_format!r}"
-        )
+    check_points_format(points_format)  # before the work
     progress = Progress(7, quiet=quiet)
     t0 = time.perf_counter()
     if isinstance(source, PointCloud):

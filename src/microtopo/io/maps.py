@@ -82,25 +82,17 @@ def write_maps(
     >>> sorted(p.name for p in out.glob("*.tif"))[:3]
     ['count.tif', 'coverage.tif', 'depth.tif']
     """
-    from ..errors import InputError
     from ..topography import MAP_NAMES
-    from ..viz import render, render_map, write_png
+    from ..viz import render_map, write_png
     from .geotiff import georeferencing
 
-    if points_format not in POINTS_FORMATS:
-        raise InputError(
-            f"points_format must be one of {', '.join(POINTS_FORMATS)}, got {points_format!r}"
-        )
+    check_points_format(points_format)
     geo: dict[str, Any] | None = None
     tags: list[Any] = []
     curved = maps.raster.support is not None
     if crs is not None and not curved:
         geo, tags = georeferencing(maps.plane, maps.grid, crs)
-    grid_desc = {
-        "grid": maps.grid.to_dict(),
-        "plane": maps.plane.to_dict(),
-        "units": maps.units or "unknown",
-    }
+    grid_desc = grid_description(maps)
     with atomic_output_dir(outdir, overwrite=overwrite) as tmp:
         files: list[str] = []
         for name in TIFF_MAPS:
@@ -115,23 +107,7 @@ def write_maps(
             files += [f"{name}.tif", f"{name}.png"]
         arrays: dict[str, NDArray[Any]] = {n: maps.map(n) for n in MAP_NAMES}
         arrays["count"] = maps.count
-        if maps.raster.rgb is not None:
-            arrays["rgb"] = maps.raster.rgb
-            alpha = np.where(maps.count > 0, 255, 0).astype(np.uint8)
-            write_png(tmp / "color.png", np.dstack([maps.raster.rgb, alpha]))
-            files.append("color.png")
-        if maps.raster.labels is not None:
-            labels = maps.raster.labels
-            arrays["labels"] = labels
-            write_tiff(
-                tmp / "labels.tif",
-                labels,
-                description={"map": "labels", **grid_desc},
-                extratags=tags,
-            )
-            shown = np.where(labels >= 0, labels.astype(float), np.nan)
-            write_png(tmp / "labels.png", render(shown, cmap="viridis", limits=(0, 1)))
-            files += ["labels.tif", "labels.png"]
+        files += write_colour_and_labels(tmp, maps.raster, arrays, grid_desc, tags)
         more = dict(extra_maps or {})
         if curved:
             more["area_scale"], more["length_scale"] = maps.raster.distortion()
@@ -172,3 +148,52 @@ def write_maps(
         (tmp / "metadata.json").write_text(json.dumps(meta, indent=2) + "\n")
     log.info("wrote %d files to %s", len(files) + 1, outdir)
     return Path(outdir)
+
+
+def check_points_format(points_format: str) -> None:
+    """Refuse a ``points.<format>`` that :func:`write_maps` cannot write."""
+    from ..errors import InputError
+
+    if points_format not in POINTS_FORMATS:
+        raise InputError(
+            f"points_format must be one of {', '.join(POINTS_FORMATS)}, got {points_format!r}"
+        )
+
+
+def grid_description(maps: Any) -> dict[str, Any]:
+    """The grid, plane and unit every TIFF's description carries."""
+    return {
+        "grid": maps.grid.to_dict(),
+        "plane": maps.plane.to_dict(),
+        "units": maps.units or "unknown",
+    }
+
+
+def write_colour_and_labels(
+    tmp: Path,
+    raster: Any,
+    arrays: dict[str, NDArray[Any]],
+    grid_desc: Mapping[str, Any],
+    tags: list[Any],
+) -> list[str]:
+    """``color.png`` (mean colour, transparent without data) and ``labels.tif`` /
+    ``labels.png`` of ``raster`` where it has them, adding ``rgb`` / ``labels`` to
+    ``arrays`` (``maps.npz``); returns the files written."""
+    from ..viz import render, write_png
+
+    files: list[str] = []
+    if raster.rgb is not None:
+        arrays["rgb"] = raster.rgb
+        alpha = np.where(raster.count > 0, 255, 0).astype(np.uint8)
+        write_png(tmp / "color.png", np.dstack([raster.rgb, alpha]))
+        files.append("color.png")
+    if raster.labels is not None:
+        labels = raster.labels
+        arrays["labels"] = labels
+        write_tiff(
+            tmp / "labels.tif", labels, description={"map": "labels", **grid_desc}, extratags=tags
+        )
+        shown = np.where(labels >= 0, labels.astype(float), np.nan)
+        write_png(tmp / "labels.png", render(shown, cmap="viridis", limits=(0, 1)))
+        files += ["labels.tif", "labels.png"]
+    return files

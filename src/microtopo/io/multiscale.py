@@ -110,20 +110,12 @@ def write_multiscale(
     >>> sorted(p.name for p in out.glob("valleys*"))
     ['valleys.tif', 'valleys_s0.png', 'valleys_s1.png']
     """
-    from ..errors import InputError
     from ..topography import SCALE_MAPS
-    from ..viz import render, render_map, write_png
-    from .maps import POINTS_FORMATS
+    from ..viz import render_map, write_png
+    from .maps import check_points_format, grid_description, write_colour_and_labels
 
-    if points_format not in POINTS_FORMATS:
-        raise InputError(
-            f"points_format must be one of {', '.join(POINTS_FORMATS)}, got {points_format!r}"
-        )
-    grid_desc = {
-        "grid": maps.grid.to_dict(),
-        "plane": maps.plane.to_dict(),
-        "units": maps.units or "unknown",
-    }
+    check_points_format(points_format)
+    grid_desc = grid_description(maps)
     with atomic_output_dir(outdir, overwrite=overwrite) as tmp:
         files: list[str] = []
         for name in ("depth", "count"):
@@ -142,19 +134,7 @@ def write_multiscale(
         arrays: dict[str, NDArray[Any]] = {n: maps.map(n) for n in SCALE_MAPS}
         arrays.update(depth=maps.depth, count=maps.count, sigmas=np.asarray(maps.sigmas))
         raster = maps.raster
-        if raster.rgb is not None:
-            arrays["rgb"] = raster.rgb
-            alpha = np.where(maps.count > 0, 255, 0).astype(np.uint8)
-            write_png(tmp / "color.png", np.dstack([raster.rgb, alpha]))
-            files.append("color.png")
-        if raster.labels is not None:
-            arrays["labels"] = raster.labels
-            write_tiff(
-                tmp / "labels.tif", raster.labels, description={"map": "labels", **grid_desc}
-            )
-            shown = np.where(raster.labels >= 0, raster.labels.astype(float), np.nan)
-            write_png(tmp / "labels.png", render(shown, cmap="viridis", limits=(0, 1)))
-            files += ["labels.tif", "labels.png"]
+        files += write_colour_and_labels(tmp, raster, arrays, grid_desc, [])
         if raster.support is not None:
             area, length = raster.distortion()
             for name, values in (("area_scale", area), ("length_scale", length)):
