@@ -95,20 +95,25 @@ def block_counts(mask, origins, size, out):
         out[b] = n
 
 
+@jit()
+def _finite_sum(values, r0, c0, size):
+    """Number and sum of the finite values of the block at ``(r0, c0)``."""
+    n = 0
+    total = 0.0
+    for r in range(r0, r0 + size):
+        for c in range(c0, c0 + size):
+            v = values[r, c]
+            if math.isfinite(v):
+                total += v
+                n += 1
+    return n, total
+
+
 @jit(parallel=True)
 def block_finite(values, origins, size, counts, means):
     """Number and mean of the finite values of every block (mean NaN if there are none)."""
     for b in prange(origins.shape[0]):
-        r0 = origins[b, 0]
-        c0 = origins[b, 1]
-        n = 0
-        total = 0.0
-        for r in range(r0, r0 + size):
-            for c in range(c0, c0 + size):
-                v = values[r, c]
-                if math.isfinite(v):
-                    total += v
-                    n += 1
+        n, total = _finite_sum(values, origins[b, 0], origins[b, 1], size)
         counts[b] = n
         means[b] = total / n if n > 0 else np.nan
 
@@ -204,14 +209,7 @@ def areal_parameters(values, origins, size, out):
     for b in prange(origins.shape[0]):
         r0 = origins[b, 0]
         c0 = origins[b, 1]
-        n = 0
-        total = 0.0
-        for r in range(r0, r0 + size):
-            for c in range(c0, c0 + size):
-                v = values[r, c]
-                if math.isfinite(v):
-                    total += v
-                    n += 1
+        n, total = _finite_sum(values, r0, c0, size)
         if n == 0:
             for k in range(7):
                 out[b, k] = np.nan

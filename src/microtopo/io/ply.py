@@ -492,6 +492,19 @@ def _scan_variable(buf: NDArray[np.uint8], start: int, el: PlyElement, bo: str, 
     return end
 
 
+def _check_list_element_fits(el: PlyElement, available: int, source: str, where: str) -> None:
+    """Refuse an element with lists whose items, each at least its scalars and list counts,
+    cannot fit in the ``available`` bytes (``where``: the place named in the message)."""
+    min_item = sum(np.dtype(p.count_dtype or p.dtype).itemsize for p in el.properties)
+    if el.count * min_item > available:
+        raise _fail(
+            source,
+            f"header declares {el.count} {el.name!r} items (at least {el.count * min_item} "
+            f"bytes){where} but only {max(available, 0)} bytes follow; the file is truncated "
+            "or its header is wrong",
+        )
+
+
 def _skip_binary_element(
     path: Path, el: PlyElement, offset: int, file_size: int, bo: str, source: str
 ) -> int:
@@ -508,14 +521,7 @@ def _skip_binary_element(
         return offset + nbytes
     if el.count == 0:
         return offset
-    min_item = sum(np.dtype(p.count_dtype or p.dtype).itemsize for p in el.properties)
-    if el.count * min_item > available:
-        raise _fail(
-            source,
-            f"header declares {el.count} {el.name!r} items (at least {el.count * min_item} "
-            f"bytes) before the vertex data but only {max(available, 0)} bytes follow; the "
-            "file is truncated or its header is wrong",
-        )
+    _check_list_element_fits(el, available, source, " before the vertex data")
     buf = np.memmap(path, dtype=np.uint8, mode="r")
     try:
         arr = buf.view(np.ndarray)
@@ -760,14 +766,7 @@ def _binary_polygons(
         offset = _skip_binary_element(path, el, offset, file_size, bo, source)
     if face.count == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    min_item = sum(np.dtype(p.count_dtype or p.dtype).itemsize for p in face.properties)
-    if face.count * min_item > file_size - offset:
-        raise _fail(
-            source,
-            f"header declares {face.count} {face.name!r} items (at least "
-            f"{face.count * min_item} bytes) but only {max(file_size - offset, 0)} bytes "
-            "follow; the file is truncated or its header is wrong",
-        )
+    _check_list_element_fits(face, file_size - offset, source, "")
     buf = np.memmap(path, dtype=np.uint8, mode="r")
     try:
         arr = buf.view(np.ndarray)
