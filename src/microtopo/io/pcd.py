@@ -92,11 +92,6 @@ class PcdHeader:
     data: str
     body_offset: int
 
-    @property
-    def point_size(self) -> int:
-        """Bytes per point in binary data."""
-        return sum(f.size * f.count for f in self.fields)
-
     def dtype(self) -> np.dtype[Any]:
         """Structured dtype of one point (padding fields get unique names)."""
         names, formats = [], []
