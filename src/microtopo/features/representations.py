@@ -235,8 +235,9 @@ def representation(maps: TopographyMaps | MultiScaleMaps, name: str = "etm") -> 
         The result of :func:`microtopo.extract` (or of :func:`microtopo.multiscale`).
     name : {"color", "depth", "dgm", "etm", "etm_valleys", "etm_peaks", "topography", \
 "etm_ms"}
-        ``etm_ms`` of single-scale maps runs :func:`microtopo.multiscale` on their raster
-        at :data:`MULTISCALE_FACTORS` x their sigma (same log floor and coverage rule);
+        ``etm_ms`` of single-scale maps runs :func:`microtopo.multiscale` on them at
+        :data:`MULTISCALE_FACTORS` x their sigma (same log floor and coverage rule; the
+        factor-1 scale is the maps themselves);
         of multi-scale maps it takes their first four scales' ETM as they are.
 
     Returns
@@ -260,8 +261,8 @@ def representation(maps: TopographyMaps | MultiScaleMaps, name: str = "etm") -> 
     from ..topography import TopographyMaps, multiscale
 
     if name == "etm_ms" and isinstance(maps, TopographyMaps):
-        maps = multiscale(
-            maps.raster,
+        maps = multiscale(  # reuses the maps themselves for the factor-1 scale
+            maps,
             sigmas=[f * maps.sigma for f in MULTISCALE_FACTORS],
             log_floor=maps.log_floor,
             min_coverage=maps.min_coverage,

@@ -259,7 +259,7 @@ def _method(sigma_px: float, gaussian_method: str) -> str:
 
 
 def multiscale(
-    source: PointCloud | ArrayLike | Raster,
+    source: PointCloud | ArrayLike | Raster | TopographyMaps,
     *,
     sigmas: Sequence[float] | None = None,
     windows: Sequence[float] | None = None,
@@ -280,10 +280,12 @@ def multiscale(
 
     Parameters
     ----------
-    source : PointCloud, ndarray of shape (P, 3), or Raster
+    source : PointCloud, ndarray of shape (P, 3), Raster or TopographyMaps
         A cloud is taken through the stages of :func:`~microtopo.extract` (support,
         spacing, rasterization; the options below as there); a :class:`~microtopo.Raster`
-        is used as it is.
+        is used as it is; of a :class:`~microtopo.TopographyMaps` the raster is used and
+        its maps are taken as they are for the scale of its sigma (when its Gaussian
+        method, log floor and coverage rule are those of that scale here).
     sigmas : sequence of float, optional
         Standard deviations in cloud units (sorted increasing in the result).
     windows : sequence of float, optional
@@ -317,7 +319,11 @@ min_coverage, progress, mesh_mode
     if not 0.0 <= min_coverage <= 1.0:
         raise InputError(f"min_coverage must be within [0, 1], got {min_coverage}")
     first: TopographyMaps | None = None
-    if isinstance(source, Raster):
+    if isinstance(source, TopographyMaps):
+        first, raster = source, source.raster
+        resolution_source, units, src = source.resolution_source, source.units, source.source
+        sig = _scales_px(sigmas, windows, raster.grid.resolution)
+    elif isinstance(source, Raster):
         raster = source
         resolution_source, units, src = "given", None, None
         sig = _scales_px(sigmas, windows, raster.grid.resolution)
@@ -362,7 +368,7 @@ min_coverage, progress, mesh_mode
                 "pixels; use sigmas below the size of the scan"
             )
     floor = LOG_FLOOR_FRACTION * res if log_floor is None else float(log_floor)
-    if first is not None:
+    if first is not None and log_floor is None:
         floor = first.log_floor
     if not (math.isfinite(floor) and floor > 0):
         raise InputError(f"log_floor must be a finite number > 0, got {log_floor}")
@@ -393,16 +399,17 @@ min_coverage, progress, mesh_mode
         )  # fmt: skip
 
     t = time.perf_counter()
-    start = 0
-    if first is not None:
+    reused = _scale_of(first, sig, methods, floor, min_coverage)
+    if first is not None and reused >= 0:
         for name in SCALE_MAPS:
-            stacks[name][0] = getattr(first, name)
-        start = 1
-        del first
+            stacks[name][reused] = getattr(first, name)
+    del first
     if cascade:
-        _cascade(raster, sig, gaussian_method, stacks, finish, start, step)
+        _cascade(raster, sig, gaussian_method, stacks, finish, reused, step)
     else:
-        for k in range(start, k_scales):
+        for k in range(k_scales):
+            if k == reused:
+                continue
             step(f"scale {k + 1} of {k_scales} (W = {WINDOW_SIGMAS * sig[k]:.3g} px)")
             scratch = stacks["valleys"][k]  # written last (see enhance_maps)
             filter_into(count, sig[k], methods[k], stacks["coverage"][k], scratch, INDICATOR)
@@ -431,6 +438,28 @@ min_coverage, progress, mesh_mode
     )
 
 
+def _scale_of(
+    maps: TopographyMaps | None,
+    sig: list[float],
+    methods: list[str],
+    floor: float,
+    min_coverage: float,
+) -> int:
+    """The index of the scale that ``maps`` already is (same sigma, Gaussian method, log
+    floor and coverage rule), or -1."""
+    if maps is None:
+        return -1
+    for k, (s, method) in enumerate(zip(sig, methods, strict=True)):
+        if (
+            math.isclose(s, maps.sigma_px, rel_tol=1e-9)
+            and method == maps.gaussian_method
+            and floor == maps.log_floor
+            and min_coverage == maps.min_coverage
+        ):
+            return k
+    return -1
+
+
 def _check_memory(grid: GridSpec, k_scales: int, cascade: bool, sigma_max_px: float) -> None:
     from ..raster import available_memory
     from ..raster._rasterize import _human
@@ -454,7 +483,7 @@ def _cascade(
     gaussian_method: str,
     stacks: dict[str, NDArray[np.float32]],
     finish: Callable[[int], None],
-    start: int,
+    reused: int,
     step: Callable[[str], None],
 ) -> None:
     """G*(D M) and G*M scale after scale, on a padded float64 grid (module docstring)."""
@@ -474,8 +503,8 @@ def _cascade(
             filter_into(arr, step_sigma, method, tmp, scratch)
             arr[...] = tmp
         previous = s
-        if k < start:
-            continue  # the first scale came from extract
+        if k == reused:
+            continue  # that scale came from extract
         step(f"scale {k + 1} of {len(sig)} (W = {WINDOW_SIGMAS * s:.3g} px, cascade)")
         stacks["coverage"][k] = weight[inner]
         stacks["valleys_smoothed"][k] = numer[inner]
