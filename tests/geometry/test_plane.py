@@ -44,6 +44,35 @@ def test_far_from_origin_keeps_precision():
     assert np.allclose(far.origin - [1e6, -2e6, 1e6], near.origin, atol=1e-6)
 
 
+def _reference_plane(xyz: np.ndarray) -> tuple[np.ndarray, float]:
+    """Two-pass centred fit in long double: the normal and the rms of the residuals."""
+    pts = xyz.astype(np.longdouble)
+    d = pts - pts.mean(axis=0)
+    cov = (d.T @ d / len(d)).astype(np.float64)
+    normal = np.linalg.eigh(cov)[1][:, 0]
+    r = d @ normal.astype(np.longdouble)
+    return normal, float(np.sqrt(np.mean(r * r)))
+
+
+@pytest.mark.parametrize("offset", [1e6, 1e7])
+@pytest.mark.parametrize("method", ["lstsq", "robust"])
+def test_georeferenced_offsets_match_a_long_double_reference(offset, method):
+    # 400 k points of a tilted 2 x 2 plane with 1e-6 noise at a UTM-northing-sized offset:
+    # the rms must not depend on the last bits of a covariance entry (issue 20)
+    rng = np.random.default_rng(7)
+    xy = rng.uniform(-1.0, 1.0, (400_000, 2))
+    xyz = np.c_[xy, 0.2 * xy[:, 0] - 0.1 * xy[:, 1] + 1e-6 * rng.standard_normal(len(xy))]
+    shift = np.array([offset, -2.0 * offset, 0.5 * offset])
+    far = xyz + shift
+    ref_normal, ref_rms = _reference_plane(far)
+    plane = fit_plane(far, method=method)
+    assert abs(float(plane.normal @ ref_normal)) == pytest.approx(1.0, abs=1e-12)
+    if method == "lstsq":
+        assert plane.rms == pytest.approx(ref_rms, rel=1e-6)
+    else:  # Tukey-weighted: the rms of the weighted inliers, as the same cloud at the origin
+        assert plane.rms == pytest.approx(fit_plane(far - shift, method=method).rms, rel=1e-4)
+
+
 def test_up_orients_the_normal():
     xyz = tilted()
     assert fit_plane(xyz).normal[2] > 0

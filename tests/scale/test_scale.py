@@ -110,7 +110,8 @@ def test_one_chunk_plane_is_fit_plane_exactly() -> None:
     a, b = plane_of(survey), microtopo.fit_plane(cloud)
     for name in ("origin", "e1", "e2", "normal"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
-    assert a.rms == b.rms
+    # streamed: the smallest eigenvalue of the merged moments; in memory: summed residuals
+    assert a.rms == pytest.approx(b.rms, rel=1e-9)
 
 
 @pytest.mark.parametrize("n", [5000, 250_000])

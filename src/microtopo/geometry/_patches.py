@@ -111,15 +111,14 @@ def _spread_deg(
     j = np.minimum((cells * (t - t.min()) / max(float(np.ptp(t)), 1e-300)).astype(int), cells - 1)
     cell = i * cells + j
     n = np.bincount(cell, minlength=cells * cells).astype(float)
-    mean = np.stack([np.bincount(cell, local[:, k], cells * cells) for k in range(3)], axis=1)
-    second = np.einsum("pi,pj->pij", local, local).reshape(-1, 9)
+    total = np.stack([np.bincount(cell, local[:, k], cells * cells) for k in range(3)], axis=1)
+    # two passes: the second moments about each cell's own mean, not E[d d^T] - E[d] E[d]^T
+    d = local - (total / np.maximum(n, 1.0)[:, None])[cell]
+    second = np.einsum("pi,pj->pij", d, d).reshape(-1, 9)
     moments = np.stack([np.bincount(cell, second[:, k], cells * cells) for k in range(9)], axis=1)
     full = n >= 10
     if full.any():
-        m1 = mean[full] / n[full, None]
-        cov = moments[full].reshape(-1, 3, 3) / n[full, None, None] - np.einsum(
-            "pi,pj->pij", m1, m1
-        )
+        cov = moments[full].reshape(-1, 3, 3) / n[full, None, None]
         normals = np.linalg.eigh(cov)[1][:, :, 0]
         tilt = max(tilt, float(np.arccos(np.clip(np.abs(normals[:, 2]), 0.0, 1.0)).max()))
     return float(np.degrees(tilt))

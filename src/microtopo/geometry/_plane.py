@@ -107,23 +107,41 @@ def _frame(
 def _moments(
     xyz: NDArray[np.float64], centre: NDArray[np.float64], normal: NDArray[np.float64], scale: float
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], float, int]:
-    """Weighted mean and covariance; returns (mean, cov, rms_residual, n_used)."""
+    """Weighted mean and covariance about ``centre``; returns (mean, cov, rms, n_used).
+
+    ``rms`` is summed from the residuals ``(x - mean) . normal`` themselves (a sum of small
+    positive terms), not read off the smallest eigenvalue of ``cov``: that eigenvalue is a
+    difference of entries of the order of the extent squared, so its last bits (and the
+    machine's summation order) would decide a thin plane's rms.
+    """
     w, m1, m2, wr2, n_used = _kernels.weighted_moments(xyz, centre, normal, scale)
     if w <= 0:
         raise InputError("no point is close to the plane; the cloud is too scattered to fit")
     mean_d = m1 / w
     cov = m2 / w - np.outer(mean_d, mean_d)
-    return centre + mean_d, cov, float(np.sqrt(max(wr2 / w, 0.0))), int(n_used)
+    mean_r = float(mean_d @ normal)
+    rms = float(np.sqrt(max(wr2 / w - mean_r * mean_r, 0.0)))
+    return centre + mean_d, cov, rms, int(n_used)
+
+
+#: Points of the strided sample whose mean is the centre the moments are summed about.
+_CENTRE_SAMPLE = 4096
 
 
 def centroid_covariance(
     xyz: NDArray[np.float64],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Centroid and covariance of ``xyz`` (P >= 1) in one pass: the moments are summed about
-    the first point, so the cancellation in ``E[d d^T] - E[d] E[d]^T`` is that of the
-    cloud's extent, not of its distance from the origin (1e6 offsets keep 0.01 detail)."""
-    centre, cov, _, _ = _moments(xyz, xyz[0].copy(), np.array([0.0, 0.0, 1.0]), 0.0)
-    return centre, cov
+    """Centroid and covariance of ``xyz`` (P >= 1) in one pass over the points.
+
+    The moments are summed about the mean of a strided sample (a few thousand points), which
+    lies within a few per cent of the extent from the centroid: the cancellation in
+    ``E[d d^T] - E[d] E[d]^T`` is then negligible and that of the distance from the origin
+    never arises (georeferenced clouds, coordinates of 1e7, keep 1e-6 detail).
+    """
+    step = max(1, xyz.shape[0] // _CENTRE_SAMPLE)
+    centre = np.ascontiguousarray(xyz[::step].mean(axis=0), dtype=np.float64)
+    mean, cov, _, _ = _moments(xyz, centre, np.array([0.0, 0.0, 1.0]), 0.0)
+    return mean, cov
 
 
 def _check_degenerate(evals: NDArray[np.floating], centre: NDArray[np.float64], n: int) -> None:
@@ -153,8 +171,9 @@ def fit_plane(
         The points.
     method : {"lstsq", "robust"}
         ``"lstsq"``: least squares, i.e. the principal axes of the centred covariance,
-        computed in one pass about a point of the cloud, so clouds far from the origin
-        (coordinates of 1e6 with 0.01 detail) keep their precision. ``"robust"``: a
+        computed in one pass about the mean of a sample of the points, the rms
+        in a second pass from the residuals themselves, so clouds far from the origin (coordinates of 1e7 with
+        1e-6 detail) keep their precision on every machine. ``"robust"``: a
         least-median-of-squares start on a subsample, refined by iteratively reweighted
         least squares with Tukey's biweight on every point, so outliers and isolated
         clutter do not pull the plane.
@@ -193,11 +212,12 @@ def fit_plane(
     _check_degenerate(evals, centre, n)
     if method == "robust":
         centre, cov = _robust_start(xyz, centre, cov)
-        centre, cov, n_used = _irls(xyz, centre, cov)
+        centre, cov, rms, n_used = _irls(xyz, centre, cov)
     else:
-        n_used = n
+        # the frame from the one-pass moments (as the streamed Moments), the rms from a
+        # second pass over the residuals about the centroid (see _moments)
+        _, _, rms, n_used = _moments(xyz, centre, np.linalg.eigh(cov)[1][:, 0], 0.0)
     evals, e1, e2, normal = _frame(centre, cov, up_vec)
-    rms = float(np.sqrt(max(evals[0], 0.0)))
     log.debug("plane (%s): normal %s, rms %.4g, %d points", method, normal, rms, n_used)
     return Plane(centre, e1, e2, normal, rms=rms, method=method, n_points=n_used)
 
@@ -226,22 +246,27 @@ def _robust_start(
 
 def _irls(
     xyz: NDArray[np.float64], centre: NDArray[np.float64], cov: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], NDArray[np.float64], int]:
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float, int]:
     rng = np.random.default_rng(1)
     sample = xyz[rng.integers(0, len(xyz), size=min(len(xyz), _ROBUST_SAMPLE))]
     normal = np.linalg.eigh(cov)[1][:, 0]
-    n_used = len(xyz)
+    n_used, rms = len(xyz), 0.0
+    # the scale's floor and the convergence test are relative to the cloud's extent, plus
+    # the rounding of the centre's own coordinates (not to the distance from the origin,
+    # which would make a georeferenced cloud's fit plain least squares)
+    floor = 1e-12 * (1.0 + float(np.ptp(sample, axis=0).max()))
+    rounding = 4.0 * float(np.spacing(np.abs(centre).max()))
     for _ in range(50):
         resid = (sample - centre) @ normal
         mad = 1.4826 * float(np.median(np.abs(resid - np.median(resid))))
-        scale = _TUKEY_C * max(mad, 1e-12 * (1.0 + float(np.abs(centre).max())))
-        new_centre, cov, _, n_used = _moments(xyz, centre, normal, scale)
+        scale = _TUKEY_C * max(mad, floor)
+        new_centre, cov, rms, n_used = _moments(xyz, centre, normal, scale)
         new_normal = np.linalg.eigh(cov)[1][:, 0]
         if new_normal @ normal < 0:
             new_normal = -new_normal
         moved = float(np.linalg.norm(new_centre - centre))
         turned = float(np.linalg.norm(new_normal - normal))
         centre, normal = new_centre, new_normal
-        if turned < 1e-10 and moved <= 1e-10 * (mad + 1e-300) + 1e-15:
+        if turned < 1e-10 and moved <= 1e-10 * mad + rounding + 1e-15:
             break
-    return centre, cov, n_used
+    return centre, cov, rms, n_used

@@ -74,7 +74,7 @@ class Moments:
     @classmethod
     def of(cls, xyz: ArrayLike) -> Moments:
         """Moments of one chunk, computed as :func:`microtopo.fit_plane` does (one pass
-        about the chunk's first point)."""
+        about the mean of a strided sample of the chunk)."""
         from ..geometry._plane import centroid_covariance
 
         pts = np.ascontiguousarray(xyz, dtype=np.float64)
