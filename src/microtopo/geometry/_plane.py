@@ -171,9 +171,9 @@ def fit_plane(
         The points.
     method : {"lstsq", "robust"}
         ``"lstsq"``: least squares, i.e. the principal axes of the centred covariance,
-        computed in one pass about the mean of a sample of the points, the rms
-        in a second pass from the residuals themselves, so clouds far from the origin (coordinates of 1e7 with
-        1e-6 detail) keep their precision on every machine. ``"robust"``: a
+        computed in one pass about the mean of a sample of the points, the rms in a
+        second pass from the residuals themselves, so clouds far from the origin
+        (coordinates of 1e7 with 1e-6 detail) keep their precision on every machine. ``"robust"``: a
         least-median-of-squares start on a subsample, refined by iteratively reweighted
         least squares with Tukey's biweight on every point, so outliers and isolated
         clutter do not pull the plane.
