@@ -1,7 +1,8 @@
 """microtopo: extract, enhance and classify the micro-topography of 3D scans.
 
-The public API is curated here and imported lazily, so ``import microtopo`` is fast and the
-command line starts quickly.
+The public API is curated here and imported lazily (not even numpy is imported by
+``import microtopo``), so the command line starts quickly and ``microtopo --help`` answers
+at once.
 
 >>> import microtopo
 >>> cloud = microtopo.datasets.synthetic_scan(seed=0, n_points=20_000)   # doctest: +SKIP
@@ -22,9 +23,13 @@ from .errors import (
     MissingDependencyError,
     ResourceError,
 )
-from .types import GridSpec, Plane, PointCloud, Raster, as_cloud
 
 _LAZY = {
+    "GridSpec": "microtopo.types",
+    "Plane": "microtopo.types",
+    "PointCloud": "microtopo.types",
+    "Raster": "microtopo.types",
+    "as_cloud": "microtopo.types",
     "read_points": "microtopo.io",
     "write_points": "microtopo.io",
     "fit_plane": "microtopo.geometry",
@@ -100,6 +105,7 @@ if TYPE_CHECKING:
     from .learn import Evaluation, Model, classify, evaluate, load_model, train
     from .raster import estimate_spacing, rasterize
     from .topography import TopographyMaps, extract, masked_gaussian
+    from .types import GridSpec, Plane, PointCloud, Raster, as_cloud
 
 
 def __getattr__(name: str) -> Any:

@@ -10,13 +10,16 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ._progress import Progress
 from .io._atomic import check_inputs_kept, check_output_dir
 from .types import PointCloud
+
+if TYPE_CHECKING:
+    from .io.maps import OutputOptions
 
 log = logging.getLogger("microtopo")
 
@@ -87,13 +90,16 @@ def extract_to_folder(
     workers: int | None = None,
     scheduler: str | None = None,
     zarr: bool = False,
+    outputs: OutputOptions | None = None,
 ) -> Path:
     """Read a cloud (or take one), extract its maps and write them per the output contract.
 
     The output folder is checked before any work starts and written atomically at the end.
     With ``points``, the per-point maps go to ``points.<points_format>`` (``"ply"``,
     ``"las"`` or ``"laz"``). A georeferenced input (``cloud.meta["crs"]``, from LAS/LAZ)
-    gets georeferenced maps (see :mod:`microtopo.io.geotiff`).
+    gets georeferenced maps (see :mod:`microtopo.io.geotiff`). ``outputs`` chooses the files
+    (:class:`~microtopo.io.maps.OutputOptions`: the maps, ``maps.npz``, the TIFF codec and
+    the preview size); they are written on all cores with a progress bar per file.
 
     Out of core (:mod:`microtopo.scale`): ``chunk_size`` or ``tile_size`` streams the file
     in bounded memory, ``workers`` (a local cluster) or ``scheduler`` (an address) runs the
@@ -103,10 +109,13 @@ def extract_to_folder(
     a ResourceError before it is read); ``zarr`` also writes ``maps.zarr`` (out of core).
     See ``DESIGN.md``, "Scale".
     """
+    from ._jit import announce_first_compile
     from .io import read_points
-    from .io.maps import check_points_format, write_maps
+    from .io.maps import OutputOptions, check_points_format, write_maps
+    from .topography import _kernels as topography_kernels
     from .topography import extract
 
+    outputs = OutputOptions() if outputs is None else outputs
     check_output_dir(outdir, overwrite=overwrite)
     if not isinstance(source, PointCloud):
         check_inputs_kept(outdir, [source])
@@ -134,6 +143,7 @@ def extract_to_folder(
             outdir,
             options,
             scale_args,
+            outputs,
             overwrite=overwrite,
             quiet=quiet,
             input_format=input_format,
@@ -141,6 +151,7 @@ def extract_to_folder(
             extra_metadata=extra_metadata,
         )
     check_points_format(points_format)  # before the work
+    announce_first_compile(topography_kernels.enhance, quiet=quiet)
     progress = Progress(7, quiet=quiet)
     t0 = time.perf_counter()
     if isinstance(source, PointCloud):
@@ -165,6 +176,8 @@ def extract_to_folder(
             overwrite=overwrite,
             extra_metadata=extra_metadata,
             points_format=points_format,
+            outputs=outputs,
+            quiet=quiet,
         )
         progress.done()
         return out
@@ -181,6 +194,8 @@ def extract_to_folder(
         extra_metadata=extra_metadata,
         points_format=points_format,
         crs=cloud.meta.get("crs") if isinstance(cloud.meta.get("crs"), dict) else None,
+        outputs=outputs,
+        quiet=quiet,
     )
     maps.timings["write"] = time.perf_counter() - t
     progress.done()
@@ -245,6 +260,7 @@ def _extract_out_of_core(
     outdir: str | os.PathLike[str],
     options: ExtractOptions,
     scale_args: tuple[Any, ...],
+    outputs: OutputOptions,
     **kwargs: Any,
 ) -> Path:
     import dataclasses
@@ -262,6 +278,7 @@ def _extract_out_of_core(
         chunk_size=DEFAULT_CHUNK_SIZE if chunk_size is None else int(chunk_size),
         tile_size=DEFAULT_TILE_SIZE if tile_size is None else int(tile_size),
         zarr=bool(zarr),
+        outputs=outputs,
     )
     if workers is None and scheduler is None:
         return extract_streaming(source, outdir, scale, up=up, **kwargs)
@@ -283,6 +300,8 @@ def _extract_curved_or_multiscale(
     overwrite: bool,
     extra_metadata: dict[str, Any] | None,
     points_format: str,
+    outputs: OutputOptions,
+    quiet: bool,
 ) -> Path:
     """``--patches`` (a mosaic of patch maps) or multi-scale maps (multi-band outputs)."""
     from .errors import InputError
@@ -304,6 +323,8 @@ def _extract_curved_or_multiscale(
             figure=figure,
             points_format=points_format,
             extra_metadata=extra_metadata,
+            outputs=outputs,
+            quiet=quiet,
         )
     from .io.multiscale import write_multiscale
     from .topography import multiscale
@@ -326,4 +347,6 @@ def _extract_curved_or_multiscale(
         points_format=points_format,
         extra_metadata=extra_metadata,
         figure=figure,
+        outputs=outputs,
+        quiet=quiet,
     )

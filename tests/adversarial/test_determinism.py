@@ -64,7 +64,8 @@ def test_in_memory(
     options: list[str], scan: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     sigma = [] if options[0] == "--sigma" else ["--sigma", "0.3"]
-    got = twice(["extract", scan, "-o", "{out}", *sigma, *options, "-q"], tmp_path, capsys)
+    argv = ["extract", scan, "-o", "{out}", *sigma, *options, "--npz", "-q"]
+    got = twice(argv, tmp_path, capsys)
     assert {"depth.tif", "topography.tif", "maps.npz"} <= got.keys()
 
 

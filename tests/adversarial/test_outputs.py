@@ -72,17 +72,17 @@ def _resolve(target: str) -> tuple[Any, str]:
 #: (function that fails, how many calls succeed first, command line after the input)
 FULL_DISK = {
     "extract, a TIFF": ("microtopo.io.maps.write_tiff", 2, ["extract"]),
-    "extract, a PNG": ("microtopo.viz.write_png", 1, ["extract"]),
-    "extract, maps.npz": ("microtopo.io.maps.write_arrays", 0, ["extract"]),
+    "extract, a PNG": ("microtopo.viz._render.write_png", 1, ["extract"]),
+    "extract, maps.npz": ("microtopo.io.maps.write_arrays", 0, ["extract", "--npz"]),
     "extract, points.ply": ("microtopo.io.ply.write_ply", 0, ["extract", "--points"]),
-    "extract --multiscale": ("microtopo.io.multiscale.write_tiff", 1, ["extract", "--multiscale"]),
+    "extract --multiscale": ("microtopo.io.maps.write_tiff", 1, ["extract", "--multiscale"]),
     "streaming, scratch": (
         "microtopo.scale._store.BucketWriter.append",
         0,
         ["extract", "--tile-size", "16"],
     ),
     "streaming, a tiled TIFF": (
-        "microtopo.scale._output._tiff",
+        "microtopo.io.tiff.write_tiff",
         3,
         ["extract", "--tile-size", "16"],
     ),

@@ -72,9 +72,9 @@ def _outputs(folder: Path) -> dict[str, bytes]:
 @pytest.mark.parametrize(
     ("mode", "target"),
     [
-        ("in memory, writing", "microtopo.viz:write_png"),
+        ("in memory, writing", "microtopo.viz._render:write_png"),
         ("streamed, aggregating", "microtopo.scale._stream:aggregate_band"),
-        ("streamed, writing", "microtopo.viz:write_png"),
+        ("streamed, writing", "microtopo.viz._render:write_png"),
     ],
 )
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
@@ -115,7 +115,7 @@ def test_a_streamed_run_reruns_cleanly_after_an_interruption(
     reference = tmp_path / "reference"
     assert cli(["extract", scan, "-o", reference, "--tile-size", "16", *SIGMA], capsys).code == 0
     assert _outputs(out).keys() == _outputs(reference).keys()
-    for name in ("depth.tif", "topography.tif", "maps.npz"):
+    for name in ("depth.tif", "topography.tif", "count.tif"):
         assert (out / name).read_bytes() == (reference / name).read_bytes(), name
 
 
@@ -130,7 +130,7 @@ def test_killed_outright_the_next_run_cleans_up(
     previous = _outputs(out)
     marker = tmp_path / "stalled"
     proc = stalled(
-        "microtopo.viz:write_png",
+        "microtopo.viz._render:write_png",
         marker,
         ["extract", scan, "-o", out, "--overwrite", *stream, *SIGMA],
     )
@@ -215,7 +215,7 @@ def test_a_killed_dask_worker_is_replaced_and_the_job_completes(
     finally:
         process_cluster.unregister_worker_plugin("kill-once")  # type: ignore[attr-defined]
     assert (tmp_path / "killed").exists()  # a worker did die
-    for name in ("depth.tif", "topography.tif", "valleys.tif", "maps.npz"):
+    for name in ("depth.tif", "topography.tif", "valleys.tif", "count.tif"):
         assert (out / name).read_bytes() == (reference / name).read_bytes(), name
     assert leftovers(tmp_path) == []
 

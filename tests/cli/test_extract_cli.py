@@ -77,10 +77,8 @@ def test_extract_writes_the_output_contract(scan, tmp_path, capsys):
     assert meta["sigma"] == pytest.approx(0.5)
     assert meta["window_px"] == pytest.approx(6 * 0.5 / meta["resolution"])
     assert meta["input"] == str(scan)
-    npz = np.load(out / "maps.npz")
-    depth = tifffile.imread(out / "depth.tif")
-    assert np.allclose(npz["depth"], depth, equal_nan=True, atol=1e-6)
-    assert {"depth", "topography", "valleys", "peaks", "count", "rgb", "labels"} <= set(npz)
+    assert not (out / "maps.npz").exists() and meta["outputs"]["npz"] is False  # on request
+    assert tifffile.imread(out / "color.tif").shape == (*meta_shape(meta), 3)
     pts = read_points(out / "points.ply")
     assert len(pts) == 3600
     assert {"topography", "valleys", "peaks"} <= set(pts.fields)
@@ -88,6 +86,87 @@ def test_extract_writes_the_output_contract(scan, tmp_path, capsys):
     assert (out / "overview.png").stat().st_size > 10_000
     assert sorted(meta["files"]) == sorted(p.name for p in out.iterdir())
     assert stdout == ""
+
+
+def meta_shape(meta: dict) -> tuple[int, int]:
+    return (meta["grid"]["rows"], meta["grid"]["cols"])
+
+
+def test_npz_on_request_holds_the_maps_of_the_tiffs(scan, tmp_path, capsys):
+    out = tmp_path / "maps"
+    code, _, err = run_cli(["extract", scan, "-o", out, "--npz", "-q"], capsys)
+    assert code == 0, err
+    with np.load(out / "maps.npz") as npz:
+        assert {"depth", "topography", "valleys", "peaks", "count", "rgb", "labels"} <= set(npz)
+        for name in CONTRACT_TIFFS:
+            tif = tifffile.imread(out / f"{name}.tif")
+            assert np.allclose(npz[name], tif, equal_nan=True, atol=1e-6), name
+        assert np.array_equal(npz["rgb"], tifffile.imread(out / "color.tif"))
+
+
+@pytest.mark.parametrize("codec", ["zstd", "deflate", "lzw", "none"])
+def test_every_codec_gives_the_same_tiled_maps(codec, scan, tmp_path, capsys):
+    out = tmp_path / codec
+    code, _, err = run_cli(["extract", scan, "-o", out, "--compression", codec, "-q"], capsys)
+    assert code == 0, err
+    reference = tmp_path / "reference"
+    assert (
+        run_cli(["extract", scan, "-o", reference, "--compression", "none", "-q"], capsys)[0] == 0
+    )
+    for name in CONTRACT_TIFFS:
+        with tifffile.TiffFile(out / f"{name}.tif") as tif:
+            page = tif.pages.first
+            assert page.is_tiled and page.tilewidth == page.tilelength == 512
+            want = {"zstd": 50000, "deflate": 8, "lzw": 5, "none": 1}[codec]
+            assert page.compression == want
+            got = page.asarray()
+        assert np.array_equal(got, tifffile.imread(reference / f"{name}.tif"), equal_nan=True)
+    assert (
+        json.loads((out / "metadata.json").read_text())["outputs"]["tiff"]["compression"] == codec
+    )
+
+
+def test_outputs_and_preview_size_choose_the_files(scan, tmp_path, capsys):
+    out = tmp_path / "some"
+    argv = ["extract", scan, "-o", out, "--outputs", "topography,valleys", "--preview-size", "16"]
+    code, _, err = run_cli([*argv, "-q"], capsys)
+    assert code == 0, err
+    meta = json.loads((out / "metadata.json").read_text())
+    assert sorted(meta["files"]) == sorted(
+        ["metadata.json", "topography.tif", "topography.png", "valleys.tif", "valleys.png"]
+    )
+    step = meta["outputs"]["png_step"]
+    rows, cols = meta_shape(meta)
+    assert max(rows, cols) > 16 and step == -(-max(rows, cols) // 16)
+    from PIL import Image
+
+    with Image.open(out / "valleys.png") as png:
+        assert png.mode == "P" and png.size == (
+            len(range(0, cols, step)),
+            len(range(0, rows, step)),
+        )
+    full = tmp_path / "full"
+    assert run_cli(["extract", scan, "-o", full, "--preview-size", "full", "-q"], capsys)[0] == 0
+    with Image.open(full / "valleys.png") as png:
+        assert png.size == (cols, rows)
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--outputs", "topography,slope"], "the outputs must name maps among"),
+        (["--compression", "gzip"], "invalid choice"),
+        (["--preview-size", "0"], "--preview-size"),
+    ],
+)
+def test_bad_output_options_exit_2_before_any_work(argv, message, scan, tmp_path, capsys):
+    out = tmp_path / "never"
+    try:
+        code, _, err = run_cli(["extract", scan, "-o", out, *argv], capsys)
+    except SystemExit as exc:  # a usage error, from argparse
+        code, err = int(exc.code or 0), capsys.readouterr().err
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
 
 
 def test_extract_prints_where_and_logs_the_resolution(scan, tmp_path, capsys):

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import contextlib
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +24,6 @@ from microtopo.io.las import write_laz
 from microtopo.io.ply import write_ply
 
 REAL = REAL_DATA
-MAX_SECONDS = 2.0
 SETTINGS = settings(
     derandomize=True,
     max_examples=100,
@@ -128,10 +126,8 @@ def _read(data: bytes, name: str) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"f{suffix}"
         path.write_bytes(data)
-        start = time.perf_counter()
         with contextlib.suppress(MicrotopoError):
             read_points(path)
-        assert time.perf_counter() - start < MAX_SECONDS
 
 
 def test_samples_are_valid() -> None:

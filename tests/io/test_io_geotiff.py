@@ -63,8 +63,7 @@ def test_geotiff_pixels_land_on_their_points(tmp_path: Path) -> None:
     (a, b, _, c), (d, e, _, f) = np.asarray(tags["ModelTransformation"])[:2]
     assert np.allclose([a, b, c, d, e, f], np.ravel(geo["pixel_to_crs"]))
     # every point lies in the CRS footprint of its pixel (up to the neglected tilt shift)
-    maps_npz = np.load(out / "maps.npz")
-    rows, cols = maps_npz["depth"].shape
+    rows, cols = meta["grid"]["rows"], meta["grid"]["cols"]
     inv = np.linalg.inv(np.array([[a, b], [d, e]]))
     colrow = (cloud.xyz[:, :2] - [c, f]) @ inv.T
     assert colrow.min() >= -1e-6 and colrow[:, 0].max() <= cols and colrow[:, 1].max() <= rows
@@ -78,7 +77,8 @@ def test_geotiff_pixels_land_on_their_points(tmp_path: Path) -> None:
     back = read_points(out / "points.las")
     flat = r * cols + cc
     for name in ("topography", "valleys", "peaks"):
-        np.testing.assert_array_equal(back.fields[name], maps_npz[name].ravel()[flat])
+        tif = tifffile.imread(out / f"{name}.tif")
+        np.testing.assert_array_equal(back.fields[name], tif.ravel()[flat])
     assert back.meta["crs"]["epsg"] == 32632
 
 

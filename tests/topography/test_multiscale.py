@@ -132,6 +132,7 @@ def test_write_multiscale_writes_multi_band_tiffs(cloud, tmp_path):
                 "--sigma",
                 "0.3,0.6,1.2",
                 "--points",
+                "--npz",
                 "-q",
             ]
         )

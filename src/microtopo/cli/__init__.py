@@ -1,7 +1,9 @@
 """The ``microtopo`` command: a thin shell over the library.
 
-One module per subcommand; each defines ``add_parser(subparsers)`` and ``run(args) -> int``
-and imports the heavy parts of the library only inside ``run``. Errors raised on purpose
+One module per subcommand; each defines ``HELP`` (its one line in ``microtopo --help``),
+``add_parser(subparsers)`` and ``run(args) -> int``, and imports the heavy parts of the
+library only inside ``run``; only the subcommand named on the command line is built in
+full, so ``microtopo --help`` imports no numpy, numba or matplotlib. Errors raised on purpose
 (:class:`~microtopo.errors.MicrotopoError`) print one line and exit with status 2; any other
 failure prints one line with the path of a log holding the traceback and exits with 1.
 SIGINT and SIGTERM interrupt a run cleanly (temporary outputs removed, previous outputs
@@ -38,8 +40,10 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every subcommand registered."""
+def build_parser(commands: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The argument parser: the subcommands in ``commands`` (default: all) with all their
+    options, the others with their one-line help only (what ``microtopo --help`` shows;
+    some subcommands import parts of the library to list their choices)."""
     parser = _Parser(
         prog="microtopo",
         description="Extract, enhance and classify the micro-topography of 3D scans.",
@@ -49,8 +53,17 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     for name in SUBCOMMANDS:
         module = importlib.import_module(f".{name}", __name__)
-        module.add_parser(sub)
+        if commands is None or name in commands:
+            module.add_parser(sub)
+        else:
+            sub.add_parser(name, help=module.HELP)
     return parser
+
+
+def _command_of(argv: Sequence[str]) -> str | None:
+    """The subcommand named on the command line (the first word that is not an option)."""
+    first = next((a for a in argv if not a.startswith("-")), None)
+    return first if first in SUBCOMMANDS else None
 
 
 def _setup_logging(args: argparse.Namespace) -> None:
@@ -85,7 +98,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     from .._signals import exit_status, interrupts_raise
 
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    command = _command_of(argv)
+    parser = build_parser([] if command is None else [command])
     args = parser.parse_args(argv)
     _setup_logging(args)
     name = f"microtopo {args.command}"

@@ -6,6 +6,9 @@ import argparse
 
 from ._common import add_verbosity, positive_float, vector3
 
+#: The line of ``microtopo --help``.
+HELP = "find engravings on a scan with a trained model"
+
 
 def _probability(text: str) -> float:
     try:
@@ -20,7 +23,7 @@ def _probability(text: str) -> float:
 def add_parser(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser(
         "classify",
-        help="find engravings on a scan with a trained model",
+        help=HELP,
         description="Extract the scan at the model's resolution and sigma, classify blocks "
         "placed every STRIDE, and write per-pixel engraving probability and label maps "
         "(probability.tif, labels.tif, PNG renders, overlay.png on the shaded relief, "

@@ -7,10 +7,14 @@ import json
 from pathlib import Path
 
 from ._common import add_verbosity, positive_int
-from .extract import add_extract_options, options_from
+from .extract import add_extract_options, options_from, output_options_from
 
 DEFAULT_DIR = "microtopo-demo"
 DEMO_POINTS = 1_000_000
+
+
+#: The line of ``microtopo --help``.
+HELP = "extract the maps of a synthetic engraved rock scan"
 
 
 def _is_previous_demo(out: Path) -> bool:
@@ -23,7 +27,7 @@ def _is_previous_demo(out: Path) -> bool:
 def add_parser(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser(
         "demo",
-        help="extract the maps of a synthetic engraved rock scan",
+        help=HELP,
         description="Generate a synthetic rock-art scan (about 1 million points, with "
         "engravings), extract its topography maps and write them with an overview figure.",
     )
@@ -48,6 +52,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from .._jit import announce_first_compile
+    from ..datasets import _kernels as datasets_kernels
     from ..datasets import synthetic_scan
     from ..io._atomic import check_output_dir
     from ..pipeline import extract_to_folder
@@ -55,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.output)
     overwrite = args.overwrite or _is_previous_demo(out)
     check_output_dir(out, overwrite=overwrite)  # before generating the scan
+    announce_first_compile(datasets_kernels.render_strokes, quiet=args.quiet)
     cloud = synthetic_scan(seed=args.seed, n_points=args.n_points)
     path = extract_to_folder(
         cloud,
@@ -65,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
         overwrite=overwrite,
         quiet=args.quiet,
         extra_metadata={"demo": True, "input": f"synthetic_scan(seed={args.seed})"},
+        outputs=output_options_from(args),
     )
     if not args.quiet:
         print(f"demo maps of a synthetic {len(cloud):,}-point scan written to {path.resolve()}")

@@ -11,6 +11,10 @@ from ._common import add_verbosity, positive_float, positive_int, resolution_val
 log = logging.getLogger("microtopo")
 
 
+#: The line of ``microtopo --help``.
+HELP = "the paper's evaluation: representations x features, grouped CV, significance"
+
+
 def nonnegative_float(text: str) -> float:
     """Parse a finite number >= 0 (argparse type)."""
     try:
@@ -156,7 +160,7 @@ def extract_options(args: argparse.Namespace) -> Any:
 def add_parser(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser(
         "evaluate",
-        help="the paper's evaluation: representations x features, grouped CV, significance",
+        help=HELP,
         description="Run the ICIP 2015 paper's experiment on a labelled data set: extract "
         "every surface once, compute the block features of every method (by default the "
         "paper's grid: color, depth, dgm, etm x lbp, sift, hog, glcm; etm x ghs, sf, ghs+sf), "

@@ -8,7 +8,12 @@ from typing import TYPE_CHECKING
 from ._common import add_verbosity, positive_float, positive_int, resolution_value, vector3
 
 if TYPE_CHECKING:
+    from ..io.maps import OutputOptions
     from ..pipeline import ExtractOptions
+
+
+#: The line of ``microtopo --help``.
+HELP = "topography and enhanced topography maps of a scan"
 
 
 def add_extract_options(parser: argparse.ArgumentParser) -> None:
@@ -63,6 +68,71 @@ def add_extract_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--points", action="store_true", help="also write points.ply")
     parser.add_argument("--figure", action="store_true", help="also write overview.png")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing OUTDIR")
+    add_output_options(parser)
+
+
+def add_output_options(parser: argparse.ArgumentParser) -> None:
+    """``--outputs``, ``--npz``, ``--compression``, ``--preview-size``: which files, and how."""
+    from ..io.maps import OUTPUT_NAMES
+    from ..io.tiff import COMPRESSIONS, DEFAULT_COMPRESSION
+    from ..viz import PREVIEW_MAX_SIDE
+
+    group = parser.add_argument_group("outputs")
+    group.add_argument(
+        "--outputs",
+        type=names_list,
+        metavar="MAP[,MAP,...]",
+        help=f"the maps to write as TIFF and PNG, from {','.join(OUTPUT_NAMES)} (default: "
+        "all; color and labels where the scan has them)",
+    )
+    group.add_argument(
+        "--npz",
+        action="store_true",
+        help="also write maps.npz, every map again in one NumPy file (the TIFFs hold the same "
+        "maps; microtopo features reads either)",
+    )
+    group.add_argument(
+        "--compression",
+        choices=COMPRESSIONS,
+        default=DEFAULT_COMPRESSION,
+        help=f"TIFF codec (default: {DEFAULT_COMPRESSION}, level 1 with a predictor; deflate "
+        "is read by every TIFF reader, zstd by GDAL/QGIS/rasterio/tifffile and is 2x faster)",
+    )
+    group.add_argument(
+        "--preview-size",
+        type=preview_size,
+        default=PREVIEW_MAX_SIDE,
+        metavar="PX|full",
+        help=f"longest side of the PNG renders in pixels, or 'full' (default: {PREVIEW_MAX_SIDE}; "
+        "larger maps are shown by every k-th row and column, the TIFFs are full size)",
+    )
+
+
+def names_list(text: str) -> tuple[str, ...]:
+    """Parse ``A[,B,...]`` into names (argparse type; checked by OutputOptions)."""
+    names = tuple(part for part in text.replace(" ", "").split(",") if part)
+    if not names:
+        raise argparse.ArgumentTypeError(f"expected comma-separated names, got {text!r}")
+    return names
+
+
+def preview_size(text: str) -> int | None:
+    """Parse ``--preview-size``: a whole number of pixels, or 'full' (None)."""
+    if text.strip().lower() == "full":
+        return None
+    return positive_int(text)
+
+
+def output_options_from(args: argparse.Namespace) -> OutputOptions:
+    """The :class:`~microtopo.io.maps.OutputOptions` of parsed arguments."""
+    from ..io.maps import OUTPUT_NAMES, OutputOptions
+
+    return OutputOptions(
+        maps=args.outputs or OUTPUT_NAMES,
+        npz=args.npz,
+        compression=args.compression,
+        preview_size=args.preview_size,
+    )
 
 
 def positive_floats(text: str) -> tuple[float, ...]:
@@ -122,7 +192,7 @@ def options_from(args: argparse.Namespace) -> ExtractOptions:
 def add_parser(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser(
         "extract",
-        help="topography and enhanced topography maps of a scan",
+        help=HELP,
         description="Fit the support plane, project the points to a depth map, remove the "
         "global shape with a Gaussian and write the topography, valley and peak maps.",
     )
@@ -170,8 +240,7 @@ def add_scale_options(parser: argparse.ArgumentParser) -> None:
         "--tile-size",
         type=positive_int,
         metavar="PX",
-        help="tile side in pixels for filtering and the tiled TIFFs, a multiple of 16 "
-        "(default 1024)",
+        help="tile side in pixels for filtering, a multiple of 16 (default 1024)",
     )
     group.add_argument(
         "--zarr",
@@ -211,6 +280,7 @@ def run(args: argparse.Namespace) -> int:
         workers=args.workers,
         scheduler=args.scheduler,
         zarr=args.zarr,
+        outputs=output_options_from(args),
     )
     if not args.quiet:
         print(f"maps written to {out}")

@@ -6,6 +6,9 @@ import argparse
 
 from ._common import add_verbosity, positive_float, resolution_value
 
+#: The line of ``microtopo --help``.
+HELP = "block-wise features (LBP, SIFT, HOG, GLCM, GHS, SF, ISO 25178) of a scan"
+
 
 def _fraction(text: str) -> float:
     try:
@@ -35,7 +38,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
     parser = sub.add_parser(
         "features",
-        help="block-wise features (LBP, SIFT, HOG, GLCM, GHS, SF, ISO 25178) of a scan",
+        help=HELP,
         description="Cut a 2D representation of a scan (its maps) into square blocks and "
         "write one feature vector per block, with the block's label, centre and data "
         "fraction, to an .npz file (X, labels, centres, groups, valid_fraction, ..., and "

@@ -8,6 +8,9 @@ from typing import Any
 
 from ._common import add_verbosity, vector3
 
+#: The line of ``microtopo --help``.
+HELP = "describe a point cloud file"
+
 
 def describe(
     path: str, *, input_format: str | None = None, up: tuple[float, float, float] | None = None
@@ -95,7 +98,7 @@ def _text(info: dict[str, Any]) -> str:
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("info", help="describe a point cloud file")
+    parser = sub.add_parser("info", help=HELP)
     parser.add_argument("input", help="point cloud file")
     parser.add_argument("--format", help="input format, overriding the file suffix")
     parser.add_argument("--json", action="store_true", help="print JSON")

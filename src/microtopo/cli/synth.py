@@ -15,6 +15,10 @@ DEFAULT_SPACING = 0.07
 DEFAULT_LABEL_FRACTION = 0.166
 
 
+#: The line of ``microtopo --help``.
+HELP = "write a synthetic labelled rock-art data set"
+
+
 def _count(text: str) -> int:
     """An integer, also as ``12_300_000`` or ``12.3e6`` (argparse type; range checked later)."""
     cleaned = text.strip().replace("_", "").replace(",", "")
@@ -34,7 +38,7 @@ def _count(text: str) -> int:
 def add_parser(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser(
         "synth",
-        help="write a synthetic labelled rock-art data set",
+        help=HELP,
         description="Generate synthetic high-resolution scans of engraved rock with ground "
         "truth (label 1 = engraving, 0 = natural rock, including natural cracks and pits) and "
         "write one binary PLY per surface (x y z red green blue label) plus dataset.json. The "

@@ -12,11 +12,14 @@ from .evaluate import (
     extract_options,
 )
 
+#: The line of ``microtopo --help``.
+HELP = "fit an engraving classifier on a labelled data set"
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser(
         "train",
-        help="fit an engraving classifier on a labelled data set",
+        help=HELP,
         description="Extract every surface of a labelled data set with one resolution and "
         "Gaussian, compute one method's block features and fit a classifier; the model file "
         "stores the fitted classifier and every parameter needed to classify a new scan the "

@@ -2,8 +2,8 @@
 
 Private: arrays and scalars only, no validation (see ``_synthetic.py``). Grids are node
 grids: node ``(iy, ix)`` of an array sits at the plane position ``(gu0 + ix*g, gv0 + iy*g)``.
-Every kernel either loops over independent outputs or is sequential, so results never depend
-on thread scheduling.
+Every kernel is serial: compiling a parallel loop costs 3-6 s per kernel on the first run
+(the demo's scan), for a few hundredths of a second of run time (measured; DESIGN.md).
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .._jit import jit, prange
+from .._jit import jit
 
 
 @jit()
@@ -99,6 +99,16 @@ def render_craters(relief, gu0, gv0, g, cx, cy, r, d):
 
 
 @jit()
+def _blob_reach(r0, amps, b):
+    """The largest radius the outline of blob ``b`` can reach (a loop, not an array
+    expression: those cost seconds of compile time each)."""
+    total = 1.0
+    for k in range(amps.shape[1]):
+        total += abs(amps[b, k])
+    return r0 * total
+
+
+@jit()
 def _blob_radius(r0, amps, phases, b, theta):
     f = 1.0
     for k in range(amps.shape[1]):
@@ -134,7 +144,7 @@ def render_blobs(
     """
     ny, nx = relief.shape
     for b in range(cx.shape[0]):
-        reach = r0[b] * (1.0 + np.abs(amps[b]).sum()) + 2.0 * g
+        reach = _blob_reach(r0[b], amps, b) + 2.0 * g
         ix0 = max(math.floor((cx[b] - reach - gu0) / g), 0)
         ix1 = min(math.ceil((cx[b] + reach - gu0) / g), nx - 1)
         iy0 = max(math.floor((cy[b] - reach - gv0) / g), 0)
@@ -164,16 +174,16 @@ def render_blobs(
                     tone[iy, ix] = tv
 
 
-@jit(parallel=True)
+@jit()
 def in_blobs(u, v, cx, cy, r0, amps, phases):
     """Mask of the points inside any of the blobs (outline as in :func:`render_blobs`)."""
     n = u.shape[0]
     nb = cx.shape[0]
     reach = np.empty(nb)
     for b in range(nb):
-        reach[b] = r0[b] * (1.0 + np.abs(amps[b]).sum())
+        reach[b] = _blob_reach(r0[b], amps, b)
     out = np.zeros(n, dtype=np.bool_)
-    for p in prange(n):
+    for p in range(n):
         for b in range(nb):
             dx = u[p] - cx[b]
             dy = v[p] - cy[b]
@@ -184,13 +194,13 @@ def in_blobs(u, v, cx, cy, r0, amps, phases):
     return out
 
 
-@jit(parallel=True)
+@jit()
 def sample_bilinear(field, gu0, gv0, g, u, v):
     """Bilinear interpolation of a node grid at the points (clamped at the grid edge)."""
     ny, nx = field.shape
     n = u.shape[0]
     out = np.empty(n)
-    for p in prange(n):
+    for p in range(n):
         fx = (u[p] - gu0) / g
         fy = (v[p] - gv0) / g
         ix = min(max(math.floor(fx), 0), nx - 2)
@@ -203,7 +213,7 @@ def sample_bilinear(field, gu0, gv0, g, u, v):
     return out
 
 
-@jit(parallel=True)
+@jit()
 def sample_with_gradient(field, gu0, gv0, g, u, v):
     """Bilinear value and gradient (central differences, interpolated) at the points.
 
@@ -215,7 +225,7 @@ def sample_with_gradient(field, gu0, gv0, g, u, v):
     hx = np.empty(n)
     hy = np.empty(n)
     inv2g = 0.5 / g
-    for p in prange(n):
+    for p in range(n):
         fx = (u[p] - gu0) / g
         fy = (v[p] - gv0) / g
         ix = min(max(math.floor(fx), 1), nx - 3)
@@ -249,14 +259,14 @@ def sample_with_gradient(field, gu0, gv0, g, u, v):
     return h, hx, hy
 
 
-@jit(parallel=True)
+@jit()
 def global_shape(u, v, qa, qb, qc, wkx, wky, wamp, wph):
     """Height and gradient of ``qa u^2 + qb u v + qc v^2 + sum_k A_k sin(k . (u, v) + phi_k)``."""
     n = u.shape[0]
     h = np.empty(n)
     hx = np.empty(n)
     hy = np.empty(n)
-    for p in prange(n):
+    for p in range(n):
         uu = u[p]
         vv = v[p]
         val = qa * uu * uu + qb * uu * vv + qc * vv * vv

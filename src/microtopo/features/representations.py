@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -273,8 +273,9 @@ def representation(maps: TopographyMaps | MultiScaleMaps, name: str = "etm") -> 
 def read_representation(folder: str | os.PathLike[str], name: str = "etm") -> Representation:
     """Build the representation ``name`` from a folder written by ``microtopo extract``.
 
-    Reads ``maps.npz`` (the maps, ``count``, ``rgb``, ``labels``) and the grid and units
-    of ``metadata.json``.
+    Reads the maps (and ``count``, ``rgb``, ``labels``) from ``maps.npz`` where the folder
+    has one (``--npz``), else from its TIFFs (``color.tif`` for the colours), and the grid
+    and units of ``metadata.json``.
 
     Examples
     --------
@@ -290,12 +291,11 @@ def read_representation(folder: str | os.PathLike[str], name: str = "etm") -> Re
 
     root = Path(folder)
     npz, meta_path = root / "maps.npz", root / "metadata.json"
-    for p in (npz, meta_path):
-        if not p.is_file():
-            raise MicrotopoIOError(
-                f"{p} not found: give a folder written by 'microtopo extract' (maps.npz and "
-                "metadata.json)"
-            )
+    if not meta_path.is_file() or not (npz.is_file() or (root / "count.tif").is_file()):
+        raise MicrotopoIOError(
+            f"{root} holds no maps: give a folder written by 'microtopo extract' (metadata.json "
+            "and the TIFFs, or maps.npz)"
+        )
     try:
         meta = json.loads(meta_path.read_text())
         g = meta["grid"]
@@ -309,11 +309,40 @@ def read_representation(folder: str | os.PathLike[str], name: str = "etm") -> Re
     except (ValueError, KeyError, TypeError, IndexError) as exc:
         raise FileFormatError(f"{meta_path}: no usable grid description ({exc})") from None
     units = meta.get("units")
-    with np.load(npz) as z:
-        arrays = {k: z[k] for k in z.files}
+    arrays: Mapping[str, Any]
+    if npz.is_file():
+        with np.load(npz) as z:
+            arrays = {k: z[k] for k in z.files}
+    else:
+        arrays = _TiffFolder(root)
     return _from_arrays(
         name, _MapsAccess(arrays), grid, None if units in (None, "unknown") else str(units)
     )
+
+
+class _TiffFolder(Mapping[str, Any]):
+    """The TIFFs of an output folder as a mapping ``name -> array``, read when asked for
+    (``rgb`` is ``color.tif``)."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        self.names = {p.stem: p for p in sorted(root.glob("*.tif"))}
+        if "color" in self.names:
+            self.names["rgb"] = self.names.pop("color")
+        self.cache: dict[str, Any] = {}
+
+    def __getitem__(self, key: str) -> Any:
+        from ..io.tiff import read_tiff
+
+        if key not in self.cache:
+            self.cache[key] = read_tiff(self.names[key])[0]
+        return self.cache[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.names)
+
+    def __len__(self) -> int:
+        return len(self.names)
 
 
 def _check_name(name: str) -> None:

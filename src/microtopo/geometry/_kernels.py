@@ -49,7 +49,13 @@ def weighted_moments(xyz, centre, normal, scale):
             acc[10] += w * r * r
             acc[11] += 1.0
         part[c] = acc
-    tot = part.sum(axis=0)
+    tot = np.zeros(14)
+    for c in range(nchunk):  # in chunk order: the same sums on every machine and thread count
+        for k in range(14):
+            tot[k] += part[c, k]
+    m1 = np.empty(3)
+    for k in range(3):
+        m1[k] = tot[1 + k]
     m2 = np.empty((3, 3))
     m2[0, 0] = tot[4]
     m2[0, 1] = m2[1, 0] = tot[5]
@@ -57,4 +63,4 @@ def weighted_moments(xyz, centre, normal, scale):
     m2[1, 1] = tot[7]
     m2[1, 2] = m2[2, 1] = tot[8]
     m2[2, 2] = tot[9]
-    return tot[0], tot[1:4].copy(), m2, tot[10], tot[11]
+    return tot[0], m1, m2, tot[10], tot[11]

@@ -114,7 +114,10 @@ def _moments(
     difference of entries of the order of the extent squared, so its last bits (and the
     machine's summation order) would decide a thin plane's rms.
     """
-    w, m1, m2, wr2, n_used = _kernels.weighted_moments(xyz, centre, normal, scale)
+    # contiguous float64 vectors and a float scale: one compiled specialisation
+    centre = np.ascontiguousarray(centre, dtype=np.float64)
+    normal = np.ascontiguousarray(normal, dtype=np.float64)
+    w, m1, m2, wr2, n_used = _kernels.weighted_moments(xyz, centre, normal, float(scale))
     if w <= 0:
         raise InputError("no point is close to the plane; the cloud is too scattered to fit")
     mean_d = m1 / w

@@ -3,12 +3,15 @@
 ``OUTDIR/`` receives (names are stable; new files may be added, none renamed):
 
 - ``depth.tif smoothed.tif topography.tif valleys.tif peaks.tif count.tif coverage.tif``:
-  single-band TIFF, float32 with NaN = no data (count: int32), row 0 at the top;
-  ``labels.tif`` (int16, -1 = no labelled point) when the cloud has labels;
-- ``*.png``: 8-bit renders of the same maps (colour maps in :mod:`microtopo.viz`), plus
-  ``color.png`` (mean colour) when the cloud has colours;
-- ``maps.npz``: every map by its name (depth float64, the others float32), plus ``count``,
-  ``rgb``, ``labels``;
+  single-band tiled TIFF (:mod:`microtopo.io.tiff`: zstd by default), float32 with NaN =
+  no data (count: int32), row 0 at the top; ``labels.tif`` (int16, -1 = no labelled
+  point) when the cloud has labels, ``color.tif`` (RGB uint8, the mean colour) when it
+  has colours;
+- ``*.png``: 8-bit palette renders of the same maps (colour maps in :mod:`microtopo.viz`)
+  at preview size (at most ``preview_size`` pixels on the long side, every k-th row and
+  column; full size for smaller maps or ``preview_size=None``), plus ``color.png``;
+- ``maps.npz`` (only with ``npz=True``, ``--npz``): every map by its name (depth float64,
+  the others float32), plus ``count``, ``rgb``, ``labels``;
 - ``metadata.json``: parameters, plane, grid, units, log floor, timings, file list;
 - ``points.ply`` (when ``cloud`` is given): the input points (with the faces of a mesh)
   and per-point ``topography``, ``valleys`` and ``peaks``; ``points.las`` / ``points.laz``
@@ -25,6 +28,8 @@
 - ``extra_maps`` (e.g. ``patch_id`` of a patch mosaic): one more TIFF, PNG and NPZ entry
   each.
 
+:class:`OutputOptions` chooses the maps (``--outputs``), the codec, the preview size and
+``maps.npz``; the files are written on all cores (:class:`~microtopo.io._writer.FileJobs`).
 Everything is written into a temporary folder that replaces ``OUTDIR`` only when complete.
 """
 
@@ -33,16 +38,21 @@ from __future__ import annotations
 import json
 import logging
 import os
-from collections.abc import Mapping
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import InputError
+from ..viz._render import PREVIEW_MAX_SIDE, preview_step
 from ._atomic import atomic_output_dir
+from ._writer import FileJobs
 from .numpy_formats import write_arrays
-from .tiff import write_tiff
+from .tiff import DEFAULT_COMPRESSION, TILE, check_compression, write_tiff
 
 if TYPE_CHECKING:
     from ..topography import TopographyMaps
@@ -50,12 +60,126 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("microtopo")
 
-__all__ = ["TIFF_MAPS", "write_maps"]
+__all__ = ["OUTPUT_NAMES", "TIFF_MAPS", "OutputOptions", "write_maps"]
 
 #: Maps written as TIFF and PNG, in this order.
 TIFF_MAPS = ("depth", "smoothed", "topography", "valleys", "peaks", "count", "coverage")
+#: What ``--outputs`` can name: the maps, and the scan's colour and labels where it has them.
+OUTPUT_NAMES = (*TIFF_MAPS, "color", "labels")
 #: Formats of the optional per-point output (``points.<format>``).
 POINTS_FORMATS = ("ply", "las", "laz")
+#: Smallest ``preview_size`` accepted (a PNG smaller than this shows nothing useful).
+MIN_PREVIEW_SIZE = 16
+
+
+@dataclass(frozen=True)
+class OutputOptions:
+    """Which files an extraction writes, and how.
+
+    Parameters
+    ----------
+    maps : tuple of str
+        The maps written (TIFF and PNG), from :data:`OUTPUT_NAMES` (default: all; ``color``
+        and ``labels`` only where the scan has them). ``--outputs depth,topography``.
+    npz : bool
+        Also write ``maps.npz`` (every map again, in one NumPy file; ``--npz``).
+    compression : str
+        TIFF codec (:data:`microtopo.io.tiff.COMPRESSIONS`; ``--compression``).
+    preview_size : int or None
+        Longest side of the PNG renders in pixels; None = full size (``--preview-size``).
+    png : bool
+        Write the PNG renders at all.
+
+    Examples
+    --------
+    >>> OutputOptions(maps=("topography", "valleys")).wants("depth")
+    False
+    >>> OutputOptions(compression="gzip")
+    Traceback (most recent call last):
+    ...
+    microtopo.errors.InputError: compression must be one of zstd, deflate, lzw, none, got 'gzip'
+    """
+
+    maps: tuple[str, ...] = OUTPUT_NAMES
+    npz: bool = False
+    compression: str = DEFAULT_COMPRESSION
+    preview_size: int | None = PREVIEW_MAX_SIDE
+    png: bool = True
+
+    def __post_init__(self) -> None:
+        unknown = [m for m in self.maps if m not in OUTPUT_NAMES]
+        if unknown or not self.maps:
+            got = ", ".join(map(repr, unknown)) if unknown else "nothing"
+            raise InputError(
+                f"the outputs must name maps among {', '.join(OUTPUT_NAMES)}; got {got}"
+            )
+        check_compression(self.compression)
+        if self.preview_size is not None and not (
+            isinstance(self.preview_size, int) and self.preview_size >= MIN_PREVIEW_SIZE
+        ):
+            raise InputError(
+                f"preview_size must be an integer >= {MIN_PREVIEW_SIZE} (pixels on the long "
+                f"side) or None for full size, got {self.preview_size!r}"
+            )
+
+    def wants(self, name: str) -> bool:
+        """Whether the map ``name`` is written."""
+        return name in self.maps
+
+    def describe(self, shape: tuple[int, ...]) -> dict[str, Any]:
+        """The ``outputs`` entry of ``metadata.json`` for maps of ``shape``."""
+        step = preview_step(shape, self.preview_size)
+        return {
+            "maps": list(self.maps),
+            "tiff": {"compression": self.compression, "tile": TILE},
+            "png": (
+                "none"
+                if not self.png
+                else "full resolution"
+                if step == 1
+                else f"preview: every {step}th row and column (the TIFFs are full resolution)"
+            ),
+            "png_step": step,
+            "npz": self.npz,
+        }
+
+
+def add_map(
+    jobs: FileJobs,
+    name: str,
+    values: NDArray[Any],
+    grid_desc: Mapping[str, Any],
+    outputs: OutputOptions,
+    *,
+    tags: list[Any] | tuple[Any, ...] = (),
+    shown: NDArray[Any] | None = None,
+    bands: Mapping[str, Any] | None = None,
+) -> None:
+    """Add ``name.tif`` (and ``name.png``, of ``shown`` if given) to ``jobs``: the one
+    place a map becomes files. A (bands, rows, cols) stack gets one PNG per band,
+    ``name_s{k}.png``, and ``bands`` in the TIFF's description."""
+    desc = {"map": name, **(bands or {}), **grid_desc}
+    jobs.add(
+        f"{name}.tif",
+        lambda p: write_tiff(
+            p, values, description=desc, extratags=list(tags), compression=outputs.compression
+        ),
+    )
+    if not outputs.png:
+        return
+    from ..viz import write_map_png
+
+    png = values if shown is None else shown
+    size = outputs.preview_size
+
+    def one_png(band: NDArray[Any]) -> Callable[[Path], None]:
+        return lambda path: write_map_png(path, name, band, max_side=size)
+
+    if np.ndim(png) == 3:
+        for k in range(len(png)):
+            jobs.add(f"{name}_s{k}.png", one_png(png[k]))
+    else:
+        jobs.add(f"{name}.png", one_png(png))
 
 
 def write_maps(
@@ -69,8 +193,13 @@ def write_maps(
     points_format: str = "ply",
     crs: Mapping[str, Any] | None = None,
     extra_maps: Mapping[str, NDArray[Any]] | None = None,
+    outputs: OutputOptions | None = None,
+    quiet: bool = True,
 ) -> Path:
     """Write ``maps`` into ``outdir`` (see the module docstring); returns the folder.
+
+    ``outputs`` chooses the files (default :class:`OutputOptions`: every map as TIFF and
+    PNG, no ``maps.npz``); ``quiet=False`` shows a progress bar, one step per file.
 
     Examples
     --------
@@ -83,9 +212,9 @@ def write_maps(
     ['count.tif', 'coverage.tif', 'depth.tif']
     """
     from ..topography import MAP_NAMES
-    from ..viz import render_map, write_png
     from .geotiff import georeferencing
 
+    outputs = OutputOptions() if outputs is None else outputs
     check_points_format(points_format)
     geo: dict[str, Any] | None = None
     tags: list[Any] = []
@@ -93,44 +222,38 @@ def write_maps(
     if crs is not None and not curved:
         geo, tags = georeferencing(maps.plane, maps.grid, crs)
     grid_desc = grid_description(maps)
+    t0 = time.perf_counter()
     with atomic_output_dir(outdir, overwrite=overwrite) as tmp:
-        files: list[str] = []
+        jobs = FileJobs(tmp)
         for name in TIFF_MAPS:
-            values = maps.map(name)
-            write_tiff(
-                tmp / f"{name}.tif",
-                values,
-                description={"map": name, **grid_desc},
-                extratags=tags,
-            )
-            write_png(tmp / f"{name}.png", render_map(name, values))
-            files += [f"{name}.tif", f"{name}.png"]
-        arrays: dict[str, NDArray[Any]] = {n: maps.map(n) for n in MAP_NAMES}
-        arrays["count"] = maps.count
-        files += write_colour_and_labels(tmp, maps.raster, arrays, grid_desc, tags)
+            if outputs.wants(name):
+                add_map(jobs, name, maps.map(name), grid_desc, outputs, tags=tags)
+        add_colour_and_labels(jobs, maps.raster, grid_desc, outputs, tags)
         more = dict(extra_maps or {})
         if curved:
             more["area_scale"], more["length_scale"] = maps.raster.distortion()
         for name, values in more.items():
-            write_tiff(tmp / f"{name}.tif", values, description={"map": name, **grid_desc})
-            shown = np.where(values >= 0, values, np.nan) if name == "patch_id" else values
-            write_png(tmp / f"{name}.png", render_map(name, np.asarray(shown, dtype=float)))
-            arrays[name] = values
-            files += [f"{name}.tif", f"{name}.png"]
-        write_arrays(tmp / "maps.npz", arrays, compress=True)
-        files.append("maps.npz")
+            shown = np.where(values >= 0, values, np.nan) if name == "patch_id" else None
+            add_map(jobs, name, values, grid_desc, outputs, shown=shown)
+        if outputs.npz:
+            arrays: dict[str, NDArray[Any]] = {n: maps.map(n) for n in MAP_NAMES}
+            arrays["count"] = maps.count
+            arrays.update(raster_layers(maps.raster))
+            arrays.update(more)
+            jobs.add("maps.npz", lambda p: write_arrays(p, arrays, compress=False))
         if cloud is not None:
             from . import write_points
 
-            name = f"points.{points_format}"
-            write_points(tmp / name, cloud, fields=maps.at_points())
-            files.append(name)
+            jobs.add(
+                f"points.{points_format}",
+                lambda p: write_points(p, cloud, fields=maps.at_points()),
+            )
         if figure:
-            from ..viz import overview_figure
+            from ..viz import overview_figure, save_figure
 
-            fig = overview_figure(maps)
-            fig.savefig(tmp / "overview.png", metadata={"Software": None})
-            files.append("overview.png")
+            # an object-oriented matplotlib figure (no pyplot state): drawn beside the files
+            jobs.add("overview.png", lambda p: save_figure(overview_figure(maps), p))
+        files = jobs.run(quiet=quiet)
         meta = maps.metadata()
         meta["mesh_mode"] = maps.raster.mesh_mode
         if maps.raster.mesh_mode == "faces":
@@ -142,6 +265,8 @@ def write_maps(
             )
         if geo is not None:
             meta["georeferencing"] = geo
+        meta["outputs"] = outputs.describe(maps.depth.shape)
+        meta["timings"]["write"] = time.perf_counter() - t0
         if extra_metadata:
             meta.update(extra_metadata)
         meta["files"] = sorted([*files, "metadata.json"])
@@ -152,8 +277,6 @@ def write_maps(
 
 def check_points_format(points_format: str) -> None:
     """Refuse a ``points.<format>`` that :func:`write_maps` cannot write."""
-    from ..errors import InputError
-
     if points_format not in POINTS_FORMATS:
         raise InputError(
             f"points_format must be one of {', '.join(POINTS_FORMATS)}, got {points_format!r}"
@@ -169,31 +292,40 @@ def grid_description(maps: Any) -> dict[str, Any]:
     }
 
 
-def write_colour_and_labels(
-    tmp: Path,
-    raster: Any,
-    arrays: dict[str, NDArray[Any]],
-    grid_desc: Mapping[str, Any],
-    tags: list[Any],
-) -> list[str]:
-    """``color.png`` (mean colour, transparent without data) and ``labels.tif`` /
-    ``labels.png`` of ``raster`` where it has them, adding ``rgb`` / ``labels`` to
-    ``arrays`` (``maps.npz``); returns the files written."""
-    from ..viz import render, write_png
+def raster_layers(raster: Any) -> dict[str, NDArray[Any]]:
+    """``rgb`` and ``labels`` of ``raster`` where it has them (for ``maps.npz``)."""
+    layers = {"rgb": raster.rgb, "labels": raster.labels}
+    return {k: v for k, v in layers.items() if v is not None}
 
-    files: list[str] = []
-    if raster.rgb is not None:
-        arrays["rgb"] = raster.rgb
-        alpha = np.where(raster.count > 0, 255, 0).astype(np.uint8)
-        write_png(tmp / "color.png", np.dstack([raster.rgb, alpha]))
-        files.append("color.png")
-    if raster.labels is not None:
-        labels = raster.labels
-        arrays["labels"] = labels
-        write_tiff(
-            tmp / "labels.tif", labels, description={"map": "labels", **grid_desc}, extratags=tags
+
+def add_colour_and_labels(
+    jobs: FileJobs,
+    raster: Any,
+    grid_desc: Mapping[str, Any],
+    outputs: OutputOptions,
+    tags: list[Any],
+) -> None:
+    """``color.tif`` / ``color.png`` (mean colour, the PNG transparent without data) and
+    ``labels.tif`` / ``labels.png`` of ``raster`` where it has them and ``outputs`` asks."""
+    if raster.rgb is not None and outputs.wants("color"):
+        rgb = raster.rgb
+        desc = {"map": "color", **grid_desc}
+        jobs.add(
+            "color.tif",
+            lambda p: write_tiff(
+                p, rgb, description=desc, extratags=tags, compression=outputs.compression
+            ),
         )
-        shown = np.where(labels >= 0, labels.astype(float), np.nan)
-        write_png(tmp / "labels.png", render(shown, cmap="viridis", limits=(0, 1)))
-        files += ["labels.tif", "labels.png"]
-    return files
+        if outputs.png:
+            from ..viz import preview, write_png
+
+            def colour_png(path: Path) -> None:
+                shown = preview(rgb, outputs.preview_size)
+                alpha = np.where(preview(raster.count, outputs.preview_size) > 0, 255, 0)
+                write_png(path, np.dstack([shown, alpha.astype(np.uint8)]))
+
+            jobs.add("color.png", colour_png)
+    if raster.labels is not None and outputs.wants("labels"):
+        labels = raster.labels
+        shown = np.where(labels >= 0, labels.astype(np.float32), np.nan)
+        add_map(jobs, "labels", labels, grid_desc, outputs, tags=tags, shown=shown)

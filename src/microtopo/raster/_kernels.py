@@ -39,7 +39,13 @@ def bounds_uv(xyz, origin, e1, e2):
         part[c, 1] = umax
         part[c, 2] = vmin
         part[c, 3] = vmax
-    return part[:, 0].min(), part[:, 1].max(), part[:, 2].min(), part[:, 3].max()
+    umin, umax, vmin, vmax = part[0, 0], part[0, 1], part[0, 2], part[0, 3]
+    for c in range(1, nchunk):  # loops, not array methods: cheaper to compile
+        umin = min(umin, part[c, 0])
+        umax = max(umax, part[c, 1])
+        vmin = min(vmin, part[c, 2])
+        vmax = max(vmax, part[c, 3])
+    return umin, umax, vmin, vmax
 
 
 @jit(parallel=True)

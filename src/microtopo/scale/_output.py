@@ -3,15 +3,13 @@
 The output contract of ``microtopo extract`` holds, with these differences (recorded in
 ``metadata.json`` under ``scale``):
 
-- the TIFFs are **tiled** (``tile_size`` x ``tile_size``), written from an iterator of
-  tiles, so no map is ever held whole; same dtype, NaN and description, zlib at level
-  ``ZLIB_LEVEL``;
-- the PNGs are renders of the map at full resolution when it has at most
-  ``PREVIEW_MAX_SIDE`` pixels on its long side (then identical to the in-memory PNGs),
-  otherwise of every k-th row and column (a preview, ``png_step`` in the metadata);
-- ``maps.npz`` is written when the grid has at most ``npz_max_pixels`` pixels and its
-  maps, held whole, fit in the available memory; otherwise it is left out and
-  ``scale.npz`` says why;
+- the TIFFs (tiled and compressed as every TIFF, :mod:`microtopo.io.tiff`) are written
+  from an iterator of tiles, so no map is ever held whole;
+- the PNGs are the in-memory ones (the same preview rule, read as every k-th row and
+  column from the scratch grids);
+- ``maps.npz`` (when asked for) is written when the grid has at most ``npz_max_pixels``
+  pixels and its maps, held whole, fit in the available memory; otherwise it is left out
+  and ``scale.npz`` says why;
 - ``points.ply`` (``--points``) is not produced;
 - with ``zarr=True`` (``--zarr``): ``maps.zarr``, a Zarr group with every grid (depth,
   count, the maps, rgb and labels when present) chunked by tile.
@@ -21,10 +19,9 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,54 +30,15 @@ from .._version import __version__
 from ..types import GridSpec, Plane
 from ._store import RawGrid
 
+if TYPE_CHECKING:
+    from ..io.maps import OutputOptions
+
 log = logging.getLogger("microtopo")
 
-__all__ = ["NPZ_MAX_PIXELS", "PREVIEW_MAX_SIDE", "write_outputs"]
+__all__ = ["NPZ_MAX_PIXELS", "write_outputs"]
 
 #: Largest grid (pixels) whose maps are also written whole to ``maps.npz``.
 NPZ_MAX_PIXELS = 25_000_000
-#: zlib level of the tiled TIFFs: 1 writes about twice as fast as the default 6 for a
-#: file a few percent larger (float maps barely compress); the values are the same.
-ZLIB_LEVEL = 1
-#: PNG renders are decimated to at most this many pixels on the long side.
-PREVIEW_MAX_SIDE = 4096
-
-
-def _tiff(
-    path: Path,
-    grid: RawGrid,
-    tile: int,
-    description: Mapping[str, Any],
-    tags: list[Any],
-) -> None:
-    import tifffile
-
-    tags = list(tags)
-    out_dtype = grid.dtype
-    if np.issubdtype(grid.dtype, np.floating):
-        out_dtype = np.dtype(np.float32)
-        if tags:
-            tags.append((42113, "s", 0, "nan", True))  # GDAL_NODATA
-
-    def tiles() -> Any:
-        for t in grid.tiles(tile):
-            yield t.astype(out_dtype, copy=False)
-
-    tifffile.imwrite(
-        path,
-        tiles(),
-        shape=(grid.rows, grid.cols),
-        dtype=out_dtype,
-        tile=(tile, tile),
-        photometric="minisblack",
-        compression="zlib",
-        compressionargs={"level": ZLIB_LEVEL},
-        description=json.dumps(dict(description), sort_keys=True),
-        metadata=None,
-        software="microtopo",
-        extratags=tags,
-        maxworkers=2,
-    )
 
 
 def _zarr(path: Path, raws: Mapping[str, RawGrid], tile: int, attrs: Mapping[str, Any]) -> None:
@@ -114,41 +72,61 @@ def write_outputs(
     crs: Mapping[str, Any] | None,
     npz_max_pixels: int = NPZ_MAX_PIXELS,
     zarr: bool = False,
+    outputs: OutputOptions | None = None,
 ) -> dict[str, Any]:
     """Write TIFFs, PNGs, (maps.npz, maps.zarr) and metadata.json into ``tmp``; returns the
     metadata."""
     from ..io.geotiff import georeferencing
-    from ..io.maps import TIFF_MAPS
+    from ..io.maps import TIFF_MAPS, OutputOptions
     from ..io.numpy_formats import write_arrays
+    from ..io.tiff import write_tiff
     from ..raster import available_memory
     from ..raster._rasterize import _human
     from ..topography import MAP_NAMES
-    from ..viz import render, render_map, write_png
+    from ..viz import write_map_png, write_png
+    from ..viz._render import preview_step
 
+    outputs = OutputOptions() if outputs is None else outputs
     geo: dict[str, Any] | None = None
     tags: list[Any] = []
     if crs is not None:
         geo, tags = georeferencing(plane, grid, crs)
     grid_desc = {"grid": grid.to_dict(), "plane": plane.to_dict(), "units": metadata["units"]}
-    step = max(1, math.ceil(max(grid.rows, grid.cols) / PREVIEW_MAX_SIDE))
+    step = preview_step((grid.rows, grid.cols), outputs.preview_size)
     files: list[str] = []
-    count_preview = raws["count"].read_strided(step)
-    names = list(TIFF_MAPS) + (["labels"] if "labels" in raws else [])
+    names = [n for n in (*TIFF_MAPS, "labels") if n in raws and outputs.wants(n)]
     for name in names:
-        log.info("writing %s.tif (tiled) and %s.png", name, name)
-        _tiff(tmp / f"{name}.tif", raws[name], tile_size, {"map": name, **grid_desc}, tags)
+        log.info("writing %s.tif (tiled)%s", name, f" and {name}.png" if outputs.png else "")
+        desc = {"map": name, **grid_desc}
+        write_tiff(
+            tmp / f"{name}.tif",
+            raws[name],
+            description=desc,
+            extratags=tags,
+            compression=outputs.compression,
+        )
         files.append(f"{name}.tif")
+        if not outputs.png:
+            continue
         values = raws[name].read_strided(step)
         if name == "labels":
-            shown = np.where(values >= 0, values.astype(float), np.nan)
-            write_png(tmp / "labels.png", render(shown, cmap="viridis", limits=(0, 1)))
-        else:
-            write_png(tmp / f"{name}.png", render_map(name, values))
+            values = np.where(values >= 0, values.astype(np.float32), np.nan)
+        write_map_png(tmp / f"{name}.png", name, values, max_side=None)
         files.append(f"{name}.png")
         del values
-    if "rgb" in raws:
+    if "rgb" in raws and outputs.wants("color"):
+        desc = {"map": "color", **grid_desc}
+        write_tiff(
+            tmp / "color.tif",
+            raws["rgb"],
+            description=desc,
+            extratags=tags,
+            compression=outputs.compression,
+        )
+        files.append("color.tif")
+    if "rgb" in raws and outputs.png and outputs.wants("color"):
         rgb = raws["rgb"].read_strided(step)
-        alpha = np.where(count_preview > 0, 255, 0).astype(np.uint8)
+        alpha = np.where(raws["count"].read_strided(step) > 0, 255, 0).astype(np.uint8)
         write_png(tmp / "color.png", np.dstack([rgb, alpha]))
         files.append("color.png")
     scale = metadata.setdefault("scale", {})
@@ -156,7 +134,9 @@ def write_outputs(
     # every map whole, plus valleys_raw and peaks_raw (float32) derived from topography
     npz_bytes = grid.size * (sum(r.dtype.itemsize * r.channels for r in raws.values()) + 8)
     have = available_memory()
-    if grid.size <= npz_max_pixels and npz_bytes > 0.8 * have:
+    if not outputs.npz:
+        scale["npz"] = "not asked for (--npz)"
+    elif grid.size <= npz_max_pixels and npz_bytes > 0.8 * have:
         scale["npz"] = (
             f"not written: holding the maps whole needs about {_human(npz_bytes)} of memory "
             f"but {_human(have)} were available; the tiled TIFFs hold the same maps"
@@ -174,7 +154,7 @@ def write_outputs(
         for extra in ("rgb", "labels"):
             if extra in raws:
                 arrays[extra] = raws[extra].read(0, grid.rows)
-        write_arrays(tmp / "maps.npz", arrays, compress=True)
+        write_arrays(tmp / "maps.npz", arrays, compress=False)
         del arrays
         files.append("maps.npz")
         scale["npz"] = "written"
@@ -186,11 +166,8 @@ def write_outputs(
     if zarr:
         _zarr(tmp / "maps.zarr", raws, tile_size, grid_desc)
         files.append("maps.zarr")
-    scale["png"] = (
-        "full resolution"
-        if step == 1
-        else f"preview: every {step}th row and column (the TIFFs are full resolution)"
-    )
+    metadata["outputs"] = outputs.describe((grid.rows, grid.cols))
+    scale["png"] = metadata["outputs"]["png"]
     if geo is not None:
         metadata["georeferencing"] = geo
     metadata["microtopo_version"] = __version__

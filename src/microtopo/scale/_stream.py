@@ -38,6 +38,7 @@ from numpy.typing import ArrayLike
 from .._progress import Progress
 from ..errors import InputError, MicrotopoError
 from ..io._atomic import io_error
+from ..io.maps import OutputOptions
 from ..raster._rasterize import grid_for, point_pixels
 from ..types import GridSpec, Plane, PointCloud
 from . import _tiles
@@ -94,6 +95,8 @@ class ScaleOptions:
     band_budget: int = DEFAULT_BAND_BUDGET
     npz_max_pixels: int = NPZ_MAX_PIXELS
     zarr: bool = False
+    #: The files written (``--outputs``, ``--npz``, ``--compression``, ``--preview-size``).
+    outputs: OutputOptions = field(default_factory=OutputOptions)
     scratch_dir: str | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -637,6 +640,7 @@ def run_job(
                 crs=crs if isinstance(crs, dict) else None,
                 npz_max_pixels=int(options.npz_max_pixels),
                 zarr=bool(options.zarr),
+                outputs=options.outputs,
             )
         log.info("outputs written in %.1f s", time.perf_counter() - t)
     except OSError as exc:

@@ -139,6 +139,12 @@ def filter_into(
         )
         return out
     coef = iir_coefficients(sigma)
+    if what == _kernels.INDICATOR:
+        # the mask is made in ``out`` (the rows pass reads all of it before the columns pass
+        # writes): the row kernel then sees only the map types, not the count's integers,
+        # which saves a compiled specialisation (4-5 s of the first run) for 10 ms of work
+        np.greater(src, 0, out=out)
+        src, what = out, _kernels.AS_IS
     tmp = np.empty(src.shape, dtype=np.float64) if scratch is None else scratch
     _kernels.iir_rows(src, tmp, coef, what)
     _kernels.iir_cols(tmp, out, coef)

@@ -9,7 +9,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -20,6 +20,9 @@ from ..geometry._support import Support, is_curved
 from ..types import GridSpec, Plane, PointCloud, Raster, as_cloud
 from . import _kernels
 from ._gaussian import RECURSIVE_MIN_SIGMA, GaussianMethod, filter_into
+
+if TYPE_CHECKING:
+    from ..io.maps import OutputOptions
 
 log = logging.getLogger("microtopo")
 
@@ -239,11 +242,21 @@ class TopographyMaps(RasterView):
         overwrite: bool = False,
         cloud: PointCloud | None = None,
         figure: bool = False,
+        outputs: OutputOptions | None = None,
+        quiet: bool = True,
     ) -> Path:
         """Write the maps per the output contract (see :func:`microtopo.io.write_maps`)."""
         from ..io.maps import write_maps
 
-        return write_maps(self, outdir, overwrite=overwrite, cloud=cloud, figure=figure)
+        return write_maps(
+            self,
+            outdir,
+            overwrite=overwrite,
+            cloud=cloud,
+            figure=figure,
+            outputs=outputs,
+            quiet=quiet,
+        )
 
 
 def support_metadata(raster: Raster) -> dict[str, Any]:

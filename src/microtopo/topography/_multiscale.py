@@ -60,6 +60,7 @@ from ._maps import (
 
 if TYPE_CHECKING:
     from ..geometry import Support
+    from ..io.maps import OutputOptions
 
 log = logging.getLogger("microtopo")
 
@@ -219,11 +220,21 @@ class MultiScaleMaps(RasterView):
         overwrite: bool = False,
         cloud: PointCloud | None = None,
         figure: bool = False,
+        outputs: OutputOptions | None = None,
+        quiet: bool = True,
     ) -> Path:
         """Write the maps (see :func:`microtopo.io.multiscale.write_multiscale`)."""
         from ..io.multiscale import write_multiscale
 
-        return write_multiscale(self, outdir, overwrite=overwrite, cloud=cloud, figure=figure)
+        return write_multiscale(
+            self,
+            outdir,
+            overwrite=overwrite,
+            cloud=cloud,
+            figure=figure,
+            outputs=outputs,
+            quiet=quiet,
+        )
 
 
 def _scales_px(

@@ -35,6 +35,7 @@ from ._maps import DERIVED_MAPS, MAP_DTYPE, MIN_COVERAGE, SPACING_SOURCES, Topog
 
 if TYPE_CHECKING:
     from ..geometry import PatchMosaic, Support
+    from ..io.maps import OutputOptions
 
 log = logging.getLogger("microtopo")
 
@@ -117,6 +118,8 @@ class PatchMaps:
         figure: bool = False,
         points_format: str = "ply",
         extra_metadata: Mapping[str, Any] | None = None,
+        outputs: OutputOptions | None = None,
+        quiet: bool = True,
     ) -> Path:
         """Write the mosaic per the output contract, plus ``patch_id.tif`` and, per point,
         the ``patch`` field (see :func:`microtopo.io.write_maps`)."""
@@ -145,6 +148,8 @@ class PatchMaps:
                 "patches": {"n_patches": self.n_patches, **self.split},
             },
             extra_maps={"patch_id": self.layout.patch_id},
+            outputs=outputs,
+            quiet=quiet,
         )
 
 

@@ -1,15 +1,30 @@
 """Figures and 8-bit renders (matplotlib is imported only when used)."""
 
-from ._overview import PANELS, multiscale_figure, overview_figure
-from ._render import STYLES, hillshade, render, render_map, write_png
+from ._overview import PANELS, multiscale_figure, overview_figure, save_figure
+from ._render import (
+    PREVIEW_MAX_SIDE,
+    STYLES,
+    hillshade,
+    preview,
+    render,
+    render_indexed,
+    render_map,
+    write_map_png,
+    write_png,
+)
 
 __all__ = [
     "PANELS",
+    "PREVIEW_MAX_SIDE",
     "STYLES",
     "hillshade",
     "multiscale_figure",
     "overview_figure",
+    "preview",
     "render",
+    "render_indexed",
     "render_map",
+    "save_figure",
+    "write_map_png",
     "write_png",
 ]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -9,7 +10,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import InputError
-from ._render import STYLES, hillshade, limits_for
+from ._render import STYLES, hillshade, limits_for, preview_step
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -17,10 +18,16 @@ if TYPE_CHECKING:
 
     from ..topography import MultiScaleMaps, TopographyMaps
 
-__all__ = ["PANELS", "multiscale_figure", "overview_figure"]
+__all__ = ["PANELS", "multiscale_figure", "overview_figure", "save_figure"]
 
 #: Panels :func:`overview_figure` can draw: "appearance" and "labels" besides map names.
-PANELS = ("appearance", "labels", *STYLES)
+PANELS = ("appearance", "labels", *(name for name in STYLES if name != "labels"))
+
+
+#: Longest side, in pixels, of the maps a panel draws (about twice a panel's pixels at the
+#: default size and dpi): larger maps are decimated first, so drawing costs the same for a
+#: 12 M-pixel map as for a small one.
+FIGURE_MAX_SIDE = 1200
 
 
 def _draw(
@@ -28,23 +35,29 @@ def _draw(
 ) -> None:
     unit = maps.units or "units"
     shown: dict[str, Any] = {"interpolation": "antialiased", "extent": extent}
+    step = preview_step(maps.depth.shape, FIGURE_MAX_SIDE)
+
+    def small(values: Any) -> Any:
+        return values[::step, ::step]
+
     if name == "appearance":
         if maps.raster.rgb is not None:
-            alpha = np.where(maps.count > 0, 255, 0).astype(np.uint8)
-            ax.imshow(np.dstack([maps.raster.rgb, alpha]), **shown)
+            alpha = np.where(small(maps.count) > 0, 255, 0).astype(np.uint8)
+            ax.imshow(np.dstack([small(maps.raster.rgb), alpha]), **shown)
             ax.set_title("appearance (mean colour)")
         else:
-            ax.imshow(hillshade(maps.depth, maps.resolution), cmap="gray", vmin=0, vmax=1, **shown)
+            relief = hillshade(small(maps.depth), maps.resolution * step)
+            ax.imshow(relief, cmap="gray", vmin=0, vmax=1, **shown)
             ax.set_title("shaded relief")
         return
     if name == "labels":
         if maps.raster.labels is None:
             raise InputError("the cloud has no labels, so there is no labels panel to draw")
-        labels = np.where(maps.raster.labels >= 0, maps.raster.labels, np.nan)
-        ax.imshow(labels, cmap="viridis", vmin=0, vmax=1, **shown)
+        labels = small(maps.raster.labels)
+        ax.imshow(np.where(labels >= 0, labels, np.nan), cmap="viridis", vmin=0, vmax=1, **shown)
         ax.set_title("labels (yellow = engraving)")
         return
-    values = maps.map(name)
+    values = small(maps.map(name))
     cmap, stretch = STYLES[name]
     lo, hi = limits_for(values, stretch)
     im = ax.imshow(values, cmap=cmap, vmin=lo, vmax=hi, **shown)
@@ -90,6 +103,11 @@ def overview_figure(
         f"(W = {maps.window_px:.0f} px)"
     )
     return fig
+
+
+def save_figure(fig: Figure, path: str | os.PathLike[str]) -> None:
+    """Save a figure as PNG: zlib level 1 (as every PNG microtopo writes), no time stamp."""
+    fig.savefig(path, metadata={"Software": None}, pil_kwargs={"compress_level": 1})
 
 
 def multiscale_figure(maps: MultiScaleMaps, *, dpi: int = 110) -> Figure:

@@ -12,6 +12,7 @@ topography     ``RdBu_r``   symmetric about 0 at the 99th percentile of abs(T);
 valleys, peaks ``magma``    1st-99.5th percentile of the log map
 count          ``gray``     0 to the 99th percentile
 coverage       ``gray``     0 to 1
+labels         ``viridis``  0 to 1 (yellow = the labelled class)
 ============== ============ =====================================================
 """
 
@@ -23,7 +24,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["STYLES", "hillshade", "render", "render_map", "write_png"]
+__all__ = [
+    "PREVIEW_MAX_SIDE",
+    "STYLES",
+    "hillshade",
+    "preview",
+    "render",
+    "render_indexed",
+    "render_map",
+    "write_map_png",
+    "write_png",
+]
 
 #: name -> (colour map, stretch); stretch is "percentile", "symmetric", "count" or "unit".
 STYLES: dict[str, tuple[str, str]] = {
@@ -38,12 +49,28 @@ STYLES: dict[str, tuple[str, str]] = {
     "peaks_smoothed": ("magma", "percentile_high"),
     "count": ("gray", "count"),
     "coverage": ("gray", "unit"),
+    "labels": ("viridis", "unit"),
 }
 
 
+#: Finite values the display limits are computed from at most (an even stride over the
+#: map): percentiles of a 12 M-pixel map cost 0.3-0.7 s each, of this sample 0.01 s.
+LIMITS_SAMPLE = 1 << 20
+#: Longest side of a PNG render by default (``--preview-size``); larger maps are shown by
+#: every k-th row and column, the TIFFs keep the full resolution.
+PREVIEW_MAX_SIDE = 4096
+
+
 def limits_for(values: NDArray[Any], stretch: str) -> tuple[float, float]:
-    """Display limits of ``values`` (finite ones) for a stretch of :data:`STYLES`."""
-    finite = values[np.isfinite(values)]
+    """Display limits of ``values`` (finite ones) for a stretch of :data:`STYLES`.
+
+    The percentiles are those of an evenly strided sample of at most
+    :data:`LIMITS_SAMPLE` values (all of them for a smaller map), so the limits are
+    deterministic and cheap on maps of any size.
+    """
+    flat = np.asarray(values).reshape(-1)
+    flat = flat[:: max(1, flat.size // LIMITS_SAMPLE)]
+    finite = flat[np.isfinite(flat)].astype(np.float64)
     if finite.size == 0:
         return (0.0, 1.0)
     if stretch == "symmetric":
@@ -62,6 +89,21 @@ def limits_for(values: NDArray[Any], stretch: str) -> tuple[float, float]:
     return lo, hi
 
 
+def preview(values: NDArray[Any], max_side: int | None = PREVIEW_MAX_SIDE) -> NDArray[Any]:
+    """Every k-th row and column of ``values`` with k the smallest step that brings the
+    long side to at most ``max_side`` pixels (a view; the map itself when it fits or
+    ``max_side`` is None)."""
+    step = preview_step(values.shape[:2], max_side)
+    return values if step == 1 else values[::step, ::step]
+
+
+def preview_step(shape: tuple[int, ...], max_side: int | None = PREVIEW_MAX_SIDE) -> int:
+    """The decimation step of :func:`preview` for a map of ``shape``."""
+    if max_side is None:
+        return 1
+    return max(1, -(-max(shape[0], shape[1]) // int(max_side)))
+
+
 def render(
     values: NDArray[Any], *, cmap: str = "gray", limits: tuple[float, float] | None = None
 ) -> NDArray[np.uint8]:
@@ -73,20 +115,52 @@ def render(
     >>> render(np.array([[0.0, 1.0], [np.nan, 0.5]]), limits=(0, 1))[1, 0]
     array([0, 0, 0, 0], dtype=uint8)
     """
+    index, palette = render_indexed(values, cmap=cmap, limits=limits)
+    return palette[index]
+
+
+#: Colour levels of a render: index 0 is "no data" (transparent), 1..255 the colour map.
+_LEVELS = 255
+
+
+def render_indexed(
+    values: NDArray[Any], *, cmap: str = "gray", limits: tuple[float, float] | None = None
+) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+    """A 2D map as palette indices and the palette: ``(index (M, N) uint8, RGBA (256, 4))``.
+
+    Index 0 is transparent (NaN, no data); 1..255 sample ``cmap`` evenly between the
+    ``limits`` (default: the 1st-99th percentiles), values outside are clipped. A palette
+    PNG of this is a quarter of the bytes of the RGBA image and encodes about 4x faster,
+    with the same 8-bit colour resolution (matplotlib's colour maps have 256 entries).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> index, palette = render_indexed(np.array([[0.0, 1.0, np.nan]]), limits=(0, 1))
+    >>> index.tolist(), palette[0].tolist(), palette[255].tolist()
+    ([[1, 255, 0]], [0, 0, 0, 0], [255, 255, 255, 255])
+    """
     import matplotlib
 
-    arr = np.asarray(values, dtype=np.float64)
+    arr = np.asarray(values)
+    if not np.issubdtype(arr.dtype, np.floating):
+        arr = arr.astype(np.float64)
     lo, hi = limits if limits is not None else limits_for(arr, "percentile")
-    scaled = np.clip((arr - lo) / (hi - lo), 0.0, 1.0)
-    rgba = matplotlib.colormaps[cmap](np.nan_to_num(scaled, nan=0.0), bytes=True)
-    rgba[~np.isfinite(arr)] = 0
-    return np.asarray(rgba, dtype=np.uint8)
+    with np.errstate(invalid="ignore", over="ignore"):
+        scaled = (arr - lo) * ((_LEVELS - 1) / (hi - lo))
+        np.clip(scaled, 0.0, _LEVELS - 1, out=scaled)
+        scaled += 1.5  # the cast truncates: level round(x) + 1
+        index = scaled.astype(np.uint8)  # NaN casts to garbage, set to 0 below
+    index[~np.isfinite(arr)] = 0
+    palette = np.zeros((256, 4), dtype=np.uint8)
+    palette[1:] = matplotlib.colormaps[cmap](np.linspace(0.0, 1.0, _LEVELS), bytes=True)
+    return index, palette
 
 
 def render_map(name: str, values: NDArray[Any]) -> NDArray[np.uint8]:
     """Render a map by its name with the colour map and stretch of :data:`STYLES`."""
     cmap, stretch = STYLES.get(name, ("gray", "percentile"))
-    return render(values, cmap=cmap, limits=limits_for(np.asarray(values, float), stretch))
+    return render(values, cmap=cmap, limits=limits_for(values, stretch))
 
 
 def hillshade(
@@ -107,9 +181,39 @@ def hillshade(
     return np.asarray(np.clip(shade, 0.0, 1.0))
 
 
-def write_png(path: str | os.PathLike[str], rgba: NDArray[np.uint8]) -> None:
-    """Write an RGB(A) uint8 image as PNG (deterministic bytes: no time stamp)."""
+def write_png(
+    path: str | os.PathLike[str],
+    image: NDArray[np.uint8],
+    palette: NDArray[np.uint8] | None = None,
+) -> None:
+    """Write an RGB(A) uint8 image, or palette indices with their RGBA ``palette`` (from
+    :func:`render_indexed`), as PNG: zlib level 1 (a few per cent larger than the default
+    level and 3-4x faster), deterministic bytes (no time stamp)."""
     from PIL import Image
 
-    mode = "RGBA" if rgba.shape[-1] == 4 else "RGB"
-    Image.fromarray(np.ascontiguousarray(rgba), mode=mode).save(path, format="PNG")
+    arr = np.ascontiguousarray(image)
+    if palette is not None:
+        img = Image.fromarray(arr, mode="P")
+        img.putpalette(np.ascontiguousarray(palette).reshape(-1).tobytes(), rawmode="RGBA")
+        img.save(path, format="PNG", compress_level=1)
+        return
+    mode = "RGBA" if arr.shape[-1] == 4 else "RGB"
+    Image.fromarray(arr, mode=mode).save(path, format="PNG", compress_level=1)
+
+
+def write_map_png(
+    path: str | os.PathLike[str],
+    name: str,
+    values: NDArray[Any],
+    *,
+    max_side: int | None = PREVIEW_MAX_SIDE,
+    limits: tuple[float, float] | None = None,
+) -> None:
+    """Render the map ``name`` (its colour map and stretch of :data:`STYLES`; other names
+    in grey) at preview size (:func:`preview`) and write it as a palette PNG: the one
+    path every map PNG takes."""
+    shown = preview(np.asarray(values), max_side)
+    cmap, stretch = STYLES.get(name, ("gray", "percentile"))
+    if limits is None:
+        limits = limits_for(shown, stretch)
+    write_png(path, *render_indexed(shown, cmap=cmap, limits=limits))
