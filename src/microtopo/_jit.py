@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, TypeVar, cast
 
 import numba
@@ -26,16 +28,51 @@ FIRST_COMPILE_SECONDS = 20
 
 
 def jit(*, parallel: bool = False) -> Callable[[F], F]:
-    """Decorator compiling a kernel in nopython mode with the project's options."""
+    """Decorator compiling a kernel in nopython mode with the project's options: cached,
+    releasing the GIL, IEEE arithmetic (no fast-math), and numpy's error model (x / 0 is
+    inf or NaN, as in a ``parallel=True`` loop, not a Python ZeroDivisionError)."""
 
     def wrap(func: F) -> F:
-        compiled = numba.njit(cache=True, nogil=True, fastmath=False, parallel=parallel)(func)
+        compiled = numba.njit(
+            cache=True, nogil=True, fastmath=False, parallel=parallel, error_model="numpy"
+        )(func)
         return cast(F, compiled)
 
     return wrap
 
 
 prange = numba.prange
+
+_pool: ThreadPoolExecutor | None = None
+_pool_lock = threading.Lock()
+
+
+def threads() -> int:
+    """Threads a job uses: ``NUMBA_NUM_THREADS`` (default: the number of cores)."""
+    return max(1, int(numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
+
+
+def in_bands(kernel: Callable[..., Any], n: int, *args: Any) -> None:
+    """Run ``kernel(*args, lo, hi)`` over ``0 <= i < n`` in one band per thread.
+
+    For serial kernels of independent lines (the filters, the map chain): they release the
+    GIL, so Python threads run them on all cores, at the speed of a ``parallel=True`` loop
+    and without its compile time. The calling thread runs the first band.
+    """
+    global _pool
+    bands = min(threads(), n)
+    if bands <= 1:
+        kernel(*args, 0, n)
+        return
+    with _pool_lock:
+        if _pool is None:
+            _pool = ThreadPoolExecutor(max_workers=threads() - 1, thread_name_prefix="microtopo")
+        pool = _pool
+    edges = [n * k // bands for k in range(bands + 1)]
+    futures = [pool.submit(kernel, *args, edges[k], edges[k + 1]) for k in range(1, bands)]
+    kernel(*args, edges[0], edges[1])
+    for future in futures:
+        future.result()
 
 
 def is_cached(kernel: Any) -> bool:

@@ -7,25 +7,28 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import jit, prange
+from .._jit import jit
 
 _CHUNK = 1 << 16
 
 
-@jit(parallel=True)
+@jit()
 def weighted_moments(xyz, centre, normal, scale):
     """Weighted sum, first and second moments about ``centre``.
 
     ``scale <= 0``: every weight is 1 (least squares). Otherwise Tukey's biweight of the
     residual ``r = (x - centre) . normal``: ``w = (1 - (r/scale)^2)^2`` for ``|r| < scale``.
-    Returns ``(sum_w, sum_w_d (3,), sum_w_d_d (3, 3), sum_w_r2)`` with ``d = x - centre``.
+    Returns ``(sum_w, sum_w_d (3,), sum_w_d_d (3, 3), sum_w_r2, n_used)`` with
+    ``d = x - centre``. Summed in scalars per chunk of points, the chunks' sums then added
+    in order (two-level summation: the same bits on every machine); serial, since the pass
+    is memory-bound (a parallel loop ran no faster on 2 cores and cost 10 s of compile
+    time).
     """
     n = xyz.shape[0]
-    nchunk = (n + _CHUNK - 1) // _CHUNK
-    part = np.zeros((nchunk, 14))
-    for c in prange(nchunk):
-        acc = np.zeros(14)
-        for i in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
+    tot = np.zeros(12)
+    for lo in range(0, n, _CHUNK):
+        s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = s8 = s9 = s10 = s11 = 0.0
+        for i in range(lo, min(n, lo + _CHUNK)):
             d0 = xyz[i, 0] - centre[0]
             d1 = xyz[i, 1] - centre[1]
             d2 = xyz[i, 2] - centre[2]
@@ -36,26 +39,32 @@ def weighted_moments(xyz, centre, normal, scale):
                 if t * t >= 1.0:
                     continue
                 w = (1.0 - t * t) * (1.0 - t * t)
-            acc[0] += w
-            acc[1] += w * d0
-            acc[2] += w * d1
-            acc[3] += w * d2
-            acc[4] += w * d0 * d0
-            acc[5] += w * d0 * d1
-            acc[6] += w * d0 * d2
-            acc[7] += w * d1 * d1
-            acc[8] += w * d1 * d2
-            acc[9] += w * d2 * d2
-            acc[10] += w * r * r
-            acc[11] += 1.0
-        part[c] = acc
-    tot = np.zeros(14)
-    for c in range(nchunk):  # in chunk order: the same sums on every machine and thread count
-        for k in range(14):
-            tot[k] += part[c, k]
+            s0 += w
+            s1 += w * d0
+            s2 += w * d1
+            s3 += w * d2
+            s4 += w * d0 * d0
+            s5 += w * d0 * d1
+            s6 += w * d0 * d2
+            s7 += w * d1 * d1
+            s8 += w * d1 * d2
+            s9 += w * d2 * d2
+            s10 += w * r * r
+            s11 += 1.0
+        tot[0] += s0
+        tot[1] += s1
+        tot[2] += s2
+        tot[3] += s3
+        tot[4] += s4
+        tot[5] += s5
+        tot[6] += s6
+        tot[7] += s7
+        tot[8] += s8
+        tot[9] += s9
+        tot[10] += s10
+        tot[11] += s11
     m1 = np.empty(3)
-    for k in range(3):
-        m1[k] = tot[1 + k]
+    m1[0], m1[1], m1[2] = tot[1], tot[2], tot[3]
     m2 = np.empty((3, 3))
     m2[0, 0] = tot[4]
     m2[0, 1] = m2[1, 0] = tot[5]

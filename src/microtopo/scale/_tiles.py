@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from .._jit import in_bands
 from ..errors import InputError
 from ..topography import _kernels as tk
 from ..topography._gaussian import EXACT_TRUNCATE, filter_into
@@ -162,7 +163,8 @@ def chain(
     # as in extract: G * (D M) in valleys_smoothed, the scratch in valleys, until computed
     filter_into(count, sigma_px, "exact", coverage, out["valleys"], tk.INDICATOR)
     filter_into(depth, sigma_px, "exact", out["valleys_smoothed"], out["valleys"])
-    tk.topography(depth, coverage, out["valleys_smoothed"], threshold, smoothed, topography)
+    num = out["valleys_smoothed"]
+    in_bands(tk.topography, shape[0], depth, coverage, num, threshold, smoothed, topography)
     enhance_maps(
         topography, coverage, smoothed, sigma_px, "exact", floor, tuple(out[n] for n in names)
     )

@@ -8,6 +8,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._jit import in_bands
 from ..errors import InputError
 from . import _kernels
 
@@ -146,8 +147,8 @@ def filter_into(
         np.greater(src, 0, out=out)
         src, what = out, _kernels.AS_IS
     tmp = np.empty(src.shape, dtype=np.float64) if scratch is None else scratch
-    _kernels.iir_rows(src, tmp, coef, what)
-    _kernels.iir_cols(tmp, out, coef)
+    in_bands(_kernels.iir_rows, _kernels.row_blocks(src.shape[0]), src, tmp, coef, what)
+    in_bands(_kernels.iir_cols, _kernels.col_blocks(src.shape[1]), tmp, out, coef)
     return out
 
 

@@ -8,6 +8,11 @@ Because the two sides run in parallel, not in cascade, starting each recursion f
 state is *exactly* zero padding beyond the borders: no boundary initialisation is needed.
 The cost is a constant ~40 flops per pixel and axis, whatever sigma.
 
+Every kernel here is serial and works on a band of its image (the last two arguments, in
+lines or blocks of lines), so :func:`microtopo._jit.in_bands` runs the bands on all cores
+from threads: a ``parallel=True`` loop cost 4-11 s of compile time per kernel on the first
+run (measured; ``DESIGN.md``, "First run") for the same run time.
+
 Private: arrays and scalars only, no validation (see ``_gaussian.py``). ``coef`` is the
 array ``[zr0, zi0, cr0, ci0, dr0, di0, zr1, zi1, cr1, ci1, dr1, di1, scale]`` with poles
 ``z``, causal weights ``c``, anti-causal weights ``d = c z`` and the normalisation ``scale``.
@@ -18,7 +23,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .._jit import jit, prange
+from .._jit import jit
 
 _COL_BLOCK = 256  # columns filtered together along axis 0 (vectorised; 256 beat 64-128)
 _ROW_BLOCK = 16  # rows filtered together along axis 1, through a transposed buffer
@@ -76,9 +81,20 @@ def _input(x, what):
     return 0.0 if v != v else v
 
 
-@jit(parallel=True)
-def iir_rows(src, dst, coef, what):
-    """Filter every row of ``src`` (axis 1), transformed as ``what`` says, into ``dst``.
+def row_blocks(rows: int) -> int:
+    """The number of row blocks :func:`iir_rows` works in."""
+    return (rows + _ROW_BLOCK - 1) // _ROW_BLOCK
+
+
+def col_blocks(cols: int) -> int:
+    """The number of column blocks :func:`iir_cols` works in."""
+    return (cols + _COL_BLOCK - 1) // _COL_BLOCK
+
+
+@jit()
+def iir_rows(src, dst, coef, what, b0, b1):
+    """Filter rows of ``src`` (axis 1), transformed as ``what`` says, into ``dst``: the row
+    blocks ``b0 <= block < b1``.
 
     A block of rows is copied into a transposed buffer (in cache) and filtered like
     columns: the recursion along one line is a chain of dependent multiply-adds, so the
@@ -86,7 +102,7 @@ def iir_rows(src, dst, coef, what):
     (no separate pass over the image for a positive part or a mask).
     """
     rows, cols = src.shape
-    for blk in prange((rows + _ROW_BLOCK - 1) // _ROW_BLOCK):
+    for blk in range(b0, b1):
         r0 = blk * _ROW_BLOCK
         h = min(_ROW_BLOCK, rows - r0)
         xt = np.zeros((cols, _ROW_BLOCK), dtype=src.dtype)  # exact for every `what`
@@ -106,12 +122,13 @@ def iir_rows(src, dst, coef, what):
                 dst[r0 + j, c] = yt[c, j]
 
 
-@jit(parallel=True)
-def iir_cols(src, dst, coef):
-    """Filter every column of ``src`` (axis 0) into ``dst``, a block of columns at a time
-    (stepped together: the loop over the block's columns vectorises)."""
+@jit()
+def iir_cols(src, dst, coef, b0, b1):
+    """Filter the columns of ``src`` (axis 0) into ``dst``, a block of columns at a time
+    (stepped together: the loop over the block's columns vectorises): the column blocks
+    ``b0 <= block < b1``."""
     rows, cols = src.shape
-    for blk in prange((cols + _COL_BLOCK - 1) // _COL_BLOCK):
+    for blk in range(b0, b1):
         c0 = blk * _COL_BLOCK
         c1 = min(c0 + _COL_BLOCK, cols)
         w = c1 - c0
@@ -123,15 +140,16 @@ def iir_cols(src, dst, coef):
             _backward(src[r, c0:c1], dst[r, c0:c1], s0, s1, s2, s3, coef)
 
 
-@jit(parallel=True)
-def topography(depth, coverage, num, threshold, smoothed, topo):
-    """Smoothed surface ``num / coverage`` and topography ``depth - smoothed``, fused.
+@jit()
+def topography(depth, coverage, num, threshold, smoothed, topo, r0, r1):
+    """Smoothed surface ``num / coverage`` and topography ``depth - smoothed``, fused, on
+    the rows ``r0 <= row < r1``.
 
     ``depth`` is NaN where no point fell; the smoothed surface is kept there too where
     ``coverage >= threshold`` (a small hole inside the data), NaN otherwise.
     """
-    rows, cols = depth.shape
-    for r in prange(rows):
+    cols = depth.shape[1]
+    for r in range(r0, r1):
         for c in range(cols):
             d = depth[r, c]
             w = coverage[r, c]
@@ -146,9 +164,10 @@ _LN2 = 0.6931471805599453
 _SQRT2_MANTISSA = 0x3504F3  # the float32 mantissa bits of sqrt(2)
 
 
-@jit(parallel=True)
-def enhance(num, coverage, smoothed, floor, out_smoothed, out_log):
-    """``out_smoothed = num / coverage`` and ``out_log = log(max(out_smoothed, floor))``.
+@jit()
+def enhance(num, coverage, smoothed, floor, out_smoothed, out_log, r0, r1):
+    """``out_smoothed = num / coverage`` and ``out_log = log(max(out_smoothed, floor))`` on
+    the rows ``r0 <= row < r1``.
 
     Both are NaN where ``smoothed`` is (outside the data). ``out_smoothed`` is float32
     and the log is taken of that float32 value (as it is stored), from its bits: with
@@ -157,10 +176,10 @@ def enhance(num, coverage, smoothed, floor, out_smoothed, out_log):
     4e-10): within one float32 step of ``np.log`` and, unlike libm's scalar log, the
     loop vectorises (4x faster, measured).
     """
-    rows, cols = num.shape
-    for r in prange(rows):
-        x = np.empty(cols, dtype=np.float32)
-        bits = x.view(np.int32)
+    cols = num.shape[1]
+    x = np.empty(cols, dtype=np.float32)
+    bits = x.view(np.int32)
+    for r in range(r0, r1):
         for c in range(cols):
             v = num[r, c] / coverage[r, c]
             out_smoothed[r, c] = v if smoothed[r, c] == smoothed[r, c] else np.nan

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._jit import in_bands
 from .._version import __version__
 from ..errors import InputError
 from ..geometry._support import Support, is_curved
@@ -324,7 +325,9 @@ def detrend(
     stride = max(1, coverage.size // COVERAGE_SAMPLE)
     cov_sample = coverage.ravel()[::stride][count.ravel()[::stride] > 0]
     threshold = min_coverage * float(np.median(cov_sample)) if cov_sample.size else 0.0
-    _kernels.topography(depth, coverage, num, threshold, smoothed, topography)
+    in_bands(
+        _kernels.topography, depth.shape[0], depth, coverage, num, threshold, smoothed, topography
+    )
     return threshold
 
 
@@ -346,7 +349,7 @@ def enhance_maps(
     vs, ps, valleys, peaks = out
     for part, sm, logmap in ((_kernels.POSITIVE, vs, valleys), (_kernels.NEGATIVE, ps, peaks)):
         filter_into(topography, sigma_px, method, sm, logmap, part)  # G * Tv, G * Tp
-        _kernels.enhance(sm, coverage, smoothed, floor, sm, logmap)
+        in_bands(_kernels.enhance, sm.shape[0], sm, coverage, smoothed, floor, sm, logmap)
 
 
 def _extract_on_support(
