@@ -57,8 +57,10 @@ STYLES: dict[str, tuple[str, str]] = {
 #: map): percentiles of a 12 M-pixel map cost 0.3-0.7 s each, of this sample 0.01 s.
 LIMITS_SAMPLE = 1 << 20
 #: Longest side of a PNG render by default (``--preview-size``); larger maps are shown by
-#: every k-th row and column, the TIFFs keep the full resolution.
-PREVIEW_MAX_SIDE = 4096
+#: every k-th row and column, the TIFFs keep the full resolution. Encoding the PNGs of a
+#: 12 M-pixel extraction at full size was the largest part of writing it (measured: ~4 s
+#: of 6 on 2 cores); at 2048 px a quarter of that. ``--preview-size full`` for full size.
+PREVIEW_MAX_SIDE = 2048
 
 
 def limits_for(values: NDArray[Any], stretch: str) -> tuple[float, float]:
