@@ -22,10 +22,12 @@ from .errors import (
     MissingDependencyError,
     ResourceError,
 )
-from .types import GridSpec, Plane, PointCloud, Raster, as_cloud
+from .types import GridSpec, HeightMap, Plane, PointCloud, Raster, as_cloud
 
 _LAZY = {
     "read_points": "microtopo.io",
+    "read_height_map": "microtopo.io",
+    "read_surface": "microtopo.io",
     "write_points": "microtopo.io",
     "fit_plane": "microtopo.geometry",
     "estimate_spacing": "microtopo.raster",
@@ -58,6 +60,7 @@ __all__ = [
     "Evaluation",
     "FileFormatError",
     "GridSpec",
+    "HeightMap",
     "InputError",
     "MicrotopoError",
     "MicrotopoIOError",
@@ -85,7 +88,9 @@ __all__ = [
     "masked_gaussian",
     "raster",
     "rasterize",
+    "read_height_map",
     "read_points",
+    "read_surface",
     "topography",
     "train",
     "viz",
@@ -96,7 +101,7 @@ if TYPE_CHECKING:
     from . import datasets, descriptors3d, geometry, io, learn, raster, topography, viz
     from .features import BlockFeatures, block_features
     from .geometry import fit_plane
-    from .io import read_points, write_points
+    from .io import read_height_map, read_points, read_surface, write_points
     from .learn import Evaluation, Model, classify, evaluate, load_model, train
     from .raster import estimate_spacing, rasterize
     from .topography import TopographyMaps, extract, masked_gaussian

@@ -21,7 +21,7 @@ from .errors import InputError
 if TYPE_CHECKING:
     from .geometry import Support
 
-__all__ = ["GridSpec", "Plane", "PointCloud", "Raster", "as_cloud"]
+__all__ = ["GridSpec", "HeightMap", "Plane", "PointCloud", "Raster", "as_cloud"]
 
 LABEL_NONE = -1
 """Value of a pixel of the label image that no labelled point fell into."""
@@ -492,3 +492,91 @@ class Raster:
             a, s = self.surface.distortion(u[None, :], v[r0 : r0 + step, None])
             area[r0 : r0 + step], length[r0 : r0 + step] = a, s
         return area, length
+
+
+@dataclass(frozen=True, eq=False)
+class HeightMap:
+    """A measured height map: one height per pixel of a regular grid (the instrument's).
+
+    The form the metrology instruments write (confocal and focus-variation microscopes,
+    interferometers, profilometers, AFMs; X3P, SUR, PLU, AL3D, DATX..., DEMs). Its grid is
+    the raster: :func:`microtopo.extract` skips the projection and goes on from the depth
+    map ``-heights`` (see ``DESIGN.md``, "Height maps").
+
+    Parameters
+    ----------
+    heights : ndarray of shape (rows, cols)
+        Heights, converted to float64, upward positive; row 0 is the top of the image
+        (largest y), column 0 the left (smallest x). NaN = not measured.
+    pixel_size : float
+        Side of a (square) pixel, in ``units``.
+    units : str, optional
+        Length unit of the heights and the pixel size (``"um"``); ``None`` if unknown.
+    meta : mapping, optional
+        Reader details (``source``, ``format``, ``channel``, ``instrument``...).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> hm = HeightMap(np.array([[0.0, 1.0], [np.nan, 2.0]]), pixel_size=0.5, units="um")
+    >>> hm.shape, hm.n_measured
+    ((2, 2), 3)
+    >>> hm.to_cloud().xyz[:2].tolist()
+    [[0.25, 0.75, 0.0], [0.75, 0.75, 1.0]]
+    """
+
+    heights: NDArray[np.float64]
+    pixel_size: float
+    units: str | None = None
+    meta: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        raw = np.asarray(self.heights)
+        if raw.dtype.kind not in "biuf":
+            raise InputError(f"heights must be a numeric 2D array, got dtype {raw.dtype}")
+        if raw.ndim != 2 or min(raw.shape) < 2:
+            raise InputError(
+                f"heights must be a 2D array of at least 2 x 2 pixels, got shape {raw.shape}"
+            )
+        heights = np.asarray(raw, dtype=np.float64)
+        if np.isinf(heights).any():
+            raise InputError(
+                f"{int(np.isinf(heights).sum())} heights are infinite; mark non-measured "
+                "pixels with NaN"
+            )
+        if not np.isfinite(heights).any():
+            raise InputError("the height map has no measured pixel (all NaN)")
+        size = float(self.pixel_size)
+        if not (math.isfinite(size) and size > 0):
+            raise InputError(f"pixel_size must be a finite length > 0, got {self.pixel_size!r}")
+        object.__setattr__(self, "heights", heights)
+        object.__setattr__(self, "pixel_size", size)
+        object.__setattr__(self, "meta", dict(self.meta))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(rows, cols)``."""
+        return (int(self.heights.shape[0]), int(self.heights.shape[1]))
+
+    @property
+    def measured(self) -> NDArray[np.bool_]:
+        """Pixels that hold a measured height."""
+        return np.isfinite(self.heights)
+
+    @property
+    def n_measured(self) -> int:
+        """Number of measured pixels."""
+        return int(self.measured.sum())
+
+    def grid(self) -> GridSpec:
+        """The grid of the pixels in the instrument's (x, y) frame: pixel ``(row, col)`` is
+        centred on ``x = (col + 1/2) p``, ``y = (rows - row - 1/2) p``."""
+        rows, cols = self.shape
+        p = self.pixel_size
+        return GridSpec(u0=0.0, v0=rows * p, resolution=p, rows=rows, cols=cols)
+
+    def to_cloud(self) -> PointCloud:
+        """The measured pixels as points at their centres (x, y, height), in raster order."""
+        row, col = np.nonzero(self.measured)
+        x, y = self.grid().centre_of(row, col)
+        return PointCloud(np.c_[x, y, self.heights[row, col]], units=self.units, meta=self.meta)

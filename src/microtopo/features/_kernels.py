@@ -96,12 +96,12 @@ def block_counts(mask, origins, size, out):
 
 
 @jit()
-def _finite_sum(values, r0, c0, size):
-    """Number and sum of the finite values of the block at ``(r0, c0)``."""
+def _finite_sum(values, r0, c0, rows, cols):
+    """Number and sum of the finite values of the ``rows x cols`` window at ``(r0, c0)``."""
     n = 0
     total = 0.0
-    for r in range(r0, r0 + size):
-        for c in range(c0, c0 + size):
+    for r in range(r0, r0 + rows):
+        for c in range(c0, c0 + cols):
             v = values[r, c]
             if math.isfinite(v):
                 total += v
@@ -113,7 +113,7 @@ def _finite_sum(values, r0, c0, size):
 def block_finite(values, origins, size, counts, means):
     """Number and mean of the finite values of every block (mean NaN if there are none)."""
     for b in prange(origins.shape[0]):
-        n, total = _finite_sum(values, origins[b, 0], origins[b, 1], size)
+        n, total = _finite_sum(values, origins[b, 0], origins[b, 1], size, size)
         counts[b] = n
         means[b] = total / n if n > 0 else np.nan
 
@@ -199,53 +199,63 @@ def value_histograms(values, origins, size, lo, hi, out):
                 out[b, k] = np.nan
 
 
+@jit()
+def height_parameters(values, r0, c0, rows, cols, sign, out):
+    """ISO 25178-2 height parameters of the finite values of one ``rows x cols`` window.
+
+    Heights are ``z = sign * (v - mean(v))``: ``sign = 1`` for heights, ``-1`` for maps
+    positive downward (depth, topography). ``out`` = Sa, Sq, Ssk, Sku, Sp, Sv, Sz; all NaN
+    without finite values, Ssk and Sku NaN where Sq = 0. Two passes (mean, then moments
+    about it), so the moments do not lose digits to a large mean.
+    """
+    n, total = _finite_sum(values, r0, c0, rows, cols)
+    if n == 0:
+        for k in range(7):
+            out[k] = np.nan
+        return
+    mean = total / n
+    s1 = 0.0
+    s2 = 0.0
+    s3 = 0.0
+    s4 = 0.0
+    zmax = -np.inf
+    zmin = np.inf
+    for r in range(r0, r0 + rows):
+        for c in range(c0, c0 + cols):
+            v = values[r, c]
+            if not math.isfinite(v):
+                continue
+            z = sign * (v - mean)
+            z2 = z * z
+            s1 += abs(z)
+            s2 += z2
+            s3 += z2 * z
+            s4 += z2 * z2
+            zmax = max(zmax, z)
+            zmin = min(zmin, z)
+    sq = math.sqrt(s2 / n)
+    out[0] = s1 / n
+    out[1] = sq
+    if sq > 0.0:
+        out[2] = s3 / n / sq**3
+        out[3] = s4 / n / sq**4
+    else:
+        out[2] = np.nan
+        out[3] = np.nan
+    out[4] = zmax
+    out[5] = -zmin
+    out[6] = zmax - zmin
+
+
 @jit(parallel=True)
 def areal_parameters(values, origins, size, out):
-    """ISO 25178 height parameters of every block from its finite values.
+    """ISO 25178 height parameters of every block (:func:`height_parameters`).
 
-    Heights are ``z = -(v - mean(v))`` (the maps are positive downward, ISO heights upward).
-    ``out[b]`` = Sa, Sq, Ssk, Sku, Sp, Sv, Sz; Ssk and Sku are NaN where Sq = 0.
+    The maps are positive downward, ISO heights upward: ``z = -(v - mean(v))``.
+    ``out[b]`` = Sa, Sq, Ssk, Sku, Sp, Sv, Sz.
     """
     for b in prange(origins.shape[0]):
-        r0 = origins[b, 0]
-        c0 = origins[b, 1]
-        n, total = _finite_sum(values, r0, c0, size)
-        if n == 0:
-            for k in range(7):
-                out[b, k] = np.nan
-            continue
-        mean = total / n
-        s1 = 0.0
-        s2 = 0.0
-        s3 = 0.0
-        s4 = 0.0
-        zmax = -np.inf
-        zmin = np.inf
-        for r in range(r0, r0 + size):
-            for c in range(c0, c0 + size):
-                v = values[r, c]
-                if not math.isfinite(v):
-                    continue
-                z = mean - v
-                z2 = z * z
-                s1 += abs(z)
-                s2 += z2
-                s3 += z2 * z
-                s4 += z2 * z2
-                zmax = max(zmax, z)
-                zmin = min(zmin, z)
-        sq = math.sqrt(s2 / n)
-        out[b, 0] = s1 / n
-        out[b, 1] = sq
-        if sq > 0.0:
-            out[b, 2] = s3 / n / sq**3
-            out[b, 3] = s4 / n / sq**4
-        else:
-            out[b, 2] = np.nan
-            out[b, 3] = np.nan
-        out[b, 4] = zmax
-        out[b, 5] = -zmin
-        out[b, 6] = zmax - zmin
+        height_parameters(values, origins[b, 0], origins[b, 1], size, size, -1.0, out[b])
 
 
 # --------------------------------------------------------------------------- LBP

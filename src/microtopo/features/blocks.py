@@ -63,6 +63,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._units import convert_length
 from ..errors import InputError
 from ..types import GridSpec
 from . import _kernels
@@ -121,7 +122,6 @@ FEATURES: dict[str, type[Feature]] = {
     "3dsc": ShapeContext3D,
 }
 #: Millimetres per unit, to convert the default block size.
-_MM_PER_UNIT = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "um": 1e-3, "µm": 1e-3, "in": 25.4}
 
 FeatureSpec = str | Feature | Sequence[str | Feature]
 
@@ -423,11 +423,13 @@ def _check_table_memory(n_blocks: int, n_columns: int) -> None:
 
 
 def _default_block(units: str | None) -> float:
-    key = (units or "").strip().lower()
-    if key not in _MM_PER_UNIT:
+    from ..io._common import normalise_unit
+
+    key = normalise_unit(units or "")
+    if key is None:
         log.info("units %r unknown: the default block of %g assumes mm", units, DEFAULT_BLOCK_MM)
         return DEFAULT_BLOCK_MM
-    return DEFAULT_BLOCK_MM / _MM_PER_UNIT[key]
+    return convert_length(DEFAULT_BLOCK_MM, "mm", key)
 
 
 def _resolve_ranges(rep: Representation, value_range: Any) -> dict[str, tuple[float, float]]:

@@ -10,7 +10,10 @@ single registry in :mod:`microtopo.io._registry`; new formats plug in with
 * PCD (ascii, binary, binary_compressed), read;
 * OBJ and STL meshes, read;
 * delimited text (``.xyz .txt .csv .asc .pts``, also gzipped) and NumPy ``.npy`` /
-  ``.npz``.
+  ``.npz``;
+* height maps (:func:`read_height_map`, :func:`read_surface`): instrument files (X3P, SUR,
+  PLU, AL3D, DATX, SDF, MNT, FRT, ... through SurfaceTopography:
+  ``pip install 'microtopo[metrology]'``), TIFF/GeoTIFF DEMs, 2D ``.npy`` / ``.npz``.
 
 Optional dependencies are imported only when their format is used; a missing one raises
 :class:`~microtopo.errors.MissingDependencyError` with the install command.
@@ -38,7 +41,9 @@ from ._registry import (
     format_for_path,
     get_format,
     iter_points,
+    read_height_map,
     read_points,
+    read_surface,
     register_format,
     supported_formats,
     unregister_format,
@@ -79,6 +84,7 @@ __all__ = [
     "iter_points",
     "iter_xyz",
     "read_e57",
+    "read_height_map",
     "read_las",
     "read_npy",
     "read_npz",
@@ -88,6 +94,7 @@ __all__ = [
     "read_ply_header",
     "read_points",
     "read_stl",
+    "read_surface",
     "read_xyz",
     "register_format",
     "supported_formats",

@@ -10,6 +10,9 @@ Reader protocol: ``reader(path, *, label_column=None) -> PointCloud``.
 Writer protocol: ``writer(path, cloud, *, fields=None, overwrite=False) -> Path``.
 Chunk reader protocol: ``chunks(path, *, chunk_size, label_column=None) -> Iterator[PointCloud]``
 (formats without one are read whole by :func:`iter_points` and cut into chunks).
+Height-map reader protocol: ``height_map(path, *, pixel_size=None, channel=None) -> HeightMap``
+(instrument formats such as X3P hold only height maps; NPY/NPZ hold either: a 2D array is
+read as a height map when a pixel size is given). :func:`read_surface` reads either kind.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import FileFormatError, InputError, MicrotopoError, ResourceError
-from ..types import PointCloud
+from ..types import HeightMap, PointCloud
 from ._atomic import io_error
 from ._common import LabelColumn, check_read_memory, check_readable
 
@@ -35,7 +38,9 @@ __all__ = [
     "format_for_path",
     "get_format",
     "iter_points",
+    "read_height_map",
     "read_points",
+    "read_surface",
     "register_format",
     "supported_formats",
     "unregister_format",
@@ -45,6 +50,7 @@ __all__ = [
 Reader = Callable[..., PointCloud]
 Writer = Callable[..., Path]
 ChunkReader = Callable[..., Iterator[PointCloud]]
+HeightMapReader = Callable[..., HeightMap]
 
 
 @dataclass(frozen=True)
@@ -65,6 +71,8 @@ class PointFormat:
         One line for help texts.
     chunks : callable or "module:function" string or None
         Chunked reader (see the module docstring), used by :func:`iter_points`.
+    height_map : callable or "module:function" string or None
+        Height-map reader (see the module docstring), used by :func:`read_height_map`.
     """
 
     name: str
@@ -74,6 +82,7 @@ class PointFormat:
     gzip: bool = False
     description: str = ""
     chunks: ChunkReader | str | None = None
+    height_map: HeightMapReader | str | None = None
 
     def _resolve(self, target: Callable[..., Any] | str) -> Callable[..., Any]:
         if callable(target):
@@ -83,6 +92,11 @@ class PointFormat:
 
     def get_reader(self) -> Reader:
         """The reader function (imported on first use)."""
+        if self.reader is None and self.height_map is not None:
+            raise FileFormatError(
+                f"{self.name!r} files are height maps, not point clouds; read them with "
+                "read_height_map() or read_surface() (microtopo extract and info do)"
+            )
         if self.reader is None:
             raise FileFormatError(
                 f"format {self.name!r} can be written but not read; readable formats: "
@@ -98,6 +112,15 @@ class PointFormat:
                 f"{', '.join(_suffix_list(writable=True))}"
             )
         return cast(Writer, self._resolve(self.writer))
+
+    def get_height_map_reader(self) -> HeightMapReader:
+        """The height-map reader (imported on first use)."""
+        if self.height_map is None:
+            raise FileFormatError(
+                f"{self.name!r} files are point clouds, not height maps; formats that hold "
+                f"height maps: {', '.join(n for n, f in _FORMATS.items() if f.height_map)}"
+            )
+        return cast(HeightMapReader, self._resolve(self.height_map))
 
     def get_chunk_reader(self) -> ChunkReader | None:
         """The chunked reader (imported on first use), or None."""
@@ -117,6 +140,7 @@ def register_format(
     description: str = "",
     replace: bool = False,
     chunks: ChunkReader | str | None = None,
+    height_map: HeightMapReader | str | None = None,
 ) -> PointFormat:
     """Register a point-cloud format so that :func:`read_points` / :func:`write_points` use it.
 
@@ -137,6 +161,8 @@ def register_format(
         Replace an existing registration of ``name`` (and take over its suffixes).
     chunks : callable or "module:function", optional
         ``chunks(path, *, chunk_size, label_column=None) -> Iterator[PointCloud]``.
+    height_map : callable or "module:function", optional
+        ``height_map(path, *, pixel_size=None, channel=None) -> HeightMap``.
 
     Returns
     -------
@@ -161,7 +187,7 @@ def register_format(
         clash = set(other.suffixes).intersection(sfx)
         if clash:
             raise ValueError(f"suffixes {sorted(clash)} already belong to format {other.name!r}")
-    fmt = PointFormat(key, sfx, reader, writer, gzip, description, chunks)
+    fmt = PointFormat(key, sfx, reader, writer, gzip, description, chunks, height_map)
     _FORMATS[key] = fmt
     return fmt
 
@@ -186,7 +212,7 @@ def supported_formats() -> dict[str, PointFormat]:
 def _suffix_list(*, writable: bool = False) -> list[str]:
     out: list[str] = []
     for fmt in _FORMATS.values():
-        if (fmt.writer if writable else fmt.reader) is None:
+        if (fmt.writer if writable else fmt.reader or fmt.height_map) is None:
             continue
         for s in fmt.suffixes:
             out.append(s)
@@ -290,6 +316,108 @@ def read_points(
     )
     with _errors_as_microtopo("read", p, memory):
         return reader(p, label_column=label_column)
+
+
+def read_height_map(
+    path: str | os.PathLike[str],
+    *,
+    format: str | None = None,
+    pixel_size: float | None = None,
+    channel: Any = None,
+) -> HeightMap:
+    """Read a height map: an instrument file (X3P, SUR, PLU, AL3D, DATX, SDF, MNT, FRT...,
+    through SurfaceTopography: ``pip install 'microtopo[metrology]'``), a TIFF/GeoTIFF DEM,
+    or a 2D ``.npy`` / ``.npz`` array.
+
+    Parameters
+    ----------
+    path : path-like
+    format : str, optional
+        Format name or suffix overriding the file's suffix.
+    pixel_size : float, optional
+        Side of a pixel in the unit of the heights: needed for ``.npy`` and for a TIFF
+        without a GeoTIFF pixel scale; replaces the file's own otherwise.
+    channel : int or str, optional
+        Channel (instrument files), page (TIFF) or array name (``.npz``).
+
+    Returns
+    -------
+    HeightMap
+        Row 0 at the top, NaN where nothing was measured.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> import numpy as np
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = pathlib.Path(tmp) / "map.npy"
+    ...     np.save(path, np.zeros((200, 296)))
+    ...     hm = read_height_map(path, pixel_size=0.438)
+    >>> hm.shape
+    (200, 296)
+    """
+    p = check_readable(path)
+    fmt = get_format(format) if format is not None else format_for_path(p)
+    reader = fmt.get_height_map_reader()
+    if pixel_size is not None and not (np.isfinite(pixel_size) and pixel_size > 0):
+        raise InputError(f"pixel_size must be a finite length > 0, got {pixel_size!r}")
+    memory = (
+        f"not enough memory to read {p} ({p.stat().st_size / 2**20:.0f} MiB on disk); "
+        "use a machine with more memory or crop the map first"
+    )
+    with _errors_as_microtopo("read", p, memory):
+        return reader(p, pixel_size=pixel_size, channel=channel)
+
+
+def read_surface(
+    path: str | os.PathLike[str],
+    *,
+    format: str | None = None,
+    pixel_size: float | None = None,
+    channel: Any = None,
+    label_column: LabelColumn = None,
+) -> PointCloud | HeightMap:
+    """Read a point cloud or a height map, whichever the file holds.
+
+    Instrument and TIFF files are height maps; NPY/NPZ files are read as height maps when
+    ``pixel_size`` is given (or, for ``.npz``, when the archive has ``heights`` and no
+    ``xyz``), else as points; every other format as points (:func:`read_points`).
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> import numpy as np
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = pathlib.Path(tmp) / "map.npy"
+    ...     np.save(path, np.zeros((20, 30)))
+    ...     kind = type(read_surface(path, pixel_size=1.0)).__name__
+    >>> kind
+    'HeightMap'
+    """
+    p = check_readable(path)
+    fmt = get_format(format) if format is not None else format_for_path(p)
+    if fmt.height_map is not None and (fmt.reader is None or pixel_size is not None):
+        return read_height_map(p, format=fmt.name, pixel_size=pixel_size, channel=channel)
+    if fmt.name == "npz" and fmt.height_map is not None and _npz_holds_heights(p):
+        return read_height_map(p, format=fmt.name, channel=channel)
+    if pixel_size is not None or channel is not None:
+        raise InputError(
+            f"{p.name}: pixel_size and channel apply to height maps; a {fmt.name!r} file "
+            "holds points"
+        )
+    return read_points(p, format=fmt.name, label_column=label_column)
+
+
+def _npz_holds_heights(p: Path) -> bool:
+    """Whether an ``.npz`` archive holds a height map (``heights`` and no points)."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(p) as zf:
+            names = {n.removesuffix(".npy").lower() for n in zf.namelist()}
+    except (OSError, zipfile.BadZipFile):
+        return False
+    return "heights" in names and not names & {"xyz", "points", "vertices"}
 
 
 def iter_points(
@@ -462,14 +590,16 @@ register_format(
     "npy",
     suffixes=(".npy",),
     reader="microtopo.io.numpy_formats:read_npy",
-    description="NumPy (N, 3+) array",
+    height_map="microtopo.io.heightmap:read_npy_height_map",
+    description="NumPy (N, 3+) array of points, or a 2D height map (with a pixel size)",
 )
 register_format(
     "npz",
     suffixes=(".npz",),
     reader="microtopo.io.numpy_formats:read_npz",
     writer="microtopo.io.numpy_formats:write_npz",
-    description="NumPy archive with xyz, rgb, labels, normals and fields",
+    height_map="microtopo.io.heightmap:read_npz_height_map",
+    description="NumPy archive with xyz, rgb, labels, normals and fields, or heights",
 )
 register_format(
     "las",
@@ -511,3 +641,24 @@ register_format(
     reader="microtopo.io.stl:read_stl",
     description="STL triangle mesh (binary or ascii; identical vertices merged)",
 )
+register_format(
+    "tiff",
+    suffixes=(".tif", ".tiff"),
+    height_map="microtopo.io.heightmap:read_tiff_height_map",
+    description="TIFF/GeoTIFF height map (DEM); pixel size from the GeoTIFF tags or given",
+)
+
+
+def _register_instrument_formats() -> None:
+    from .surfacetopography import FORMATS
+
+    for name, (suffixes, _, what) in FORMATS.items():
+        register_format(
+            name,
+            suffixes=suffixes,
+            height_map="microtopo.io.surfacetopography:read_surfacetopography",
+            description=f"{what} height map (needs SurfaceTopography: microtopo[metrology])",
+        )
+
+
+_register_instrument_formats()

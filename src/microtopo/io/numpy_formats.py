@@ -7,6 +7,12 @@
   ``normals``, ``units`` (a string), ``faces`` (an (F, 3) integer array of 0-based vertex
   indices: the cloud is a mesh); every other 1-D array of length N is a field, other
   arrays are listed in ``meta["other_keys"]`` (``faces`` too, by its shape).
+
+A plain array is a point cloud only if its rows are points: x, y, z and at most
+``MAX_POINT_COLUMNS - 3`` attribute columns (colour, normal, intensity, label...). Any
+other 2D array (a height map of 200 x 296 pixels, a transposed (3, N) array) is refused
+with a message pointing to the height-map path (:mod:`microtopo.io.heightmap`), rather
+than read as a few points with hundreds of fields.
 """
 
 from __future__ import annotations
@@ -35,6 +41,9 @@ from ._common import (
 __all__ = ["read_npy", "read_npz", "write_npz"]
 
 XYZ_KEYS = ("xyz", "points", "vertices")
+#: Most columns a plain point array may have: x, y, z plus colour (3), normal (3),
+#: intensity, label and a few more scalar fields.
+MAX_POINT_COLUMNS = 16
 RESERVED_KEYS = frozenset({*XYZ_KEYS, "rgb", "labels", "normals", "units", "faces"})
 
 
@@ -62,15 +71,34 @@ def _label_index(label_column: LabelColumn, ncols: int) -> int | None:
     return idx
 
 
+def not_points_message(shape: tuple[int, ...], what: str) -> str:
+    """Why an array of ``shape`` is not a point array, and what to do instead."""
+    shown = " x ".join(str(s) for s in shape)
+    if len(shape) == 2 and shape[0] == 3 and shape[1] > MAX_POINT_COLUMNS:
+        hint = "it looks transposed: store the points as rows (array.T) of x, y, z"
+    elif len(shape) == 2:
+        hint = (
+            "if it is a height map, give its pixel size (microtopo extract FILE --pixel-size P; "
+            "Python: microtopo.read_height_map(FILE, pixel_size=P))"
+        )
+    else:
+        hint = "store the points as an (N, 3) array of x, y, z rows"
+    return (
+        f"{what} of shape ({shown}) is not a point cloud (points are rows of x, y, z with at "
+        f"most {MAX_POINT_COLUMNS - 3} attribute columns); {hint}"
+    )
+
+
 def _cloud_from_matrix(
     arr: NDArray[Any], label_column: LabelColumn, meta: dict[str, Any], what: str
 ) -> PointCloud:
-    if arr.ndim != 2 or arr.shape[1] < 3 or not _is_numeric(arr.dtype):
+    if not _is_numeric(arr.dtype):
         raise _fail(
             meta["source"],
-            f"{what} must be a numeric (N, 3) or (N, k>3) array of points, got shape "
-            f"{arr.shape} and dtype {arr.dtype}",
+            f"{what} must be a numeric (N, 3) or (N, k>3) array of points, got dtype {arr.dtype}",
         )
+    if arr.ndim != 2 or not 3 <= arr.shape[1] <= MAX_POINT_COLUMNS:
+        raise _fail(meta["source"], not_points_message(arr.shape, what))
     ncols = arr.shape[1]
     names = ["x", "y", "z", *(f"col{i}" for i in range(3, ncols))]
     label = _label_index(label_column, ncols)
@@ -112,19 +140,7 @@ def read_npy(path: str | os.PathLike[str], *, label_column: LabelColumn = None) 
     """
     p = check_readable(path)
     source = str(p)
-    try:
-        with open(p, "rb") as fh:
-            loaded = np.load(fh, allow_pickle=False)
-            if isinstance(loaded, np.lib.npyio.NpzFile):
-                loaded.close()
-                raise _fail(source, "this is an .npz archive, not an .npy array; pass format='npz'")
-    except (FileFormatError, MemoryError):
-        raise
-    except (FileNotFoundError, PermissionError) as exc:
-        raise MicrotopoIOError(f"cannot read {p}: {exc}") from exc
-    except Exception as exc:  # numpy raises many types on corrupt input (incl. SyntaxError)
-        raise _fail(source, f"not a valid .npy array file ({type(exc).__name__}: {exc})") from None
-    arr = np.asarray(loaded)
+    arr = load_npy(p)
     meta: dict[str, Any] = {
         "source": source,
         "format": "npy",
@@ -148,6 +164,42 @@ def read_npy(path: str | os.PathLike[str], *, label_column: LabelColumn = None) 
         columns = [np.ascontiguousarray(arr[n]) for n in names]
         return build_cloud(names, columns, roles, meta=meta)
     return _cloud_from_matrix(arr, label_column, meta, "the .npy array")
+
+
+def load_npy(p: Path) -> NDArray[Any]:
+    """The array of an ``.npy`` file (no pickles), or FileFormatError / MicrotopoIOError."""
+    source = str(p)
+    try:
+        with open(p, "rb") as fh:
+            loaded = np.load(fh, allow_pickle=False)
+            if isinstance(loaded, np.lib.npyio.NpzFile):
+                loaded.close()
+                raise _fail(source, "this is an .npz archive, not an .npy array; pass format='npz'")
+    except (FileFormatError, MemoryError):
+        raise
+    except (FileNotFoundError, PermissionError) as exc:
+        raise MicrotopoIOError(f"cannot read {p}: {exc}") from exc
+    except Exception as exc:  # numpy raises many types on corrupt input (incl. SyntaxError)
+        raise _fail(source, f"not a valid .npy array file ({type(exc).__name__}: {exc})") from None
+    return np.asarray(loaded)
+
+
+def load_npz(p: Path) -> dict[str, NDArray[Any]]:
+    """The arrays of an ``.npz`` archive (no pickles), or FileFormatError / MicrotopoIOError."""
+    source = str(p)
+    try:
+        with open(p, "rb") as fh:
+            archive = np.load(fh, allow_pickle=False)
+            if not isinstance(archive, np.lib.npyio.NpzFile):
+                raise _fail(source, "this is an .npy array, not an .npz archive; pass format='npy'")
+            with archive:
+                return {key: np.asarray(archive[key]) for key in archive.files}
+    except (FileFormatError, MemoryError):
+        raise
+    except (FileNotFoundError, PermissionError) as exc:
+        raise MicrotopoIOError(f"cannot read {p}: {exc}") from exc
+    except Exception as exc:  # zipfile/numpy raise many types on corrupt input
+        raise _fail(source, f"not a valid .npz archive ({type(exc).__name__}: {exc})") from None
 
 
 def read_npz(path: str | os.PathLike[str], *, label_column: LabelColumn = None) -> PointCloud:
@@ -182,21 +234,7 @@ def read_npz(path: str | os.PathLike[str], *, label_column: LabelColumn = None) 
     (array([0, 1, 0], dtype=int32), {'faces': [1, 3]})
     """
     p = check_readable(path)
-    source = str(p)
-    try:
-        with open(p, "rb") as fh:
-            archive = np.load(fh, allow_pickle=False)
-            if not isinstance(archive, np.lib.npyio.NpzFile):
-                raise _fail(source, "this is an .npy array, not an .npz archive; pass format='npy'")
-            with archive:
-                arrays = {key: np.asarray(archive[key]) for key in archive.files}
-    except (FileFormatError, MemoryError):
-        raise
-    except (FileNotFoundError, PermissionError) as exc:
-        raise MicrotopoIOError(f"cannot read {p}: {exc}") from exc
-    except Exception as exc:  # zipfile/numpy raise many types on corrupt input
-        raise _fail(source, f"not a valid .npz archive ({type(exc).__name__}: {exc})") from None
-    return _cloud_from_arrays(arrays, label_column, source)
+    return _cloud_from_arrays(load_npz(p), label_column, str(p))
 
 
 def _cloud_from_arrays(
@@ -205,19 +243,28 @@ def _cloud_from_arrays(
     lower = {k.lower(): k for k in arrays}
     xyz_key = next((lower[k] for k in XYZ_KEYS if k in lower), None)
     if xyz_key is None:
+        grids = [k for k, a in arrays.items() if a.ndim == 2 and min(a.shape) > MAX_POINT_COLUMNS]
+        hint = (
+            f"; its 2D array {grids[0]!r} may be a height map: give its pixel size "
+            "(microtopo extract FILE --pixel-size P; Python: microtopo.read_height_map(FILE, "
+            "pixel_size=P))"
+            if grids
+            else ""
+        )
         raise _fail(
             source,
             f"the .npz archive has no 'xyz' array (keys: {sorted(arrays)}); store the "
-            "points under 'xyz' (or 'points' / 'vertices')",
+            f"points under 'xyz' (or 'points' / 'vertices'){hint}",
         )
     xyz = arrays[xyz_key]
     meta: dict[str, Any] = {"source": source, "format": "npz", "keys": sorted(arrays)}
-    if xyz.ndim != 2 or xyz.shape[1] < 3 or not _is_numeric(xyz.dtype):
+    if not _is_numeric(xyz.dtype):
         raise _fail(
             source,
-            f"array {xyz_key!r} must be a numeric (N, 3) array, got shape {xyz.shape} and "
-            f"dtype {xyz.dtype}",
+            f"array {xyz_key!r} must be a numeric (N, 3) array, got dtype {xyz.dtype}",
         )
+    if xyz.ndim != 2 or not 3 <= xyz.shape[1] <= MAX_POINT_COLUMNS:
+        raise _fail(source, not_points_message(xyz.shape, f"array {xyz_key!r}"))
     n = xyz.shape[0]
     names = ["x", "y", "z", *(f"col{i}" for i in range(3, xyz.shape[1]))]
     columns: list[NDArray[Any]] = [xyz[:, j] for j in range(xyz.shape[1])]

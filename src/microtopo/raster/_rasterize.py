@@ -2,17 +2,18 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import os
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError, ResourceError
-from ..types import LABEL_NONE, GridSpec, Plane, PointCloud, Raster, as_cloud
+from ..types import LABEL_NONE, GridSpec, HeightMap, Plane, PointCloud, Raster, as_cloud
 from . import _kernels
 from ._spacing import estimate_spacing
 
@@ -21,7 +22,14 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("microtopo")
 
-__all__ = ["AGGREGATES", "MESH_MODES", "available_memory", "grid_for", "rasterize"]
+__all__ = [
+    "AGGREGATES",
+    "MESH_MODES",
+    "available_memory",
+    "grid_for",
+    "height_map_raster",
+    "rasterize",
+]
 
 Aggregate = Literal["mean", "min", "max", "median", "count"]
 AGGREGATES: tuple[str, ...] = ("mean", "min", "max", "median", "count")
@@ -289,6 +297,87 @@ def rasterize(
         rgb=rgb,
         labels=labels,
     )
+
+
+#: ``Raster.aggregate`` of a height map's raster: one measured height per pixel.
+HEIGHT_MAP = "height_map"
+#: The frame of a height map: the instrument's x (right), y (up the image), z (up).
+INSTRUMENT_FRAME = Plane(
+    origin=[0.0, 0.0, 0.0], e1=[1.0, 0.0, 0.0], e2=[0.0, 1.0, 0.0], normal=[0.0, 0.0, 1.0]
+)
+
+
+def height_map_raster(height_map: HeightMap) -> tuple[Raster, dict[str, Any]]:
+    """The raster of a height map, levelled: its grid is the raster (no projection).
+
+    The support plane of a height map is its least-squares plane in the vertical sense,
+    ``z = z0 + a (x - xc) + b (y - yc)`` over the measured pixels (ISO 25178's levelling
+    F-operation, as metrology software levels): the depth is ``D = plane - z`` (positive
+    below the plane, as for a cloud), the grid that of :meth:`HeightMap.grid` in the
+    instrument's frame. Each measured pixel counts as one point (``count`` 1,
+    ``pixel_of_point`` the flat indices of the measured pixels in raster order), so every
+    later stage runs unchanged.
+
+    Returns
+    -------
+    raster : Raster
+        ``aggregate = "height_map"``; ``plane`` the instrument frame (z up), its ``rms``
+        that of the levelled heights.
+    level : dict
+        The levelling plane (``z0``, ``dz_dx``, ``dz_dy``, ``centre``) and its definition.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> z = np.add.outer(np.arange(4.0)[::-1], 0.5 * np.arange(5.0))  # a tilt: y up the rows
+    >>> raster, level = height_map_raster(HeightMap(z, pixel_size=1.0))
+    >>> float(np.abs(raster.depth).max()) < 1e-12, round(level["dz_dx"], 6), round(level["dz_dy"], 6)
+    (True, 0.5, 1.0)
+    """
+    h = height_map.heights
+    grid = height_map.grid()
+    measured = np.isfinite(h)
+    n = int(measured.sum())
+    x, _ = grid.centre_of(0, np.arange(grid.cols))
+    _, y = grid.centre_of(np.arange(grid.rows), 0)
+    per_col = measured.sum(axis=0).astype(np.float64)
+    per_row = measured.sum(axis=1).astype(np.float64)
+    xc, yc = float(per_col @ x) / n, float(per_row @ y) / n
+    dx, dy = x - xc, y - yc
+    z = np.where(measured, h, 0.0)
+    mean = float(z.sum()) / n
+    col_z, row_z = z.sum(axis=0) - mean * per_col, z.sum(axis=1) - mean * per_row
+    sxy = float(dy @ (measured.astype(np.float64) @ dx)) if n < h.size else 0.0
+    normal = np.array([[per_col @ dx**2, sxy], [sxy, per_row @ dy**2]])
+    rhs = np.array([col_z @ dx, row_z @ dy])
+    if abs(np.linalg.det(normal)) <= 1e-12 * float(np.trace(normal)) ** 2:
+        raise InputError(
+            "the measured pixels of the height map lie on one line: no plane can be levelled; "
+            "check the map's no-data pixels"
+        )
+    slope_x, slope_y = np.linalg.solve(normal, rhs)
+    depth = (mean + slope_y * dy)[:, None] + (slope_x * dx)[None, :] - h
+    rms = float(np.sqrt(np.nanmean(depth**2)))
+    plane = dataclasses.replace(
+        INSTRUMENT_FRAME, rms=rms, method="height map: least-squares level plane", n_points=n
+    )
+    raster = Raster(
+        grid=grid,
+        plane=plane,
+        depth=depth,
+        count=measured.astype(np.int32),
+        pixel_of_point=np.flatnonzero(measured),
+        aggregate=HEIGHT_MAP,
+    )
+    level = {
+        "z0": mean,
+        "dz_dx": float(slope_x),
+        "dz_dy": float(slope_y),
+        "centre": [xc, yc],
+        "definition": "depth = z0 + dz_dx (x - xc) + dz_dy (y - yc) - height, the plane "
+        "fitted by least squares to the measured heights (vertical residuals)",
+    }
+    return raster, level
 
 
 def _rasterize_on_support(

@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 from .._version import __version__
 from ..errors import InputError
 from ..geometry._support import Support, is_curved
-from ..types import GridSpec, Plane, PointCloud, Raster, as_cloud
+from ..types import GridSpec, HeightMap, Plane, PointCloud, Raster, as_cloud
 from . import _kernels
 from ._gaussian import RECURSIVE_MIN_SIGMA, GaussianMethod, filter_into
 
@@ -152,6 +152,8 @@ class TopographyMaps(RasterView):
     units: str | None = None
     source: str | None = None
     timings: dict[str, float] = field(default_factory=dict)
+    #: For a height map: its pixel size, reader details and levelling plane (else None).
+    height_map: dict[str, Any] | None = None
 
     @property
     def sigma_px(self) -> float:
@@ -162,6 +164,40 @@ class TopographyMaps(RasterView):
     def window_px(self) -> float:
         """The paper's window W in pixels (``6 * sigma_px``)."""
         return WINDOW_SIGMAS * self.sigma_px
+
+    @property
+    def cutoff(self) -> float:
+        """The ISO 16610-61 cutoff wavelength lambda_c of this Gaussian (``sigma / 0.18739``)."""
+        from ..metrology import cutoff_from_sigma
+
+        return cutoff_from_sigma(self.sigma)
+
+    @property
+    def sl_surface(self) -> NDArray[np.float32]:
+        """The ISO 25178 scale-limited (S-L) surface: heights upward, ``-topography``
+        (the L-filter is the Gaussian D^; no S-filter beyond the pixel)."""
+        return np.negative(self.topography)
+
+    def parameters(self, **options: Any) -> dict[str, Any]:
+        """ISO 25178-2 areal parameters of the S-L surface (see
+        :func:`microtopo.metrology.areal_parameters`; ``options`` are passed on).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> import microtopo
+        >>> x = np.arange(200) * 0.01
+        >>> hm = microtopo.HeightMap(np.tile(0.1 * np.sin(2 * np.pi * x / 0.2), (200, 1)),
+        ...                          pixel_size=0.01)
+        >>> p = microtopo.extract(hm, cutoff=1.0).parameters()
+        >>> round(float(p["Sq"] / (0.1 / np.sqrt(2))), 1)
+        1.0
+        """
+        from ..metrology import areal_parameters
+
+        return areal_parameters(
+            self.sl_surface, pixel_size=self.resolution, units=self.units, **options
+        )
 
     @property
     def valleys_raw(self) -> NDArray[np.float32]:
@@ -200,7 +236,10 @@ class TopographyMaps(RasterView):
 
     def metadata(self) -> dict[str, Any]:
         """The ``metadata.json`` content (see the output contract in ``DESIGN.md``)."""
+        from ..metrology._iso import CUTOFF_DEFINITION
+
         valid = self.count > 0
+        extra: dict[str, Any] = {} if self.height_map is None else {"height_map": self.height_map}
         return {
             "microtopo_version": __version__,
             "input": self.source,
@@ -213,6 +252,14 @@ class TopographyMaps(RasterView):
             "sigma_px": self.sigma_px,
             "window_px": self.window_px,
             "window_definition": "W = 6 sigma (support +-3 sigma)",
+            "cutoff": self.cutoff,
+            "cutoff_definition": CUTOFF_DEFINITION,
+            "iso_names": {
+                "S-L surface": "-topography: heights upward (ISO 25178 convention), the "
+                "scale-limited surface after the L-filter",
+                "form": "smoothed (D^, as depth): the L-filter's output, a Gaussian of this "
+                "sigma (normalised convolution over the pixels with data)",
+            },
             "gaussian_method": self.gaussian_method,
             "grid": self.grid.to_dict(),
             "aggregate": self.raster.aggregate,
@@ -229,6 +276,7 @@ class TopographyMaps(RasterView):
             "has_rgb": self.raster.rgb is not None,
             "has_labels": self.raster.labels is not None,
             **support_metadata(self.raster),
+            **extra,
             "timings": dict(self.timings),
         }
 
@@ -281,7 +329,7 @@ def support_metadata(raster: Raster) -> dict[str, Any]:
 
 def _sigma_px(sigma: float | None, window: float | None, resolution: float) -> float:
     if sigma is not None and window is not None:
-        raise InputError("give sigma (cloud units) or window (pixels), not both")
+        raise InputError("give sigma (cloud units), window (pixels) or cutoff, not several")
     if window is not None:
         if not (math.isfinite(window) and window > 0):
             raise InputError(f"window must be a finite number of pixels > 0, got {window}")
@@ -364,11 +412,12 @@ def _extract_on_support(
 
 
 def extract(
-    cloud: PointCloud | ArrayLike,
+    cloud: PointCloud | HeightMap | ArrayLike,
     *,
     resolution: float | str | None = None,
     sigma: float | None = None,
     window: float | None = None,
+    cutoff: float | str | None = None,
     aggregate: str = "mean",
     up: ArrayLike | None = None,
     plane: Plane | None = None,
@@ -386,9 +435,14 @@ def extract(
     global shape D^, topography T = D - D^, valley and peak maps and their enhanced
     (smoothed, logarithmic) forms.
 
+    A :class:`~microtopo.HeightMap` skips the projection: its grid is the raster, its
+    support plane the least-squares level plane of its heights
+    (:func:`~microtopo.raster.height_map_raster`), and every later stage is the same. With
+    a curved ``support`` its measured pixels are taken as points.
+
     Parameters
     ----------
-    cloud : PointCloud or ndarray of shape (P, 3)
+    cloud : PointCloud, HeightMap or ndarray of shape (P, 3)
     resolution : float or {"mean", "nn"}, optional
         Pixel size (cloud units), or how to estimate it from the points (see
         :func:`~microtopo.estimate_spacing`): ``"mean"`` (the default), the mean point
@@ -399,6 +453,10 @@ def extract(
     window : float, optional
         Alternatively, the paper's support W in pixels; ``sigma = W / 6 * resolution``.
         Default when neither is given: W = 62 px, the paper's value.
+    cutoff : float or str, optional
+        Alternatively, the ISO 16610-61 cutoff wavelength lambda_c, in the data's unit or
+        with a unit (``"250um"``, ``"0.8mm"``): ``sigma = 0.18739 lambda_c``
+        (:func:`microtopo.metrology.sigma_from_cutoff`).
     aggregate : {"mean", "min", "max", "median", "count"}
         Per-pixel aggregation of the depths (see :func:`~microtopo.rasterize`).
     up : 3-vector, optional
@@ -451,6 +509,23 @@ def extract(
 
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
+    if cutoff is not None:
+        from ..metrology import sigma_from_cutoff
+
+        if sigma is not None or window is not None:
+            raise InputError("give sigma (cloud units), window (pixels) or cutoff, not several")
+        sigma = sigma_from_cutoff(cutoff, getattr(cloud, "units", None))
+    height_map: HeightMap | None = None
+    if isinstance(cloud, HeightMap):
+        height_map = cloud
+        if resolution is not None and resolution != height_map.pixel_size:
+            raise InputError(
+                f"a height map's grid is its raster (pixel size {height_map.pixel_size:g}); "
+                f"resolution={resolution!r} would resample it: leave the resolution out"
+            )
+        if is_curved(support):
+            resolution = height_map.pixel_size
+        cloud = height_map.to_cloud()
     cloud = as_cloud(cloud)
     if len(cloud) == 0:
         raise InputError("the point cloud is empty; check the input file")
@@ -483,13 +558,22 @@ def extract(
             progress=progress,
             mesh_mode=mesh_mode,
         )
+    level: dict[str, Any] | None = None
+    if height_map is not None:
+        from ..raster import height_map_raster
+
+        step("levelling the height map")
+        raster, level = height_map_raster(height_map)
+        plane, resolution = raster.plane, height_map.pixel_size
+        timings["plane"] = time.perf_counter() - t0
+        log.info("height map %d x %d, pixel %.6g", *raster.grid.shape, resolution)
     if plane is None:
         step("fitting the support plane")
         plane = fit_plane(cloud, method=plane_method, up=up)  # type: ignore[arg-type]
         timings["plane"] = time.perf_counter() - t0
         log.info("support plane: normal %s, rms %.4g", np.round(plane.normal, 5), plane.rms)
     t = time.perf_counter()
-    resolution_source = "given"
+    resolution_source = "given" if height_map is None else "the height map's pixel size"
     if resolution is None or isinstance(resolution, str):
         how = resolution or "mean"
         if how not in ("mean", "nn"):
@@ -508,15 +592,16 @@ def extract(
             "nothing and the topography would be zero; use a larger sigma or a finer resolution"
         )
     t = time.perf_counter()
-    step("rasterizing")
-    raster = rasterize(
-        cloud,
-        plane=plane,
-        resolution=resolution,
-        aggregate=aggregate,  # type: ignore[arg-type]
-        mesh_mode=mesh_mode,  # type: ignore[arg-type]
-    )
-    timings["rasterize"] = time.perf_counter() - t
+    if height_map is None:
+        step("rasterizing")
+        raster = rasterize(
+            cloud,
+            plane=plane,
+            resolution=resolution,
+            aggregate=aggregate,  # type: ignore[arg-type]
+            mesh_mode=mesh_mode,  # type: ignore[arg-type]
+        )
+        timings["rasterize"] = time.perf_counter() - t
     rows, cols = raster.grid.shape
     if sigma_px > 2 * max(rows, cols):
         raise InputError(
@@ -586,4 +671,19 @@ def extract(
         units=cloud.units,
         source=cloud.meta.get("source"),
         timings=timings,
+        height_map=None if height_map is None else _height_map_metadata(height_map, level),
     )
+
+
+def _height_map_metadata(height_map: HeightMap, level: dict[str, Any] | None) -> dict[str, Any]:
+    """``metadata.json`` ``height_map``: the input grid, the reader's details, the levelling."""
+    keep = ("format", "channel", "instrument", "reader", "physical_size")
+    out: dict[str, Any] = {
+        "pixel_size": height_map.pixel_size,
+        "shape": list(height_map.shape),
+        "measured_pixels": height_map.n_measured,
+        **{k: height_map.meta[k] for k in keep if k in height_map.meta},
+    }
+    if level is not None:
+        out["level"] = level
+    return out
