@@ -5,6 +5,7 @@ The CLI only parses options and calls these; they are usable from Python too.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
 import time
@@ -16,7 +17,7 @@ import numpy as np
 
 from ._progress import Progress
 from .io._atomic import check_inputs_kept, check_output_dir
-from .types import PointCloud
+from .types import HeightMap, PointCloud
 
 log = logging.getLogger("microtopo")
 
@@ -43,6 +44,9 @@ class ExtractOptions:
     multiscale: bool = False
     #: ``"auto"``: split into quasi-planar patches (``--patches auto``).
     patches: str | None = None
+    #: ISO 16610-61 cutoff wavelength instead of sigma (``--cutoff 250um``): a length in the
+    #: data's unit or with a unit; converted to sigma once the input's unit is known.
+    cutoff: float | str | None = None
 
     @property
     def is_multiscale(self) -> bool:
@@ -70,7 +74,7 @@ class ExtractOptions:
 
 
 def extract_to_folder(
-    source: str | os.PathLike[str] | PointCloud,
+    source: str | os.PathLike[str] | PointCloud | HeightMap,
     outdir: str | os.PathLike[str],
     options: ExtractOptions = ExtractOptions(),
     *,
@@ -87,8 +91,16 @@ def extract_to_folder(
     workers: int | None = None,
     scheduler: str | None = None,
     zarr: bool = False,
+    pixel_size: float | None = None,
+    channel: Any = None,
 ) -> Path:
-    """Read a cloud (or take one), extract its maps and write them per the output contract.
+    """Read a cloud or a height map (or take one), extract its maps and write them per the
+    output contract.
+
+    A height-map file (X3P, SUR, ... TIFF, or a 2D NPY/NPZ with ``pixel_size``) is read by
+    :func:`~microtopo.io.read_surface` (``pixel_size``, ``channel``) and goes through the
+    same stages without the projection; ``options.cutoff`` sets the Gaussian as an ISO
+    cutoff wavelength.
 
     The output folder is checked before any work starts and written atomically at the end.
     With ``points``, the per-point maps go to ``points.<points_format>`` (``"ply"``,
@@ -103,17 +115,23 @@ def extract_to_folder(
     a ResourceError before it is read); ``zarr`` also writes ``maps.zarr`` (out of core).
     See ``DESIGN.md``, "Scale".
     """
-    from .io import read_points
+    from .io import read_surface
     from .io.maps import check_points_format, write_maps
     from .topography import extract
 
     check_output_dir(outdir, overwrite=overwrite)
-    if not isinstance(source, PointCloud):
+    in_memory = isinstance(source, PointCloud | HeightMap)
+    if not in_memory:
         check_inputs_kept(outdir, [source])
     scale_args = (chunk_size, tile_size, workers, scheduler, True if zarr else None)
-    if not isinstance(source, PointCloud) and _out_of_core(
-        source, input_format, scale_args, options
-    ):
+    if not in_memory and _out_of_core(source, input_format, scale_args, options):
+        if options.cutoff is not None or pixel_size is not None:
+            from .errors import InputError
+
+            raise InputError(
+                "--cutoff and --pixel-size (height maps) need the in-memory extraction; give "
+                "--sigma in the cloud's unit for an out-of-core run"
+            )
         if options.in_memory_only:
             from .errors import InputError
 
@@ -143,18 +161,40 @@ def extract_to_folder(
     check_points_format(points_format)  # before the work
     progress = Progress(7, quiet=quiet)
     t0 = time.perf_counter()
-    if isinstance(source, PointCloud):
-        cloud = source
+    surface: PointCloud | HeightMap
+    if in_memory:
+        surface = source  # type: ignore[assignment]
     else:
         progress.step(f"reading {Path(source).name}")
-        cloud = read_points(source, format=input_format)
+        surface = read_surface(
+            source, format=input_format, pixel_size=pixel_size, channel=channel
+        )
     if units is not None:
-        cloud = cloud.with_units(units)
+        surface = dataclasses.replace(surface, units=units)
     read_s = time.perf_counter() - t0
-    log.info("%d points, attributes: %s", len(cloud), ", ".join(cloud.attribute_names()) or "-")
-    if cloud.faces is not None:
-        log.info("mesh of %d triangles", cloud.n_faces)
-    if options.is_multiscale or options.patches is not None:
+    if options.cutoff is not None:
+        from .metrology import sigma_from_cutoff
+
+        sigma = sigma_from_cutoff(options.cutoff, surface.units)
+        log.info("cutoff %s: sigma %.6g %s", options.cutoff, sigma, surface.units or "")
+        options = dataclasses.replace(options, sigma=sigma, cutoff=None)
+    if isinstance(surface, HeightMap):
+        log.info("height map %d x %d, pixel size %.6g", *surface.shape, surface.pixel_size)
+        if options.is_multiscale or options.patches is not None:
+            from .errors import InputError
+
+            raise InputError("--patches and several scales are not available for height maps yet")
+        cloud = surface.to_cloud() if points else None
+        maps_input: PointCloud | HeightMap = surface
+    else:
+        cloud = surface
+        maps_input = cloud
+        log.info(
+            "%d points, attributes: %s", len(cloud), ", ".join(cloud.attribute_names()) or "-"
+        )
+        if cloud.faces is not None:
+            log.info("mesh of %d triangles", cloud.n_faces)
+    if cloud is not None and (options.is_multiscale or options.patches is not None):
         out = _extract_curved_or_multiscale(
             cloud,
             outdir,
@@ -168,10 +208,11 @@ def extract_to_folder(
         )
         progress.done()
         return out
-    maps = extract(cloud, progress=progress.step, **options.as_kwargs())
+    maps = extract(maps_input, progress=progress.step, **options.as_kwargs())
     maps.timings["read"] = read_s
     progress.step("writing outputs")
     t = time.perf_counter()
+    crs = surface.meta.get("crs")
     out = write_maps(
         maps,
         outdir,
@@ -180,7 +221,7 @@ def extract_to_folder(
         figure=figure,
         extra_metadata=extra_metadata,
         points_format=points_format,
-        crs=cloud.meta.get("crs") if isinstance(cloud.meta.get("crs"), dict) else None,
+        crs=crs if isinstance(crs, dict) else None,
     )
     maps.timings["write"] = time.perf_counter() - t
     progress.done()

@@ -24,7 +24,17 @@ from typing import NoReturn
 from .._version import __version__
 from ..errors import MicrotopoError
 
-SUBCOMMANDS = ("classify", "demo", "evaluate", "extract", "features", "info", "synth", "train")
+SUBCOMMANDS = (
+    "classify",
+    "demo",
+    "evaluate",
+    "extract",
+    "features",
+    "info",
+    "parameters",
+    "synth",
+    "train",
+)
 
 EXIT_OK = 0
 EXIT_INTERNAL = 1

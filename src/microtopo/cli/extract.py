@@ -6,6 +6,7 @@ import argparse
 from typing import TYPE_CHECKING
 
 from ._common import add_verbosity, positive_float, positive_int, resolution_value, vector3
+from ._surface import add_cutoff_option, add_height_map_options
 
 if TYPE_CHECKING:
     from ..pipeline import ExtractOptions
@@ -35,6 +36,7 @@ def add_extract_options(parser: argparse.ArgumentParser) -> None:
         help="Gaussian support in pixels, the paper's W (sigma = W/6); default 62; several, "
         "comma-separated, give multi-scale maps",
     )
+    add_cutoff_option(scale)
     parser.add_argument(
         "--aggregate",
         choices=("mean", "min", "max", "median", "count"),
@@ -116,6 +118,7 @@ def options_from(args: argparse.Namespace) -> ExtractOptions:
         plane_method=args.plane_method,
         gaussian_method=args.gaussian_method,
         mesh_mode=getattr(args, "mesh_mode", None),
+        cutoff=getattr(args, "cutoff", None),
     )
 
 
@@ -128,7 +131,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     parser.add_argument(
         "input",
-        help="point cloud or mesh (PLY, LAS/LAZ, E57, PCD, OBJ, STL, XYZ/TXT/CSV[.gz], NPY/NPZ)",
+        help="point cloud or mesh (PLY, LAS/LAZ, E57, PCD, OBJ, STL, XYZ/TXT/CSV[.gz], NPY/NPZ), "
+        "or height map (X3P, SUR, PLU, AL3D, DATX, SDF, MNT, FRT, TIFF, 2D NPY/NPZ)",
     )
     parser.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="output folder")
     parser.add_argument("--format", help="input format, overriding the file suffix")
@@ -148,6 +152,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     add_extract_options(parser)
     add_curved_options(parser)
+    add_height_map_options(parser)
     add_scale_options(parser)
     add_verbosity(parser)
     parser.set_defaults(func=run)
@@ -211,6 +216,8 @@ def run(args: argparse.Namespace) -> int:
         workers=args.workers,
         scheduler=args.scheduler,
         zarr=args.zarr,
+        pixel_size=args.pixel_size,
+        channel=args.channel,
     )
     if not args.quiet:
         print(f"maps written to {out}")

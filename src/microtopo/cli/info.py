@@ -7,18 +7,50 @@ import json
 from typing import Any
 
 from ._common import add_verbosity, vector3
+from ._surface import add_height_map_options
+
+
+def describe_height_map(path: str, height_map: Any) -> dict[str, Any]:
+    """Format, grid, pixel size, unit, measured pixels and height range of a height map."""
+    import numpy as np
+
+    h = height_map.heights
+    measured = np.isfinite(h)
+    info: dict[str, Any] = {
+        "input": path,
+        "format": height_map.meta.get("format"),
+        "kind": "height map",
+        "shape": list(height_map.shape),
+        "pixel_size": height_map.pixel_size,
+        "units": height_map.units or "unknown",
+        "measured_pixels": int(measured.sum()),
+        "heights": {"min": float(h[measured].min()), "max": float(h[measured].max())},
+    }
+    for key in ("channel", "channels", "instrument", "reader"):
+        if height_map.meta.get(key) is not None:
+            info[key] = height_map.meta[key]
+    return info
 
 
 def describe(
-    path: str, *, input_format: str | None = None, up: tuple[float, float, float] | None = None
+    path: str,
+    *,
+    input_format: str | None = None,
+    up: tuple[float, float, float] | None = None,
+    pixel_size: float | None = None,
+    channel: Any = None,
 ) -> dict[str, Any]:
-    """Format, point and face counts, attributes, CRS, bounds, support plane and spacing."""
+    """Format, point and face counts, attributes, CRS, bounds, support plane and spacing
+    (for a height map: :func:`describe_height_map`)."""
     from ..errors import InputError
     from ..geometry import fit_plane
-    from ..io import read_points
+    from ..io import read_surface
     from ..raster import estimate_spacing
+    from ..types import HeightMap
 
-    cloud = read_points(path, format=input_format)
+    cloud = read_surface(path, format=input_format, pixel_size=pixel_size, channel=channel)
+    if isinstance(cloud, HeightMap):
+        return describe_height_map(path, cloud)
     info: dict[str, Any] = {
         "input": path,
         "format": cloud.meta.get("format"),
@@ -63,6 +95,18 @@ def describe(
 
 
 def _text(info: dict[str, Any]) -> str:
+    if info.get("kind") == "height map":
+        rows, cols = info["shape"]
+        lines = [
+            f"{info['input']}: {info['format']} height map, {rows} x {cols} pixels",
+            f"  pixel size: {info['pixel_size']:.6g} {info['units']}",
+            f"  measured:   {info['measured_pixels']:,} pixels",
+            f"  heights:    {info['heights']['min']:.6g} to {info['heights']['max']:.6g}",
+        ]
+        for key in ("channel", "instrument", "reader"):
+            if key in info:
+                lines.append(f"  {key + ':':11s} {info[key]}")
+        return "\n".join(lines)
     lines = [f"{info['input']}: {info['format']}, {info['n_points']:,} points"]
     if "n_faces" in info:
         lines[0] += f", {info['n_faces']:,} faces"
@@ -96,7 +140,7 @@ def _text(info: dict[str, Any]) -> str:
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("info", help="describe a point cloud file")
-    parser.add_argument("input", help="point cloud file")
+    parser.add_argument("input", help="point cloud or height map file")
     parser.add_argument("--format", help="input format, overriding the file suffix")
     parser.add_argument("--json", action="store_true", help="print JSON")
     parser.add_argument(
@@ -105,11 +149,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         metavar="X,Y,Z",
         help="direction out of the surface, to orient the support plane (default: +z)",
     )
+    add_height_map_options(parser)
     add_verbosity(parser)
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    info = describe(args.input, input_format=args.format, up=args.up)
+    info = describe(
+        args.input,
+        input_format=args.format,
+        up=args.up,
+        pixel_size=args.pixel_size,
+        channel=args.channel,
+    )
     print(json.dumps(info, indent=2) if args.json else _text(info))
     return 0

@@ -54,8 +54,9 @@ FORMATS: dict[str, tuple[tuple[str, ...], str, str]] = {
     "mdt": ((".mdt",), "mdt", "NT-MDT AFM"),
     "tmd": ((".tmd",), "tmd", "GelSight TMD"),
 }
-#: Largest relative difference of the two pixel sides still taken as a square pixel.
-SQUARE_TOLERANCE = 1e-4
+#: Largest relative difference of the two pixel sides still taken as a square pixel (their
+#: mean is used: a lateral error of at most 0.05 %).
+SQUARE_TOLERANCE = 1e-3
 INSTALL = "pip install 'microtopo[metrology]'"
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from ._iso import CUTOFF_DEFINITION, SIGMA_PER_CUTOFF, cutoff_from_sigma, sigma_from_cutoff
 from ._parameters import PARAMETERS, areal_parameters
+from ._report import parameter_report, write_parameter_report
 
 __all__ = [
     "CUTOFF_DEFINITION",
@@ -19,5 +20,7 @@ __all__ = [
     "SIGMA_PER_CUTOFF",
     "areal_parameters",
     "cutoff_from_sigma",
+    "parameter_report",
     "sigma_from_cutoff",
+    "write_parameter_report",
 ]

@@ -87,13 +87,14 @@ def areal_parameters(
 
     Examples
     --------
+    >>> import math
     >>> import numpy as np
     >>> x = np.arange(400) * 0.5
     >>> z = np.tile(np.sin(2 * np.pi * x / 20.0), (300, 1))   # waves of 20 along x
     >>> p = areal_parameters(z, pixel_size=0.5)
     >>> round(p["Sa"], 2), round(p["Sq"], 3), round(p["Sdq"], 3)   # 2/pi, 1/sqrt 2, 2 pi/20/sqrt 2
     (0.64, 0.707, 0.222)
-    >>> np.isnan(p["Str"])   # a lay: no decay along it
+    >>> math.isnan(p["Str"])   # a lay: no decay along it
     True
     """
     z = np.asarray(surface)
