@@ -166,9 +166,7 @@ def extract_to_folder(
         surface = source  # type: ignore[assignment]
     else:
         progress.step(f"reading {Path(source).name}")
-        surface = read_surface(
-            source, format=input_format, pixel_size=pixel_size, channel=channel
-        )
+        surface = read_surface(source, format=input_format, pixel_size=pixel_size, channel=channel)
     if units is not None:
         surface = dataclasses.replace(surface, units=units)
     read_s = time.perf_counter() - t0
@@ -189,9 +187,7 @@ def extract_to_folder(
     else:
         cloud = surface
         maps_input = cloud
-        log.info(
-            "%d points, attributes: %s", len(cloud), ", ".join(cloud.attribute_names()) or "-"
-        )
+        log.info("%d points, attributes: %s", len(cloud), ", ".join(cloud.attribute_names()) or "-")
         if cloud.faces is not None:
             log.info("mesh of %d triangles", cloud.n_faces)
     if cloud is not None and (options.is_multiscale or options.patches is not None):

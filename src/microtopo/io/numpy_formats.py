@@ -73,7 +73,6 @@ def _label_index(label_column: LabelColumn, ncols: int) -> int | None:
 
 def not_points_message(shape: tuple[int, ...], what: str) -> str:
     """Why an array of ``shape`` is not a point array, and what to do instead."""
-    shown = " x ".join(str(s) for s in shape)
     if len(shape) == 2 and shape[0] == 3 and shape[1] > MAX_POINT_COLUMNS:
         hint = "it looks transposed: store the points as rows (array.T) of x, y, z"
     elif len(shape) == 2:
@@ -84,7 +83,7 @@ def not_points_message(shape: tuple[int, ...], what: str) -> str:
     else:
         hint = "store the points as an (N, 3) array of x, y, z rows"
     return (
-        f"{what} of shape ({shown}) is not a point cloud (points are rows of x, y, z with at "
+        f"{what} of shape {tuple(shape)} is not a point cloud (points are rows of x, y, z with at "
         f"most {MAX_POINT_COLUMNS - 3} attribute columns); {hint}"
     )
 

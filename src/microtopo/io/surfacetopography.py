@@ -131,9 +131,7 @@ def read_instrument_file(
         warnings.simplefilter("ignore")
         topo = ch.topography()
         if topo.dim != 2:
-            raise FileFormatError(
-                f"{source}: channel {ch.name!r} is a line scan, not a height map"
-            )
+            raise FileFormatError(f"{source}: channel {ch.name!r} is a line scan, not a height map")
         if not topo.is_uniform:
             raise FileFormatError(f"{source}: channel {ch.name!r} is not on a regular grid")
         h = topo.heights()

@@ -331,8 +331,10 @@ def height_map_raster(height_map: HeightMap) -> tuple[Raster, dict[str, Any]]:
     >>> import numpy as np
     >>> z = np.add.outer(np.arange(4.0)[::-1], 0.5 * np.arange(5.0))  # a tilt: y up the rows
     >>> raster, level = height_map_raster(HeightMap(z, pixel_size=1.0))
-    >>> float(np.abs(raster.depth).max()) < 1e-12, round(level["dz_dx"], 6), round(level["dz_dy"], 6)
-    (True, 0.5, 1.0)
+    >>> float(np.abs(raster.depth).max()) < 1e-12
+    True
+    >>> round(level["dz_dx"], 6), round(level["dz_dy"], 6)
+    (0.5, 1.0)
     """
     h = height_map.heights
     grid = height_map.grid()
