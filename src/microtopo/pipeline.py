@@ -120,11 +120,12 @@ def extract_to_folder(
     from .topography import extract
 
     check_output_dir(outdir, overwrite=overwrite)
-    in_memory = isinstance(source, PointCloud | HeightMap)
-    if not in_memory:
-        check_inputs_kept(outdir, [source])
     scale_args = (chunk_size, tile_size, workers, scheduler, True if zarr else None)
-    if not in_memory and _out_of_core(source, input_format, scale_args, options):
+    if not isinstance(source, PointCloud | HeightMap):
+        check_inputs_kept(outdir, [source])
+    if not isinstance(source, PointCloud | HeightMap) and _out_of_core(
+        source, input_format, scale_args, options
+    ):
         if options.cutoff is not None or pixel_size is not None:
             from .errors import InputError
 
@@ -162,8 +163,8 @@ def extract_to_folder(
     progress = Progress(7, quiet=quiet)
     t0 = time.perf_counter()
     surface: PointCloud | HeightMap
-    if in_memory:
-        surface = source  # type: ignore[assignment]
+    if isinstance(source, PointCloud | HeightMap):
+        surface = source
     else:
         progress.step(f"reading {Path(source).name}")
         surface = read_surface(source, format=input_format, pixel_size=pixel_size, channel=channel)

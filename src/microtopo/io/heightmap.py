@@ -158,7 +158,7 @@ def read_tiff_height_map(
                 raise InputError(f"{source}: no page {page_index} ({len(tif.pages)} pages)")
             page = tif.pages[page_index]
             tags = {tag.code: tag.value for tag in page.tags.values()}  # type: ignore[union-attr]
-            arr = page.asarray()  # type: ignore[union-attr]
+            arr = page.asarray()
     except (InputError, MemoryError, OSError):
         raise
     except Exception as exc:  # tifffile raises many types on corrupt input

@@ -302,9 +302,7 @@ def rasterize(
 #: ``Raster.aggregate`` of a height map's raster: one measured height per pixel.
 HEIGHT_MAP = "height_map"
 #: The frame of a height map: the instrument's x (right), y (up the image), z (up).
-INSTRUMENT_FRAME = Plane(
-    origin=[0.0, 0.0, 0.0], e1=[1.0, 0.0, 0.0], e2=[0.0, 1.0, 0.0], normal=[0.0, 0.0, 1.0]
-)
+INSTRUMENT_FRAME = Plane(origin=np.zeros(3), e1=np.eye(3)[0], e2=np.eye(3)[1], normal=np.eye(3)[2])
 
 
 def height_map_raster(height_map: HeightMap) -> tuple[Raster, dict[str, Any]]:
