@@ -9,7 +9,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -329,7 +329,7 @@ def support_metadata(raster: Raster) -> dict[str, Any]:
 
 def _sigma_px(sigma: float | None, window: float | None, resolution: float) -> float:
     if sigma is not None and window is not None:
-        raise InputError("give sigma (cloud units), window (pixels) or cutoff, not several")
+        raise InputError("give sigma (cloud units) or window (pixels), not both")
     if window is not None:
         if not (math.isfinite(window) and window > 0):
             raise InputError(f"window must be a finite number of pixels > 0, got {window}")
@@ -523,14 +523,20 @@ def extract(
                 f"a height map's grid is its raster (pixel size {height_map.pixel_size:g}); "
                 f"resolution={resolution!r} would resample it: leave the resolution out"
             )
-        if is_curved(support):
+        if is_curved(support):  # the measured pixels as points, unrolled like any cloud
             resolution = height_map.pixel_size
-        cloud = height_map.to_cloud()
-    cloud = as_cloud(cloud)
-    if len(cloud) == 0:
-        raise InputError("the point cloud is empty; check the input file")
-    if len(cloud) < 3:
-        raise InputError(f"extracting topography needs at least 3 points, got {len(cloud)}")
+            cloud, height_map = height_map.to_cloud(), None
+    if height_map is not None:
+        if plane is not None or isinstance(support, Plane):
+            raise InputError("a height map's support plane is its level plane; drop plane=")
+        units, meta = height_map.units, height_map.meta
+    else:
+        points = as_cloud(cast(Any, cloud))
+        units, meta = points.units, points.meta
+        if len(points) == 0:
+            raise InputError("the point cloud is empty; check the input file")
+        if len(points) < 3:
+            raise InputError(f"extracting topography needs at least 3 points, got {len(points)}")
     if not 0.0 <= min_coverage <= 1.0:
         raise InputError(f"min_coverage must be within [0, 1], got {min_coverage}")
     if gaussian_method not in ("auto", "recursive", "exact"):
@@ -542,7 +548,7 @@ def extract(
         plane = support
     elif is_curved(support):
         return _extract_on_support(
-            cloud,
+            points,
             support,
             step,
             up=up,
@@ -569,7 +575,7 @@ def extract(
         log.info("height map %d x %d, pixel %.6g", *raster.grid.shape, resolution)
     if plane is None:
         step("fitting the support plane")
-        plane = fit_plane(cloud, method=plane_method, up=up)  # type: ignore[arg-type]
+        plane = fit_plane(points, method=plane_method, up=up)  # type: ignore[arg-type]
         timings["plane"] = time.perf_counter() - t0
         log.info("support plane: normal %s, rms %.4g", np.round(plane.normal, 5), plane.rms)
     t = time.perf_counter()
@@ -579,7 +585,7 @@ def extract(
         if how not in ("mean", "nn"):
             raise InputError(f"resolution must be a length > 0, 'mean' or 'nn'; got {resolution!r}")
         step("estimating the point spacing")
-        resolution = estimate_spacing(cloud, plane=plane, method=how)  # type: ignore[arg-type]
+        resolution = estimate_spacing(points, plane=plane, method=how)  # type: ignore[arg-type]
         timings["spacing"] = time.perf_counter() - t
         resolution_source = SPACING_SOURCES[how]
         log.info("resolution: %.6g (%s)", resolution, resolution_source)
@@ -595,7 +601,7 @@ def extract(
     if height_map is None:
         step("rasterizing")
         raster = rasterize(
-            cloud,
+            points,
             plane=plane,
             resolution=resolution,
             aggregate=aggregate,  # type: ignore[arg-type]
@@ -668,8 +674,8 @@ def extract(
         gaussian_method=method,
         min_coverage=min_coverage,
         resolution_source=resolution_source,
-        units=cloud.units,
-        source=cloud.meta.get("source"),
+        units=units,
+        source=meta.get("source"),
         timings=timings,
         height_map=None if height_map is None else _height_map_metadata(height_map, level),
     )
