@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from ..types import GridSpec, Plane
 
-__all__ = ["MAX_TILT_DEG", "georeferencing", "plane_to_crs"]
+__all__ = ["MAX_TILT_DEG", "frame_tags", "georeferencing", "plane_to_crs"]
 
 #: Largest angle (degrees) between the plane normal and the CRS z axis for GeoTIFF tags.
 MAX_TILT_DEG = 1.0
@@ -37,6 +37,25 @@ _PIXEL_SCALE, _TIEPOINT, _TRANSFORMATION = 33550, 33922, 34264
 _GEOKEYS, _GEODOUBLES, _GEOASCII = 34735, 34736, 34737
 _MODEL_TYPE, _RASTER_TYPE, _CITATION = 1024, 1025, 1026
 _GEOGRAPHIC_TYPE, _PROJECTED_TYPE = 2048, 3072
+
+
+def frame_tags(grid: GridSpec) -> list[tuple[int, str, int, Any, bool]]:
+    """``ModelPixelScale`` and ``ModelTiepoint`` of a map without a CRS: the pixel size and
+    the top-left corner in the map's own frame (the plane's u, v), so GDAL, QGIS, rasterio
+    and RVT read the true pixel size (not 1 unit per pixel) and slopes and hillshades come
+    out right. No GeoKeyDirectory: there is no CRS to name.
+
+    Examples
+    --------
+    >>> tags = frame_tags(GridSpec(u0=-1.0, v0=2.0, resolution=0.25, rows=4, cols=4))
+    >>> [(t[0], t[3]) for t in tags]
+    [(33550, (0.25, 0.25, 0.0)), (33922, (0.0, 0.0, 0.0, -1.0, 2.0, 0.0))]
+    """
+    res = float(grid.resolution)
+    return [
+        (_PIXEL_SCALE, "d", 3, (res, res, 0.0), True),
+        (_TIEPOINT, "d", 6, (0.0, 0.0, 0.0, float(grid.u0), float(grid.v0), 0.0), True),
+    ]
 
 
 def plane_to_crs(plane: Plane) -> NDArray[np.float64]:

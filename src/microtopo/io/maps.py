@@ -212,15 +212,11 @@ def write_maps(
     ['count.tif', 'coverage.tif', 'depth.tif']
     """
     from ..topography import MAP_NAMES
-    from .geotiff import georeferencing
 
     outputs = OutputOptions() if outputs is None else outputs
     check_points_format(points_format)
-    geo: dict[str, Any] | None = None
-    tags: list[Any] = []
     curved = maps.raster.support is not None
-    if crs is not None and not curved:
-        geo, tags = georeferencing(maps.plane, maps.grid, crs)
+    geo, tags = tiff_tags(maps.plane, maps.grid, None if curved else crs)
     grid_desc = grid_description(maps)
     t0 = time.perf_counter()
     with atomic_output_dir(outdir, overwrite=overwrite) as tmp:
@@ -234,7 +230,7 @@ def write_maps(
             more["area_scale"], more["length_scale"] = maps.raster.distortion()
         for name, values in more.items():
             shown = np.where(values >= 0, values, np.nan) if name == "patch_id" else None
-            add_map(jobs, name, values, grid_desc, outputs, shown=shown)
+            add_map(jobs, name, values, grid_desc, outputs, tags=tags, shown=shown)
         if outputs.npz:
             arrays: dict[str, NDArray[Any]] = {n: maps.map(n) for n in MAP_NAMES}
             arrays["count"] = maps.count
@@ -290,6 +286,21 @@ def grid_description(maps: Any) -> dict[str, Any]:
         "plane": maps.plane.to_dict(),
         "units": maps.units or "unknown",
     }
+
+
+def tiff_tags(
+    plane: Any, grid: Any, crs: Mapping[str, Any] | None
+) -> tuple[dict[str, Any] | None, list[Any]]:
+    """The ``georeferencing`` metadata entry (None without a CRS) and the tags every TIFF
+    of an output carries: GeoTIFF tags for a CRS and a near-level plane
+    (:func:`~microtopo.io.geotiff.georeferencing`), else the pixel size and corner in the
+    map's own frame (:func:`~microtopo.io.geotiff.frame_tags`)."""
+    from .geotiff import frame_tags, georeferencing
+
+    if crs is None:
+        return None, frame_tags(grid)
+    geo, tags = georeferencing(plane, grid, crs)
+    return geo, tags or frame_tags(grid)
 
 
 def raster_layers(raster: Any) -> dict[str, NDArray[Any]]:

@@ -85,28 +85,30 @@ def write_multiscale(
         check_points_format,
         grid_description,
         raster_layers,
+        tiff_tags,
     )
 
     outputs = OutputOptions() if outputs is None else outputs
     check_points_format(points_format)
     grid_desc = grid_description(maps)
+    _, tags = tiff_tags(maps.plane, maps.grid, None)
     t0 = time.perf_counter()
     with atomic_output_dir(outdir, overwrite=overwrite) as tmp:
         jobs = FileJobs(tmp)
         for name in ("depth", "count"):
             if outputs.wants(name):
-                add_map(jobs, name, maps.map(name), grid_desc, outputs)
+                add_map(jobs, name, maps.map(name), grid_desc, outputs, tags=tags)
         for name in MULTIBAND_MAPS:
             if outputs.wants(name):
                 bands = {"bands_sigma": list(maps.sigmas)}
-                add_map(jobs, name, maps.map(name), grid_desc, outputs, bands=bands)
+                add_map(jobs, name, maps.map(name), grid_desc, outputs, tags=tags, bands=bands)
         raster = maps.raster
-        add_colour_and_labels(jobs, raster, grid_desc, outputs, [])
+        add_colour_and_labels(jobs, raster, grid_desc, outputs, tags)
         more: dict[str, NDArray[Any]] = {}
         if raster.support is not None:
             more["area_scale"], more["length_scale"] = raster.distortion()
             for name, values in more.items():
-                add_map(jobs, name, values, grid_desc, outputs)
+                add_map(jobs, name, values, grid_desc, outputs, tags=tags)
         if outputs.npz:
             arrays: dict[str, NDArray[Any]] = {n: maps.map(n) for n in SCALE_MAPS}
             arrays.update(depth=maps.depth, count=maps.count, sigmas=np.asarray(maps.sigmas))

@@ -76,8 +76,7 @@ def write_outputs(
 ) -> dict[str, Any]:
     """Write TIFFs, PNGs, (maps.npz, maps.zarr) and metadata.json into ``tmp``; returns the
     metadata."""
-    from ..io.geotiff import georeferencing
-    from ..io.maps import TIFF_MAPS, OutputOptions
+    from ..io.maps import TIFF_MAPS, OutputOptions, tiff_tags
     from ..io.numpy_formats import write_arrays
     from ..io.tiff import write_tiff
     from ..raster import available_memory
@@ -87,10 +86,7 @@ def write_outputs(
     from ..viz._render import preview_step
 
     outputs = OutputOptions() if outputs is None else outputs
-    geo: dict[str, Any] | None = None
-    tags: list[Any] = []
-    if crs is not None:
-        geo, tags = georeferencing(plane, grid, crs)
+    geo, tags = tiff_tags(plane, grid, crs)
     grid_desc = {"grid": grid.to_dict(), "plane": plane.to_dict(), "units": metadata["units"]}
     step = preview_step((grid.rows, grid.cols), outputs.preview_size)
     files: list[str] = []
