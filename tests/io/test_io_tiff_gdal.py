@@ -63,3 +63,14 @@ def test_gdal_sees_the_pixel_size_of_a_scan_without_crs(tmp_path: Path) -> None:
             assert ds.transform.e < 0  # row 0 at the top
             if name != "count":
                 assert np.isnan(ds.nodata)
+
+
+def test_gdal_names_the_bands_of_a_multiscale_stack(tmp_path: Path) -> None:
+    from microtopo.topography import multiscale
+
+    g = np.mgrid[0:60, 0:60].reshape(2, -1).T * 0.1
+    ms = multiscale(np.c_[g, 0.02 * np.sin(4 * g[:, 0])], resolution=0.1, sigmas=[0.3, 0.6])
+    out = ms.save(tmp_path / "ms")
+    with rasterio.open(out / "valleys.tif") as ds:
+        assert ds.count == 2 and ds.descriptions == ("valleys sigma=0.3", "valleys sigma=0.6")
+        assert ds.res == pytest.approx((0.1, 0.1))

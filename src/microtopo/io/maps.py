@@ -159,10 +159,17 @@ def add_map(
     place a map becomes files. A (bands, rows, cols) stack gets one PNG per band,
     ``name_s{k}.png``, and ``bands`` in the TIFF's description."""
     desc = {"map": name, **(bands or {}), **grid_desc}
+    sigmas = (bands or {}).get("bands_sigma")
+    names = None if sigmas is None else [f"{name} sigma={s:g}" for s in sigmas]
     jobs.add(
         f"{name}.tif",
         lambda p: write_tiff(
-            p, values, description=desc, extratags=list(tags), compression=outputs.compression
+            p,
+            values,
+            description=desc,
+            extratags=list(tags),
+            compression=outputs.compression,
+            band_names=names,
         ),
     )
     if not outputs.png:

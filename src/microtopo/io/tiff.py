@@ -76,6 +76,7 @@ def write_tiff(
     extratags: Sequence[tuple[int, str, int, Any, bool]] = (),
     compression: str = DEFAULT_COMPRESSION,
     workers: int | None = None,
+    band_names: Sequence[str] | None = None,
 ) -> None:
     """Write a map as a tiled, compressed TIFF.
 
@@ -88,6 +89,8 @@ def write_tiff(
     ``(code, dtype, count, value, writeonce)``), e.g. the GeoTIFF tags of
     :func:`microtopo.io.geotiff.georeferencing`; float maps then also get
     ``GDAL_NODATA = nan``. ``workers``: threads encoding the tiles (default: all cores).
+    ``band_names`` (one per band of a stack) become GDAL's band descriptions (the
+    ``GDAL_METADATA`` tag), which QGIS and rasterio show.
 
     Examples
     --------
@@ -133,6 +136,8 @@ def write_tiff(
         kwargs["dtype"] = dtype
     if np.issubdtype(dtype, np.floating) and tags:
         tags.append((42113, "s", 0, "nan", True))  # GDAL_NODATA
+    if band_names:
+        tags.append((42112, "s", 0, _gdal_metadata(band_names), True))
     tifffile.imwrite(
         path,
         data,
@@ -145,6 +150,17 @@ def write_tiff(
         **_codec(compression, dtype),
         **kwargs,
     )
+
+
+def _gdal_metadata(band_names: Sequence[str]) -> str:
+    """The ``GDAL_METADATA`` XML giving each band its description."""
+    from xml.sax.saxutils import escape
+
+    items = "".join(
+        f'<Item name="DESCRIPTION" sample="{k}" role="description">{escape(name)}</Item>'
+        for k, name in enumerate(band_names)
+    )
+    return f"<GDALMetadata>{items}</GDALMetadata>"
 
 
 def read_tiff(path: str | os.PathLike[str]) -> tuple[NDArray[Any], dict[str, Any]]:
