@@ -1,6 +1,8 @@
 """Numba kernels for projecting points into the plane frame and aggregating them per pixel.
 
-Private: arrays and scalars only, no validation (see ``_rasterize.py``).
+Private: arrays and scalars only, no validation (see ``_rasterize.py``). The kernels of
+the in-memory extraction are serial and work on a band (their last two arguments), run on
+all cores by :func:`microtopo._jit.in_bands` (no ``parallel=True`` compile time).
 """
 
 from __future__ import annotations
@@ -12,39 +14,23 @@ import numpy as np
 from .._jit import jit, prange
 
 
-@jit(parallel=True)
+@jit()
 def bounds_uv(xyz, origin, e1, e2):
-    """Min and max of the plane coordinates (u, v) of all points."""
-    n = xyz.shape[0]
-    nchunk = max(1, min(n // 65536, 256))
-    part = np.empty((nchunk, 4))
-    for c in prange(nchunk):
-        lo = c * n // nchunk
-        hi = (c + 1) * n // nchunk
-        umin = np.inf
-        umax = -np.inf
-        vmin = np.inf
-        vmax = -np.inf
-        for i in range(lo, hi):
-            d0 = xyz[i, 0] - origin[0]
-            d1 = xyz[i, 1] - origin[1]
-            d2 = xyz[i, 2] - origin[2]
-            u = d0 * e1[0] + d1 * e1[1] + d2 * e1[2]
-            v = d0 * e2[0] + d1 * e2[1] + d2 * e2[2]
-            umin = min(umin, u)
-            umax = max(umax, u)
-            vmin = min(vmin, v)
-            vmax = max(vmax, v)
-        part[c, 0] = umin
-        part[c, 1] = umax
-        part[c, 2] = vmin
-        part[c, 3] = vmax
-    umin, umax, vmin, vmax = part[0, 0], part[0, 1], part[0, 2], part[0, 3]
-    for c in range(1, nchunk):  # loops, not array methods: cheaper to compile
-        umin = min(umin, part[c, 0])
-        umax = max(umax, part[c, 1])
-        vmin = min(vmin, part[c, 2])
-        vmax = max(vmax, part[c, 3])
+    """Min and max of the plane coordinates (u, v) of all points (serial: memory-bound)."""
+    umin = np.inf
+    umax = -np.inf
+    vmin = np.inf
+    vmax = -np.inf
+    for i in range(xyz.shape[0]):
+        d0 = xyz[i, 0] - origin[0]
+        d1 = xyz[i, 1] - origin[1]
+        d2 = xyz[i, 2] - origin[2]
+        u = d0 * e1[0] + d1 * e1[1] + d2 * e1[2]
+        v = d0 * e2[0] + d1 * e2[1] + d2 * e2[2]
+        umin = min(umin, u)
+        umax = max(umax, u)
+        vmin = min(vmin, v)
+        vmax = max(vmax, v)
     return umin, umax, vmin, vmax
 
 
@@ -70,12 +56,12 @@ def in_cells(xyz, origin, e1, e2, u0, v0, cell_u, cell_v, nu, nv, chosen):
     return out
 
 
-@jit(parallel=True)
-def pixel_depth(xyz, origin, e1, e2, normal, u0, v0, res, rows, cols, pix, depth):
-    """Flat pixel index and depth (minus height above the plane) of every point."""
-    n = xyz.shape[0]
+@jit()
+def pixel_depth(xyz, origin, e1, e2, normal, u0, v0, res, rows, cols, pix, depth, lo, hi):
+    """Flat pixel index and depth (minus height above the plane) of the points
+    ``lo <= i < hi`` (a band of :func:`microtopo._jit.in_bands`)."""
     inv = 1.0 / res
-    for i in prange(n):
+    for i in range(lo, hi):
         d0 = xyz[i, 0] - origin[0]
         d1 = xyz[i, 1] - origin[1]
         d2 = xyz[i, 2] - origin[2]
@@ -89,28 +75,23 @@ def pixel_depth(xyz, origin, e1, e2, normal, u0, v0, res, rows, cols, pix, depth
         depth[i] = -h
 
 
-@jit(parallel=True)
-def accumulate_sum(pix, values, total, count, nbands):
-    """``total[p] += values[i]`` and ``count[p] += 1`` for ``p = pix[i]``.
-
-    Thread ``b`` owns the pixels ``p`` with ``p * nbands // size == b``: every thread reads
-    all indices but writes only its own band, so no two threads touch the same pixel.
-    """
-    size = total.shape[0]
-    for b in prange(nbands):
-        lo = b * size // nbands
-        hi = (b + 1) * size // nbands
-        for i in range(pix.shape[0]):
-            p = pix[i]
-            if lo <= p < hi:
-                total[p] += values[i]
-                count[p] += 1
+@jit()
+def accumulate_sum(pix, values, total, count, lo, hi):
+    """``total[p] += values[i]`` and ``count[p] += 1`` for ``p = pix[i]`` in the band of
+    pixels ``lo <= p < hi``: each thread of :func:`microtopo._jit.in_bands` reads all
+    indices but writes only its own band, so no two threads touch the same pixel."""
+    for i in range(pix.shape[0]):
+        p = pix[i]
+        if lo <= p < hi:
+            total[p] += values[i]
+            count[p] += 1
 
 
-@jit(parallel=True)
-def finish_mean(total, count, as_count):
-    """Turn per-pixel sums into means (or counts), NaN where no point fell, in place."""
-    for p in prange(total.shape[0]):
+@jit()
+def finish_mean(total, count, as_count, lo, hi):
+    """Turn per-pixel sums into means (or counts), NaN where no point fell, in place, for
+    the pixels ``lo <= p < hi``."""
+    for p in range(lo, hi):
         if count[p] == 0:
             total[p] = np.nan
         elif as_count:

@@ -12,6 +12,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._jit import in_bands
 from ..errors import InputError, ResourceError
 from ..types import LABEL_NONE, GridSpec, HeightMap, Plane, PointCloud, Raster, as_cloud
 from . import _kernels
@@ -141,11 +142,13 @@ def point_pixels(
     xyz: NDArray[np.float64], plane: Plane, grid: GridSpec
 ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     """Flat pixel index (clamped into ``grid``) and depth of every point, (P, 3) C-ordered
-    float64 ``xyz`` (one parallel pass; also the kernel of the out-of-core paths)."""
+    float64 ``xyz`` (one pass on all cores; also the kernel of the out-of-core paths)."""
     n = xyz.shape[0]
     pix = np.empty(n, dtype=np.int64)
     depth = np.empty(n, dtype=np.float64)
-    _kernels.pixel_depth(
+    in_bands(
+        _kernels.pixel_depth,
+        n,
         xyz,
         plane.origin,
         plane.e1,
@@ -503,8 +506,8 @@ def _aggregate(
     count = np.zeros(size, dtype=np.int32)
     if aggregate in ("mean", "count"):
         total = np.zeros(size, dtype=np.float64)
-        _kernels.accumulate_sum(pix, values, total, count, max(1, numba.get_num_threads()))
-        _kernels.finish_mean(total, count, aggregate == "count")
+        in_bands(_kernels.accumulate_sum, size, pix, values, total, count)
+        in_bands(_kernels.finish_mean, size, total, count, aggregate == "count")
         return total, count
     out = np.full(size, np.nan)
     if aggregate in ("min", "max"):
