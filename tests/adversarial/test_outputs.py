@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import errno
 import os
+import shutil
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -270,4 +271,49 @@ def test_outputs_set_aside_by_a_killed_swap_come_back(
     assert {p.relative_to(out): b for p, b in snapshot(out).items()} == {
         p.relative_to(out): b for p, b in old.items()
     }
+    assert leftovers(tmp_path) == []
+
+
+def test_a_folder_another_run_completed_meanwhile_is_kept(tmp_path: Path) -> None:
+    """--overwrite is checked again at the swap: of two runs to one folder without it, the
+    one that finishes second fails and leaves the first one's outputs as they were."""
+    out = tmp_path / "out"
+    refused = pytest.raises(MicrotopoIOError, match="written by another run")
+    with refused, atomic.atomic_output_dir(out) as tmp:
+        (tmp / "mine.txt").write_text("second run")
+        out.mkdir()  # the other run's swap, while this one was writing
+        (out / "theirs.txt").write_text("first run")
+    assert sorted(p.name for p in out.iterdir()) == ["theirs.txt"]
+    assert leftovers(tmp_path) == [] and (out / "theirs.txt").read_text() == "first run"
+    with atomic.atomic_output_dir(out, overwrite=True) as tmp:  # --overwrite replaces it
+        (tmp / "mine.txt").write_text("third run")
+    assert sorted(p.name for p in out.iterdir()) == ["mine.txt"]
+
+
+def test_two_concurrent_extractions_one_wins(
+    scan: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The CLI view of the same: the run that swaps second exits 2 with one line."""
+    import microtopo.io._writer as writer
+
+    out = tmp_path / "out"
+    other = tmp_path / "other"
+    assert cli(["extract", scan, "-o", other, *SIGMA], capsys).code == 0
+    original = writer.FileJobs.run
+
+    def run_then_the_other_run_finishes(self: writer.FileJobs, **kw: object) -> list[str]:
+        names = original(self, **kw)  # type: ignore[arg-type]
+        if not out.exists():
+            shutil.copytree(other, out)
+        return names
+
+    monkeypatch.setattr(writer.FileJobs, "run", run_then_the_other_run_finishes)
+    result = cli(["extract", scan, "-o", out, *SIGMA], capsys)
+    assert result.code == 2 and "written by another run" in result.err
+    assert len(result.err.strip().splitlines()) == 1
+
+    def named(files: dict[Path, bytes]) -> dict[str, bytes]:
+        return {path.name: data for path, data in files.items()}
+
+    assert named(snapshot(out)) == named(snapshot(other))  # the first run's files, intact
     assert leftovers(tmp_path) == []

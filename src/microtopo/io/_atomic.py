@@ -195,7 +195,7 @@ def atomic_output_dir(path: str | os.PathLike[str], *, overwrite: bool = False) 
     try:
         yield tmp
         with signals_deferred():  # an interruption waits until the swap is done
-            _swap(tmp, out, old)
+            _swap(tmp, out, old, overwrite=overwrite)
     except MicrotopoError:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -210,10 +210,17 @@ def atomic_output_dir(path: str | os.PathLike[str], *, overwrite: bool = False) 
             shutil.rmtree(folder, ignore_errors=True)
 
 
-def _swap(tmp: Path, out: Path, old: list[Path]) -> None:
+def _swap(tmp: Path, out: Path, old: list[Path], *, overwrite: bool) -> None:
     """Rename ``tmp`` to ``out``; a previous ``out`` is first moved into a new folder,
-    appended to ``old`` (to be removed)."""
+    appended to ``old`` (to be removed).
+
+    ``overwrite`` is checked again here, at the moment of the swap: an ``out`` that another
+    run completed while this one was working is not replaced without it (of two concurrent
+    runs to one folder, one wins and the other fails with a message, never both "succeed").
+    """
     if out.exists():
+        if not overwrite and (not out.is_dir() or any(out.iterdir())):
+            raise _appeared(out)
         aside = Path(tempfile.mkdtemp(prefix=temp_prefix(f".{out.name}.old-"), dir=tmp.parent))
         old.append(aside)
         os.replace(out, aside / out.name)
@@ -223,8 +230,21 @@ def _swap(tmp: Path, out: Path, old: list[Path]) -> None:
             os.replace(aside / out.name, out)  # put the previous outputs back
             raise
     else:
-        os.replace(tmp, out)
+        try:
+            os.replace(tmp, out)
+        except OSError as exc:  # created and filled between the check and the rename
+            if exc.errno in (errno.ENOTEMPTY, errno.EEXIST):
+                raise _appeared(out) from None
+            raise
     os.chmod(out, 0o777 & ~_umask())
+
+
+def _appeared(out: Path) -> MicrotopoIOError:
+    return MicrotopoIOError(
+        f"output folder {out} was written by another run while this one was working; it was "
+        "kept and this run's outputs were discarded: pass --overwrite to replace it, or "
+        "choose another folder"
+    )
 
 
 def _umask() -> int:
