@@ -317,3 +317,30 @@ def test_two_concurrent_extractions_one_wins(
 
     assert named(snapshot(out)) == named(snapshot(other))  # the first run's files, intact
     assert leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("case", ["empty", "dangling link", "name too long"])
+def test_an_output_path_that_cannot_be_written_is_refused_before_any_work(
+    case: str,
+    scan: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import microtopo.topography as topography
+
+    def never(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the work started")
+
+    monkeypatch.setattr(topography, "extract", never)
+    if case == "empty":
+        out, phrase = "", "the output path is empty"
+    elif case == "dangling link":
+        out, phrase = str(tmp_path / "link"), "which does not exist"
+        os.symlink(tmp_path / "nowhere" / "maps", out)
+    else:
+        out, phrase = str(tmp_path / ("x" * 250)), "choose a shorter output name"
+    result = cli(["extract", scan, "-o", out, *SIGMA], capsys)
+    assert result.code == 2 and phrase in result.err
+    assert len(result.err.strip().splitlines()) == 1
+    assert leftovers(tmp_path) == []

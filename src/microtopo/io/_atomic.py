@@ -137,13 +137,42 @@ def _recover(out: Path) -> None:
     remove_stale(parent, f".{out.name}.partial-")
 
 
+#: Characters the temporary name adds to an output's name (".NAME.partial-HOST-PID-XXXXXXXX").
+_TEMP_NAME_EXTRA = len(".partial-") + 1 + 24 + 16
+
+
+def _check_path(path: str | os.PathLike[str]) -> Path:
+    """Refuse, before any work, an output path that cannot be written: empty, a dangling
+    link, or a name too long for its folder's file system (with the temporary name)."""
+    if not str(os.fspath(path)).strip():
+        raise MicrotopoIOError("the output path is empty; give a folder or file name with -o")
+    out = Path(path)
+    parent = out.absolute().parent
+    try:
+        name_max = os.pathconf(parent if parent.is_dir() else "/", "PC_NAME_MAX")
+    except (OSError, ValueError):
+        name_max = 255
+    if len(os.fsencode(out.name)) + _TEMP_NAME_EXTRA > name_max:
+        raise MicrotopoIOError(
+            f"output name {out.name[:40]}... is {len(os.fsencode(out.name))} bytes long; this "
+            f"file system allows {name_max} per name (microtopo needs {_TEMP_NAME_EXTRA} more "
+            "for the temporary name): choose a shorter output name"
+        )
+    if out.is_symlink() and not out.exists():
+        raise MicrotopoIOError(
+            f"output {out} is a link to {os.readlink(out)}, which does not exist (or is a link "
+            "loop); remove the link or choose another output"
+        )
+    return out
+
+
 def check_output_dir(path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
     """Validate that ``path`` can become an output folder; returns it as a Path.
 
     An existing non-empty folder is refused unless ``overwrite``; a file in the way is
     always refused. What killed jobs left beside ``path`` is cleaned up first.
     """
-    out = Path(path)
+    out = _check_path(path)
     parent = out.absolute().parent
     if parent.is_dir():
         _recover(out)
@@ -255,7 +284,7 @@ def _umask() -> int:
 
 def check_output_file(path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
     """Validate that ``path`` can become an output file; returns it as a Path."""
-    out = Path(path)
+    out = _check_path(path)
     parent = out.absolute().parent
     if out.is_dir():
         raise MicrotopoIOError(f"cannot write {out}: it is a folder; give a file name")
