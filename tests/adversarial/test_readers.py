@@ -7,6 +7,7 @@ hang -- and the file is left exactly as it was.
 
 from __future__ import annotations
 
+import os
 import struct
 import tempfile
 from collections.abc import Callable
@@ -316,3 +317,18 @@ def test_signalling_nan_coordinates(fmt: str, tmp_path: Path) -> None:
         assert "1 of 20 points" in str(exc)
     else:
         assert fmt == "pcd" and len(cloud) == 19
+
+
+@pytest.mark.parametrize("command", ["info", "extract"])
+def test_a_fifo_is_refused_not_waited_on(
+    command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Reading a named pipe blocks until a writer comes: refused up front (issue 21)."""
+    from ._helpers import cli
+
+    fifo = tmp_path / "f.xyz"
+    os.mkfifo(fifo)
+    argv = [command, fifo] + (["-o", tmp_path / "out"] if command == "extract" else [])
+    result = cli(argv, capsys)
+    assert result.code == 2 and "not a regular file" in result.err
+    assert not (tmp_path / "out").exists()

@@ -115,6 +115,11 @@ def check_readable(path: str | os.PathLike[str]) -> Path:
             raise MicrotopoIOError(
                 f"input {p} is a folder, not a file; give the path of a point-cloud file"
             )
+        if not p.is_file():  # a FIFO, a device, a socket: reading it could block forever
+            raise MicrotopoIOError(
+                f"input {p} is not a regular file (a pipe, device or socket); write the data "
+                "to a file first and give its path"
+            )
         if not os.access(p, os.R_OK):
             raise MicrotopoIOError(f"input file {p} is not readable; check its permissions")
     except OSError as exc:
