@@ -164,6 +164,8 @@ CASES: dict[str, tuple[str, str]] = {
     "extract up nan": ("extract {grid.ply} -o {out} --up nan,0,1", "up"),
     "extract tile size 17": ("extract {grid.ply} -o {out} --tile-size 17", "multiple of 16"),
     "extract chunk size 0": ("extract {grid.ply} -o {out} --chunk-size 0", "integer >= 1"),
+    "extract chunk size 1": ("extract {grid.ply} -o {out} --chunk-size 1", ">= 100 points"),
+    "extract workers 1000": ("extract {grid.ply} -o {out} --workers 1000", "per core"),
     "extract workers 0": ("extract {grid.ply} -o {out} --workers 0", "integer >= 1"),
     "extract mesh out of core": (
         "extract {sample-mesh.obj} -o {out} --chunk-size 100",

@@ -451,6 +451,11 @@ class DaskBackend:
             del block
 
 
+#: Most local workers per core ``workers=`` may start (each is a process with its own
+#: memory; more only thrash).
+MAX_WORKERS_PER_CORE = 4
+
+
 def extract_dask(
     path: str | os.PathLike[str],
     outdir: str | os.PathLike[str],
@@ -488,6 +493,13 @@ def extract_dask(
         raise InputError("give one of client, scheduler (an address) or workers, not several")
     if workers is not None and (isinstance(workers, bool) or int(workers) < 1):
         raise InputError(f"workers must be a whole number >= 1, got {workers!r}")
+    cores = os.cpu_count() or 1
+    if workers is not None and int(workers) > MAX_WORKERS_PER_CORE * cores:
+        raise InputError(
+            f"workers={workers} would start {workers} processes on a machine with {cores} "
+            f"cores (at most {MAX_WORKERS_PER_CORE * cores} here, {MAX_WORKERS_PER_CORE} per "
+            "core): give fewer, or a --scheduler address for a cluster of several machines"
+        )
     from ..io._atomic import check_output_dir
 
     check_output_dir(outdir, overwrite=overwrite)

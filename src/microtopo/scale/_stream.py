@@ -61,6 +61,8 @@ __all__ = ["ScaleOptions", "extract_streaming"]
 
 #: Default points per chunk.
 DEFAULT_CHUNK_SIZE = 2_000_000
+#: Smallest chunk accepted (``--chunk-size 1`` took 86 s for 22 k points).
+MIN_CHUNK_SIZE = 100
 #: Default tile side in pixels (a multiple of 16: TIFF tiles).
 DEFAULT_TILE_SIZE = 1024
 #: Default bytes for one band of bucketed points and its grid.
@@ -128,8 +130,13 @@ class ScaleOptions:
             )
         if not 0.0 <= self.min_coverage <= 1.0:
             raise InputError(f"min_coverage must be within [0, 1], got {self.min_coverage}")
-        if isinstance(self.chunk_size, bool) or int(self.chunk_size) < 1:
-            raise InputError(f"chunk_size must be a whole number >= 1, got {self.chunk_size!r}")
+        if isinstance(self.chunk_size, bool) or int(self.chunk_size) < MIN_CHUNK_SIZE:
+            raise InputError(
+                f"chunk_size must be a whole number >= {MIN_CHUNK_SIZE} points, got "
+                f"{self.chunk_size!r}: a chunk has a fixed cost (a read, a pass of every "
+                f"kernel), so tiny chunks take minutes for what one chunk of "
+                f"{DEFAULT_CHUNK_SIZE} does at once"
+            )
         _tiles.check_tile_size(self.tile_size)
         if self.zarr:
             from ._dask import import_optional
