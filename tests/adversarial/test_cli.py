@@ -110,6 +110,7 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         "empty.xyz": b"# no points\n",
         "truncated.ply": GENERATED["scan.ply"][:-100],
         "not-a-model.joblib": b"\x80\x04garbage",
+        "huge.xyz": _xyz(np.c_[GRID[:, :2], np.where(np.arange(len(GRID)) % 2, 1e308, -1e308)]),
     }
     for name, data in texts.items():
         (tmp / name).write_bytes(data)
@@ -127,6 +128,16 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     (tmp / "empty-folder").mkdir()
     files["empty-folder"] = tmp / "empty-folder"
     files["points.npz"] = _cloud_file(tmp, "points.npz", sample_cloud(20))
+    (tmp / "loop-a").symlink_to(tmp / "loop-b")
+    (tmp / "loop-b").symlink_to(tmp / "loop-a")
+    files["loop-a"] = tmp / "loop-a"
+    corrupt = tmp / "corrupt-maps"
+    corrupt.mkdir()
+    (corrupt / "metadata.json").write_text(
+        '{"grid": {"origin": [0, 0], "resolution": 1, "rows": 2, "cols": 2}}'
+    )
+    (corrupt / "maps.npz").write_bytes(b"\x80\x04 not a zip")
+    files["corrupt-maps"] = corrupt
     return files
 
 
@@ -135,6 +146,11 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 CASES: dict[str, tuple[str, str]] = {
     # extract: bad data
     "extract nan": ("extract {nan.xyz} -o {out}", "NaN or infinite"),
+    "extract coordinates of 1e308": ("extract {huge.xyz} -o {out}", "overflow"),
+    "extract up of 1e308": ("extract {grid.ply} -o {out} --up 1e308,1e308,1e308", "moderate"),
+    "extract a link loop": ("extract {loop-a} -o {out}", "leads nowhere"),
+    "features a corrupt maps.npz": ("features {corrupt-maps} -o {out}.npz", "not a readable"),
+    "synth spacing 1e-300": ("synth {out} --spacing 1e-300", "spacing of at least"),
     "extract inf": ("extract {inf.xyz} -o {out}", "NaN or infinite"),
     "extract collinear": ("extract {collinear.xyz} -o {out}", "collinear"),
     "extract identical": ("extract {identical.xyz} -o {out}", "identical"),

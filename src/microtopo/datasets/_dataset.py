@@ -198,9 +198,11 @@ def synthetic_dataset(
         )
     narrowest = math.sqrt(per_surface * sp * sp) * math.exp(-_ASPECT_LOG / 2)
     if narrowest < MIN_SIDE:
-        need = ns * math.ceil((MIN_SIDE * math.exp(_ASPECT_LOG / 2) / sp) ** 2)
+        per_side = MIN_SIDE * math.exp(_ASPECT_LOG / 2) / sp
+        # a spacing of 1e-300 needs more points than a float holds: no count to suggest
+        need = ns * math.ceil(per_side**2) if per_side < 1e150 else math.inf
         min_sp = MIN_SIDE * math.exp(_ASPECT_LOG / 2) / math.sqrt(max(per_surface, 1))
-        more = f"at least {need:,} points, " if need <= ns * MAX_POINTS else ""
+        more = f"at least {int(need):,} points, " if need <= ns * MAX_POINTS else ""
         raise InputError(
             f"{total:,} points over {ns} surface(s) at {sp:g} mm spacing make patches only "
             f"{narrowest:.3g} mm wide, under the {MIN_SIDE:g} mm minimum: use {more}fewer "

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -311,8 +312,14 @@ def read_representation(folder: str | os.PathLike[str], name: str = "etm") -> Re
     units = meta.get("units")
     arrays: Mapping[str, Any]
     if npz.is_file():
-        with np.load(npz) as z:
-            arrays = {k: z[k] for k in z.files}
+        try:
+            with np.load(npz) as z:
+                arrays = {k: z[k] for k in z.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+            raise FileFormatError(
+                f"{npz} is not a readable maps.npz ({type(exc).__name__}: {exc}); extract again "
+                "with --npz, or remove it and the maps are read from the TIFFs"
+            ) from None
     else:
         arrays = _TiffFolder(root)
     return _from_arrays(

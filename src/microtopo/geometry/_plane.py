@@ -70,9 +70,12 @@ def resolve_up(cloud: PointCloud, up: ArrayLike | None) -> NDArray[np.float64]:
         vec = np.asarray(up, dtype=float)
         if vec.shape != (3,):
             raise InputError(f"up must be a 3-vector such as (0, 0, 1), got shape {vec.shape}")
-    norm = float(np.linalg.norm(vec))
+    with np.errstate(over="ignore", invalid="ignore"):  # refused below, with the reason
+        norm = float(np.linalg.norm(vec))
     if not np.isfinite(norm) or norm == 0.0:
-        raise InputError(f"up must be a finite non-zero 3-vector, got {vec.tolist()}")
+        raise InputError(
+            f"up must be a finite non-zero 3-vector of moderate size, got {vec.tolist()}"
+        )
     return vec / norm
 
 
@@ -142,8 +145,15 @@ def centroid_covariance(
     never arises (georeferenced clouds, coordinates of 1e7, keep 1e-6 detail).
     """
     step = max(1, xyz.shape[0] // _CENTRE_SAMPLE)
-    centre = np.ascontiguousarray(xyz[::step].mean(axis=0), dtype=np.float64)
-    mean, cov, _, _ = _moments(xyz, centre, np.array([0.0, 0.0, 1.0]), 0.0)
+    with np.errstate(over="ignore", invalid="ignore"):  # refused below, with the reason
+        centre = np.ascontiguousarray(xyz[::step].mean(axis=0), dtype=np.float64)
+        mean, cov, _, _ = _moments(xyz, centre, np.array([0.0, 0.0, 1.0]), 0.0)
+    if not (np.all(np.isfinite(cov)) and np.all(np.isfinite(mean))):
+        raise InputError(
+            f"the coordinates reach {float(np.abs(xyz).max()):.3g}: their squares overflow "
+            "double precision, so no plane can be fitted; check the file's units and scale "
+            "factors (a LAS scale of 1e300?) or rescale the coordinates"
+        )
     return mean, cov
 
 

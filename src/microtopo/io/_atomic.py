@@ -197,9 +197,9 @@ def check_output_dir(path: str | os.PathLike[str], *, overwrite: bool = False) -
 def check_inputs_kept(output: str | os.PathLike[str], inputs: list[str | os.PathLike[str]]) -> None:
     """Refuse an output that is one of the inputs or a folder holding one: replacing it
     (``--overwrite``) would destroy the input."""
-    out = Path(output).resolve()
+    out = Path(os.path.realpath(output))  # realpath: a link loop is not an error here
     for src in inputs:
-        s = Path(src).resolve()
+        s = Path(os.path.realpath(src))
         if s == out or out in s.parents:
             raise MicrotopoIOError(
                 f"the output {output} would replace the input {src}; choose an output that is "

@@ -109,6 +109,11 @@ def check_readable(path: str | os.PathLike[str]) -> Path:
     """Return ``path`` as a Path, or raise MicrotopoIOError if it cannot be read as a file."""
     p = Path(path)
     try:
+        if p.is_symlink() and not p.exists():
+            raise MicrotopoIOError(
+                f"input {p} is a link that leads nowhere (to a missing file, or a loop of "
+                "links); check the path"
+            )
         if not p.exists():
             raise MicrotopoIOError(f"input file {p} does not exist; check the path")
         if p.is_dir():

@@ -249,9 +249,13 @@ def _up_of(survey: Survey, up: ArrayLike | None) -> NDArray[np.float64]:
         vec = survey.normal_sum
     else:
         vec = np.array([0.0, 0.0, 1.0])
-    norm = float(np.linalg.norm(vec))
+    with np.errstate(over="ignore", invalid="ignore"):  # refused below, with the reason
+        norm = float(np.linalg.norm(vec))
     if not math.isfinite(norm) or norm == 0.0:
-        raise InputError(f"up must be a finite non-zero 3-vector, got {np.asarray(vec).tolist()}")
+        raise InputError(
+            "up must be a finite non-zero 3-vector of moderate size, got "
+            f"{np.asarray(vec).tolist()}"
+        )
     return np.asarray(vec, dtype=np.float64) / norm
 
 
