@@ -110,6 +110,8 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         "empty.xyz": b"# no points\n",
         "truncated.ply": GENERATED["scan.ply"][:-100],
         "not-a-model.joblib": b"\x80\x04garbage",
+        "degenerate.obj": b"".join(f"v {x} {y} 0\n".encode() for x, y in GRID[:10, :2])
+        + b"f 1 1 1\n" * 1000,
         "huge.xyz": _xyz(np.c_[GRID[:, :2], np.where(np.arange(len(GRID)) % 2, 1e308, -1e308)]),
     }
     for name, data in texts.items():
@@ -149,6 +151,7 @@ CASES: dict[str, tuple[str, str]] = {
     "extract coordinates of 1e308": ("extract {huge.xyz} -o {out}", "overflow"),
     "extract up of 1e308": ("extract {grid.ply} -o {out} --up 1e308,1e308,1e308", "moderate"),
     "extract a link loop": ("extract {loop-a} -o {out}", "leads nowhere"),
+    "extract a mesh of degenerate faces": ("extract {degenerate.obj} -o {out}", "pixel centre"),
     "features a corrupt maps.npz": ("features {corrupt-maps} -o {out}.npz", "not a readable"),
     "synth spacing 1e-300": ("synth {out} --spacing 1e-300", "spacing of at least"),
     "extract inf": ("extract {inf.xyz} -o {out}", "NaN or infinite"),

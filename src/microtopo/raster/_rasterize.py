@@ -449,6 +449,12 @@ def _rasterize_faces(
         winner,
     )
     valid = count > 0
+    if not valid.any():
+        raise InputError(
+            f"none of the mesh's {len(cloud.faces):,} triangles covers a pixel centre: they "
+            "have no area seen from the support plane (degenerate faces, or a mesh seen "
+            "edge-on); check the file, or pass --mesh-mode vertices to use its points"
+        )
     depth[~valid] = np.nan
     if aggregate == "count":
         depth[valid] = count[valid]
