@@ -215,3 +215,22 @@ def test_a_scan_far_larger_than_memory(tmp_path: Path) -> None:
         assert "MemoryError" not in err and "not enough memory" not in err, err
         assert np.any([w in err for w in ("whole needs about", "points need about")]), err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["huge.ply"]
+
+
+def test_gzip_text_beyond_the_memory_budget_is_refused_as_it_is_read(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The size of gzip text is not known before it is read: a small .xyz.gz that expands
+    past the budget is stopped while decompressing (issue 21), and streams with chunks."""
+    import gzip
+
+    path = tmp_path / "big.xyz.gz"
+    with gzip.open(path, "wt", compresslevel=1) as f:
+        block = "".join(f"{k % 97} {k % 89} {k % 7}.5\n" for k in range(20_000))
+        for _ in range(10):  # 200 k lines, 2.8 MB of text in 0.75 MB of gzip
+            f.write(block)
+    assert path.stat().st_size < 1_000_000
+    monkeypatch.setenv(LIMIT, "2M")
+    result = cli(["info", path], capsys)
+    assert result.code == 2 and "expands to more than" in result.err
+    assert "--chunk-size" in result.err and len(result.err.strip().splitlines()) == 1

@@ -18,7 +18,7 @@ import zlib
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -87,12 +87,55 @@ def _is_gzip(path: Path) -> bool:
         return f.read(2) == _GZIP_MAGIC
 
 
-def _open_text(path: Path) -> IO[str]:
-    """The file as text (utf-8, undecodable bytes replaced), decompressing gzip."""
+class _Budgeted(io.BufferedIOBase):
+    """A decompressed stream that raises :class:`ResourceError` once more than ``limit``
+    bytes came out of it: the size of gzip text is not known before it is read (a 13 MB
+    ``.xyz.gz`` expanded to 2 GB past the memory budget)."""
+
+    def __init__(self, raw: gzip.GzipFile, limit: float, path: Path) -> None:
+        self.raw, self.limit, self.path, self.count = raw, limit, path, 0
+
+    def readable(self) -> bool:
+        return True
+
+    def _counted(self, data: bytes) -> bytes:
+        self.count += len(data)
+        if self.count > self.limit:
+            from ..errors import ResourceError
+            from ..raster._rasterize import _human
+
+            raise ResourceError(
+                f"{self.path} expands to more than {_human(self.count)} of text, more than a "
+                f"whole read fits in the available memory ({_human(self.limit)} for the text); "
+                "extract it out of core (microtopo extract --chunk-size N streams text), or "
+                "read it in chunks with microtopo.io.iter_points"
+            )
+        return data
+
+    def read(self, size: int | None = -1) -> bytes:
+        return self._counted(self.raw.read(-1 if size is None else size))
+
+    def read1(self, size: int = -1) -> bytes:
+        return self._counted(self.raw.read1(size))
+
+    def close(self) -> None:
+        self.raw.close()
+        super().close()
+
+
+def _open_text(path: Path, *, whole: bool = False) -> IO[str]:
+    """The file as text (utf-8, undecodable bytes replaced), decompressing gzip; ``whole``:
+    for a read of the whole file, which must fit the memory budget (checked as it goes)."""
     if _is_gzip(path):
-        return io.TextIOWrapper(
-            gzip.open(path, "rb"), encoding="utf-8", errors="replace", newline=None
-        )
+        unpacked = gzip.GzipFile(path, "rb")  # closed with the text wrapper
+        raw = cast(IO[bytes], unpacked)
+        if whole:
+            from ..raster import available_memory
+            from ._common import READ_BYTES_PER_FILE_BYTE
+
+            limit = 0.8 * available_memory() / READ_BYTES_PER_FILE_BYTE["xyz"]
+            raw = cast(IO[bytes], _Budgeted(unpacked, limit, path))
+        return io.TextIOWrapper(raw, encoding="utf-8", errors="replace", newline=None)
     return open(path, encoding="utf-8", errors="replace", newline=None)
 
 
@@ -255,7 +298,7 @@ def _loadtxt(path: Path, lay: _Layout, source: str) -> NDArray[np.float64]:
     last: Exception | None = None
     for comments in ("#", ["#", "//"]):  # one marker is about twice as fast
         try:
-            with _open_text(path) as f, warnings.catch_warnings():
+            with _open_text(path, whole=True) as f, warnings.catch_warnings():
                 warnings.simplefilter("ignore", UserWarning)  # "input contained no data"
                 data = np.loadtxt(
                     f,
