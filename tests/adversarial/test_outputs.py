@@ -344,3 +344,37 @@ def test_an_output_path_that_cannot_be_written_is_refused_before_any_work(
     assert result.code == 2 and phrase in result.err
     assert len(result.err.strip().splitlines()) == 1
     assert leftovers(tmp_path) == []
+
+
+def test_no_output_replaces_a_file_the_command_reads(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The inputs are the files read, not only the paths named (issue 21): a data set's
+    surfaces (wherever dataset.json puts them), a maps folder's files; a demo folder that
+    holds other files is not taken for a previous demo."""
+    import json
+
+    ds = tmp_path / "ds"
+    assert cli(["synth", ds, "--surfaces", "2", "--points", "20000", "-q"], capsys).code == 0
+    maps = tmp_path / "maps"
+    assert cli(["extract", ds / "surface_00.ply", "-o", maps, *SIGMA], capsys).code == 0
+    elsewhere = tmp_path / "ev"
+    elsewhere.mkdir()
+    info = json.loads((ds / "dataset.json").read_text())
+    info["files"] = [f"../ds/{name}" for name in info["files"]]
+    (elsewhere / "dataset.json").write_text(json.dumps(info))
+    demo = tmp_path / "demo"
+    assert cli(["demo", "-o", demo, "--n-points", "20000", "-q"], capsys).code == 0
+    (demo / "notes.txt").write_text("the user's own file")
+    before = snapshot(ds, maps, elsewhere, demo)
+    cases = [
+        ["train", ds, "-o", ds / "surface_00.ply", "--overwrite", "-q"],
+        ["features", maps, "-o", maps / "topography.tif", "--overwrite", "-q"],
+        ["evaluate", elsewhere, "-o", ds, "--overwrite", "-q"],
+        ["demo", "-o", demo, "--n-points", "20000", "-q"],
+    ]
+    for argv in cases:
+        result = cli(argv, capsys)
+        assert result.code == 2, argv
+        assert len(result.err.strip().splitlines()) == 1, result.err
+    assert snapshot(ds, maps, elsewhere, demo) == before

@@ -95,13 +95,34 @@ def _one_line(text: object) -> str:
 
 
 def _check_inputs_kept(args: argparse.Namespace) -> None:
-    """Refuse an output (``-o``, ``OUTDIR``) that is an input or a folder holding one."""
+    """Refuse an output (``-o``, ``OUTDIR``) that is a file the command reads or a folder
+    holding one: the inputs named, and what a folder input stands for (a data set's
+    surfaces wherever ``dataset.json`` puts them, a maps folder's files), links followed."""
     from ..io._atomic import check_inputs_kept
 
     output = getattr(args, "output", None) or getattr(args, "outdir", None)
     inputs = [getattr(args, k, None) for k in ("input", "dataset", "model")]
     if isinstance(output, str):
-        check_inputs_kept(output, [i for i in inputs if isinstance(i, str)])
+        named = [i for i in inputs if isinstance(i, str)]
+        check_inputs_kept(output, [f for i in named for f in _files_read(i)])
+
+
+def _files_read(path: str) -> list[str]:
+    """``path`` and, for a folder, the files a command reads from it."""
+    from pathlib import Path
+
+    folder = Path(path)
+    if not folder.is_dir():
+        return [path]
+    if (folder / "metadata.json").is_file():  # a folder of maps (features, classify)
+        return [path, *(str(p) for p in folder.iterdir())]
+    from ..learn._data import dataset_surfaces
+
+    try:
+        surfaces = dataset_surfaces(folder)
+    except MicrotopoError:  # not a data set: the command itself says what is wrong
+        return [path]
+    return [path, str(folder / "dataset.json"), *(str(s.path) for s in surfaces)]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

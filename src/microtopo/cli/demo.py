@@ -18,9 +18,12 @@ HELP = "extract the maps of a synthetic engraved rock scan"
 
 
 def _is_previous_demo(out: Path) -> bool:
+    """Whether ``out`` holds a previous demo and nothing else (its own files only), which
+    the demo replaces without ``--overwrite``."""
     try:
-        return bool(json.loads((out / "metadata.json").read_text()).get("demo"))
-    except (OSError, ValueError, AttributeError):
+        meta = json.loads((out / "metadata.json").read_text())
+        return bool(meta.get("demo")) and {p.name for p in out.iterdir()} <= set(meta["files"])
+    except (OSError, ValueError, AttributeError, KeyError, TypeError):
         return False
 
 
