@@ -185,6 +185,10 @@ CASES: dict[str, tuple[str, str]] = {
     "extract chunk size 0": ("extract {grid.ply} -o {out} --chunk-size 0", "integer >= 1"),
     "extract chunk size 1": ("extract {grid.ply} -o {out} --chunk-size 1", ">= 100 points"),
     "extract workers 1000": ("extract {grid.ply} -o {out} --workers 1000", "per core"),
+    "extract unreachable scheduler": (
+        "extract {grid.ply} -o {out} --scheduler tcp://127.0.0.1:1",
+        "cannot reach a Dask scheduler",
+    ),
     "extract workers 0": ("extract {grid.ply} -o {out} --workers 0", "integer >= 1"),
     "extract mesh out of core": (
         "extract {sample-mesh.obj} -o {out} --chunk-size 100",

@@ -204,7 +204,15 @@ class DaskBackend:
         if client is not None:
             self.client = client
         elif scheduler is not None:
-            self.client = distributed.Client(scheduler)
+            try:
+                self.client = distributed.Client(scheduler, timeout=SCHEDULER_TIMEOUT)
+            except (OSError, TimeoutError, ValueError, TypeError) as exc:
+                raise InputError(
+                    f"cannot reach a Dask scheduler at {scheduler!r} within "
+                    f"{SCHEDULER_TIMEOUT:g} s ({type(exc).__name__}: {exc}); check the address "
+                    "(tcp://HOST:8786) and that dask-scheduler runs there, or use --workers N "
+                    "for a local cluster"
+                ) from None
             self._own.append(self.client)
         else:
             n = workers if workers is not None else max(1, (os.cpu_count() or 1))
@@ -451,6 +459,8 @@ class DaskBackend:
             del block
 
 
+#: Seconds to wait for a ``--scheduler`` to answer (distributed's default is 30).
+SCHEDULER_TIMEOUT = 5.0
 #: Most local workers per core ``workers=`` may start (each is a process with its own
 #: memory; more only thrash).
 MAX_WORKERS_PER_CORE = 4
