@@ -187,3 +187,22 @@ def test_default_up_follows_the_face_winding_of_a_mesh():
     assert plane.normal @ normal > 0.99 * np.linalg.norm(normal)
     flipped = fit_plane(PointCloud(xyz, faces=faces[:, ::-1]))
     assert np.allclose(flipped.normal, -plane.normal)
+
+
+def test_an_outlier_that_turns_the_plane_edge_on_is_diagnosed_as_such():
+    """One far z outlier tilts the least-squares plane edge-on: the message names the fix
+    (--plane-method robust), not --up (issue 21), and the robust fit works."""
+    g = grid_cloud(50, 0.1)
+    xyz = np.r_[np.c_[g[:, :2], np.zeros(len(g))], [[2.5, 2.5, 1e5]]]
+    with pytest.raises(InputError, match="plane-method robust"):
+        fit_plane(xyz)
+    assert abs(fit_plane(xyz, method="robust").normal[2]) == pytest.approx(1.0)
+    edge_on = np.c_[np.zeros(len(g)), g[:, 0], g[:, 1]]  # really seen edge-on: --up
+    with pytest.raises(InputError, match="pass --up"):
+        fit_plane(edge_on)
+
+
+def test_a_small_cloud_far_from_the_origin_is_told_to_subtract_an_offset():
+    g = grid_cloud(50, 0.1)
+    with pytest.raises(InputError, match="subtract an offset"):
+        fit_plane(np.c_[g[:, :2], np.zeros(len(g))] + 1e15)

@@ -79,6 +79,10 @@ def resolve_up(cloud: PointCloud, up: ArrayLike | None) -> NDArray[np.float64]:
     return vec / norm
 
 
+class _EdgeOn(InputError):
+    """The fitted plane is seen edge-on from ``up``."""
+
+
 def _frame(
     centre: NDArray[np.float64], cov: NDArray[np.float64], up: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
@@ -87,7 +91,7 @@ def _frame(
     normal, e1 = evecs[:, 0], evecs[:, 2]
     cos = float(normal @ up)
     if abs(cos) < MIN_UP_COSINE:
-        raise InputError(
+        raise _EdgeOn(
             f"the fitted plane is seen edge-on from up={np.round(up, 4).tolist()} "
             f"(normal {np.round(normal, 4).tolist()}, angle {np.degrees(np.arccos(abs(cos))):.1f}"
             " degrees), so which side is 'up' is ambiguous; pass --up X,Y,Z (up=...) pointing "
@@ -159,7 +163,14 @@ def centroid_covariance(
 
 def _check_degenerate(evals: NDArray[np.floating], centre: NDArray[np.float64], n: int) -> None:
     span = float(np.sqrt(max(evals[2], 0.0)))
-    if span <= 1e-12 * (1.0 + float(np.abs(centre).max())):
+    far = float(np.abs(centre).max())
+    if span <= 1e-12 * (1.0 + far):
+        if span > 0.0 and far > 1e6:
+            raise InputError(
+                f"the {n} points span only {span:.3g} but lie {far:.3g} from the origin, where "
+                f"double precision resolves {float(np.spacing(far)):.3g}: subtract an offset "
+                "from the coordinates (e.g. their first point) before extracting"
+            )
         raise InputError(
             f"all {n} points are (nearly) identical; a plane needs points spread in two directions"
         )
@@ -230,9 +241,32 @@ def fit_plane(
         # the frame from the one-pass moments (as the streamed Moments), the rms from a
         # second pass over the residuals about the centroid (see _moments)
         _, _, rms, n_used = _moments(xyz, centre, np.linalg.eigh(cov)[1][:, 0], 0.0)
-    evals, e1, e2, normal = _frame(centre, cov, up_vec)
+    try:
+        evals, e1, e2, normal = _frame(centre, cov, up_vec)
+    except _EdgeOn:
+        if method == "robust" or not _robust_is_level(xyz, up_vec):
+            raise
+        raise InputError(
+            "a few outlying points pull the least-squares plane edge-on (seen from "
+            f"up={np.round(up_vec, 4).tolist()}), while most of the points lie on a plane that "
+            "faces it: pass --plane-method robust (method='robust'), or remove the outliers"
+        ) from None
     log.debug("plane (%s): normal %s, rms %.4g, %d points", method, normal, rms, n_used)
     return Plane(centre, e1, e2, normal, rms=rms, method=method, n_points=n_used)
+
+
+def _robust_is_level(xyz: NDArray[np.float64], up: NDArray[np.float64]) -> bool:
+    """Whether a robust fit of a subsample of ``xyz`` faces ``up`` (the diagnosis of an
+    edge-on least-squares plane: outliers, or a surface that really is seen edge-on)."""
+    sample = xyz[:: max(1, len(xyz) // _ROBUST_SAMPLE)]
+    try:
+        centre, cov = centroid_covariance(sample)
+        centre, cov = _robust_start(sample, centre, cov)
+        _, cov, _, _ = _irls(sample, centre, cov)
+    except InputError:
+        return False
+    normal = np.linalg.eigh(cov)[1][:, 0]
+    return abs(float(normal @ up)) >= MIN_UP_COSINE
 
 
 def _robust_start(
