@@ -183,31 +183,32 @@ def read_tiff_height_map(
 
 
 def _tiff_scale(tags: dict[int, Any], source: str) -> tuple[float | None, str | None, float]:
-    """Pixel size, unit and height sign from GeoTIFF tags or a microtopo description."""
-    scale = tags.get(_MODEL_PIXEL_SCALE)
-    if scale is not None:
-        sx, sy = float(scale[0]), float(scale[1])
-        if not math.isclose(sx, sy, rel_tol=1e-6):
-            raise _fail(
-                source,
-                f"the pixels are not square ({sx:g} x {sy:g}); resample the DEM to square "
-                "pixels first (e.g. gdalwarp -tr)",
-            )
-        return sx, None, 1.0
+    """Pixel size, unit and height sign from a microtopo description (a microtopo map also
+    carries ``ModelPixelScale``, but its depth is minus the height), else GeoTIFF tags."""
     try:
         desc = json.loads(str(tags.get(270, "")))
     except json.JSONDecodeError:
+        desc = None
+    if isinstance(desc, dict) and "grid" in desc and "map" in desc:
+        if desc["map"] not in _DEPTH_MAPS:
+            raise _fail(
+                source,
+                f"this microtopo map ({desc['map']!r}) is not a height map; read depth.tif "
+                f"(or {', '.join(_DEPTH_MAPS[1:])}.tif)",
+            )
+        units = normalise_unit(str(desc.get("units", ""))) or None
+        return float(desc["grid"]["resolution"]), units, -1.0
+    scale = tags.get(_MODEL_PIXEL_SCALE)
+    if scale is None:
         return None, None, 1.0
-    if not isinstance(desc, dict) or "grid" not in desc or "map" not in desc:
-        return None, None, 1.0
-    if desc["map"] not in _DEPTH_MAPS:
+    sx, sy = float(scale[0]), float(scale[1])
+    if not math.isclose(sx, sy, rel_tol=1e-6):
         raise _fail(
             source,
-            f"this microtopo map ({desc['map']!r}) is not a height map; read depth.tif "
-            f"(or {', '.join(_DEPTH_MAPS[1:])}.tif)",
+            f"the pixels are not square ({sx:g} x {sy:g}); resample the DEM to square "
+            "pixels first (e.g. gdalwarp -tr)",
         )
-    units = normalise_unit(str(desc.get("units", ""))) or None
-    return float(desc["grid"]["resolution"]), units, -1.0
+    return sx, None, 1.0
 
 
 def _instrument_tiff(p: os.PathLike[str], source: str) -> HeightMap:
