@@ -279,14 +279,9 @@ def rasterize(
         return _rasterize_faces(cloud, plane, grid, pix, aggregate)
     depth, count = _aggregate(pix, depth_pts, grid.size, aggregate)
     del depth_pts
-    valid = count > 0
     rgb: np.ndarray | None = None
     if cloud.rgb is not None:
-        total = np.zeros((grid.size, 3), dtype=np.uint64)
-        _kernels.accumulate_rgb(pix, cloud.rgb, total)
-        flat_rgb = np.zeros((grid.size, 3), dtype=np.uint8)
-        flat_rgb[valid] = np.rint(total[valid] / count[valid, None]).astype(np.uint8)
-        rgb = flat_rgb.reshape(grid.rows, grid.cols, 3)
+        rgb = mean_rgb(pix, cloud.rgb, count).reshape(grid.rows, grid.cols, 3)
     labels = None
     if cloud.labels is not None:
         labels = _majority(pix, cloud.labels, grid.size).reshape(grid.shape)
@@ -526,14 +521,28 @@ def _aggregate(
     return out, count
 
 
+def mean_rgb(pix: np.ndarray, rgb: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """The mean colour (size, 3) uint8 of the points of every pixel (0 without points)."""
+    out = np.empty((count.size, 3), dtype=np.uint8)
+    _kernels.mean_rgb(pix, np.ascontiguousarray(rgb, dtype=np.uint8), count, out)
+    return out
+
+
+#: Label values up to which the majority is voted in one pass (a vote table per pixel).
+_SMALL_LABELS = 16
+
+
 def _majority(pix: np.ndarray, labels: np.ndarray, size: int) -> np.ndarray:
-    labelled = labels >= 0
-    classes = np.unique(labels[labelled])
     out = np.full(size, LABEL_NONE, dtype=np.int16)
-    if classes.size == 0:
+    top = int(labels.max()) if labels.size else -1
+    if top < 0:
         return out
-    if classes.max() > np.iinfo(np.int16).max:
-        raise InputError(f"labels must be below 32768, got {int(classes.max())}")
+    if top > np.iinfo(np.int16).max:
+        raise InputError(f"labels must be below 32768, got {top}")
+    if top < _SMALL_LABELS:  # the usual case (0/1): one pass, 0.05 s on 12 M points
+        _kernels.majority_small(pix, np.ascontiguousarray(labels, dtype=np.int64), top + 1, out)
+        return out
+    classes = np.unique(labels[labels >= 0])
     best = np.zeros(size, dtype=np.int64)
     for k in classes:  # few classes: one bincount each
         votes = np.bincount(pix[labels == k], minlength=size)

@@ -211,8 +211,7 @@ def aggregate_band(
 ) -> dict[str, NDArray[Any]]:
     """Depth, count (and rgb, labels) of one band from its records, exactly as
     :func:`microtopo.rasterize` aggregates (same kernels, same order of the points)."""
-    from ..raster import _kernels as rk
-    from ..raster._rasterize import _aggregate, _majority
+    from ..raster._rasterize import _aggregate, _majority, mean_rgb
 
     size = nrows * cols
     pix = records["pix"].astype(np.int64)
@@ -223,12 +222,7 @@ def aggregate_band(
     }
     names = records.dtype.names or ()
     if "rgb" in names:
-        valid = count > 0
-        total = np.zeros((size, 3), dtype=np.uint64)
-        rk.accumulate_rgb(pix, np.ascontiguousarray(records["rgb"]), total)
-        flat = np.zeros((size, 3), dtype=np.uint8)
-        flat[valid] = np.rint(total[valid] / count[valid, None]).astype(np.uint8)
-        out["rgb"] = flat.reshape(nrows, cols, 3)
+        out["rgb"] = mean_rgb(pix, records["rgb"], count).reshape(nrows, cols, 3)
     if "label" in names:
         labels = np.ascontiguousarray(records["label"])
         if labels.size:
