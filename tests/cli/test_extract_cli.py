@@ -81,7 +81,10 @@ def test_extract_writes_the_output_contract(scan, tmp_path, capsys):
     assert tifffile.imread(out / "color.tif").shape == (*meta_shape(meta), 3)
     pts = read_points(out / "points.ply")
     assert len(pts) == 3600
-    assert {"topography", "valleys", "peaks"} <= set(pts.fields)
+    assert {"topography", "valleys", "peaks", "quality"} <= set(pts.fields)
+    np.testing.assert_array_equal(pts.fields["quality"], pts.fields["topography"])  # MeshLab
+    header = (out / "points.ply").read_bytes()[:2000].split(b"end_header")[0].decode()
+    assert "property float quality" in header
     assert pts.labels is not None and pts.rgb is not None
     assert (out / "overview.png").stat().st_size > 10_000
     assert sorted(meta["files"]) == sorted(p.name for p in out.iterdir())

@@ -14,7 +14,8 @@
   the others float32), plus ``count``, ``rgb``, ``labels``;
 - ``metadata.json``: parameters, plane, grid, units, log floor, timings, file list;
 - ``points.ply`` (when ``cloud`` is given): the input points (with the faces of a mesh)
-  and per-point ``topography``, ``valleys`` and ``peaks``; ``points.las`` / ``points.laz``
+  and per-point ``topography``, ``valleys`` and ``peaks``, and ``quality`` (= the
+  topography, the property MeshLab shows); ``points.las`` / ``points.laz``
   instead with ``points_format="las"`` / ``"laz"`` (the fields as extra-bytes dimensions,
   the header scales and CRS of a LAS input kept);
 - with ``crs`` (the ``meta["crs"]`` of a georeferenced input): ``metadata.json`` gets a
@@ -247,10 +248,8 @@ def write_maps(
         if cloud is not None:
             from . import write_points
 
-            jobs.add(
-                f"points.{points_format}",
-                lambda p: write_points(p, cloud, fields=maps.at_points()),
-            )
+            fields = with_quality(maps.at_points(), "topography", points_format)
+            jobs.add(f"points.{points_format}", lambda p: write_points(p, cloud, fields=fields))
         if figure:
             from ..viz import overview_figure, save_figure
 
@@ -276,6 +275,14 @@ def write_maps(
         (tmp / "metadata.json").write_text(json.dumps(meta, indent=2) + "\n")
     log.info("wrote %d files to %s", len(files) + 1, outdir)
     return Path(outdir)
+
+
+def with_quality(
+    fields: dict[str, NDArray[Any]], name: str, points_format: str
+) -> dict[str, NDArray[Any]]:
+    """``fields`` plus ``quality`` = ``fields[name]`` for a PLY: MeshLab colours and
+    filters by the per-vertex ``quality`` property, and reads no other scalar field."""
+    return {**fields, "quality": fields[name]} if points_format == "ply" else fields
 
 
 def check_points_format(points_format: str) -> None:

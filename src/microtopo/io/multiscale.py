@@ -13,7 +13,7 @@
 - ``metadata.json``: the single-scale metadata with ``sigma``, ``sigma_px``, ``window_px``
   and ``gaussian_method`` as lists (one per band), ``scales``, ``bands`` and ``cascade``;
 - ``points.<format>`` (when ``cloud`` is given): per-point ``topography_s{k}``,
-  ``valleys_s{k}``, ``peaks_s{k}``;
+  ``valleys_s{k}``, ``peaks_s{k}`` (a PLY also ``quality`` = ``topography_s0``);
 - on a curved support, ``area_scale.tif`` and ``length_scale.tif`` (as for one scale).
 
 Everything is written into a temporary folder that replaces ``OUTDIR`` only when complete.
@@ -86,6 +86,7 @@ def write_multiscale(
         grid_description,
         raster_layers,
         tiff_tags,
+        with_quality,
     )
 
     outputs = OutputOptions() if outputs is None else outputs
@@ -123,6 +124,7 @@ def write_multiscale(
                 for n, vals in maps.at_points().items()
                 for k in range(maps.n_scales)
             }
+            fields = with_quality(fields, "topography_s0", points_format)
             jobs.add(f"points.{points_format}", lambda p: write_points(p, cloud, fields=fields))
         if figure:
             from ..viz import multiscale_figure, save_figure
