@@ -164,6 +164,83 @@ class TopographyMaps(RasterView):
         """Gaussian standard deviation in pixels."""
         return self.sigma / self.resolution
 
+    def __repr__(self) -> str:
+        unit = self.units or "units"
+        rows, cols = self.depth.shape
+        filled = float((self.count > 0).mean()) if self.count.size else 0.0
+        return (
+            f"TopographyMaps({rows} x {cols} px at {self.resolution:.4g} {unit}, sigma "
+            f"{self.sigma:.4g} {unit} ({self.sigma_px:.3g} px, W = {self.window_px:.3g} px), "
+            f"{self.n_points:,} points, {100 * filled:.0f}% of pixels with data)"
+        )
+
+    def _repr_html_(self) -> str:
+        """A notebook's view: the summary and a thumbnail of the enhanced valleys."""
+        import base64
+        import html
+        import io
+
+        from PIL import Image
+
+        from ..viz._render import STYLES, limits_for, preview, render_indexed
+
+        small = preview(self.valleys, 256)
+        cmap, stretch = STYLES["valleys"]
+        index, palette = render_indexed(small, cmap=cmap, limits=limits_for(small, stretch))
+        img = Image.fromarray(index, mode="P")
+        img.putpalette(palette.reshape(-1).tobytes(), rawmode="RGBA")
+        buf = io.BytesIO()
+        img.save(buf, format="PNG")
+        data = base64.b64encode(buf.getvalue()).decode("ascii")
+        return (
+            f"<div><code>{html.escape(repr(self))}</code><br>"
+            f'<img src="data:image/png;base64,{data}" alt="enhanced valleys Ev"></div>'
+        )
+
+    def to_xarray(self) -> Any:
+        """The maps as an ``xarray.Dataset`` (``pip install xarray``).
+
+        Dims ``("y", "x")`` with coordinates at the pixel centres in the map's own frame
+        (the plane's u, v, in the cloud's unit; y decreasing down the rows, as the TIFFs),
+        one variable per map (and ``count``, ``labels``), ``attrs`` the metadata of
+        ``metadata.json`` (nested entries as JSON text, so the dataset writes to netCDF).
+        rioxarray reads the transform from the coordinates.
+
+        Examples
+        --------
+        >>> import numpy as np, microtopo
+        >>> g = np.mgrid[0:40, 0:30].reshape(2, -1).T * 0.1
+        >>> maps = microtopo.extract(np.c_[g, np.zeros(len(g))], resolution=0.1, sigma=0.4)
+        >>> ds = maps.to_xarray()  # doctest: +SKIP
+        >>> ds["valleys"].dims, ds.sizes["x"]  # doctest: +SKIP
+        (('y', 'x'), 40)
+        """
+        import json
+
+        try:
+            import xarray as xr
+        except ImportError:
+            from ..errors import MissingDependencyError
+
+            raise MissingDependencyError(
+                "TopographyMaps.to_xarray needs xarray: pip install xarray"
+            ) from None
+        grid = self.grid
+        rows, cols = self.depth.shape
+        x = grid.u0 + (np.arange(cols) + 0.5) * grid.resolution
+        y = grid.v0 - (np.arange(rows) + 0.5) * grid.resolution
+        layers: dict[str, Any] = {name: (("y", "x"), self.map(name)) for name in MAP_NAMES}
+        layers["count"] = (("y", "x"), self.count)
+        if self.raster.labels is not None:
+            layers["labels"] = (("y", "x"), self.raster.labels)
+        meta = self.metadata()
+        attrs = {
+            k: (json.dumps(v) if isinstance(v, dict | list) else v)
+            for k, v in meta.items()
+            if v is not None
+        }
+        return xr.Dataset(layers, coords={"y": y, "x": x}, attrs=attrs)
+
     @property
     def window_px(self) -> float:
         """The paper's window W in pixels (``6 * sigma_px``)."""
