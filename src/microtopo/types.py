@@ -235,6 +235,10 @@ def _coerce_faces(faces: ArrayLike, n: int) -> NDArray[np.int64]:
 def as_cloud(data: PointCloud | ArrayLike) -> PointCloud:
     """Return ``data`` as a :class:`PointCloud`; a plain (P, 3) array is wrapped (not copied).
 
+    Also takes the objects of the libraries users hold their scans in: an Open3D point
+    cloud or triangle mesh, a trimesh mesh or point cloud, a ``laspy.LasData`` (see
+    :func:`_from_library_object`), so ``microtopo.extract(o3d_cloud)`` works in a notebook.
+
     Examples
     --------
     >>> import numpy as np
@@ -243,7 +247,77 @@ def as_cloud(data: PointCloud | ArrayLike) -> PointCloud:
     """
     if isinstance(data, PointCloud):
         return data
+    converted = _from_library_object(data)
+    if converted is not None:
+        return converted
     return PointCloud(np.asarray(data))
+
+
+def _from_library_object(data: Any) -> PointCloud | None:
+    """An Open3D point cloud or triangle mesh, a trimesh mesh or point cloud, or a
+    ``laspy.LasData`` as a PointCloud (duck-typed: no import of those libraries); None
+    for anything else. Colours go through the cloud's own 8-bit rule (Open3D's floats in
+    [0, 1], LAS's 16 bits); a LasData keeps its classification as labels and its other
+    dimensions as fields."""
+    library = type(data).__module__.split(".")[0]
+    name = type(data).__name__
+    meta: dict[str, Any] = {"source": f"{library}.{name}"}
+    if library == "open3d" and hasattr(data, "vertices") and hasattr(data, "triangles"):
+
+        def has(what: str) -> bool:
+            return bool(getattr(data, f"has_{what}")())
+
+        return PointCloud(
+            np.asarray(data.vertices, dtype=np.float64),
+            rgb=np.asarray(data.vertex_colors) if has("vertex_colors") else None,
+            normals=np.asarray(data.vertex_normals) if has("vertex_normals") else None,
+            faces=np.asarray(data.triangles, dtype=np.int64),
+            meta=meta,
+        )
+    if library == "open3d" and hasattr(data, "points"):
+        return PointCloud(
+            np.asarray(data.points, dtype=np.float64),
+            rgb=np.asarray(data.colors) if data.has_colors() else None,
+            normals=np.asarray(data.normals) if data.has_normals() else None,
+            meta=meta,
+        )
+    if library == "trimesh" and hasattr(data, "vertices"):
+        xyz = np.asarray(data.vertices, dtype=np.float64)
+        faces = getattr(data, "faces", None)
+        visual = getattr(data, "visual", None)
+        candidates = [
+            getattr(data, "colors", None),  # a trimesh.PointCloud
+            visual.vertex_colors if getattr(visual, "kind", None) == "vertex" else None,
+        ]
+        colours = next(
+            (
+                np.asarray(c)[:, :3]
+                for c in candidates
+                if c is not None and np.ndim(c) == 2 and len(c) == len(xyz)
+            ),
+            None,
+        )
+        return PointCloud(
+            xyz,
+            rgb=colours,
+            faces=None if faces is None or not len(faces) else np.asarray(faces, np.int64),
+            meta=meta,
+        )
+    if library == "laspy" and hasattr(data, "header") and hasattr(data, "point_format"):
+        dims = list(data.point_format.dimension_names)
+        rgb = None
+        if {"red", "green", "blue"} <= set(dims):
+            rgb = np.c_[data.red, data.green, data.blue]
+        skip = {"X", "Y", "Z", "red", "green", "blue", "classification"}
+        fields = {d: np.asarray(data[d]) for d in dims if d not in skip and np.ndim(data[d]) == 1}
+        return PointCloud(
+            np.c_[np.asarray(data.x), np.asarray(data.y), np.asarray(data.z)],
+            rgb=rgb,
+            labels=np.asarray(data.classification, dtype=np.int64),
+            fields=fields,
+            meta=meta,
+        )
+    return None
 
 
 def _unit(v: ArrayLike) -> NDArray[np.float64]:

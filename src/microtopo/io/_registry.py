@@ -267,10 +267,12 @@ def read_points(
 
     Parameters
     ----------
-    path : path-like
-        The file. Its format comes from the suffix (case-insensitive; ``.xyz.gz``,
-        ``.csv.gz``... are gzipped text): ``.ply``; ``.xyz .txt .asc .pts .csv``;
-        ``.npy``; ``.npz``; ``.las .laz``; ``.e57`` (needs pye57); ``.pcd``; meshes
+    path : path-like, or an Open3D / trimesh / laspy object
+        The file (an object of those libraries is converted as
+        :func:`~microtopo.as_cloud` does). Its format comes from the suffix
+        (case-insensitive; ``.xyz.gz``, ``.csv.gz``... are gzipped text): ``.ply``;
+        ``.xyz .txt .asc .pts .csv``; ``.npy``; ``.npz``; ``.las .laz``; ``.e57`` (needs
+        pye57); ``.pcd``; meshes
         ``.obj .stl`` (and PLY with faces). See :func:`supported_formats`.
     format : str, optional
         Format name (``"ply"``, ``"xyz"``, ``"csv"``, ``"npy"``, ``"npz"``, ``"las"``,
@@ -306,6 +308,10 @@ def read_points(
     >>> cloud.n_points, cloud.meta["format"]
     (3, 'ply')
     """
+    if not isinstance(path, str | os.PathLike):  # an Open3D, trimesh or laspy object
+        from ..types import as_cloud
+
+        return as_cloud(path)
     p = check_readable(path)
     fmt = get_format(format) if format is not None else format_for_path(p)
     reader = fmt.get_reader()
