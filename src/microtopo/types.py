@@ -284,7 +284,7 @@ def _from_library_object(data: Any) -> PointCloud | None:
     if library == "trimesh" and hasattr(data, "vertices"):
         xyz = np.asarray(data.vertices, dtype=np.float64)
         faces = getattr(data, "faces", None)
-        visual = getattr(data, "visual", None)
+        visual: Any = getattr(data, "visual", None)
         candidates = [
             getattr(data, "colors", None),  # a trimesh.PointCloud
             visual.vertex_colors if getattr(visual, "kind", None) == "vertex" else None,
