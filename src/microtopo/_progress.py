@@ -9,7 +9,10 @@ from typing import TextIO
 
 log = logging.getLogger("microtopo")
 
-__all__ = ["Progress"]
+__all__ = ["BarAwareHandler", "Progress"]
+
+#: The bar on the terminal now (drawn and not finished), which log lines must clear first.
+_active: Progress | None = None
 
 
 class Progress:
@@ -37,6 +40,7 @@ class Progress:
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self.count = 0
         self.start = time.perf_counter()
+        self.line = ""
 
     def step(self, label: str) -> None:
         """Announce that the next stage, ``label``, begins."""
@@ -48,8 +52,11 @@ class Progress:
             filled = int(width * (self.count - 1) / self.total)
             bar = "#" * filled + "-" * (width - filled)
             elapsed = time.perf_counter() - self.start
-            self.stream.write(f"\r[{bar}] {self.count}/{self.total} {label:<32.32} {elapsed:6.1f}s")
+            self.line = f"[{bar}] {self.count}/{self.total} {label:<32.32} {elapsed:6.1f}s"
+            self.stream.write("\r" + self.line)
             self.stream.flush()
+            global _active
+            _active = self
         else:
             log.info("[%d/%d] %s", self.count, self.total, label)
 
@@ -61,3 +68,25 @@ class Progress:
         bar = "#" * 24
         self.stream.write(f"\r[{bar}] {self.total}/{self.total} {'done':<32} {elapsed:6.1f}s\n")
         self.stream.flush()
+        global _active
+        if _active is self:
+            _active = None
+
+    def redraw(self) -> None:
+        """Draw the bar again (after a log line took its place)."""
+        self.stream.write("\r" + self.line)
+        self.stream.flush()
+
+
+class BarAwareHandler(logging.StreamHandler):
+    """A log handler for the terminal: a log line clears the progress bar, is printed
+    above it, and the bar is drawn again below (instead of the two running together)."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        bar = _active
+        if bar is None or bar.stream is not self.stream:
+            super().emit(record)
+            return
+        self.stream.write("\r\033[K")  # clear the bar's line
+        super().emit(record)
+        bar.redraw()

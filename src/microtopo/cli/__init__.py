@@ -23,6 +23,7 @@ import traceback
 from collections.abc import Sequence
 from typing import NoReturn
 
+from .._progress import BarAwareHandler
 from .._version import __version__
 from ..errors import MicrotopoError
 
@@ -82,7 +83,7 @@ def _setup_logging(args: argparse.Namespace) -> None:
         level = logging.DEBUG
     logger = logging.getLogger("microtopo")
     logger.handlers.clear()
-    handler = logging.StreamHandler(sys.stderr)
+    handler = BarAwareHandler(sys.stderr)
     handler.setFormatter(logging.Formatter("%(message)s"))
     logger.addHandler(handler)
     logger.setLevel(level)
