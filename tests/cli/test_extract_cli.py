@@ -363,3 +363,11 @@ def test_outputs_are_byte_identical_across_runs(scan, tmp_path, capsys):
     assert len(names) > 10
     for name in names:
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
+
+
+def test_help_says_where_up_comes_from(capsys):
+    """--help matches the behaviour (resolve_up): not a bare '+z' (issue 17)."""
+    with pytest.raises(SystemExit):
+        main(["extract", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "scanner position" in text and "normals" in text and "else +z" in text

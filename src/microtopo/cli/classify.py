@@ -56,7 +56,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--up",
         type=vector3,
         metavar="X,Y,Z",
-        help="direction out of the surface, toward the scanner (default: +z)",
+        help="direction out of the surface, toward the scanner (default: the scanner position "
+        "the file records, else the mean of its point or face normals when they agree, else +z)",
     )
     parser.add_argument("--units", help="length unit of the scan's coordinates, if not stored")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing OUTDIR")

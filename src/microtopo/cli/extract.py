@@ -52,7 +52,8 @@ def add_extract_options(parser: argparse.ArgumentParser) -> None:
         "--up",
         type=vector3,
         metavar="X,Y,Z",
-        help="direction out of the surface, toward the scanner (default: +z)",
+        help="direction out of the surface, toward the scanner (default: the scanner position "
+        "the file records, else the mean of its point or face normals when they agree, else +z)",
     )
     parser.add_argument(
         "--plane-method",

@@ -151,7 +151,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--up",
         type=vector3,
         metavar="X,Y,Z",
-        help="direction out of the surface, to orient the support plane (default: +z)",
+        help="direction out of the surface, to orient the support plane (default: as for "
+        "extract: the scanner position, else agreeing point or face normals, else +z)",
     )
     add_height_map_options(parser)
     add_verbosity(parser)
