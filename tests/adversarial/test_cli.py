@@ -331,7 +331,8 @@ def model(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     root = tmp_path_factory.mktemp("model")
     data = small_dataset(root / "set", surfaces=2, seed=3)
     path = root / "model.joblib"
-    argv = ["train", data, "-o", path, "--block", BLOCK, "--n-estimators", "5", "-q"]
+    argv = ["train", data, "-o", path, "--model", "blocks", "--block", BLOCK,
+            "--n-estimators", "5", "-q"]  # fmt: skip
     from microtopo.cli import main
 
     assert main([str(a) for a in argv]) == 0

@@ -22,7 +22,7 @@ def trained(tmp_path_factory):
     data = small_dataset(root / "synth", seed=7)
     model = root / "model.joblib"
     argv = ["train", str(data), "-o", str(model), "--surfaces", "0", "1", "--block", str(BLOCK),
-            "--n-estimators", "30", "-q"]  # fmt: skip
+            "--n-estimators", "30", "--model", "blocks", "-q"]  # fmt: skip
     assert main(argv) == 0
     return data, model
 
@@ -30,7 +30,7 @@ def trained(tmp_path_factory):
 def test_train_writes_a_model_and_refuses_to_overwrite(trained, capsys) -> None:
     data, model = trained
     assert model.is_file()
-    argv = ["train", str(data), "-o", str(model), "--block", str(BLOCK), "-q"]
+    argv = ["train", str(data), "-o", str(model), "--model", "blocks", "--block", str(BLOCK), "-q"]
     assert main(argv) == 2
     assert "already exists" in capsys.readouterr().err
 
@@ -96,7 +96,8 @@ def test_a_multi_scale_model_trains_and_classifies(trained, tmp_path) -> None:
     data, _ = trained
     model, out = tmp_path / "ms.joblib", tmp_path / "found"
     argv = ["train", str(data), "-o", str(model), "--surfaces", "0", "1", "--block", str(BLOCK),
-            "--n-estimators", "30", "--method", "etm_ms:ghs+sf", "-q"]  # fmt: skip
+            "--n-estimators", "30", "--method", "etm_ms:ghs+sf", "--model", "blocks",
+            "-q"]  # fmt: skip
     assert main(argv) == 0
     assert main(["classify", str(model), str(data / "surface_02.ply"), "-o", str(out),
                  "--points", "-q"]) == 0  # fmt: skip

@@ -21,7 +21,7 @@ def dataset(tmp_path_factory):
 @pytest.fixture(scope="module")
 def model(dataset) -> Model:
     return train(
-        dataset, surfaces=["surface_00", "surface_01"], block=BLOCK,
+        dataset, model="blocks", surfaces=["surface_00", "surface_01"], block=BLOCK,
         classifier_params={"n_estimators": 30},
     )  # fmt: skip
 
@@ -118,8 +118,8 @@ def test_incompatible_scans_are_refused(model, scan) -> None:
 
 
 def test_colour_models_need_colours(dataset, scan, tmp_path) -> None:
-    colour = train(dataset / "surface_00.ply", representation="color", feature="lbp",
-                   block=BLOCK, classifier_params={"n_estimators": 3})  # fmt: skip
+    colour = train(dataset / "surface_00.ply", model="blocks", representation="color",
+                   feature="lbp", block=BLOCK, classifier_params={"n_estimators": 3})  # fmt: skip
     grey = PointCloud(scan.xyz, labels=scan.labels, units="mm")
     with pytest.raises(InputError, match="needs colours"):
         classify(colour, grey)
@@ -127,7 +127,7 @@ def test_colour_models_need_colours(dataset, scan, tmp_path) -> None:
 
     path = write_points(tmp_path / "grey.ply", grey)
     with pytest.raises(InputError, match="needs colours"):
-        train(path, representation="color", feature="lbp", block=BLOCK)
+        train(path, model="blocks", representation="color", feature="lbp", block=BLOCK)
 
 
 def test_painting_averages_the_covering_blocks() -> None:

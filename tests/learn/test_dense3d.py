@@ -106,6 +106,7 @@ def test_mean_pooling_in_the_evaluation(dataset, ev) -> None:
 def test_train_and_classify_with_a_3d_method(dataset, monkeypatch) -> None:
     model = train(
         dataset,
+        model="blocks",
         method="3d:fpfh",
         classifier_params={"n_estimators": 5},
         feature_params={"fpfh": {"radius": 0.25}},

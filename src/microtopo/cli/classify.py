@@ -21,8 +21,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser(
         "classify",
         help="find engravings on a scan with a trained model",
-        description="Extract the scan at the model's resolution and sigma, classify blocks "
-        "placed every STRIDE, and write per-pixel engraving probability and label maps "
+        description="Extract the scan at the model's resolution and sigma, classify every "
+        "pixel (dense model) or blocks placed every STRIDE (block model), and write "
+        "per-pixel engraving probability and label maps "
         "(probability.tif, labels.tif, PNG renders, overlay.png on the shaded relief, "
         "metadata.json; points.ply with --points). A scan the model cannot describe (other "
         "unit, point spacing, no colours for a colour model) is refused. The model file is "
@@ -39,15 +40,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--threshold",
         type=_probability,
-        default=0.5,
         metavar="P",
-        help="label a pixel engraved where its probability is at least P (default: 0.5)",
+        help="label a pixel engraved where its probability is at least P (default: the "
+        "model's: 0.5 for a block model, the cross-validated f1-optimal one for a dense one)",
     )
     parser.add_argument(
         "--stride",
         type=positive_float,
         metavar="S",
-        help="step between blocks in the cloud's unit (default: half the model's block)",
+        help="block model: step between blocks in the cloud's unit (default: half the "
+        "model's block)",
     )
     parser.add_argument(
         "--up",

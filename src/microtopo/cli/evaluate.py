@@ -33,16 +33,18 @@ def jobs(text: str) -> int:
     return value
 
 
-def add_classifier_options(parser: argparse.ArgumentParser) -> None:
+def add_classifier_options(
+    parser: argparse.ArgumentParser, default: str | None = "rusboost", note: str = ""
+) -> None:
     """``--classifier`` and its parameters (shared by ``evaluate`` and ``train``)."""
     group = parser.add_argument_group("classifier")
     group.add_argument(
         "--classifier",
-        default="rusboost",
+        default=default,
         metavar="NAME",
         help="rusboost (default: RUSBoost of depth-3 trees without early termination), "
         "imblearn-rusboost, hgb (gradient boosting with balanced class weights), "
-        "balanced-rf",
+        "balanced-rf" + note,
     )
     group.add_argument(
         "--n-estimators",
@@ -65,11 +67,12 @@ def add_classifier_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--seed", type=int, default=0, metavar="S", help="seed (default: 0)")
 
 
-def classifier_params(args: argparse.Namespace) -> dict[str, Any]:
-    """The classifier parameters given on the command line."""
+def classifier_params(args: argparse.Namespace, *, hgb: bool = False) -> dict[str, Any]:
+    """The classifier parameters given on the command line (``hgb``: the classifier is
+    gradient boosting whatever ``--classifier`` says, as in the dense model)."""
     params: dict[str, Any] = {}
     if args.n_estimators is not None:
-        key = "max_iter" if args.classifier == "hgb" else "n_estimators"
+        key = "max_iter" if hgb or args.classifier == "hgb" else "n_estimators"
         params[key] = args.n_estimators
     if args.learning_rate is not None:
         params["learning_rate"] = args.learning_rate
@@ -115,7 +118,14 @@ def descriptor_params(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     return {name: params for name in DENSE3D_FEATURES} if params else {}
 
 
-def add_extraction_options(parser: argparse.ArgumentParser) -> None:
+def block_value(text: str) -> float | str:
+    """``--block`` of ``train``: a length > 0 or ``auto``."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    return positive_float(text)
+
+
+def add_extraction_options(parser: argparse.ArgumentParser, *, block_auto: bool = False) -> None:
     """Resolution and Gaussian of the data set's extraction (shared with ``train``)."""
     group = parser.add_argument_group("extraction (the same for every surface)")
     group.add_argument(
@@ -140,9 +150,15 @@ def add_extraction_options(parser: argparse.ArgumentParser) -> None:
     )
     group.add_argument(
         "--block",
-        type=positive_float,
+        type=block_value if block_auto else positive_float,
         metavar="B",
-        help="block side in the clouds' unit (default: 3 mm)",
+        help="block side in the clouds' unit (default: 3 mm)"
+        + (
+            "; 'auto': chosen among 8, 16 and 32 pixels by cross-validation grouped by "
+            "surface (--model blocks only)"
+            if block_auto
+            else ""
+        ),
     )
 
 

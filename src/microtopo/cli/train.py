@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import add_verbosity
+from ._common import add_verbosity, positive_float, positive_int
 from .evaluate import (
     add_classifier_options,
     add_extraction_options,
@@ -13,14 +13,23 @@ from .evaluate import (
 )
 
 
+def scales_value(text: str) -> str | list[float]:
+    """``--scales``: ``auto`` or comma-separated lengths > 0."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    return [positive_float(t) for t in text.split(",")]
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser(
         "train",
         help="fit an engraving classifier on a labelled data set",
         description="Extract every surface of a labelled data set with one resolution and "
-        "Gaussian, compute one method's block features and fit a classifier; the model file "
-        "stores the fitted classifier and every parameter needed to classify a new scan the "
-        "same way (resolution, sigma, block, features, value ranges). Model files are "
+        "Gaussian and fit a classifier: by default a dense model (a probability for every "
+        "pixel from a multi-scale filter bank and gradient boosting, the scales chosen by "
+        "cross-validation grouped by surface), or with --model blocks the paper's block "
+        "model (one method's block features). The model file stores the fitted classifier "
+        "and every parameter needed to classify a new scan the same way. Model files are "
         "pickles: load only files you trust.",
     )
     parser.add_argument(
@@ -31,6 +40,32 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     parser.add_argument(
         "-o", "--output", required=True, metavar="MODEL", help="model file (e.g. model.joblib)"
+    )
+    parser.add_argument(
+        "--model",
+        choices=("dense", "blocks"),
+        default="dense",
+        help="dense (default): per-pixel classification; blocks: the paper's block model",
+    )
+    dense = parser.add_argument_group("dense model")
+    dense.add_argument(
+        "--scales",
+        type=scales_value,
+        default="auto",
+        metavar="S1,S2,...",
+        help="Gaussian sigmas of the filter bank in the clouds' unit, or 'auto' (default): "
+        "a set chosen by cross-validation grouped by surface",
+    )
+    dense.add_argument(
+        "--pixels",
+        type=positive_int,
+        metavar="N",
+        help="labelled pixels sampled per class and surface (default: 6000)",
+    )
+    dense.add_argument(
+        "--no-colour",
+        action="store_true",
+        help="do not use the colours (default: use them when the scans have them)",
     )
     parser.add_argument(
         "--representation",
@@ -56,8 +91,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         metavar="SURFACE",
         help="train on these surfaces only (name, file name or index; default: all)",
     )
-    add_classifier_options(parser)
-    add_extraction_options(parser)
+    add_classifier_options(parser, default=None, note=" (--model blocks; the dense model uses hgb)")
+    add_extraction_options(parser, block_auto=True)
     parser.add_argument("--overwrite", action="store_true", help="replace an existing MODEL")
     add_verbosity(parser)
     parser.set_defaults(func=run)
@@ -68,15 +103,28 @@ def run(args: argparse.Namespace) -> int:
     from ..learn import train
 
     out = check_output_file(args.output, overwrite=args.overwrite)
+    dense = args.model == "dense"
+    if dense:
+        given = [f"--{k}" for k, v in (("block", args.block), ("method", args.method)) if v]
+        given += ["--representation"] if args.representation != "etm" else []
+        given += ["--feature"] if args.feature != "ghs+sf" else []
+        if given:
+            from ..errors import InputError
+
+            raise InputError(f"{', '.join(given)} belong(s) to the block model; add --model blocks")
     model = train(
         args.dataset,
+        model=args.model,
         representation=args.representation,
         feature=args.feature,
         method=args.method,
         surfaces=args.surfaces,
         classifier=args.classifier,
-        classifier_params=classifier_params(args),
+        classifier_params=classifier_params(args, hgb=dense),
         block=args.block,
+        scales=args.scales,
+        pixels=args.pixels,
+        colour=False if args.no_colour else None,
         extract_options=extract_options(args),
         seed=args.seed,
         quiet=args.quiet,
@@ -84,8 +132,16 @@ def run(args: argparse.Namespace) -> int:
     model.save(out, overwrite=args.overwrite)
     if not args.quiet:
         t = model.training
-        print(
-            f"model {model.params['method']} trained on {t['n_blocks']} blocks of "
-            f"{len(t['surfaces'])} surface(s) ({t['n_estimators']} estimators) written to {out}"
-        )
+        if dense:
+            print(
+                f"dense model (scales {', '.join(f'{s:.4g}' for s in model.params['scales'])}"
+                f" {model.units or 'units'}) trained on {t['n_pixels']} pixels of "
+                f"{len(t['surfaces'])} surface(s) written to {out}"
+            )
+        else:
+            print(
+                f"model {model.params['method']} trained on {t['n_blocks']} blocks of "
+                f"{len(t['surfaces'])} surface(s) ({t['n_estimators']} estimators) written "
+                f"to {out}"
+            )
     return 0

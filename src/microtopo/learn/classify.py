@@ -58,7 +58,7 @@ from ._data import (
     select_surfaces,
 )
 from ._methods import Method, build_block_table, make_features
-from .metrics import binary_scores, minority_label
+from .metrics import binary_scores, minority_label, probability_scores
 from .model import DEFAULT_CLASSIFIER, classifier_description, fitted_estimators, make_classifier
 
 if TYPE_CHECKING:
@@ -69,12 +69,16 @@ if TYPE_CHECKING:
 log = logging.getLogger("microtopo")
 
 __all__ = [
+    "BLOCK_CANDIDATES_PX",
+    "DEFAULT_MODEL",
     "DEFAULT_STRIDE_FRACTION",
     "DEFAULT_THRESHOLD",
     "MODEL_FORMAT",
+    "MODEL_KINDS",
     "SPACING_TOLERANCE",
     "Classification",
     "Model",
+    "choose_block",
     "classify",
     "classify_to_folder",
     "load_model",
@@ -91,6 +95,12 @@ SPACING_TOLERANCE = 2.0
 #: Identifies a microtopo model file.
 MODEL_FORMAT = "microtopo-model"
 MODEL_FORMAT_VERSION = 1
+#: Model kinds of :func:`train`.
+MODEL_KINDS = ("dense", "blocks")
+#: The default kind of :func:`train` (measured: see DESIGN.md, "Dense classification").
+DEFAULT_MODEL = "dense"
+#: Candidate block sides of ``block="auto"``, pixels of the extraction.
+BLOCK_CANDIDATES_PX = (8.0, 16.0, 32.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,9 +129,22 @@ class Model:
     microtopo_version: str = __version__
 
     @property
+    def kind(self) -> str:
+        """``"dense"`` (per-pixel) or ``"blocks"`` (the paper's block model)."""
+        return str(self.params.get("kind", "blocks"))
+
+    @property
     def method(self) -> Method:
-        """The representation(s) and feature(s)."""
+        """The representation(s) and feature(s) of a block model."""
+        if self.kind != "blocks":
+            raise InputError("a dense model has no block method; see params['scales']")
         return Method.parse(self.params["method"])
+
+    @property
+    def threshold(self) -> float:
+        """The model's decision threshold on the probability (dense: chosen by the inner
+        cross-validation; blocks: :data:`DEFAULT_THRESHOLD`)."""
+        return float(self.params.get("threshold", DEFAULT_THRESHOLD))
 
     @property
     def resolution(self) -> float:
@@ -135,7 +158,9 @@ class Model:
 
     @property
     def block(self) -> float:
-        """Block side, cloud units."""
+        """Block side, cloud units (block models)."""
+        if self.kind != "blocks":
+            raise InputError("a dense model has no block size")
         return float(self.params["block"])
 
     @property
@@ -158,6 +183,8 @@ class Model:
         if X.shape[0] == 0:
             return np.empty(0)
         proba = np.asarray(self.estimator.predict_proba(X), dtype=np.float64)
+        if self.kind == "dense":  # fitted on (label == positive)
+            return proba[:, 1]
         classes = list(np.asarray(self.estimator.classes_).tolist())
         return proba[:, classes.index(self.positive)]
 
@@ -257,14 +284,18 @@ def _reps_of(method: Method) -> list[str]:
 def train(
     dataset: str | os.PathLike[str] | Sequence[Surface],
     *,
+    model: str = DEFAULT_MODEL,
     representation: str = "etm",
     feature: str = "ghs+sf",
     method: str | Method | None = None,
     surfaces: Sequence[str | int] | None = None,
-    classifier: str | Any = DEFAULT_CLASSIFIER,
+    classifier: str | Any | None = None,
     classifier_params: dict[str, Any] | None = None,
     feature_params: Mapping[str, Mapping[str, Any]] | None = None,
-    block: float | None = None,
+    block: float | str | None = None,
+    scales: str | Sequence[float] = "auto",
+    colour: bool | None = None,
+    pixels: int | None = None,
     extract_options: Any = None,
     seed: int = 0,
     quiet: bool = True,
@@ -276,20 +307,37 @@ def train(
     ----------
     dataset : path or list of Surface
         A data set folder or one labelled file (see :mod:`microtopo.learn._data`).
+    model : {"dense", "blocks"}
+        ``"dense"`` (default): a probability for every pixel from a multi-scale filter bank
+        and gradient boosting (:mod:`microtopo.learn.dense`); ``"blocks"``: the paper's
+        block model (one method's block features and a classifier).
     representation, feature : str
-        The method (default ``etm`` with ``ghs+sf``, the paper's proposal).
+        Block model: the method (default ``etm`` with ``ghs+sf``, the paper's proposal).
     method : str or Method, optional
-        A method ``REP:FEATURE[,REP:FEATURE]`` instead (e.g.
+        Block model: a method ``REP:FEATURE[,REP:FEATURE]`` instead (e.g.
         ``"etm:ghs+sf,topography:areal"``).
     surfaces : list of str or int, optional
         The training surfaces (default: all).
     classifier, classifier_params
-        See :func:`~microtopo.learn.make_classifier`.
+        See :func:`~microtopo.learn.make_classifier` (block model; default RUSBoost). The
+        dense model uses gradient boosting (``hgb``, the only choice); its parameters
+        (``max_iter``, ``learning_rate``, ...) may be set with ``classifier_params``.
     feature_params : dict of str to dict, optional
-        Parameters of features by name (``{"fpfh": {"radius": 0.3}}``); stored in the
-        model, and :func:`classify` describes new scans with them.
-    block : float, optional
-        Block side, cloud units (default 3 mm).
+        Block model: parameters of features by name (``{"fpfh": {"radius": 0.3}}``);
+        stored in the model, and :func:`classify` describes new scans with them.
+    block : float or "auto", optional
+        Block model: block side, cloud units (default 3 mm, the paper's); ``"auto"``
+        chooses among :data:`BLOCK_CANDIDATES_PX` pixels by cross-validation grouped by
+        surface, on the pixel-weighted average precision.
+    scales : "auto" or list of float
+        Dense model: the Gaussian sigmas of the filter bank, cloud units; ``"auto"``
+        (default) chooses a set by cross-validation grouped by surface
+        (:func:`~microtopo.learn.dense.choose_scales`).
+    colour : bool, optional
+        Dense model: use the colours (default: when the first surface has them).
+    pixels : int, optional
+        Dense model: labelled pixels sampled per class and surface (default
+        :data:`~microtopo.learn.dense.DEFAULT_PIXELS`).
     extract_options : microtopo.pipeline.ExtractOptions, optional
         Resolution, sigma or window, aggregation, plane method.
     seed : int
@@ -307,23 +355,132 @@ def train(
     >>> import tempfile, pathlib
     >>> path = pathlib.Path(tempfile.mkdtemp()) / "scan.ply"
     >>> _ = write_points(path, synthetic_scan(seed=2, n_points=60_000, size=(25, 25)))
-    >>> model = train(path, classifier_params={"n_estimators": 10})
-    >>> model.params["method"], round(model.resolution, 3), model.training["n_blocks"] > 20
+    >>> blocks = train(path, model="blocks", classifier_params={"n_estimators": 10})
+    >>> blocks.params["method"], round(blocks.resolution, 3), blocks.training["n_blocks"] > 20
     ('etm:ghs+sf', 0.103, True)
+    >>> dense = train(path, scales=[0.2, 0.8], classifier_params={"max_iter": 10})
+    >>> dense.kind, [round(s, 2) for s in dense.params["scales_px"]], dense.params["colour"]
+    ('dense', [1.94, 7.75], True)
     """
-    from ..features import CLOUD_REPRESENTATION, value_ranges
-
     t0 = time.perf_counter()
-    meth = _method_of(method, representation, feature)
+    kind = str(model).strip().lower()
+    if kind not in MODEL_KINDS:
+        raise InputError(f"model must be one of {', '.join(MODEL_KINDS)}, got {model!r}")
     all_s = (
         list(dataset) if not isinstance(dataset, str | os.PathLike) else dataset_surfaces(dataset)
     )
     chosen = all_s if surfaces is None else select_surfaces(all_s, list(surfaces))
     params = {k: v for k, v in (classifier_params or {}).items() if v is not None}
+    if kind == "dense":
+        block_only = [
+            name
+            for name, given in (
+                ("block", block is not None),
+                ("method", method is not None),
+                ("feature_params", bool(feature_params)),
+                ("representation", representation != "etm"),
+                ("feature", feature != "ghs+sf"),
+            )
+            if given
+        ]
+        if block_only:
+            raise InputError(
+                f"{', '.join(block_only)} belong(s) to the block model; pass model='blocks'"
+            )
+        return _train_dense(
+            dataset, chosen, classifier=classifier, params=params, scales=scales,
+            colour=colour, pixels=pixels, extract_options=extract_options, seed=seed,
+            quiet=quiet, progress=progress, t0=t0,
+        )  # fmt: skip
+    return _train_blocks(
+        dataset, chosen, representation=representation, feature=feature, method=method,
+        classifier=DEFAULT_CLASSIFIER if classifier is None else classifier, params=params,
+        feature_params=feature_params, block=block, extract_options=extract_options,
+        seed=seed, quiet=quiet, progress=progress, t0=t0,
+    )  # fmt: skip
+
+
+def _train_dense(
+    dataset: Any,
+    chosen: Sequence[Surface],
+    *,
+    classifier: Any,
+    params: dict[str, Any],
+    scales: str | Sequence[float],
+    colour: bool | None,
+    pixels: int | None,
+    extract_options: Any,
+    seed: int,
+    quiet: bool,
+    progress: Callable[[str], None] | None,
+    t0: float,
+) -> Model:
+    from .dense import DEFAULT_PIXELS, dense_classifier, train_dense
+
+    if classifier is not None and classifier != "hgb":
+        raise InputError(
+            f"the dense model uses gradient boosting (hgb), got classifier {classifier!r}; "
+            "use --model blocks for the other classifiers"
+        )
+    n_pix = DEFAULT_PIXELS if pixels is None else pixels
+    if isinstance(n_pix, bool) or not isinstance(n_pix, int) or n_pix < 10:
+        raise InputError(f"pixels must be an integer >= 10 (per class and surface), got {pixels!r}")
+    dense_classifier(seed=seed, **params)  # validate first
+    n_steps = 3 + 2 * len(chosen) + (0 if not isinstance(scales, str) else 9)
+    bar = Progress(n_steps, quiet=quiet or progress is not None)
+    step = progress or bar.step
+    step("choosing the resolution")
+    plan = plan_extraction(chosen, extract_options)
+    clf, dense_params, summary = train_dense(
+        chosen, plan, scales=scales, colour=colour, pixels=n_pix, classifier_params=params,
+        seed=seed, step=step,
+    )  # fmt: skip
+    bar.done()
+    return Model(
+        estimator=clf,
+        params={
+            **dense_params,
+            "extraction": plan.to_dict(),
+            "classifier": classifier_description(clf),
+            "seed": seed,
+        },
+        training={
+            "dataset": str(dataset) if isinstance(dataset, str | os.PathLike) else None,
+            "surfaces": [s.name for s in chosen],
+            **summary,
+            "total_s": time.perf_counter() - t0,
+        },
+    )
+
+
+def _train_blocks(
+    dataset: Any,
+    chosen: Sequence[Surface],
+    *,
+    representation: str,
+    feature: str,
+    method: str | Method | None,
+    classifier: Any,
+    params: dict[str, Any],
+    feature_params: Mapping[str, Mapping[str, Any]] | None,
+    block: float | str | None,
+    extract_options: Any,
+    seed: int,
+    quiet: bool,
+    progress: Callable[[str], None] | None,
+    t0: float,
+) -> Model:
+    from ..features import CLOUD_REPRESENTATION, value_ranges
+
+    meth = _method_of(method, representation, feature)
     make_classifier(classifier, seed=seed, **params)  # validate first
+    auto_block = isinstance(block, str)
+    if auto_block and str(block).strip().lower() != "auto":
+        raise InputError(f"block must be a length > 0 (cloud units) or 'auto', got {block!r}")
     feature_set = make_features(feature_params)
     reps_needed = _reps_of(meth)
-    bar = Progress(3 + len(chosen), quiet=quiet or progress is not None)
+    bar = Progress(3 + len(chosen) + (len(BLOCK_CANDIDATES_PX) if auto_block else 0),
+                   quiet=quiet or progress is not None)  # fmt: skip
     step = progress or bar.step
     step("choosing the resolution")
     plan = plan_extraction(chosen, extract_options)
@@ -343,44 +500,56 @@ def train(
         for r in reps_needed
         if r != CLOUD_REPRESENTATION
     }
+    selection = None
+    if auto_block:
+        block_units: float | None
+        block_units, selection = choose_block(
+            meth, per_surface, plan.resolution, ranges=ranges, features=feature_set,
+            classifier=classifier, params=params, seed=seed, progress=step,
+        )  # fmt: skip
+    else:
+        block_units = None if block is None else float(block)
     table = build_block_table(
-        [meth], per_surface, block=block, stride=None, value_ranges=ranges, features=feature_set
-    )
+        [meth], per_surface, block=block_units, stride=None, value_ranges=ranges,
+        features=feature_set,
+    )  # fmt: skip
     del per_surface
     y = table.labels
     if len(table) == 0:
         raise InputError("the training surfaces hold no labelled block; check the labels")
     positive = minority_label(y)
     step(f"fitting {meth.name} on {len(table)} blocks")
-    model = make_classifier(classifier, seed=seed, **params)
+    estimator = make_classifier(classifier, seed=seed, **params)
     t = time.perf_counter()
     X = table.X[meth.name]
-    model.fit(X, y)
+    estimator.fit(X, y)
     fit_s = time.perf_counter() - t
     from ..features import parse_features
 
-    block_units = float(table.block)
     used = {
         f"{r}:{f}": {p.name: feature_set.get(p.name, p).params() for p in parse_features(f)}
         for r, f in meth.parts
     }
     classes = [int(c) for c in np.unique(y)]
-    final = model.steps[-1][1]
+    final = estimator.steps[-1][1]
     bar.done()
     return Model(
-        estimator=model,
+        estimator=estimator,
         params={
+            "kind": "blocks",
             "method": meth.name,
             "representations": reps_needed,
             "feature_params": used,
-            "block": block_units,
+            "block": float(table.block),
             "block_px": int(np.median(table.block_px)),
+            "block_source": "auto" if auto_block else ("given" if block is not None else "default"),
+            "block_selection": selection,
             "extraction": plan.to_dict(),
             "value_ranges": {r: {c: list(v) for c, v in rr.items()} for r, rr in ranges.items()},
             "feature_names": list(table.feature_names[meth.name]),
             "classes": classes,
             "positive": positive,
-            "classifier": classifier_description(model),
+            "classifier": classifier_description(estimator),
             "seed": seed,
         },
         training={
@@ -389,12 +558,94 @@ def train(
             "n_points": n_points,
             "n_blocks": len(table),
             "class_counts": {str(c): int(np.sum(y == c)) for c in classes},
-            "n_estimators": fitted_estimators(model),
+            "n_estimators": fitted_estimators(estimator),
             "n_resets": getattr(final, "n_resets_", None),
             "fit_s": fit_s,
             "total_s": time.perf_counter() - t0,
         },
     )
+
+
+def choose_block(
+    method: Method,
+    per_surface: Sequence[tuple[int, Mapping[str, Any]]],
+    resolution: float,
+    *,
+    ranges: Mapping[str, Mapping[str, tuple[float, float]]],
+    features: Mapping[str, Any],
+    classifier: Any,
+    params: dict[str, Any],
+    seed: int = 0,
+    progress: Callable[[str], None] | None = None,
+) -> tuple[float, dict[str, Any]]:
+    """The block side (cloud units) of :data:`BLOCK_CANDIDATES_PX` with the best
+    cross-validated pixel-weighted average precision, and the record of the choice.
+
+    Folds are groups of whole surfaces (with fewer than three surfaces, of surface
+    quadrants). Every held-out block is scored with its pixels: it counts as a positive
+    with the weight of its engraved pixels and as a negative with that of the others, so
+    the score approximates the pixel-level average precision of painting each block's
+    probability on its pixels, comparable between block sizes.
+    """
+    from sklearn.metrics import average_precision_score
+
+    step = progress or (lambda _label: None)
+    scores: list[float] = []
+    rng = np.random.default_rng(seed)
+    for bp in BLOCK_CANDIDATES_PX:
+        step(f"choosing the block: {bp:g} px")
+        table = build_block_table(
+            [method], per_surface, block=bp * resolution, stride=None, value_ranges=ranges,
+            features=features,
+        )  # fmt: skip
+        y = table.labels
+        if len(table) < 10 or np.unique(y).size < 2:
+            scores.append(math.nan)
+            continue
+        pos = minority_label(y)
+        if np.unique(table.groups).size >= 3:
+            groups = table.groups
+        else:
+            mid = np.array([np.median(table.centres[table.groups == g], axis=0)
+                            for g in table.groups])  # fmt: skip
+            groups = (
+                4 * table.groups
+                + 2 * (table.centres[:, 0] > mid[:, 0])
+                + (table.centres[:, 1] > mid[:, 1])
+            )
+        uniq = np.unique(groups)
+        n_folds = min(3, uniq.size)
+        fold_of = dict(zip(rng.permutation(uniq).tolist(), np.arange(uniq.size) % n_folds,
+                           strict=True))  # fmt: skip
+        fold = np.array([fold_of[g] for g in groups.tolist()])
+        frac_pos = np.where(y == pos, table.purity, 1.0 - table.purity)
+        area = table.block_px.astype(float) ** 2
+        fold_ap = []
+        X = table.X[method.name]
+        for f in range(n_folds):
+            tr, te = np.flatnonzero(fold != f), np.flatnonzero(fold == f)
+            if np.unique(y[tr]).size < 2 or np.unique(y[te]).size < 2:
+                continue
+            est = make_classifier(classifier, seed=seed, **params).fit(X[tr], y[tr])
+            classes = list(np.asarray(est.classes_).tolist())
+            p = est.predict_proba(X[te])[:, classes.index(pos)]
+            w = np.r_[frac_pos[te] * area[te], (1 - frac_pos[te]) * area[te]]
+            truth = np.r_[np.ones(te.size), np.zeros(te.size)]
+            fold_ap.append(float(average_precision_score(truth, np.r_[p, p], sample_weight=w)))
+        scores.append(float(np.mean(fold_ap)) if fold_ap else math.nan)
+    arr = np.array(scores)
+    if not np.isfinite(arr).any():
+        raise InputError("no candidate block size could be scored; give --block explicitly")
+    best = int(np.nanargmax(arr))
+    record = {
+        "candidates_px": list(BLOCK_CANDIDATES_PX),
+        "average_precision": scores,
+        "chosen_px": BLOCK_CANDIDATES_PX[best],
+        "metric": "pixel-weighted average precision",
+    }
+    log.info("block chosen by grouped cross-validation: %g px (%s)", BLOCK_CANDIDATES_PX[best],
+             [round(x, 4) for x in scores])  # fmt: skip
+    return BLOCK_CANDIDATES_PX[best] * resolution, record
 
 
 @dataclass(frozen=True, eq=False)
@@ -406,11 +657,12 @@ class Classification:
     maps : TopographyMaps
         The scan's extraction (at the model's resolution and sigma).
     probability : ndarray of shape (rows, cols), float32
-        Mean probability of the blocks covering each pixel; NaN where none does or outside
-        the scan.
+        Dense model: the pixel's own probability; block model: the mean probability of the
+        blocks covering each pixel. NaN where none does or outside the scan.
     labels : ndarray of shape (rows, cols), int16
         1 where ``probability >= threshold``, 0 below, -1 where the probability is NaN.
     block_probability : ndarray of shape (n,)
+        (Block model; empty for a dense one.)
     block_origins : ndarray of shape (n, 2), int64
         Top-left pixel of every classified block.
     block_px : int
@@ -430,7 +682,7 @@ class Classification:
     block_px: int
     block_labels: NDArray[np.int64]
     threshold: float
-    stride: float
+    stride: float | None
     model: Model
     timings: dict[str, float] = field(default_factory=dict)
 
@@ -456,13 +708,20 @@ class Classification:
             m = (truth >= 0) & (self.labels >= 0)
             if m.any():
                 pred_px = np.where(self.labels[m] == 1, pos, 1 - pos)
-                out["pixels"] = binary_scores(truth[m], pred_px, positive=pos)
+                out["pixels"] = {
+                    **binary_scores(truth[m], pred_px, positive=pos),
+                    **_ranking(truth[m], self.probability[m], pos, self.threshold),
+                }
         if point_labels is not None:
-            per = self.at_points()["label"]
-            m = (np.asarray(point_labels) >= 0) & (per >= 0)
+            per = self.at_points()
+            lab = np.asarray(point_labels)
+            m = (lab >= 0) & (per["label"] >= 0)
             if m.any():
-                pred_pt = np.where(per[m] == 1, pos, 1 - pos)
-                out["points"] = binary_scores(np.asarray(point_labels)[m], pred_pt, positive=pos)
+                pred_pt = np.where(per["label"][m] == 1, pos, 1 - pos)
+                out["points"] = {
+                    **binary_scores(lab[m], pred_pt, positive=pos),
+                    **_ranking(lab[m], per["probability"][m], pos, self.threshold),
+                }
         return out or None
 
     def metadata(self, point_labels: NDArray[Any] | None = None) -> dict[str, Any]:
@@ -481,12 +740,19 @@ class Classification:
             "pixels_classified": int(valid.sum()),
             "engraved_fraction": float(np.mean(self.labels[valid] == 1)) if valid.any() else None,
             "probability_definition": (
-                "mean over the blocks covering the pixel of the classifier's probability of "
-                "the engraving class (RUSBoost: the ensemble's weighted vote share)"
+                "the pixel's probability of the engraving class from its multi-scale "
+                "features (gradient boosting fitted on class-balanced pixels)"
+                if self.model.kind == "dense"
+                else "mean over the blocks covering the pixel of the classifier's probability "
+                "of the engraving class (RUSBoost: the ensemble's weighted vote share)"
             ),
             "label_definition": (
-                f"1 where probability >= {self.threshold:g}, 0 below, -1 where no block "
-                "covers the pixel"
+                f"1 where probability >= {self.threshold:g}, 0 below, -1 where "
+                + (
+                    "the scan has no smoothed map"
+                    if self.model.kind == "dense"
+                    else "no block covers the pixel"
+                )
             ),
             "grid": self.maps.grid.to_dict(),
             "plane": self.maps.plane.to_dict(),
@@ -592,6 +858,12 @@ class Classification:
         return out
 
 
+def _ranking(truth: Any, prob: Any, positive: int, threshold: float) -> dict[str, float]:
+    """ROC AUC, average precision and IoU of ``positive`` (see ``probability_scores``)."""
+    s = probability_scores(truth, prob, positive=positive, threshold=threshold)
+    return {k: s[k] for k in ("roc_auc", "average_precision", "iou")}
+
+
 def _jsonable(obj: Any) -> Any:
     if isinstance(obj, dict):
         return {str(k): _jsonable(v) for k, v in obj.items()}
@@ -654,7 +926,7 @@ def classify(
     source: PointCloud | str | os.PathLike[str],
     *,
     stride: float | None = None,
-    threshold: float = DEFAULT_THRESHOLD,
+    threshold: float | None = None,
     up: Any = None,
     units: str | None = None,
     progress: Callable[[str], None] | None = None,
@@ -668,9 +940,10 @@ def classify(
     source : PointCloud or path
         The scan.
     stride : float, optional
-        Step between blocks, cloud units (default: half the model's block).
-    threshold : float
-        Probability at and above which a pixel is labelled engraved (0-1).
+        Block model: step between blocks, cloud units (default: half the model's block).
+    threshold : float, optional
+        Probability at and above which a pixel is labelled engraved (0-1); default: the
+        model's (:attr:`Model.threshold`).
     up : 3-vector, optional
         The scanner's side of the surface (default +z).
     units : str, optional
@@ -689,7 +962,9 @@ def classify(
     t0 = time.perf_counter()
     step = progress or (lambda _label: None)
     mdl = model if isinstance(model, Model) else load_model(model)
-    if not (isinstance(threshold, int | float) and 0.0 <= float(threshold) <= 1.0):
+    if threshold is not None and not (
+        isinstance(threshold, int | float) and 0.0 <= float(threshold) <= 1.0
+    ):
         raise InputError(f"threshold must be a probability between 0 and 1, got {threshold!r}")
     if isinstance(source, PointCloud):
         cloud = source
@@ -719,6 +994,32 @@ def classify(
         **where,
     )
     timings = {"extract": time.perf_counter() - t}
+    thr = mdl.threshold if threshold is None else float(threshold)
+    if mdl.kind == "dense":
+        from .dense import Forest, dense_probability
+
+        step("pixel features and probabilities")
+        t = time.perf_counter()
+        forest = Forest.from_classifier(mdl.estimator)
+        pixel = dense_probability(
+            maps, forest, scales=mdl.params["scales"], colour=bool(mdl.params["colour"])
+        )
+        timings["classify"] = time.perf_counter() - t
+        labels = np.where(np.isfinite(pixel), (pixel >= thr).astype(np.int16), -1)
+        timings["total"] = time.perf_counter() - t0
+        return Classification(
+            maps=maps,
+            probability=pixel,
+            labels=labels.astype(np.int16),
+            block_probability=np.empty(0),
+            block_origins=np.empty((0, 2), dtype=np.int64),
+            block_px=0,
+            block_labels=np.empty(0, dtype=np.int64),
+            threshold=thr,
+            stride=None,
+            model=mdl,
+            timings=timings,
+        )
     step("block features")
     t = time.perf_counter()
     meth = mdl.method
@@ -753,22 +1054,20 @@ def classify(
     t = time.perf_counter()
     prob = mdl.probability(table.X[meth.name])
     side = int(table.block_px[0]) if len(table) else int(mdl.params["block_px"])
-    pixel = _paint(prob, table.origins_px, side, maps.grid.shape)
-    pixel[~np.isfinite(maps.smoothed)] = np.nan
-    labels = np.where(np.isfinite(pixel), (pixel >= threshold).astype(np.int16), -1).astype(
-        np.int16
-    )
+    painted = _paint(prob, table.origins_px, side, maps.grid.shape)
+    painted[~np.isfinite(maps.smoothed)] = np.nan
+    labels = np.where(np.isfinite(painted), (painted >= thr).astype(np.int16), -1).astype(np.int16)
     timings["classify"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
     return Classification(
         maps=maps,
-        probability=pixel.astype(np.float32),
+        probability=painted.astype(np.float32),
         labels=labels,
         block_probability=prob,
         block_origins=table.origins_px,
         block_px=side,
         block_labels=table.labels,
-        threshold=float(threshold),
+        threshold=thr,
         stride=step_len,
         model=mdl,
         timings=timings,
@@ -782,7 +1081,7 @@ def classify_to_folder(
     *,
     points: bool = False,
     stride: float | None = None,
-    threshold: float = DEFAULT_THRESHOLD,
+    threshold: float | None = None,
     up: Any = None,
     units: str | None = None,
     overwrite: bool = False,

@@ -17,7 +17,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
 
-__all__ = ["SCORE_NAMES", "binary_scores", "minority_label"]
+__all__ = [
+    "PIXEL_SCORE_NAMES",
+    "SCORE_NAMES",
+    "binary_scores",
+    "minority_label",
+    "probability_scores",
+]
 
 #: The scores of :func:`binary_scores`, in column order.
 SCORE_NAMES = (
@@ -129,3 +135,62 @@ def binary_scores(
         "n_positive": int(np.sum(t == positive)),
         "n_predicted_positive": int(np.sum(p == positive)),
     }
+
+
+#: The scores of :func:`probability_scores`.
+PIXEL_SCORE_NAMES = ("roc_auc", "average_precision", "f1", "iou", "precision", "recall")
+
+
+def probability_scores(
+    truth: ArrayLike,
+    probability: ArrayLike,
+    *,
+    positive: int = 1,
+    threshold: float = 0.5,
+    weight: ArrayLike | None = None,
+) -> dict[str, float]:
+    """Threshold-free and thresholded scores of probabilities against labels.
+
+    Samples whose label is < 0 or whose probability is NaN are left out. ``roc_auc`` and
+    ``average_precision`` rank the probabilities; ``f1``, ``iou`` (intersection over union
+    of the predicted and true ``positive`` samples), ``precision`` and ``recall`` are those
+    of ``probability >= threshold``. NaN where undefined (one class only).
+
+    Examples
+    --------
+    >>> s = probability_scores([0, 0, 1, 1, -1], [0.1, 0.6, 0.7, 0.9, 0.5])
+    >>> s["roc_auc"], round(s["f1"], 3), round(s["iou"], 3)
+    (1.0, 0.8, 0.667)
+    """
+    from sklearn.metrics import average_precision_score, roc_auc_score
+
+    t = np.asarray(truth).ravel()
+    p = np.asarray(probability, dtype=np.float64).ravel()
+    if t.shape != p.shape:
+        raise InputError(f"truth and probability differ in size: {t.size} and {p.size}")
+    w = None if weight is None else np.asarray(weight, dtype=np.float64).ravel()
+    ok = (t >= 0) & np.isfinite(p)
+    if w is not None:
+        ok &= w > 0
+    y = (t[ok] == positive).astype(np.int64)
+    q = p[ok]
+    ww = None if w is None else w[ok]
+    nan = float("nan")
+    out = dict.fromkeys(PIXEL_SCORE_NAMES, nan)
+    out["n"] = float(y.size)
+    if y.size == 0:
+        return out
+    pred = q >= threshold
+    wt = np.ones(y.size) if ww is None else ww
+    tp = float(np.sum(wt[pred & (y == 1)]))
+    n_pred = float(np.sum(wt[pred]))
+    n_true = float(np.sum(wt[y == 1]))
+    out["precision"] = tp / n_pred if n_pred else 0.0
+    out["recall"] = tp / n_true if n_true else nan
+    out["f1"] = 2 * tp / (n_pred + n_true) if n_pred + n_true else nan
+    union = n_pred + n_true - tp
+    out["iou"] = tp / union if union else nan
+    if 0 < y.sum() < y.size:
+        out["roc_auc"] = float(roc_auc_score(y, q, sample_weight=ww))
+        out["average_precision"] = float(average_precision_score(y, q, sample_weight=ww))
+    return out

@@ -1,0 +1,100 @@
+"""The per-pixel filter bank: analytic answers, band invariance, refusals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import microtopo
+from microtopo.errors import InputError
+from microtopo.features.pixels import (
+    SCALE_FEATURES,
+    check_scales,
+    iter_pixel_features,
+    pixel_feature_names,
+    pixel_features,
+)
+from tests.conftest import grid_cloud
+
+RES = 0.1
+
+
+def _col(name: str, n_scales: int) -> int:
+    return pixel_feature_names(n_scales).index(name)
+
+
+def _waves(amplitude: float = 0.05, wavelength: float = 2.0, side: int = 200, seed: int = 0):
+    k = 2 * np.pi / wavelength
+    xyz = grid_cloud(side, RES, lambda x, y: amplitude * np.sin(k * x), seed=seed)
+    # large sigma: T keeps almost all of the waves
+    return microtopo.extract(xyz, resolution=RES, sigma=3.0), k
+
+
+def test_hessian_of_sinusoidal_waves_matches_the_analytic_curvature() -> None:
+    maps, k = _waves()
+    sigma = 0.15  # 1.5 px
+    X = pixel_features(maps, scales=[sigma]).reshape(*maps.grid.shape, -1)
+    inner = X[40:-40, 40:-40]
+    t = inner[..., _col("t", 1)]
+    # depth = -height; T and its local mean follow -A sin(kx) attenuated by both Gaussians
+    gain = np.exp(-0.5 * (k * sigma) ** 2) * (1 - np.exp(-0.5 * (k * 3.0) ** 2))
+    mean_t = t - inner[..., _col("t_0", 1)]
+    amp = 0.05 * gain
+    assert np.percentile(np.abs(mean_t), 99.5) == pytest.approx(amp, rel=0.05)
+    # curvature of the local mean along x: k^2 * amplitude (times sigma^2), none along y
+    curv = np.maximum(np.abs(inner[..., _col("hmax_0", 1)]), np.abs(inner[..., _col("hmin_0", 1)]))
+    expected = amp * k**2 * sigma**2
+    assert np.percentile(curv, 99.5) == pytest.approx(expected, rel=0.1)
+    small = np.minimum(np.abs(inner[..., _col("hmax_0", 1)]), np.abs(inner[..., _col("hmin_0", 1)]))
+    assert np.percentile(small, 99) < 0.05 * expected
+    grad = inner[..., _col("grad_0", 1)]
+    assert np.percentile(grad, 99.5) == pytest.approx(amp * k * sigma, rel=0.1)
+
+
+def test_a_plane_has_no_relief_features() -> None:
+    xyz = grid_cloud(80, RES, lambda x, y: 0.2 * x - 0.1 * y, jitter=0.2)
+    maps = microtopo.extract(xyz, resolution=RES, sigma=0.8)
+    X = pixel_features(maps, scales=[0.1, 0.4])
+    names = pixel_feature_names(2)
+    inner = X.reshape(*maps.grid.shape, -1)[15:-15, 15:-15]
+    for f in ("t_0", "t_1", "std_0", "std_1", "hmax_1", "hmin_1"):
+        assert np.nanmax(np.abs(inner[..., names.index(f)])) < 1e-3, f
+    # valleys and peaks sit at the log floor
+    assert np.nanmax(inner[..., names.index("ev_1")]) < np.log(maps.log_floor) + 3
+
+
+def test_bands_give_the_whole_map_result() -> None:
+    rng = np.random.default_rng(1)
+    xyz = grid_cloud(150, RES, lambda x, y: 0.03 * np.sin(3 * x) * np.cos(2 * y), jitter=0.3)
+    xyz[:, 2] += rng.normal(0, 0.002, len(xyz))
+    maps = microtopo.extract(xyz, resolution=RES, sigma=1.0)
+    scales = [0.1, 0.3, 0.8]
+    whole = pixel_features(maps, scales=scales)
+    bands = list(iter_pixel_features(maps, scales=scales, band_bytes=2 * 2**20))
+    assert len(bands) > 3
+    banded = np.concatenate([X for *_, X in bands])
+    scale = np.nanpercentile(np.abs(whole), 99, axis=0)
+    assert np.array_equal(np.isnan(whole), np.isnan(banded))
+    assert np.nanmax(np.abs(whole - banded) / scale) < 1e-4
+
+
+def test_selected_pixels_and_names() -> None:
+    maps, _ = _waves(side=60)
+    X = pixel_features(maps, scales=[0.1, 0.2, 0.4])
+    idx = np.array([5, 3000, 17, 3599])
+    assert np.array_equal(pixel_features(maps, scales=[0.4, 0.1, 0.2], pixels=idx), X[idx],
+                          equal_nan=True)  # fmt: skip
+    assert X.shape[1] == 2 + 3 * len(SCALE_FEATURES) == len(pixel_feature_names(3))
+    assert X.dtype == np.float32
+
+
+def test_refusals() -> None:
+    maps, _ = _waves(side=30)
+    with pytest.raises(InputError, match="finite lengths > 0"):
+        check_scales([0.1, -1.0])
+    with pytest.raises(InputError, match="differ"):
+        check_scales([0.1, 0.1])
+    with pytest.raises(InputError, match="colours"):
+        pixel_features(maps, scales=[0.1], colour=True)
+    with pytest.raises(InputError, match="pixel indices"):
+        pixel_features(maps, scales=[0.1], pixels=[10**9])

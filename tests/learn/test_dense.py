@@ -1,0 +1,105 @@
+"""The dense (per-pixel) model: compiled trees, scale choice, polarity, train/classify."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sklearn.ensemble import HistGradientBoostingClassifier
+
+from microtopo import PointCloud
+from microtopo.errors import InputError
+from microtopo.io import read_points, write_points
+from microtopo.learn import classify, dataset_surfaces, load_model, train
+from microtopo.learn.dense import SCALE_CANDIDATES_PX, Forest, sample_pixels
+from microtopo.learn.metrics import probability_scores
+from tests.learn.helpers import small_dataset
+
+FAST = {"max_iter": 30}
+
+
+def test_forest_equals_scikit_learn_with_missing_values() -> None:
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(3000, 6)).astype(np.float32)
+    y = ((X[:, 0] > 0.3) ^ (X[:, 1] * X[:, 2] > 0.5)).astype(int)
+    X[rng.random(X.shape) < 0.1] = np.nan
+    clf = HistGradientBoostingClassifier(max_iter=40, class_weight="balanced").fit(X, y)
+    Xt = rng.normal(size=(2000, 6)).astype(np.float32)
+    Xt[rng.random(Xt.shape) < 0.2] = np.nan
+    got = Forest.from_classifier(clf).probability(Xt)
+    assert got.dtype == np.float32
+    assert np.max(np.abs(got - clf.predict_proba(Xt)[:, 1])) < 1e-6
+    with pytest.raises(InputError, match="binary"):
+        Forest.from_classifier(object())
+
+
+def test_sample_pixels_takes_up_to_n_of_each_class() -> None:
+    labels = np.full((10, 10), -1)
+    labels[:2] = 1
+    labels[5:] = 0
+    valid = np.ones((10, 10), bool)
+    valid[9] = False
+    idx = sample_pixels(labels, valid, 30, np.random.default_rng(0))
+    got = labels.ravel()[idx]
+    assert np.sum(got == 1) == 20 and np.sum(got == 0) == 30 and np.all(idx < 90)
+    assert np.all(np.diff(idx) > 0)
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    return small_dataset(tmp_path_factory.mktemp("dense") / "synth", seed=5)
+
+
+@pytest.fixture(scope="module")
+def dense_model(dataset):
+    return train(dataset, surfaces=[0, 1], pixels=1500, classifier_params=FAST)
+
+
+def test_dense_model_records_the_chosen_scales_and_finds_engravings(dense_model, dataset):
+    m = dense_model
+    sel = m.params["scale_selection"]
+    assert m.kind == "dense" and m.params["scales_source"] == "auto"
+    assert sel["groups"] == "surface quadrant" and len(sel["scores"]) == len(SCALE_CANDIDATES_PX)
+    assert m.params["scales_px"] == list(SCALE_CANDIDATES_PX[sel["chosen"]])
+    assert np.allclose(np.array(m.params["scales"]) / m.resolution, m.params["scales_px"])
+    assert 0.0 < m.threshold < 1.0
+    scan = read_points(dataset / "surface_02.ply")
+    result = classify(m, scan)
+    assert result.threshold == m.threshold and result.block_px == 0
+    per = result.at_points()
+    s = probability_scores(scan.labels, per["probability"], threshold=m.threshold)
+    assert s["roc_auc"] > 0.75 and s["f1"] > 0.5
+    scores = result.scores(scan.labels)
+    assert scores is not None and scores["points"]["roc_auc"] == pytest.approx(s["roc_auc"])
+    assert {"roc_auc", "average_precision", "iou", "f1"} <= set(scores["pixels"])
+
+
+def test_the_dense_model_learns_that_the_labelled_class_is_raised(dataset, tmp_path):
+    """Flip every surface: the engravings become raised relief (peaks), T < 0 there."""
+    flipped = tmp_path / "flipped"
+    flipped.mkdir()
+    for s in dataset_surfaces(dataset):
+        c = read_points(s.path)
+        xyz = c.xyz * np.array([1.0, 1.0, -1.0])
+        write_points(flipped / s.path.name, PointCloud(xyz, labels=c.labels, units=c.units))
+    kw = {"surfaces": [0, 1], "pixels": 1500, "scales": [0.2, 0.8], "colour": False}
+    scan = read_points(flipped / "surface_02.ply")
+    m = train(flipped, **kw, classifier_params=FAST)
+    result = classify(m, scan)
+    topo = result.maps.at_points(["topography"])["topography"]
+    assert probability_scores(scan.labels, topo)["roc_auc"] < 0.45  # valleys are not it
+    flipped_auc = probability_scores(scan.labels, result.at_points()["probability"])["roc_auc"]
+    original = classify(train(dataset, **kw, classifier_params=FAST), dataset / "surface_02.ply")
+    auc = probability_scores(scan.labels, original.at_points()["probability"])["roc_auc"]
+    assert flipped_auc > 0.7 and flipped_auc == pytest.approx(auc, abs=0.05)
+
+
+def test_dense_model_round_trips_and_refuses_block_options(dense_model, dataset, tmp_path):
+    path = dense_model.save(tmp_path / "m.joblib")
+    again = load_model(path)
+    assert again.kind == "dense" and again.params["scales"] == dense_model.params["scales"]
+    with pytest.raises(InputError, match="block model"):
+        train(dataset, block=1.5)
+    with pytest.raises(InputError, match="hgb"):
+        train(dataset, classifier="rusboost")
+    with pytest.raises(InputError, match="no block size"):
+        _ = dense_model.block
