@@ -99,6 +99,27 @@ def test_summary_best_significance_and_paper_check(ev) -> None:
     # the engravings are found: f1 well above chance (about the prevalence, 0.2) on easy data
     assert ev.fold_scores("etm:ghs+sf").mean() > 0.5
     assert ev.test_score("etm:ghs+sf") > ev.config["positive_fraction_test"]
+    # and at pixel resolution: ranked well above chance, f1 of the painted blocks
+    assert ev.fold_scores("etm:ghs+sf", "pixel_roc_auc").mean() > 0.7
+    assert 0.0 < ev.test_score("etm:ghs+sf", "pixel_f1") <= 1.0
+
+
+def test_block_pixel_scores_weigh_blocks_by_their_labelled_pixels() -> None:
+    from microtopo.learn._methods import BlockTable
+    from microtopo.learn.evaluate import block_pixel_scores
+
+    # two blocks of 4 x 4 px: one 75 % engraved (label 1), one 25 % engraved (label 0)
+    table = BlockTable(
+        labels=np.array([1, 0]), groups=np.zeros(2, np.int64), centres=np.zeros((2, 2)),
+        sides=np.ones(2), block_px=np.array([4, 4]), origins_px=np.zeros((2, 2), np.int64),
+        purity=np.array([0.75, 0.75]), valid_fraction=np.ones(2), X={}, feature_names={},
+    )  # fmt: skip
+    s = block_pixel_scores(table, np.array([0, 1]), np.array([0.9, 0.2]), positive=1)
+    # 16 engraved pixels: 12 predicted (block 0), 4 missed; 4 false positives in block 0
+    assert s["pixel_precision"] == pytest.approx(0.75) and s["pixel_recall"] == pytest.approx(0.75)
+    assert s["pixel_iou"] == pytest.approx(12 / 20)
+    # pairs (positive, negative): 12 x 12 won, 12 x 4 + 4 x 12 tied, 4 x 4 lost
+    assert s["pixel_roc_auc"] == pytest.approx((144 + 0.5 * 96) / 256)
 
 
 def test_report_files_exist_and_parse(ev, tmp_path) -> None:
@@ -112,13 +133,17 @@ def test_report_files_exist_and_parse(ev, tmp_path) -> None:
     assert all(int(r["n_estimators"]) >= 1 for r in rows)
     with open(out / "significance.csv", newline="") as f:
         sig = list(csv.DictReader(f))
-    assert len(sig) == len(METHODS) - 1
+    assert [s["metric"] for s in sig] == ["f1"] * (len(METHODS) - 1) + ["pixel_f1"] * (
+        len(METHODS) - 1
+    )
+    assert float(rows[0]["pixel_roc_auc"]) == pytest.approx(ev.rows[0]["pixel_roc_auc"])
     assert all(0.0 <= float(s["randomization_p"]) <= 1.0 and 0.0 <= float(s["t_p"]) <= 1.0
                for s in sig)  # fmt: skip
     with open(out / "summary.csv", newline="") as f:
         assert [r["method"] for r in csv.DictReader(f)] == METHODS
     md = (out / "summary.md").read_text()
     assert f"| **\\*** | `{ev.best.name}`" in md and "## Significance" in md
+    assert "pixel ROC AUC" in md and "fold pixel f1" in md
     assert "The paper's findings" in md and "Timings" in md
     with Image.open(out / "boxplot.png") as img:
         assert img.format == "PNG" and img.size[0] > 500

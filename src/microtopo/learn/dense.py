@@ -435,7 +435,7 @@ def train_dense(
     index = {float(s): k for k, s in enumerate(union_px)}
     X = np.concatenate([s.X for s in samples])
     picked = [index[float(s)] for s in chosen_px]
-    cols = _columns(X.shape[1], picked, bool(use_colour), len(union_px))
+    cols = np.asarray(_columns(X.shape[1], picked, bool(use_colour), len(union_px)))
     y = (y_all == positive).astype(np.int64)
     rows = balanced_rows(y, rng)
     step(f"fitting the dense model on {rows.size} pixels")

@@ -16,8 +16,11 @@
 4. **Per fold and method**: a fresh classifier (:func:`~microtopo.learn.make_classifier`)
    is fitted on the fold's training blocks and scored on its test blocks: precision and
    recall of both classes, f1 of the minority class (:func:`~microtopo.learn.binary_scores`),
-   the number of fitted ensemble members. **On the test surfaces**, once: fitted on all
-   training blocks, scored on the test surfaces' blocks.
+   the number of fitted ensemble members; and at **pixel resolution**
+   (:func:`block_pixel_scores`, ``pixel_*``): ROC AUC, average precision, f1 and IoU of
+   the minority class of the block probabilities painted on their pixels, against the
+   pixel labels. **On the test surfaces**, once: fitted on all training blocks, scored on
+   the test surfaces' blocks.
 5. **Significance**: the best method by mean cross-validated f1 against every other, with
    Fisher's randomisation test and Student's paired t-test on the fold f1 scores
    (:mod:`microtopo.learn.stats`), alpha = 0.05.
@@ -60,13 +63,27 @@ from ._methods import (
     resolve_methods,
 )
 from .cv import SpatialFolds, spatial_folds
-from .metrics import SCORE_NAMES, binary_scores, minority_label
+from .metrics import (
+    PIXEL_SCORE_NAMES,
+    SCORE_NAMES,
+    binary_scores,
+    minority_label,
+    probability_scores,
+)
 from .model import DEFAULT_CLASSIFIER, classifier_description, fitted_estimators, make_classifier
 from .stats import DEFAULT_ALPHA, compare_paired
 
 log = logging.getLogger("microtopo")
 
-__all__ = ["DEFAULT_FOLDS", "DEFAULT_TEST", "PAPER_PROPOSAL", "Evaluation", "evaluate"]
+__all__ = [
+    "DEFAULT_FOLDS",
+    "DEFAULT_TEST",
+    "PAPER_PROPOSAL",
+    "PIXEL_SCORE_KEYS",
+    "Evaluation",
+    "block_pixel_scores",
+    "evaluate",
+]
 
 #: Default number of cross-validation folds (the paper's).
 DEFAULT_FOLDS = 10
@@ -95,9 +112,11 @@ def _fit_and_score(
     pred = model.predict(X[test])
     predict_s = time.perf_counter() - t
     scores = binary_scores(y[test], pred, positive=positive)
+    classes = list(np.asarray(model.classes_).tolist())
     final = model.steps[-1][1]
     return {
         **scores,
+        "probability": np.asarray(model.predict_proba(X[test]))[:, classes.index(positive)],
         "n_train": int(train.size),
         "n_train_positive": int(np.sum(y[train] == positive)),
         "n_estimators": fitted_estimators(model),
@@ -105,6 +124,35 @@ def _fit_and_score(
         "fit_s": fit_s,
         "predict_s": predict_s,
     }
+
+
+def block_pixel_scores(
+    table: BlockTable, rows: NDArray[np.int64], probability: NDArray[np.float64], positive: int
+) -> dict[str, float]:
+    """Pixel-level scores of block probabilities painted on their blocks' pixels.
+
+    The evaluation's blocks do not overlap (stride = block), so every labelled pixel of a
+    test block takes its block's probability; a block stands for its engraved pixels
+    (weight ``purity`` or ``1 - purity`` of its labelled pixels, about ``valid_fraction``
+    x side^2) as positives and for the others as negatives: the scores are those of the
+    painted map against the labels at pixel resolution, in :data:`PIXEL_SCORE_KEYS`
+    (threshold 0.5, the classifier's own decision).
+    """
+    y = table.labels[rows]
+    share = np.where(y == positive, table.purity[rows], 1.0 - table.purity[rows])
+    n_px = table.valid_fraction[rows] * table.block_px[rows].astype(np.float64) ** 2
+    truth = np.r_[np.full(rows.size, positive), np.full(rows.size, 1 - positive)]
+    s = probability_scores(
+        truth,
+        np.r_[probability, probability],
+        positive=positive,
+        weight=np.r_[share * n_px, (1.0 - share) * n_px],
+    )
+    return {f"pixel_{k}": s[k] for k in PIXEL_SCORE_NAMES}
+
+
+#: Pixel-level scores of every evaluation row (see :func:`block_pixel_scores`).
+PIXEL_SCORE_KEYS = tuple(f"pixel_{k}" for k in PIXEL_SCORE_NAMES)
 
 
 @dataclass(frozen=True, eq=False)
@@ -198,11 +246,12 @@ class Evaluation:
                     else ""
                 ),
             }
-            for s in SCORE_NAMES:
+            for s in (*SCORE_NAMES, *PIXEL_SCORE_KEYS):
                 vals = np.array([float(r[s]) for r in cv])
-                row[f"{s}_mean"] = float(vals.mean())
-                row[f"{s}_sd"] = float(vals.std(ddof=1)) if vals.size > 1 else 0.0
-            for s in SCORE_NAMES:
+                ok = np.isfinite(vals)
+                row[f"{s}_mean"] = float(vals[ok].mean()) if ok.any() else float("nan")
+                row[f"{s}_sd"] = float(vals[ok].std(ddof=1)) if ok.sum() > 1 else 0.0
+            for s in (*SCORE_NAMES, *PIXEL_SCORE_KEYS):
                 row[f"test_{s}"] = self.test_score(m, s)
             ests = [r["n_estimators"] for r in cv if r["n_estimators"] is not None]
             row["n_estimators_mean"] = float(np.mean(ests)) if ests else None
@@ -561,8 +610,9 @@ def evaluate(
     rows: list[dict[str, Any]] = []
     for mi, m in enumerate(chosen):
         for k in range(n_splits):
-            res = results[(mi, k)]
+            res = dict(results[(mi, k)])
             te = splits[k][1]
+            prob = res.pop("probability")
             rows.append(
                 {
                     "method": m.name,
@@ -572,6 +622,7 @@ def evaluate(
                     "fold": "test" if k == n_folds else k,
                     "n_test": int(te.size),
                     **res,
+                    **block_pixel_scores(table, te, prob, positive),
                 }
             )
         timings["fit"][m.name] = float(sum(results[(mi, k)]["fit_s"] for k in range(n_splits)))

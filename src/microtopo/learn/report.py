@@ -72,6 +72,8 @@ RESULT_COLUMNS = (
     "method", "representation", "feature", "split", "fold",
     "f1", "precision", "recall", "precision_majority", "recall_majority", "f1_majority",
     "accuracy", "balanced_accuracy",
+    "pixel_roc_auc", "pixel_average_precision", "pixel_f1", "pixel_iou", "pixel_precision",
+    "pixel_recall",
     "n_test", "n_positive", "n_predicted_positive", "n_train", "n_train_positive",
     "n_estimators", "n_resets", "fit_s", "predict_s",
 )  # fmt: skip
@@ -197,7 +199,11 @@ def boxplot_figure(evaluation: Evaluation, *, metric: str = "f1", dpi: int = 120
 
 
 def _summary_md(
-    ev: Evaluation, summary: list[dict[str, Any]], sig: list[dict[str, Any]], check: dict[str, Any]
+    ev: Evaluation,
+    summary: list[dict[str, Any]],
+    sig: list[dict[str, Any]],
+    check: dict[str, Any],
+    pixel_sig: Sequence[dict[str, Any]] = (),
 ) -> str:
     c = ev.config
     ext = c["extraction"]
@@ -245,6 +251,24 @@ def _summary_md(
             f"| {_pm(r['precision_majority_mean'], r['precision_majority_sd'])} "
             f"| {_pm(r['recall_majority_mean'], r['recall_majority_sd'])} "
             f"| {r['test_f1']:.3f} | {est} |"
+        )
+    lines += [
+        "",
+        "At pixel resolution (each block's probability painted on its labelled pixels, "
+        "against the pixel labels; engraved class; mean ± sd over the folds, then the test "
+        "surfaces):",
+        "",
+        "| method | pixel ROC AUC | pixel AP | pixel f1 | pixel IoU | test AUC | test f1 |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in summary:
+        lines.append(
+            f"| `{r['method']}` "
+            f"| {_pm(r['pixel_roc_auc_mean'], r['pixel_roc_auc_sd'])} "
+            f"| {_pm(r['pixel_average_precision_mean'], r['pixel_average_precision_sd'])} "
+            f"| {_pm(r['pixel_f1_mean'], r['pixel_f1_sd'])} "
+            f"| {_pm(r['pixel_iou_mean'], r['pixel_iou_sd'])} "
+            f"| {r['test_pixel_roc_auc']:.3f} | {r['test_pixel_f1']:.3f} |"
         )
     lines += ["", "## The paper's findings, checked", ""]
     if "proposal_is_best" in check:
@@ -306,6 +330,19 @@ def _summary_md(
             f"| {'yes' if s['significant_randomization'] else 'no'} / "
             f"{'yes' if s['significant_t'] else 'no'} |"
         )
+    if pixel_sig:
+        lines += [
+            "",
+            f"The same tests on the fold pixel f1 (`{ev.best.name}` against every other):",
+            "",
+            "| other | pixel f1 | difference | randomisation p | t-test p |",
+            "|---|---|---|---|---|",
+        ]
+        for s in pixel_sig:
+            lines.append(
+                f"| `{s['other']}` | {s['mean_b']:.3f} | {s['mean_difference']:+.3f} "
+                f"| {_p(s['randomization_p'])} | {_p(s['t_p'])} |"
+            )
     t = ev.timings
     lines += ["", "## Timings (seconds)", "", "| stage | s |", "|---|---|"]
     lines.append(f"| choosing the resolution | {t.get('plan', 0):.1f} |")
@@ -354,14 +391,17 @@ def write_report(
     ev = evaluation
     summary = ev.summary()
     sig = ev.significance()
+    pixel_sig = ev.significance(metric="pixel_f1") if len(ev.methods) > 1 else []
     check = ev.paper_check()
     with atomic_output_dir(outdir, overwrite=overwrite) as tmp:
         (tmp / "results.csv").write_text(_csv(ev.rows, RESULT_COLUMNS), encoding="utf-8")
         cols = list(summary[0])
         (tmp / "summary.csv").write_text(_csv(summary, cols), encoding="utf-8")
         sig_cols = list(sig[0]) if sig else ["method", "other"]
-        (tmp / "significance.csv").write_text(_csv(sig, sig_cols), encoding="utf-8")
-        (tmp / "summary.md").write_text(_summary_md(ev, summary, sig, check), encoding="utf-8")
+        (tmp / "significance.csv").write_text(_csv(sig + pixel_sig, sig_cols), encoding="utf-8")
+        (tmp / "summary.md").write_text(
+            _summary_md(ev, summary, sig, check, pixel_sig), encoding="utf-8"
+        )
         fig = boxplot_figure(ev)
         fig.savefig(tmp / "boxplot.png", metadata={"Software": None})
         b = ev.blocks
