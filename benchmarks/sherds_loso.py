@@ -27,6 +27,7 @@ def main() -> None:
     parser.add_argument("--block", default=None, help="block model: side (mm) or auto")
     parser.add_argument("--classifier", default=None)
     parser.add_argument("--only", nargs="+", help="hold out only these sherds")
+    parser.add_argument("--part", default="1/1", help="K/N: the K-th of N interleaved parts")
     parser.add_argument("--json", type=Path, help="write the rows here")
     args = parser.parse_args()
 
@@ -36,7 +37,8 @@ def main() -> None:
 
     surfaces = dataset_surfaces(args.folder)
     rows = []
-    held = [s for s in surfaces if not args.only or s.name in args.only]
+    k, n = (int(v) for v in args.part.split("/"))
+    held = [s for s in surfaces if not args.only or s.name in args.only][k - 1 :: n]
     print(f"{'sherd':<14} {'points':>7} {'AUC':>6} {'AP':>6} {'f1':>6} {'IoU':>6} "
           f"{'-T AUC':>7} {'train s':>8} {'scales px / block':>20}")  # fmt: skip
     for s in held:

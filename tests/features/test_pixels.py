@@ -98,3 +98,22 @@ def test_refusals() -> None:
         pixel_features(maps, scales=[0.1], colour=True)
     with pytest.raises(InputError, match="pixel indices"):
         pixel_features(maps, scales=[0.1], pixels=[10**9])
+
+
+def test_relative_features_do_not_depend_on_the_depth_of_the_relief() -> None:
+    xyz = grid_cloud(100, RES, lambda x, y: 0.05 * np.sin(3 * x) * np.cos(2 * y), jitter=0.2)
+    deeper = xyz * np.array([1.0, 1.0, 3.0])
+    a, b = (microtopo.extract(c, resolution=RES, sigma=1.0) for c in (xyz, deeper))
+    Xa = pixel_features(a, scales=[0.1, 0.4], relative=True)
+    Xb = pixel_features(b, scales=[0.1, 0.4], relative=True)
+    names = pixel_feature_names(2)
+    linear = [i for i, n in enumerate(names) if n != "dgm" and n[:2] not in ("ev", "ep")]
+    scale = np.nanmax(np.abs(Xa[:, linear]))
+    assert np.nanmax(np.abs(Xa[:, linear] - Xb[:, linear])) < 2e-3 * scale
+    logs = [i for i, n in enumerate(names) if n[:2] in ("ev", "ep")]  # equal above the floor
+    assert np.nanmedian(np.abs(Xa[:, logs] - Xb[:, logs])) < 1e-3
+    absolute = pixel_features(b, scales=[0.1, 0.4])
+    t = names.index("t_1")
+    assert np.nanmax(np.abs(absolute[:, t])) > 2 * np.nanmax(
+        np.abs(pixel_features(a, scales=[0.1, 0.4])[:, t])
+    )

@@ -519,18 +519,20 @@ def fill_where_empty(depth, fallback, out):
 
 @jit(parallel=True)
 def scale_features(
-    weight, smooth, tv, tp, t2, fine, floor, step, sigma, min_weight, r0, r1, out, col
+    weight, smooth, tv, tp, t2, fine, floor, step, sigma, min_weight, inv, r0, r1, out, col
 ):
     """The seven per-pixel features of one scale, rows ``r0:r1`` of the band, into
     ``out[(r - r0) * cols + c, col:col + 7]``: ``fine - smooth``, the local standard
     deviation of T, the log-enhanced valleys and peaks, the two Hessian eigenvalues of
     ``smooth`` (larger first) times sigma^2, and |grad smooth| times sigma. ``smooth`` is the
     normalised local mean of T (NaN where the weight is too small); ``tv``, ``tp``, ``t2``
-    are the raw Gaussian sums of T+, T- and T^2, normalised here by ``weight``."""
+    are the raw Gaussian sums of T+, T- and T^2, normalised here by ``weight``. Lengths are
+    multiplied by ``inv`` and the logs shifted by ``log(inv)`` (relative features)."""
     rows, cols = smooth.shape
     nan = np.float32(np.nan)
-    s2 = sigma * sigma
-    inv = 1.0 / (step * step)
+    s2 = sigma * sigma * inv
+    log_inv = math.log(inv)
+    inv_step2 = 1.0 / (step * step)
     for r in prange(r0, r1):
         for c in range(cols):
             p = (r - r0) * cols + c
@@ -540,14 +542,14 @@ def scale_features(
                 for k in range(7):
                     out[p, col + k] = nan
                 continue
-            out[p, col] = fine[r, c] - s
+            out[p, col] = (fine[r, c] - s) * inv
             mv = tv[r, c] / w
             mp = tp[r, c] / w
             mean = mv - mp
             var = t2[r, c] / w - mean * mean
-            out[p, col + 1] = math.sqrt(var) if var > 0.0 else 0.0
-            out[p, col + 2] = math.log(mv if mv > floor else floor)
-            out[p, col + 3] = math.log(mp if mp > floor else floor)
+            out[p, col + 1] = math.sqrt(var) * inv if var > 0.0 else 0.0
+            out[p, col + 2] = math.log(mv if mv > floor else floor) + log_inv
+            out[p, col + 3] = math.log(mp if mp > floor else floor) + log_inv
             left = smooth[r, c - 1] if c > 0 else np.nan
             right = smooth[r, c + 1] if c + 1 < cols else np.nan
             up = smooth[r - 1, c] if r > 0 else np.nan
@@ -560,18 +562,18 @@ def scale_features(
                 up = s
             if not math.isfinite(down):
                 down = s
-            dxx = (left - 2.0 * s + right) * inv
-            dyy = (up - 2.0 * s + down) * inv
+            dxx = (left - 2.0 * s + right) * inv_step2
+            dyy = (up - 2.0 * s + down) * inv_step2
             dxy = 0.0
             if 0 < r < rows - 1 and 0 < c < cols - 1:
                 a = smooth[r + 1, c + 1] - smooth[r + 1, c - 1]
                 b = smooth[r - 1, c + 1] - smooth[r - 1, c - 1]
                 if math.isfinite(a) and math.isfinite(b):
-                    dxy = (a - b) * 0.25 * inv
+                    dxy = (a - b) * 0.25 * inv_step2
             half = 0.5 * (dxx + dyy)
             rad = math.sqrt(0.25 * (dxx - dyy) * (dxx - dyy) + dxy * dxy)
             out[p, col + 4] = (half + rad) * s2
             out[p, col + 5] = (half - rad) * s2
             gx = (right - left) / (2.0 * step)
             gy = (down - up) / (2.0 * step)
-            out[p, col + 6] = math.sqrt(gx * gx + gy * gy) * sigma
+            out[p, col + 6] = math.sqrt(gx * gx + gy * gy) * sigma * inv

@@ -66,6 +66,7 @@ __all__ = [
     "iter_pixel_features",
     "pixel_feature_names",
     "pixel_features",
+    "relief_scale",
 ]
 
 #: Per-scale feature columns (see the module docstring).
@@ -122,11 +123,30 @@ def _grey(maps: TopographyMaps) -> NDArray[np.float32] | None:
     return grey
 
 
+def relief_scale(maps: TopographyMaps) -> float:
+    """The scan's relief amplitude: 1.4826 x the median |T| (the MAD-scale of the
+    topography about 0) over the pixels with data, from a strided sample of at most a
+    million pixels; the log floor if the scan is flat.
+
+    >>> import numpy as np, microtopo
+    >>> g = np.mgrid[0:60, 0:60].reshape(2, -1).T * 0.1
+    >>> maps = microtopo.extract(np.c_[g, 0.02 * np.sin(g[:, 0] * 4)], resolution=0.1, sigma=0.5)
+    >>> 0.005 < relief_scale(maps) < 0.03
+    True
+    """
+    t = maps.topography.ravel()
+    t = t[:: max(1, t.size // 1_000_000)]
+    t = t[np.isfinite(t)]
+    scale = 1.4826 * float(np.median(np.abs(t))) if t.size else 0.0
+    return max(scale, float(maps.log_floor))
+
+
 def iter_pixel_features(
     maps: TopographyMaps,
     *,
     scales: Sequence[float],
     colour: bool = False,
+    relative: bool = False,
     band_bytes: int = DEFAULT_BAND_BYTES,
 ) -> Iterator[tuple[int, int, NDArray[np.float32]]]:
     """The features of every pixel, band of rows by band of rows.
@@ -138,6 +158,10 @@ def iter_pixel_features(
         Gaussian standard deviations, cloud units.
     colour : bool
         Add the colour columns (the scan must have colours).
+    relative : bool
+        Divide the relief columns by the scan's relief amplitude (:func:`relief_scale`;
+        the logs are shifted by its log), so that a model sees shapes, not depths: scans
+        of one kind whose relief is deeper or shallower look alike.
     band_bytes : int
         Budget of a band's buffers and result.
 
@@ -165,6 +189,7 @@ def iter_pixel_features(
     band = max(16, int(band_bytes) // per_row - 2 * halo)
     depth = maps.depth
     floor = float(maps.log_floor)
+    inv = 1.0 / relief_scale(maps) if relative else 1.0
     methods = [_resolve(s, "auto") for s in spx]
     for r0 in range(0, rows, band):
         r1 = min(rows, r0 + band)
@@ -176,7 +201,7 @@ def iter_pixel_features(
         w, smooth, tv, tp, ts, scratch, fine = (np.empty(shape, np.float32) for _ in range(7))
         out = np.empty(((r1 - r0) * cols, n_feat), dtype=np.float32)
         core = slice(r0 - a0, r1 - a0)
-        out[:, 0] = t[core].ravel()
+        out[:, 0] = t[core].ravel() * np.float32(inv)
         d = np.where(np.isfinite(depth[a0:a1]), depth[a0:a1], maps.smoothed[a0:a1])
         g = np.empty(shape, np.float64)
         _kernels.gradient_magnitude(d, res, g)
@@ -192,7 +217,7 @@ def iter_pixel_features(
             if k == 0:
                 _kernels.fill_where_empty(t, smooth, fine)
             _kernels.scale_features(
-                w, smooth, tv, tp, ts, fine, floor, res, s * res, MIN_WEIGHT,
+                w, smooth, tv, tp, ts, fine, floor, res, s * res, MIN_WEIGHT, inv,
                 r0 - a0, r1 - a0, out, col,
             )  # fmt: skip
             col += len(SCALE_FEATURES)
@@ -216,6 +241,7 @@ def pixel_features(
     *,
     scales: Sequence[float],
     colour: bool = False,
+    relative: bool = False,
     pixels: ArrayLike | None = None,
     band_bytes: int = DEFAULT_BAND_BYTES,
 ) -> NDArray[np.float32]:
@@ -228,15 +254,19 @@ def pixel_features(
     """
     rows, cols = maps.grid.shape
     if pixels is None:
-        parts = [X for _, _, X in iter_pixel_features(
-            maps, scales=scales, colour=colour, band_bytes=band_bytes)]  # fmt: skip
+        bands = iter_pixel_features(
+            maps, scales=scales, colour=colour, relative=relative, band_bytes=band_bytes
+        )
+        parts = [X for _, _, X in bands]
         return np.concatenate(parts) if len(parts) > 1 else parts[0]
     idx = np.asarray(pixels, dtype=np.int64).ravel()
     if idx.size and (idx.min() < 0 or idx.max() >= rows * cols):
         raise InputError(f"pixel indices must lie in 0..{rows * cols - 1}")
     n_feat = len(pixel_feature_names(len(check_scales(scales)), colour))
     out = np.empty((idx.size, n_feat), dtype=np.float32)
-    for r0, r1, X in iter_pixel_features(maps, scales=scales, colour=colour, band_bytes=band_bytes):
+    for r0, r1, X in iter_pixel_features(
+        maps, scales=scales, colour=colour, relative=relative, band_bytes=band_bytes
+    ):
         sel = np.flatnonzero((idx >= r0 * cols) & (idx < r1 * cols))
         out[sel] = X[idx[sel] - r0 * cols]
     return out

@@ -183,7 +183,7 @@ class Model:
         if X.shape[0] == 0:
             return np.empty(0)
         proba = np.asarray(self.estimator.predict_proba(X), dtype=np.float64)
-        if self.kind == "dense":  # fitted on (label == positive)
+        if self.kind == "dense":  # fitted on (label == positive); the first stage
             return proba[:, 1]
         classes = list(np.asarray(self.estimator.classes_).tolist())
         return proba[:, classes.index(self.positive)]
@@ -441,7 +441,7 @@ def _train_dense(
         params={
             **dense_params,
             "extraction": plan.to_dict(),
-            "classifier": classifier_description(clf),
+            "classifier": classifier_description(clf.pixels),
             "seed": seed,
         },
         training={
@@ -996,13 +996,16 @@ def classify(
     timings = {"extract": time.perf_counter() - t}
     thr = mdl.threshold if threshold is None else float(threshold)
     if mdl.kind == "dense":
-        from .dense import Forest, dense_probability
+        from .dense import dense_probability
 
         step("pixel features and probabilities")
         t = time.perf_counter()
-        forest = Forest.from_classifier(mdl.estimator)
         pixel = dense_probability(
-            maps, forest, scales=mdl.params["scales"], colour=bool(mdl.params["colour"])
+            maps,
+            mdl.estimator,
+            scales=mdl.params["scales"],
+            colour=bool(mdl.params["colour"]),
+            timings=timings,
         )
         timings["classify"] = time.perf_counter() - t
         labels = np.where(np.isfinite(pixel), (pixel >= thr).astype(np.int16), -1)

@@ -70,9 +70,10 @@ SCALE_CANDIDATES_PX: tuple[tuple[float, ...], ...] = (
 DEFAULT_PIXELS = 6000
 #: Gradient-boosting settings of the dense model (trained on class-balanced pixels).
 DENSE_CLASSIFIER_PARAMS: dict[str, Any] = {
-    "max_iter": 150,
-    "learning_rate": 0.1,
+    "max_iter": 100,
+    "learning_rate": 0.15,
     "max_leaf_nodes": 31,
+    "max_depth": 6,
     "early_stopping": False,
 }
 #: Inner cross-validation folds of the scale choice (at most).
@@ -124,42 +125,65 @@ class Forest:
 
     feature: NDArray[np.int32]
     threshold: NDArray[np.float64]
-    missing_left: NDArray[np.uint8]
-    left: NDArray[np.int32]
-    right: NDArray[np.int32]
+    nan_right: NDArray[np.uint8]
+    child: NDArray[np.int32]
     value: NDArray[np.float64]
     roots: NDArray[np.int32]
+    depths: NDArray[np.int32]
     baseline: float
 
     @classmethod
     def from_classifier(cls, clf: Any) -> Forest:
-        """Compile a fitted binary ``HistGradientBoostingClassifier``."""
+        """Compile a fitted binary ``HistGradientBoostingClassifier``: every tree's nodes
+        renumbered breadth first so that the two children of a node are neighbours (see
+        :func:`microtopo.learn._kernels.forest_raw`)."""
         predictors = getattr(clf, "_predictors", None)
-        if predictors is None or len(np.asarray(clf.classes_)) != 2:
+        if predictors is None or len(np.asarray(getattr(clf, "classes_", []))) != 2:
             raise InputError("a Forest needs a fitted binary HistGradientBoostingClassifier")
-        feats, thr, miss, lefts, rights, vals, roots = [], [], [], [], [], [], []
-        offset = 0
+        feats: list[int] = []
+        thr: list[float] = []
+        nan_right: list[int] = []
+        child: list[int] = []
+        vals: list[float] = []
+        roots: list[int] = []
+        depths: list[int] = []
         for per_class in predictors:
             nodes = per_class[0].nodes
             if np.any(nodes["is_categorical"]):
                 raise InputError("categorical splits are not supported by Forest")
-            leaf = nodes["is_leaf"].astype(bool)
-            feats.append(np.where(leaf, -1, nodes["feature_idx"]).astype(np.int32))
-            thr.append(nodes["num_threshold"].astype(np.float64))
-            miss.append(nodes["missing_go_to_left"].astype(np.uint8))
-            lefts.append(nodes["left"].astype(np.int32) + offset)
-            rights.append(nodes["right"].astype(np.int32) + offset)
-            vals.append(nodes["value"].astype(np.float64))
-            roots.append(offset)
-            offset += len(nodes)
+            base = len(feats)
+            order = [0]  # breadth first; the children of order[k] are appended together
+            new = {0: base}
+            k = 0
+            while k < len(order):
+                n = order[k]
+                if not nodes["is_leaf"][n]:
+                    for c in (int(nodes["left"][n]), int(nodes["right"][n])):
+                        new[c] = base + len(order)
+                        order.append(c)
+                k += 1
+            for n in order:
+                if nodes["is_leaf"][n]:
+                    feats.append(0)
+                    thr.append(np.inf)
+                    nan_right.append(0)
+                    child.append(new[n])
+                else:
+                    feats.append(int(nodes["feature_idx"][n]))
+                    thr.append(float(nodes["num_threshold"][n]))
+                    nan_right.append(0 if nodes["missing_go_to_left"][n] else 1)
+                    child.append(new[int(nodes["left"][n])])
+                vals.append(float(nodes["value"][n]))
+            roots.append(base)
+            depths.append(int(nodes["depth"].max()))
         return cls(
-            feature=np.concatenate(feats),
-            threshold=np.concatenate(thr),
-            missing_left=np.concatenate(miss),
-            left=np.concatenate(lefts),
-            right=np.concatenate(rights),
-            value=np.concatenate(vals),
+            feature=np.asarray(feats, dtype=np.int32),
+            threshold=np.asarray(thr, dtype=np.float64),
+            nan_right=np.asarray(nan_right, dtype=np.uint8),
+            child=np.asarray(child, dtype=np.int32),
+            value=np.asarray(vals, dtype=np.float64),
             roots=np.asarray(roots, dtype=np.int32),
+            depths=np.asarray(depths, dtype=np.int32),
             baseline=float(np.ravel(clf._baseline_prediction)[0]),
         )
 
@@ -168,8 +192,8 @@ class Forest:
         arr = np.ascontiguousarray(X)
         raw = np.empty(arr.shape[0], dtype=np.float64)
         _kernels.forest_raw(
-            arr, self.feature, self.threshold, self.missing_left, self.left, self.right,
-            self.value, self.roots, self.baseline, raw,
+            arr, self.feature, self.threshold, self.nan_right, self.child, self.value,
+            self.roots, self.depths, self.baseline, raw,
         )  # fmt: skip
         with np.errstate(over="ignore"):
             return (1.0 / (1.0 + np.exp(-raw))).astype(np.float32)
@@ -209,6 +233,7 @@ class PixelSample:
     X: NDArray[np.float32]
     y: NDArray[np.int64]
     quadrant: NDArray[np.int64]
+    pixels: NDArray[np.int64]
 
 
 def surface_sample(
@@ -231,7 +256,7 @@ def surface_sample(
     rows, cols = labels.shape
     r, c = np.divmod(idx, cols)
     quadrant = (2 * (r >= rows // 2) + (c >= cols // 2)).astype(np.int64)
-    return PixelSample(name, X, labels.ravel()[idx].astype(np.int64), quadrant)
+    return PixelSample(name, X, labels.ravel()[idx].astype(np.int64), quadrant, idx)
 
 
 def _columns(n_all: int, chosen: Sequence[int], colour: bool, n_scales_all: int) -> list[int]:
@@ -343,19 +368,160 @@ def choose_scales(
     }
 
 
+#: Gaussian sigmas (pixels) of the context features of the second stage.
+CONTEXT_SCALES_PX = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
+#: Gradient-boosting settings of the second stage (few, shallow trees: 9 features).
+CONTEXT_CLASSIFIER_PARAMS: dict[str, Any] = {
+    "max_iter": 60,
+    "learning_rate": 0.1,
+    "max_depth": 4,
+    "early_stopping": False,
+}
+
+
+def context_names() -> list[str]:
+    """Column names of :func:`context_features`."""
+    return ["p", *[f"p_s{k}" for k in range(len(CONTEXT_SCALES_PX))], "p_std_s2", "p_std_s4"]
+
+
+def context_features(
+    probability: NDArray[np.float32], pixels: NDArray[np.int64] | None = None
+) -> NDArray[np.float32]:
+    """The second stage's features of a first-stage probability map: the probability,
+    its Gaussian means at :data:`CONTEXT_SCALES_PX` (normalised over the pixels that have
+    one) and its local standard deviations at 4 and 16 px; rows of ``pixels`` (flat
+    indices; default: every pixel).
+
+    >>> p = np.zeros((20, 20), np.float32); p[:, 10:] = 1.0
+    >>> X = context_features(p, np.array([0, 19]))
+    >>> X.shape, float(X[0, 0]), float(X[1, 0])
+    ((2, 9), 0.0, 1.0)
+    """
+    from ..topography._gaussian import _resolve, filter_into
+    from ..topography._kernels import AS_IS, INDICATOR
+
+    rows, cols = probability.shape
+    valid = np.isfinite(probability)
+    idx = np.arange(rows * cols) if pixels is None else np.asarray(pixels, dtype=np.int64)
+    out = np.empty((idx.size, len(context_names())), dtype=np.float32)
+    out[:, 0] = probability.ravel()[idx]
+    p = np.ascontiguousarray(probability, dtype=np.float32)
+    p2 = p * p
+    mask = valid.astype(np.float32)
+    w, num, num2, scratch = (np.empty((rows, cols), np.float32) for _ in range(4))
+    for k, sig in enumerate(CONTEXT_SCALES_PX):
+        m = _resolve(sig, "auto")
+        filter_into(mask, sig, m, w, scratch, INDICATOR)
+        filter_into(p, sig, m, num, scratch, AS_IS)
+        ok = w.ravel()[idx] > MIN_CONTEXT_WEIGHT
+        mean = np.where(ok, num.ravel()[idx] / np.maximum(w.ravel()[idx], 1e-12), np.nan)
+        out[:, 1 + k] = mean
+        if sig in (4.0, 16.0):
+            filter_into(p2, sig, m, num2, scratch, AS_IS)
+            var = num2.ravel()[idx] / np.maximum(w.ravel()[idx], 1e-12) - mean * mean
+            out[:, len(CONTEXT_SCALES_PX) + 1 + (sig == 16.0)] = np.sqrt(np.maximum(var, 0.0))
+    return out
+
+
+#: Gaussian weight of data below which a context feature is missing.
+MIN_CONTEXT_WEIGHT = 1e-3
+
+
+@dataclass(frozen=True, eq=False)
+class DenseEstimator:
+    """The fitted stages of a dense model: ``pixels`` (features -> probability) and, if
+    any, ``context`` (the first stage's probability and its neighbourhood -> probability,
+    :func:`context_features`)."""
+
+    pixels: Any
+    context: Any | None = None
+
+    @property
+    def classes_(self) -> NDArray[np.int64]:
+        return np.asarray(self.pixels.classes_)
+
+    def predict_proba(self, X: NDArray[np.floating]) -> NDArray[np.float64]:
+        """First-stage probabilities of feature rows (scikit-learn's layout)."""
+        return np.asarray(self.pixels.predict_proba(X))
+
+
 def dense_probability(
-    maps: TopographyMaps, forest: Forest, *, scales: Sequence[float], colour: bool
+    maps: TopographyMaps,
+    estimator: DenseEstimator,
+    *,
+    scales: Sequence[float],
+    colour: bool,
+    timings: dict[str, float] | None = None,
 ) -> NDArray[np.float32]:
     """Per-pixel probability map of the positive class (NaN where the scan has no
-    smoothed map), features band by band."""
+    smoothed map): the first stage band by band, then the context stage if the model has
+    one; ``timings`` (if given) gets the seconds of the features and of the trees."""
     from ..features.pixels import iter_pixel_features
 
     rows, cols = maps.grid.shape
     out = np.full(rows * cols, np.nan, dtype=np.float32)
+    forest = Forest.from_classifier(estimator.pixels)
+    t_feat = t_pred = 0.0
+    t = time.perf_counter()
     for r0, r1, X in iter_pixel_features(maps, scales=scales, colour=colour):
+        t1 = time.perf_counter()
+        t_feat += t1 - t
         out[r0 * cols : r1 * cols] = forest.probability(X)
-    out[~np.isfinite(maps.smoothed.ravel())] = np.nan
+        t = time.perf_counter()
+        t_pred += t - t1
+    invalid = ~np.isfinite(maps.smoothed.ravel())
+    out[invalid] = np.nan
+    if estimator.context is not None:
+        t = time.perf_counter()
+        ctx = context_features(out.reshape(rows, cols))
+        t1 = time.perf_counter()
+        t_feat += t1 - t
+        out = Forest.from_classifier(estimator.context).probability(ctx)
+        del ctx
+        out[invalid] = np.nan
+        t_pred += time.perf_counter() - t1
+    if timings is not None:
+        timings["features"] = t_feat
+        timings["trees"] = t_pred
     return out.reshape(rows, cols)
+
+
+def _context_training(
+    chosen: Sequence[Surface],
+    plan: ExtractionPlan,
+    samples: Sequence[PixelSample],
+    X: NDArray[np.float32],
+    y: NDArray[np.int64],
+    cols: NDArray[np.int64],
+    *,
+    scales: Sequence[float],
+    colour: bool,
+    classifier_params: dict[str, Any],
+    seed: int,
+    step: Callable[[str], None],
+) -> NDArray[np.float32]:
+    """Context features of every sampled pixel from out-of-fold first-stage maps: the
+    surfaces in folds (of whole surfaces), each surface's map predicted by a first stage
+    fitted on the other folds."""
+    rng = np.random.default_rng(seed + 1)
+    n = len(samples)
+    n_folds = min(INNER_FOLDS, n)
+    fold_of = rng.permutation(np.arange(n) % n_folds)
+    owner = np.concatenate([np.full(s.y.size, i) for i, s in enumerate(samples)])
+    start = np.cumsum([0] + [s.y.size for s in samples])
+    out = np.empty((y.size, len(context_names())), dtype=np.float32)
+    for f in range(n_folds):
+        tr = np.flatnonzero(fold_of[owner] != f)
+        tr = tr[balanced_rows(y[tr], rng)]
+        fitted = dense_classifier(seed=seed, **classifier_params).fit(X[np.ix_(tr, cols)], y[tr])
+        stage = DenseEstimator(fitted)
+        for i in np.flatnonzero(fold_of == f).tolist():
+            step(f"context of {chosen[i].name}")
+            maps = plan.extract(chosen[i].read())
+            p = dense_probability(maps, stage, scales=scales, colour=colour)
+            out[start[i] : start[i + 1]] = context_features(p, samples[i].pixels)
+            del maps, p
+    return out
 
 
 def train_dense(
@@ -366,9 +532,10 @@ def train_dense(
     colour: bool | None,
     pixels: int,
     classifier_params: dict[str, Any],
+    context: bool = True,
     seed: int,
     step: Callable[[str], None],
-) -> tuple[Any, dict[str, Any], dict[str, Any]]:
+) -> tuple[DenseEstimator, dict[str, Any], dict[str, Any]]:
     """Fit the dense model (see the module); returns the fitted classifier, the model's
     parameters and the training summary."""
     from ..features.pixels import check_scales, pixel_feature_names
@@ -405,7 +572,12 @@ def train_dense(
         step(f"pixel features of {s.name}")
         samples.append(
             surface_sample(
-                maps, s.name, scales=union, colour=bool(use_colour), pixels=pixels, rng=rng
+                maps,
+                s.name,
+                scales=union,
+                colour=bool(use_colour),
+                pixels=pixels,
+                rng=rng,
             )
         )
         del maps
@@ -443,6 +615,15 @@ def train_dense(
     clf = dense_classifier(seed=seed, **classifier_params).fit(X[np.ix_(rows, cols)], y[rows])
     fit_s = time.perf_counter() - t
     scales_units = [s * res for s in chosen_px]
+    stage2 = None
+    if context and len(samples) >= 2:
+        ctx = _context_training(
+            chosen, plan, samples, X, y, cols, scales=scales_units, colour=bool(use_colour),
+            classifier_params=classifier_params, seed=seed, step=step,
+        )  # fmt: skip
+        step(f"fitting the context stage on {rows.size} pixels")
+        stage2 = dense_classifier(seed=seed, **CONTEXT_CLASSIFIER_PARAMS).fit(ctx[rows], y[rows])
+        threshold = 0.5
     params = {
         "kind": "dense",
         "scales": scales_units,
@@ -450,6 +631,8 @@ def train_dense(
         "scales_source": "auto" if auto else "given",
         "scale_selection": selection,
         "colour": bool(use_colour),
+        "context": stage2 is not None,
+        "context_scales_px": list(CONTEXT_SCALES_PX) if stage2 is not None else None,
         "feature_names": pixel_feature_names(len(chosen_px), bool(use_colour)),
         "classes": [int(c) for c in np.unique(y_all)],
         "positive": int(positive),
@@ -465,4 +648,4 @@ def train_dense(
         "fit_s": fit_s,
         "total_s": time.perf_counter() - t0,
     }
-    return clf, params, training
+    return DenseEstimator(clf, stage2), params, training
