@@ -105,3 +105,28 @@ def test_a_multi_scale_model_trains_and_classifies(trained, tmp_path) -> None:
     assert meta["model"]["params"]["method"] == "etm_ms:ghs+sf"
     assert meta["model"]["params"]["representations"] == ["etm_ms"]
     assert meta["scores"]["points"]["f1"] > 0.45
+
+
+def test_a_dense_model_is_the_default_and_classifies_every_pixel(trained, tmp_path, capsys):
+    data, _ = trained
+    model, out = tmp_path / "dense.joblib", tmp_path / "found"
+    argv = ["train", str(data), "-o", str(model), "--surfaces", "0", "1", "--pixels", "800",
+            "--n-estimators", "20", "-q"]  # fmt: skip
+    assert main(argv) == 0
+    assert main(["classify", str(model), str(data / "surface_02.ply"), "-o", str(out),
+                 "--points", "-q"]) == 0  # fmt: skip
+    meta = json.loads((out / "metadata.json").read_text())
+    params = meta["model"]["params"]
+    assert params["kind"] == "dense" and params["scales_source"] == "auto"
+    assert len(params["scale_selection"]["scores"]) == 3 and meta["stride"] is None
+    assert meta["threshold"] == params["threshold"]
+    assert meta["scores"]["points"]["roc_auc"] > 0.75
+    prob, _ = read_tiff(out / "probability.tif")
+    assert np.isfinite(prob).mean() > 0.5
+    bad = ["train", str(data), "-o", str(tmp_path / "x.joblib"), "--block", str(BLOCK), "-q"]
+    assert main(bad) == 2
+    assert "--model blocks" in capsys.readouterr().err
+    scales = ["train", str(data), "-o", str(tmp_path / "y.joblib"), "--scales", "0.1,-2", "-q"]
+    with pytest.raises(SystemExit) as exc:
+        main(scales)
+    assert exc.value.code == 2 and "--scales" in capsys.readouterr().err
