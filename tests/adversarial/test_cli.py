@@ -238,10 +238,10 @@ CASES: dict[str, tuple[str, str]] = {
     ),
     # train
     "train single class (file)": (
-        "train {one-class.ply} -o {out}.joblib --block 1",
+        "train {one-class.ply} -o {out}.joblib --model blocks --block 1",
         "only class",
     ),
-    "train single class (set)": ("train {single-class-set} -o {out}.joblib --block 1", "only"),
+    "train single class (set)": ("train {single-class-set} -o {out}.joblib", "only"),
     "train output is a folder": ("train {one-class.ply} -o {empty-folder}", "folder"),
     "train output exists": ("train {one-class.ply} -o {two.xyz}", "exists"),
     "train output is the input": (
