@@ -22,27 +22,41 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
+
+def _train():  # type: ignore[no-untyped-def]
+    """A dense model (``train`` defaults) on three small synthetic surfaces, 0.07 mm."""
+    from microtopo.datasets import synthetic_scan
+    from microtopo.io import write_points
+    from microtopo.learn import dataset_surfaces, train
+
+    with tempfile.TemporaryDirectory() as tmp:
+        for seed in (1, 2, 3):
+            scan = synthetic_scan(seed=seed, n_points=400_000, size=(44.0, 44.0))
+            write_points(Path(tmp) / f"surface_{seed}.ply", scan)
+        return train(dataset_surfaces(tmp))
+
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--points", type=int, default=12_300_000)
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--model", type=Path, help="use this dense model instead of training")
+    parser.add_argument("--save-model", type=Path, help="save the trained model here")
     args = parser.parse_args()
 
     import numba
 
     from microtopo import extract
     from microtopo.datasets import synthetic_scan
-    from microtopo.io import write_points
-    from microtopo.learn import classify, dataset_surfaces, train
+    from microtopo.learn import classify, load_model
 
-    with tempfile.TemporaryDirectory() as tmp:
-        for seed in (1, 2, 3):
-            scan = synthetic_scan(seed=seed, n_points=400_000, size=(44.0, 44.0))  # 0.07 mm
-            write_points(Path(tmp) / f"surface_{seed}.ply", scan)
-        t = time.perf_counter()
-        model = train(dataset_surfaces(tmp))
-        t_train = time.perf_counter() - t
+    t = time.perf_counter()
+    model = load_model(args.model) if args.model is not None else _train()
+    t_train = time.perf_counter() - t
+    if args.save_model is not None:
+        model.save(args.save_model, overwrite=True)
     print(f"model: scales {model.params['scales_px']} px, context {model.params['context']}, "
           f"{model.training['n_estimators']} trees, trained in {t_train:.1f} s")  # fmt: skip
     side = 0.07 * args.points**0.5  # the paper's spacing at any size
@@ -58,7 +72,9 @@ def main() -> None:
         maps = extract(cloud, **kw)
         t_ext.append(time.perf_counter() - t)
         del maps
-    classify(model, cloud.subset(range(0, len(cloud), 50)))  # compile the kernels
+    x = cloud.xyz[:, 0]
+    corner = np.flatnonzero(x < np.quantile(x, 0.05))
+    classify(model, cloud.subset(corner))  # compile the kernels on a strip of the scan
     best = None
     t_cls = []
     for _ in range(args.repeat):

@@ -42,7 +42,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         type=_probability,
         metavar="P",
         help="label a pixel engraved where its probability is at least P (default: the "
-        "model's: 0.5 for a block model, the cross-validated f1-optimal one for a dense one)",
+        "model's: 0.5, or the cross-validated f1-optimal one for a dense model of one surface)",
     )
     parser.add_argument(
         "--stride",

@@ -12,21 +12,25 @@ the scan. :func:`train_dense`:
    :data:`SCALE_CANDIDATES_PX` (sigmas in pixels of the extraction, recorded in cloud
    units) is scored by cross-validation grouped by surface (folds of whole surfaces; with
    fewer than three surfaces, of surface quadrants), on the average precision of the
-   minority class; the best set wins, and the decision threshold is the one that maximises
-   the pooled out-of-fold f1 of the chosen set;
+   minority class; the best set wins;
 4. fits scikit-learn's ``HistGradientBoostingClassifier`` on the sampled pixels, balanced
    by keeping as many pixels of the larger class as the smaller has (not by weights: see
-   :func:`dense_classifier`).
+   :func:`dense_classifier`);
+5. with two or more surfaces, fits the **context stage**: the first stage is refitted on
+   folds of whole surfaces, each surface's probability map is predicted out of fold, and a
+   small booster learns the label from the probability and its neighbourhood
+   (:func:`context_features`). Its threshold is 0.5 (both stages see balanced pixels); a
+   model of one surface has no context stage and uses the threshold that maximises the
+   pooled out-of-fold f1 of the scale choice.
 
 The features hold both signs of the relief (valleys and peaks, both Hessian eigenvalues),
 so the model learns from the labels whether the labelled class lies in the valleys
 (engravings on rock) or on the peaks (the raised design of a stamped sherd).
 
-:func:`classify_dense` computes the features band by band (memory bounded) and predicts
-every pixel with :class:`Forest`, the fitted trees compiled into flat arrays and walked
-by a parallel numba kernel (identical to scikit-learn's ``predict_proba``, tested; about
-5x faster on this machine because scikit-learn's predictor converts every band to float64
-and runs a Python-level loop per tree).
+:func:`dense_probability` computes the features band by band (memory bounded) and
+predicts every pixel with :class:`Forest`, the fitted trees renumbered into flat arrays
+and walked by a parallel numba kernel (equal to scikit-learn's ``predict_proba``, tested;
+4.7x faster than it on one sherd, see DESIGN.md).
 """
 
 from __future__ import annotations
