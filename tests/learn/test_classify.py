@@ -136,3 +136,18 @@ def test_painting_averages_the_covering_blocks() -> None:
     assert out[0, 0] == 1.0 and out[0, 2] == 0.5 and out[2, 2] == pytest.approx(0.5)
     assert out[2, 0] == 0.75 and np.isnan(out[5, 5])
     assert DEFAULT_THRESHOLD == 0.5
+
+
+def test_block_auto_chooses_a_candidate_by_grouped_cross_validation(dataset) -> None:
+    from microtopo.learn.classify import BLOCK_CANDIDATES_PX
+
+    m = train(dataset, model="blocks", block="auto", surfaces=[0, 1],
+              classifier_params={"n_estimators": 10})  # fmt: skip
+    sel = m.params["block_selection"]
+    assert m.params["block_source"] == "auto" and sel["candidates_px"] == list(BLOCK_CANDIDATES_PX)
+    assert len(sel["average_precision"]) == len(BLOCK_CANDIDATES_PX)
+    best = max(range(len(BLOCK_CANDIDATES_PX)), key=lambda i: sel["average_precision"][i])
+    assert sel["chosen_px"] == BLOCK_CANDIDATES_PX[best] == m.params["block_px"]
+    assert m.block == pytest.approx(BLOCK_CANDIDATES_PX[best] * m.resolution)
+    with pytest.raises(InputError, match="'auto'"):
+        train(dataset, model="blocks", block="big")
