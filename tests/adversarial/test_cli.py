@@ -263,10 +263,10 @@ CASES: dict[str, tuple[str, str]] = {
     ),
     # train
     "train single class (file)": (
-        "train {one-class.ply} -o {out}.joblib --block 1",
+        "train {one-class.ply} -o {out}.joblib --model blocks --block 1",
         "only class",
     ),
-    "train single class (set)": ("train {single-class-set} -o {out}.joblib --block 1", "only"),
+    "train single class (set)": ("train {single-class-set} -o {out}.joblib", "only"),
     "train output is a folder": ("train {one-class.ply} -o {empty-folder}", "folder"),
     "train output exists": ("train {one-class.ply} -o {two.xyz}", "exists"),
     "train output is the input": (
@@ -356,7 +356,8 @@ def model(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     root = tmp_path_factory.mktemp("model")
     data = small_dataset(root / "set", surfaces=2, seed=3)
     path = root / "model.joblib"
-    argv = ["train", data, "-o", path, "--block", BLOCK, "--n-estimators", "5", "-q"]
+    argv = ["train", data, "-o", path, "--model", "blocks", "--block", BLOCK,
+            "--n-estimators", "5", "-q"]  # fmt: skip
     from microtopo.cli import main
 
     assert main([str(a) for a in argv]) == 0
