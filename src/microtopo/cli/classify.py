@@ -29,8 +29,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "per-pixel engraving probability and label maps "
         "(probability.tif, labels.tif, PNG renders, overlay.png on the shaded relief, "
         "metadata.json; points.ply with --points). A scan the model cannot describe (other "
-        "unit, point spacing, no colours for a colour model) is refused. The model file is "
-        "a pickle: load only files you trust.",
+        "unit, point spacing, no colours for a colour model) is refused. Model files hold data, "
+        "not code: one naming other types, or an old pickle model, is refused unless --trust.",
     )
     parser.add_argument("model", metavar="MODEL", help="a model written by 'microtopo train'")
     parser.add_argument("input", metavar="INPUT", help="the scan (any point-cloud format)")
@@ -63,6 +63,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--units", help="length unit of the scan's coordinates, if not stored")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing OUTDIR")
+    parser.add_argument(
+        "--trust",
+        action="store_true",
+        help="also load a model file that can run code when loaded (a pickle model of "
+        "microtopo 0.1, or one naming types that are not model data): only a file you made "
+        "or whose maker you trust",
+    )
     add_verbosity(parser)
     parser.set_defaults(func=run)
 
@@ -81,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
         units=args.units,
         overwrite=args.overwrite,
         quiet=args.quiet,
+        trust=args.trust,
     )
     if not args.quiet:
         print(f"maps written to {out}")

@@ -32,8 +32,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "pixel from a multi-scale filter bank and gradient boosting, the scales chosen by "
         "cross-validation grouped by surface), or with --model blocks the paper's block "
         "model (one method's block features). The model file stores the fitted classifier "
-        "and every parameter needed to classify a new scan the same way. Model files are "
-        "pickles: load only files you trust.",
+        "and every parameter needed to classify a new scan the same way, in the skops "
+        "format: data, not code, so it can be shared.",
     )
     parser.add_argument(
         "dataset",

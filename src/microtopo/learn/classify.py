@@ -26,8 +26,13 @@ different length unit, a point spacing more than :data:`SPACING_TOLERANCE` times
 or coarser than the model's resolution, no colours for a colour model, a scan smaller
 than one block.
 
-**Security.** A model file is a joblib pickle: loading it runs code stored in it. Only
-load model files you made or trust.
+**Security.** Models are shared ("here is my rock-art model"), so a model file must not be
+able to run code. :meth:`Model.save` writes the skops format (a zip of JSON and NumPy
+arrays, no pickle); :func:`load_model` accepts only the types of model data in it
+(scikit-learn's, NumPy's, SciPy's, imbalanced-learn's and microtopo's own estimators,
+:data:`TRUSTED_MODULES`) and refuses a file naming any other type. A pickle model (what
+microtopo 0.1 wrote) loads only with ``trust=True`` (``--trust``): unpickling runs
+whatever the file holds.
 """
 
 from __future__ import annotations
@@ -47,7 +52,7 @@ from numpy.typing import NDArray
 
 from .._progress import Progress
 from .._version import __version__
-from ..errors import FileFormatError, InputError, MicrotopoIOError
+from ..errors import FileFormatError, InputError, MicrotopoError, MicrotopoIOError
 from ..types import PointCloud
 from ._data import (
     Surface,
@@ -94,7 +99,9 @@ DEFAULT_STRIDE_FRACTION = 0.5
 SPACING_TOLERANCE = 2.0
 #: Identifies a microtopo model file.
 MODEL_FORMAT = "microtopo-model"
-MODEL_FORMAT_VERSION = 1
+MODEL_FORMAT_VERSION = 2
+#: Modules whose types a model file may name (model data: constructed, never called).
+TRUSTED_MODULES = ("sklearn.", "numpy.", "scipy.", "imblearn.", "microtopo.learn.")
 #: Model kinds of :func:`train`.
 MODEL_KINDS = ("dense", "blocks")
 #: The default kind of :func:`train` (measured: see DESIGN.md, "Dense classification").
@@ -200,8 +207,9 @@ class Model:
         }
 
     def save(self, path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
-        """Write the model to a joblib file (atomically; see :func:`load_model`)."""
-        import joblib
+        """Write the model in the skops format (atomically; no pickle: see
+        :func:`load_model`)."""
+        import skops.io as sio
 
         from ..io._atomic import atomic_file
 
@@ -215,29 +223,47 @@ class Model:
         }
         out = Path(path)
         with atomic_file(out, overwrite=overwrite) as tmp:
-            joblib.dump(payload, tmp, compress=3)
+            sio.dump(payload, tmp)
         return out
 
 
-def load_model(path: str | os.PathLike[str]) -> Model:
+def load_model(path: str | os.PathLike[str], *, trust: bool = False) -> Model:
     """Read a model written by :meth:`Model.save` / ``microtopo train``.
 
-    **Loading runs pickle**: code in the file is executed. Only load files you trust.
+    The file is refused when it names a type outside :data:`TRUSTED_MODULES` (a file made
+    to run code when loaded names ``builtins.eval``, ``os.system``, ...). ``trust=True``
+    (``--trust``) also loads such a file, and the pickle models of microtopo 0.1: only for
+    files you made or whose maker you trust, since unpickling runs any code they hold.
 
     Raises
     ------
     MicrotopoIOError
         Missing or unreadable file.
     FileFormatError
-        Not a microtopo model, or a format version this microtopo does not know.
+        Not a microtopo model, a format version this microtopo does not know, a type that
+        is not model data, or a pickle without ``trust``.
     """
-    import joblib
+    import zipfile
 
     p = Path(path)
     if not p.is_file():
         raise MicrotopoIOError(f"model file {p} does not exist; train one with microtopo train")
     try:
-        payload = joblib.load(p)
+        if zipfile.is_zipfile(p):
+            payload = _load_skops(p, trust)
+        elif trust:
+            import joblib
+
+            payload = joblib.load(p)
+        else:
+            raise FileFormatError(
+                f"{p} is not a microtopo model in the safe format (a pickle, as microtopo 0.1 "
+                "wrote, or another file): loading a pickle runs whatever code it holds, so it "
+                "is refused; retrain the model, or pass --trust (trust=True) if you made the "
+                "file or trust who did"
+            )
+    except MicrotopoError:
+        raise
     except Exception as exc:
         raise FileFormatError(
             f"{p} is not a readable microtopo model ({type(exc).__name__}: {exc}); write one "
@@ -246,10 +272,14 @@ def load_model(path: str | os.PathLike[str]) -> Model:
     if not isinstance(payload, dict) or payload.get("format") != MODEL_FORMAT:
         raise FileFormatError(f"{p} is not a microtopo model file; write one with microtopo train")
     version = payload.get("format_version")
-    if version != MODEL_FORMAT_VERSION:
+    if version not in (1, MODEL_FORMAT_VERSION):
         raise FileFormatError(
             f"{p} is a model of format version {version}; this microtopo ({__version__}) reads "
             f"version {MODEL_FORMAT_VERSION}: retrain it"
+        )
+    if not isinstance(payload.get("params"), dict) or "estimator" not in payload:
+        raise FileFormatError(
+            f"{p} is a damaged microtopo model (no estimator or parameters); retrain it"
         )
     trained = str(payload.get("microtopo_version"))
     if trained.split(".")[:2] != __version__.split(".")[:2]:
@@ -265,6 +295,22 @@ def load_model(path: str | os.PathLike[str]) -> Model:
         training=dict(payload.get("training", {})),
         microtopo_version=trained,
     )
+
+
+def _load_skops(p: Path, trust: bool) -> Any:
+    """The payload of a skops model file, refusing types that are not model data."""
+    import skops.io as sio
+
+    untrusted = sio.get_untrusted_types(file=p)
+    foreign = [t for t in untrusted if not t.startswith(TRUSTED_MODULES)]
+    if foreign and not trust:
+        shown = ", ".join(foreign[:4]) + (", ..." if len(foreign) > 4 else "")
+        raise FileFormatError(
+            f"{p} names types that are not model data ({shown}); loading it could run code, "
+            "so it is refused: use models made by microtopo train, or pass --trust "
+            "(trust=True) if you know what the file holds"
+        )
+    return sio.load(p, trusted=untrusted)
 
 
 def _method_of(method: str | Method | None, representation: str, feature: str) -> Method:
@@ -775,27 +821,21 @@ class Classification:
         ``label_input``)."""
         from ..io import write_points
         from ..io._atomic import atomic_output_dir
+        from ..io.maps import grid_description, tiff_tags
         from ..io.tiff import write_tiff
-        from ..viz import render, write_png
+        from ..viz import write_map_png, write_png
 
-        desc = {
-            "grid": self.maps.grid.to_dict(),
-            "plane": self.maps.plane.to_dict(),
-            "units": self.maps.units or "unknown",
-        }
+        desc = grid_description(self.maps)
+        _, tags = tiff_tags(self.maps.plane, self.maps.grid, None)
         with atomic_output_dir(outdir, overwrite=overwrite) as tmp:
             files = []
-            write_tiff(
-                tmp / "probability.tif",
-                self.probability,
-                description={"map": "probability", **desc},
-            )
-            write_tiff(tmp / "labels.tif", self.labels, description={"map": "labels", **desc})
-            write_png(
-                tmp / "probability.png", render(self.probability, cmap="magma", limits=(0.0, 1.0))
-            )
-            shown = np.where(self.labels >= 0, self.labels.astype(float), np.nan)
-            write_png(tmp / "labels.png", render(shown, cmap="viridis", limits=(0.0, 1.0)))
+            for name, values in (("probability", self.probability), ("labels", self.labels)):
+                write_tiff(
+                    tmp / f"{name}.tif", values, description={"map": name, **desc}, extratags=tags
+                )
+            write_map_png(tmp / "probability.png", "probability", self.probability)
+            shown = np.where(self.labels >= 0, self.labels.astype(np.float32), np.nan)
+            write_map_png(tmp / "labels.png", "labels", shown)
             write_png(tmp / "overlay.png", self.overlay())
             files += [
                 "probability.tif",
@@ -936,7 +976,7 @@ def classify(
     Parameters
     ----------
     model : Model or path
-        A trained model, or its file (loading runs pickle: trusted files only).
+        A trained model, or its file (see :func:`load_model`: no code runs).
     source : PointCloud or path
         The scan.
     stride : float, optional
@@ -1089,18 +1129,19 @@ def classify_to_folder(
     units: str | None = None,
     overwrite: bool = False,
     quiet: bool = True,
+    trust: bool = False,
 ) -> Path:
     """Classify a scan and write the maps (``microtopo classify``); returns the folder.
 
     The output folder is checked before any work starts; see :meth:`Classification.save`
-    for the files.
+    for the files, and :func:`load_model` for ``trust``.
     """
     from ..io import read_points
     from ..io._atomic import check_output_dir
 
     check_output_dir(outdir, overwrite=overwrite)
     bar = Progress(7, quiet=quiet)
-    mdl = model if isinstance(model, Model) else load_model(model)
+    mdl = model if isinstance(model, Model) else load_model(model, trust=trust)
     if isinstance(source, PointCloud):
         cloud = source
     else:

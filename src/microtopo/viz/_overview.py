@@ -21,7 +21,7 @@ if TYPE_CHECKING:
 __all__ = ["PANELS", "multiscale_figure", "overview_figure", "save_figure"]
 
 #: Panels :func:`overview_figure` can draw: "appearance" and "labels" besides map names.
-PANELS = ("appearance", "labels", *(name for name in STYLES if name != "labels"))
+PANELS = ("appearance", "labels", *(n for n in STYLES if n not in ("labels", "probability")))
 
 
 #: Longest side, in pixels, of the maps a panel draws (about twice a panel's pixels at the

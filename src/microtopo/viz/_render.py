@@ -13,6 +13,7 @@ valleys, peaks ``magma``    1st-99.5th percentile of the log map
 count          ``gray``     0 to the 99th percentile
 coverage       ``gray``     0 to 1
 labels         ``viridis``  0 to 1 (yellow = the labelled class)
+probability    ``magma``    0 to 1 (an engraving probability of ``classify``)
 ============== ============ =====================================================
 """
 
@@ -50,6 +51,7 @@ STYLES: dict[str, tuple[str, str]] = {
     "count": ("gray", "count"),
     "coverage": ("gray", "unit"),
     "labels": ("viridis", "unit"),
+    "probability": ("magma", "unit"),
 }
 
 
