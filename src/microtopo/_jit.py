@@ -22,6 +22,13 @@ import numba
 
 F = TypeVar("F", bound=Callable[..., Any])
 
+# The few parallel kernels left prefer OpenMP: numba's default order tries TBB first, and a
+# package that bundles an older libtbb (pymeshlab does) then makes every run warn "The TBB
+# threading layer requires TBB version 2021 update 6 or later". A user's own choice
+# (NUMBA_THREADING_LAYER, NUMBA_THREADING_LAYER_PRIORITY) is kept.
+if not {"NUMBA_THREADING_LAYER", "NUMBA_THREADING_LAYER_PRIORITY"} & set(os.environ):
+    numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]  # type: ignore[attr-defined]
+
 #: About how long the first run of ``microtopo demo`` / ``extract`` compiles (measured on
 #: 2 cores, ``benchmarks/bench_cli.py``), for the one-time notice.
 FIRST_COMPILE_SECONDS = 20
