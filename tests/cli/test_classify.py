@@ -77,7 +77,7 @@ def test_classify_refuses_a_mismatched_scan(trained, tmp_path, capsys) -> None:
     not_a_model.write_text("not a model")
     argv = ["classify", str(not_a_model), str(data / "surface_02.ply"), "-o", str(tmp_path / "c")]
     assert main([*argv, "-q"]) == 2
-    assert "not a readable microtopo model" in capsys.readouterr().err
+    assert "not a microtopo model in the safe format" in capsys.readouterr().err
     assert not any((tmp_path / n).exists() for n in "abc")
 
 

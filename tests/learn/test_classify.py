@@ -90,16 +90,21 @@ def test_model_file_round_trip(model, scan, tmp_path) -> None:
     assert np.array_equal(back.probability(X), model.probability(X))
     with pytest.raises(MicrotopoIOError, match="overwrite"):
         model.save(path)
-    bad = tmp_path / "bad.joblib"
-    joblib.dump({"format": "something else"}, bad)
+    import skops.io as sio
+
+    bad = tmp_path / "bad.skops"
+    sio.dump({"format": "something else"}, bad)
     with pytest.raises(FileFormatError, match="not a microtopo model"):
         load_model(bad)
-    joblib.dump({"format": "microtopo-model", "format_version": 99}, bad)
+    sio.dump({"format": "microtopo-model", "format_version": 99}, bad)
     with pytest.raises(FileFormatError, match="version 99"):
         load_model(bad)
     (tmp_path / "text.joblib").write_text("hello")
-    with pytest.raises(FileFormatError, match="not a readable"):
+    with pytest.raises(FileFormatError, match="safe format"):
         load_model(tmp_path / "text.joblib")
+    joblib.dump({"format": "microtopo-model"}, bad)  # a pickle: only with trust
+    with pytest.raises(FileFormatError, match="--trust"):
+        load_model(bad)
     with pytest.raises(MicrotopoIOError, match="does not exist"):
         load_model(tmp_path / "none.joblib")
 
