@@ -171,6 +171,7 @@ def add_map(
             extratags=list(tags),
             compression=outputs.compression,
             band_names=names,
+            workers=1,  # the files are written in parallel (FileJobs): 10 % faster
         ),
     )
     if not outputs.png:
@@ -338,7 +339,12 @@ def add_colour_and_labels(
         jobs.add(
             "color.tif",
             lambda p: write_tiff(
-                p, rgb, description=desc, extratags=tags, compression=outputs.compression
+                p,
+                rgb,
+                description=desc,
+                extratags=tags,
+                compression=outputs.compression,
+                workers=1,
             ),
         )
         if outputs.png:
