@@ -7,7 +7,6 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.spatial import cKDTree
 
 from ..errors import InputError
 from ..types import Plane, PointCloud, as_cloud
@@ -123,6 +122,8 @@ def _mean_spacing(u: np.ndarray, v: np.ndarray, n_total: int) -> float | None:
 def _nn_distances(uv: np.ndarray, box: tuple[float, float, float, float] | None) -> np.ndarray:
     if len(uv) < 2:
         return np.empty(0)
+    from scipy.spatial import cKDTree  # 0.45 s to import: only where it is used
+
     tree = cKDTree(uv)
     dist, _ = tree.query(uv, k=min(len(uv), 4))
     pos = np.where(dist[:, 1:] > 0, dist[:, 1:], np.inf).min(axis=1)
