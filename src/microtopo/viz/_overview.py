@@ -24,10 +24,11 @@ __all__ = ["PANELS", "multiscale_figure", "overview_figure", "save_figure"]
 PANELS = ("appearance", "labels", *(n for n in STYLES if n not in ("labels", "probability")))
 
 
-#: Longest side, in pixels, of the maps a panel draws (about twice a panel's pixels at the
-#: default size and dpi): larger maps are decimated first, so drawing costs the same for a
-#: 12 M-pixel map as for a small one.
-FIGURE_MAX_SIDE = 1200
+#: Longest side, in pixels, of the maps a panel draws (over three times a panel's pixels
+#: at the default size and dpi, so matplotlib's antialiasing still averages away the
+#: empty pixels between points): larger maps are decimated first, so drawing a 12 M-pixel
+#: map costs about what a 4 M-pixel one does.
+FIGURE_MAX_SIDE = 2048
 
 
 def _draw(
