@@ -220,8 +220,7 @@ def extract_to_folder(
         return out
     maps = extract(maps_input, progress=progress.step, **options.as_kwargs())
     maps.timings["read"] = read_s
-    progress.step("writing outputs")
-    t = time.perf_counter()
+    progress.step("writing outputs")  # write_maps records its own time in the metadata
     crs = surface.meta.get("crs")
     out = write_maps(
         maps,
@@ -235,7 +234,6 @@ def extract_to_folder(
         outputs=outputs,
         quiet=quiet,
     )
-    maps.timings["write"] = time.perf_counter() - t
     progress.done()
     return out
 

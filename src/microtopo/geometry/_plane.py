@@ -258,15 +258,11 @@ def fit_plane(
 def _robust_is_level(xyz: NDArray[np.float64], up: NDArray[np.float64]) -> bool:
     """Whether a robust fit of a subsample of ``xyz`` faces ``up`` (the diagnosis of an
     edge-on least-squares plane: outliers, or a surface that really is seen edge-on)."""
-    sample = xyz[:: max(1, len(xyz) // _ROBUST_SAMPLE)]
     try:
-        centre, cov = centroid_covariance(sample)
-        centre, cov = _robust_start(sample, centre, cov)
-        _, cov, _, _ = _irls(sample, centre, cov)
-    except InputError:
+        fit_plane(xyz[:: max(1, len(xyz) // _ROBUST_SAMPLE)], method="robust", up=up)
+    except InputError:  # edge-on (or degenerate) for the robust fit too
         return False
-    normal = np.linalg.eigh(cov)[1][:, 0]
-    return abs(float(normal @ up)) >= MIN_UP_COSINE
+    return True
 
 
 def _robust_start(

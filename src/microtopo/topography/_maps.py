@@ -180,17 +180,10 @@ class TopographyMaps(RasterView):
         import html
         import io
 
-        from PIL import Image
+        from ..viz import write_map_png
 
-        from ..viz._render import STYLES, limits_for, preview, render_indexed
-
-        small = preview(self.valleys, 256)
-        cmap, stretch = STYLES["valleys"]
-        index, palette = render_indexed(small, cmap=cmap, limits=limits_for(small, stretch))
-        img = Image.fromarray(index, mode="P")
-        img.putpalette(palette.reshape(-1).tobytes(), rawmode="RGBA")
         buf = io.BytesIO()
-        img.save(buf, format="PNG")
+        write_map_png(buf, "valleys", self.valleys, max_side=256)
         data = base64.b64encode(buf.getvalue()).decode("ascii")
         return (
             f"<div><code>{html.escape(repr(self))}</code><br>"

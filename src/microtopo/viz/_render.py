@@ -20,7 +20,7 @@ probability    ``magma``    0 to 1 (an engraving probability of ``classify``)
 from __future__ import annotations
 
 import os
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -186,7 +186,7 @@ def hillshade(
 
 
 def write_png(
-    path: str | os.PathLike[str],
+    path: str | os.PathLike[str] | IO[bytes],
     image: NDArray[np.uint8],
     palette: NDArray[np.uint8] | None = None,
 ) -> None:
@@ -206,7 +206,7 @@ def write_png(
 
 
 def write_map_png(
-    path: str | os.PathLike[str],
+    path: str | os.PathLike[str] | IO[bytes],
     name: str,
     values: NDArray[Any],
     *,
