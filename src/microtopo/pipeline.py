@@ -221,7 +221,6 @@ def extract_to_folder(
     maps = extract(maps_input, progress=progress.step, **options.as_kwargs())
     maps.timings["read"] = read_s
     progress.step("writing outputs")  # write_maps records its own time in the metadata
-    crs = surface.meta.get("crs")
     out = write_maps(
         maps,
         outdir,
@@ -230,7 +229,6 @@ def extract_to_folder(
         figure=figure,
         extra_metadata=extra_metadata,
         points_format=points_format,
-        crs=crs if isinstance(crs, dict) else None,
         outputs=outputs,
         quiet=quiet,
     )

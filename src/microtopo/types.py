@@ -21,10 +21,27 @@ from .errors import InputError
 if TYPE_CHECKING:
     from .geometry import Support
 
-__all__ = ["GridSpec", "HeightMap", "Plane", "PointCloud", "Raster", "as_cloud"]
+__all__ = ["GridSpec", "HeightMap", "Plane", "PointCloud", "Raster", "as_cloud", "crs_of"]
 
 LABEL_NONE = -1
 """Value of a pixel of the label image that no labelled point fell into."""
+
+
+def crs_of(meta: Mapping[str, Any]) -> dict[str, Any] | None:
+    """The coordinate reference system a reader recorded in ``meta["crs"]`` (see
+    :func:`microtopo.io.las.las_crs`), or None: the one place maps learn their CRS.
+
+    Examples
+    --------
+    >>> crs_of({"crs": {"epsg": 32632}}), crs_of({})
+    ({'epsg': 32632}, None)
+    """
+    crs = meta.get("crs")
+    return dict(crs) if isinstance(crs, Mapping) else None
+
+
+#: How a support plane is obtained (``fit_plane(method=...)``, ``--plane-method``).
+PLANE_METHODS: tuple[str, ...] = ("lstsq", "robust", "horizontal")
 
 
 def _coerce_rgb(rgb: ArrayLike, n: int) -> NDArray[np.uint8]:

@@ -19,6 +19,8 @@ HELP = "topography and enhanced topography maps of a scan"
 
 def add_extract_options(parser: argparse.ArgumentParser) -> None:
     """Options shared by ``extract`` and ``demo``: resolution, smoothing, plane."""
+    from ..types import PLANE_METHODS
+
     parser.add_argument(
         "--resolution",
         type=resolution_value,
@@ -57,9 +59,11 @@ def add_extract_options(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--plane-method",
-        choices=("lstsq", "robust"),
+        choices=PLANE_METHODS,
         default="lstsq",
-        help="support-plane fit: least squares or robust to outliers (default: lstsq)",
+        help="support plane: least squares (default), robust to outliers, or horizontal "
+        "(terrain mode: the level plane of the coordinates, maps north-up with columns east; "
+        "lidar/DEM inputs with a CRS then get GeoTIFFs GIS tools read without rotation)",
     )
     parser.add_argument(
         "--gaussian",
@@ -109,6 +113,14 @@ def add_output_options(parser: argparse.ArgumentParser) -> None:
         help=f"longest side of the PNG renders in pixels, or 'full' (default: {PREVIEW_MAX_SIDE}; "
         "larger maps are shown by every k-th row and column, the TIFFs are full size)",
     )
+    group.add_argument(
+        "--fill",
+        type=positive_int,
+        metavar="R",
+        help="fill the scattered empty pixels of depth, height, topography and hillshade "
+        "within R pixels (normalised convolution; holes wider than about R stay empty; "
+        "default: no filling)",
+    )
 
 
 def names_list(text: str) -> tuple[str, ...]:
@@ -135,6 +147,7 @@ def output_options_from(args: argparse.Namespace) -> OutputOptions:
         npz=args.npz,
         compression=args.compression,
         preview_size=args.preview_size,
+        fill=args.fill,
     )
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from typing import Literal
 
@@ -9,14 +10,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
-from ..types import Plane, PointCloud, as_cloud
+from ..types import PLANE_METHODS, Plane, PointCloud, as_cloud
 from . import _kernels
 
 log = logging.getLogger("microtopo")
 
 __all__ = ["fit_plane", "resolve_up"]
 
-PlaneMethod = Literal["lstsq", "robust"]
+PlaneMethod = Literal["lstsq", "robust", "horizontal"]
 
 #: Smallest accepted |cos| between the plane normal and ``up`` (about 87 degrees).
 MIN_UP_COSINE = 0.05
@@ -161,6 +162,46 @@ def centroid_covariance(
     return mean, cov
 
 
+def check_plane_method(method: str) -> None:
+    """Refuse a plane method that is not one of :data:`PLANE_METHODS`."""
+    if method not in PLANE_METHODS:
+        raise InputError(f"plane method must be one of {', '.join(PLANE_METHODS)}, got {method!r}")
+
+
+def horizontal_plane(
+    centre: NDArray[np.float64], cov: NDArray[np.float64], up: NDArray[np.float64], n: int
+) -> Plane:
+    """The level plane through ``centre`` (normal +z, ``e1`` = +x east, ``e2`` = +y north),
+    for points of covariance ``cov`` seen from ``up``: the support of
+    ``method="horizontal"`` (in memory and streamed).
+
+    Its maps are north-up: columns run east, rows south, so a georeferenced input gets a
+    GeoTIFF with a plain pixel scale and tie point, as GIS tools expect of a DEM. The
+    relief is measured along z; a tilted scan keeps its slope in the depth map, which the
+    Gaussian's global shape removes from the topography.
+
+    Examples
+    --------
+    >>> p = horizontal_plane(np.zeros(3), np.diag([4.0, 1.0, 0.01]), np.array([0, 0, 1.0]), 10)
+    >>> p.e1.tolist(), p.normal.tolist(), p.method
+    ([1.0, 0.0, 0.0], [0.0, 0.0, 1.0], 'horizontal')
+    """
+    if float(up[2]) < MIN_UP_COSINE:
+        raise InputError(
+            "--plane-method horizontal (terrain mode) views the surface from above (+z), but "
+            f"its up side is {np.round(up, 4).tolist()}: pass --up 0,0,1 if the surface faces "
+            "up, or use --plane-method lstsq for a surface that faces sideways or down"
+        )
+    evals = np.linalg.eigvalsh(cov[:2, :2])
+    if not evals[1] > 0 or evals[0] <= 1e-10 * evals[1]:
+        raise InputError(
+            f"seen from above, the {n} points lie on a line (a vertical wall or profile?): "
+            "the horizontal plane cannot map them; use --plane-method lstsq"
+        )
+    x, y, z = np.eye(3)
+    return Plane(centre, x, y, z, method="horizontal", n_points=n)
+
+
 def _check_degenerate(evals: NDArray[np.floating], centre: NDArray[np.float64], n: int) -> None:
     span = float(np.sqrt(max(evals[2], 0.0)))
     far = float(np.abs(centre).max())
@@ -193,14 +234,17 @@ def fit_plane(
     ----------
     cloud : PointCloud or ndarray of shape (P, 3)
         The points.
-    method : {"lstsq", "robust"}
+    method : {"lstsq", "robust", "horizontal"}
         ``"lstsq"``: least squares, i.e. the principal axes of the centred covariance,
         computed in one pass about the mean of a sample of the points, the rms in a
         second pass from the residuals themselves, so clouds far from the origin
         (coordinates of 1e7 with 1e-6 detail) keep their precision on every machine. ``"robust"``: a
         least-median-of-squares start on a subsample, refined by iteratively reweighted
         least squares with Tukey's biweight on every point, so outliers and isolated
-        clutter do not pull the plane.
+        clutter do not pull the plane. ``"horizontal"``: the level plane of the coordinate
+        system through the centroid (normal +z, ``e1`` = +x, ``e2`` = +y), whatever the
+        tilt of the points: terrain mode, whose maps are north-up in the cloud's CRS (a
+        GeoTIFF with a plain pixel scale for GIS tools); see :func:`horizontal_plane`.
     up : 3-vector, optional
         The side the normal points to (out of the surface). Default: see
         :func:`resolve_up` (scanner position, else the mean of the point or face normals,
@@ -227,13 +271,16 @@ def fit_plane(
     n = len(cloud)
     if n < 3:
         raise InputError(f"a support plane needs at least 3 points, got {n}")
-    if method not in ("lstsq", "robust"):
-        raise InputError(f"method must be 'lstsq' or 'robust', got {method!r}")
+    check_plane_method(method)
     up_vec = resolve_up(cloud, up)
     xyz = cloud.xyz
     centre, cov = centroid_covariance(xyz)
     evals = np.linalg.eigvalsh(cov)
     _check_degenerate(evals, centre, n)
+    if method == "horizontal":
+        plane = horizontal_plane(centre, cov, up_vec, n)
+        _, _, rms, _ = _moments(xyz, centre, plane.normal, 0.0)
+        return dataclasses.replace(plane, rms=rms)
     if method == "robust":
         centre, cov = _robust_start(xyz, centre, cov)
         centre, cov, rms, n_used = _irls(xyz, centre, cov)

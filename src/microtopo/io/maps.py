@@ -7,6 +7,11 @@
   no data (count: int32), row 0 at the top; ``labels.tif`` (int16, -1 = no labelled
   point) when the cloud has labels, ``color.tif`` (RGB uint8, the mean colour) when it
   has colours;
+- ``height.tif`` (float32, the height above the support = -depth: the sign DEM tools
+  expect) and ``hillshade.tif`` (uint8, 1-255, 0 = no data: the multi-directional shaded
+  relief of the height, :func:`microtopo.viz.hillshade`), each with its PNG; with
+  ``fill`` (``--fill R``) the scattered empty pixels of depth, height, topography and
+  the hillshade are filled within R pixels (:func:`microtopo.topography.fill_gaps`);
 - ``*.png``: 8-bit palette renders of the same maps (colour maps in :mod:`microtopo.viz`)
   at preview size (at most ``preview_size`` pixels on the long side, every k-th row and
   column; full size for smaller maps or ``preview_size=None``), plus ``color.png``;
@@ -18,14 +23,15 @@
   topography, the property MeshLab shows); ``points.las`` / ``points.laz``
   instead with ``points_format="las"`` / ``"laz"`` (the fields as extra-bytes dimensions,
   the header scales and CRS of a LAS input kept);
-- with ``crs`` (the ``meta["crs"]`` of a georeferenced input): ``metadata.json`` gets a
+- for a georeferenced input (``maps.crs``, from LAS/LAZ): ``metadata.json`` gets a
   ``georeferencing`` entry (the plane-frame -> CRS 4x4 matrix) and, for a near-horizontal
-  support plane, every TIFF is a GeoTIFF (see :mod:`microtopo.io.geotiff`);
+  support plane, every TIFF is a GeoTIFF (see :mod:`microtopo.io.geotiff`; north-up
+  with ``plane_method="horizontal"``); where it cannot be (a tilted plane, a curved
+  support) the entry and one warning say why;
 - ``overview.png`` (with ``figure=True``): the paper's Fig. 2 panels;
 - on a curved support (cylinder, quadric, patch mosaic): ``area_scale.tif`` and
   ``length_scale.tif``, the per-pixel distortion of the map against the support
-  (:meth:`~microtopo.Raster.distortion`; also in ``maps.npz``); georeferencing is then
-  not written (the grid is not a plane of the CRS);
+  (:meth:`~microtopo.Raster.distortion`; also in ``maps.npz``);
 - ``extra_maps`` (e.g. ``patch_id`` of a patch mosaic): one more TIFF, PNG and NPZ entry
   each.
 
@@ -39,6 +45,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import threading
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -61,16 +68,20 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("microtopo")
 
-__all__ = ["OUTPUT_NAMES", "TIFF_MAPS", "OutputOptions", "write_maps"]
+__all__ = ["OUTPUT_NAMES", "TERRAIN_MAPS", "TIFF_MAPS", "OutputOptions", "write_maps"]
 
 #: Maps written as TIFF and PNG, in this order.
 TIFF_MAPS = ("depth", "smoothed", "topography", "valleys", "peaks", "count", "coverage")
+#: DEM-shaped maps made at writing time: the height above the support and its hillshade.
+TERRAIN_MAPS = ("height", "hillshade")
 #: What ``--outputs`` can name: the maps, and the scan's colour and labels where it has them.
-OUTPUT_NAMES = (*TIFF_MAPS, "color", "labels")
+OUTPUT_NAMES = (*TIFF_MAPS, *TERRAIN_MAPS, "color", "labels")
 #: Formats of the optional per-point output (``points.<format>``).
 POINTS_FORMATS = ("ply", "las", "laz")
 #: Smallest ``preview_size`` accepted (a PNG smaller than this shows nothing useful).
 MIN_PREVIEW_SIZE = 16
+#: Largest ``fill`` radius, pixels: gaps wider than this are holes, not speckle.
+MAX_FILL_RADIUS = 64
 
 
 @dataclass(frozen=True)
@@ -90,6 +101,10 @@ class OutputOptions:
         Longest side of the PNG renders in pixels; None = full size (``--preview-size``).
     png : bool
         Write the PNG renders at all.
+    fill : int or None
+        Fill the scattered empty pixels of the depth, height, topography and hillshade
+        within this many pixels (``--fill R``; :func:`microtopo.topography.fill_gaps`);
+        None (the default) leaves them empty.
 
     Examples
     --------
@@ -106,6 +121,7 @@ class OutputOptions:
     compression: str = DEFAULT_COMPRESSION
     preview_size: int | None = PREVIEW_MAX_SIDE
     png: bool = True
+    fill: int | None = None
 
     def __post_init__(self) -> None:
         unknown = [m for m in self.maps if m not in OUTPUT_NAMES]
@@ -121,6 +137,15 @@ class OutputOptions:
             raise InputError(
                 f"preview_size must be an integer >= {MIN_PREVIEW_SIZE} (pixels on the long "
                 f"side) or None for full size, got {self.preview_size!r}"
+            )
+        if self.fill is not None and not (
+            isinstance(self.fill, int)
+            and not isinstance(self.fill, bool)
+            and 1 <= self.fill <= MAX_FILL_RADIUS
+        ):
+            raise InputError(
+                f"fill must be a radius of 1 to {MAX_FILL_RADIUS} pixels (or None: no "
+                f"filling), got {self.fill!r}"
             )
 
     def wants(self, name: str) -> bool:
@@ -144,6 +169,10 @@ class OutputOptions:
             "npz": self.npz,
         }
 
+    def wants_depth(self) -> bool:
+        """Whether any file is made from the depth map (so ``fill`` has work to do)."""
+        return any(self.wants(n) for n in ("depth", "topography", *TERRAIN_MAPS))
+
 
 def add_map(
     jobs: FileJobs,
@@ -155,6 +184,7 @@ def add_map(
     tags: list[Any] | tuple[Any, ...] = (),
     shown: NDArray[Any] | None = None,
     bands: Mapping[str, Any] | None = None,
+    nodata: int | None = None,
 ) -> None:
     """Add ``name.tif`` (and ``name.png``, of ``shown`` if given) to ``jobs``: the one
     place a map becomes files. A (bands, rows, cols) stack gets one PNG per band,
@@ -172,6 +202,7 @@ def add_map(
             compression=outputs.compression,
             band_names=names,
             workers=1,  # the files are written in parallel (FileJobs): 10 % faster
+            nodata=nodata,
         ),
     )
     if not outputs.png:
@@ -200,7 +231,6 @@ def write_maps(
     figure: bool = False,
     extra_metadata: Mapping[str, Any] | None = None,
     points_format: str = "ply",
-    crs: Mapping[str, Any] | None = None,
     extra_maps: Mapping[str, NDArray[Any]] | None = None,
     outputs: OutputOptions | None = None,
     quiet: bool = True,
@@ -225,14 +255,17 @@ def write_maps(
     outputs = OutputOptions() if outputs is None else outputs
     check_points_format(points_format)
     curved = maps.raster.support is not None
-    geo, tags = tiff_tags(maps.plane, maps.grid, None if curved else crs)
+    geo, tags = georeference(maps)
     grid_desc = grid_description(maps)
     t0 = time.perf_counter()
     with atomic_output_dir(outdir, overwrite=overwrite) as tmp:
         jobs = FileJobs(tmp)
+        layers, fill = depth_layers(maps, outputs)
         for name in TIFF_MAPS:
             if outputs.wants(name):
-                add_map(jobs, name, maps.map(name), grid_desc, outputs, tags=tags)
+                values = layers[name] if name in layers else maps.map(name)
+                add_map(jobs, name, values, grid_desc, outputs, tags=tags)
+        add_terrain(jobs, layers["depth"], maps.resolution, grid_desc, outputs, tags)
         add_colour_and_labels(jobs, maps.raster, grid_desc, outputs, tags)
         more = dict(extra_maps or {})
         if curved:
@@ -269,6 +302,8 @@ def write_maps(
         if geo is not None:
             meta["georeferencing"] = geo
         meta["outputs"] = outputs.describe(maps.depth.shape)
+        if fill is not None:
+            meta["fill"] = fill
         meta["timings"]["write"] = time.perf_counter() - t0
         if extra_metadata:
             meta.update(extra_metadata)
@@ -318,6 +353,143 @@ def tiff_tags(
     return geo, tags or frame_tags(grid)
 
 
+def georeference(maps: Any) -> tuple[dict[str, Any] | None, list[Any]]:
+    """:func:`tiff_tags` of the maps (a single- or multi-scale result) in the CRS of their
+    input: on a curved support no GeoTIFF tags (its grid is not a plane of the CRS), the
+    ``georeferencing`` entry and one warning saying so."""
+    from .geotiff import frame_tags
+
+    crs = maps.crs
+    support = maps.raster.support
+    if crs is None or support is None:
+        return tiff_tags(maps.plane, maps.grid, crs)
+    reason = (
+        f"the maps lie on a curved support ({support.kind}), whose unrolled grid is not a "
+        "plane of the CRS: no GeoTIFF tags (use --support plane, or --plane-method "
+        "horizontal, for GeoTIFFs)"
+    )
+    log.warning("not georeferenced: %s", reason)
+    geo = {
+        "crs": {k: crs.get(k) for k in ("epsg", "name", "wkt", "units")},
+        "geotiff": False,
+        "reason": reason,
+    }
+    return geo, frame_tags(maps.grid)
+
+
+def depth_layers(
+    maps: Any, outputs: OutputOptions
+) -> tuple[dict[str, NDArray[Any]], dict[str, Any] | None]:
+    """The depth map the outputs are made of (``fill`` applied, with the topography of the
+    filled pixels) and the ``fill`` entry of ``metadata.json`` (None without filling)."""
+    if outputs.fill is None or not outputs.wants_depth():
+        return {"depth": maps.depth}, None
+    from ..topography import fill_depth
+
+    depth, topography, n = fill_depth(maps.depth, maps.smoothed, maps.topography, outputs.fill)
+    log.info("filled %d empty pixels (within %d px)", n, outputs.fill)
+    info = fill_metadata(outputs.fill, float(maps.resolution), n)
+    return {"depth": depth, "topography": topography}, info
+
+
+#: Rows of context each side a terrain map needs of the depth (Horn's 3 x 3 gradient).
+TERRAIN_HALO = 1
+
+
+def terrain_layer(name: str, depth: NDArray[Any], resolution: float) -> NDArray[Any]:
+    """``height`` (-depth, float32) or ``hillshade`` (the multi-directional shaded relief of
+    the height, stored as gdaldem stores it: uint8 1-255, 0 = no data) of a depth map or
+    of a band of its rows (:data:`TERRAIN_HALO` rows of context each side): the one place
+    both are made, in memory and out of core."""
+    if name == "height":
+        return np.negative(depth, dtype=np.float32)
+    from ..viz import hillshade
+
+    shade = hillshade(np.negative(depth, dtype=np.float32), resolution)
+    out = (1 + np.rint(254 * np.nan_to_num(shade, nan=0.0))).astype(np.uint8)
+    out[np.isnan(shade)] = 0
+    return out
+
+
+#: ``hillshade.tif``'s description of its values.
+HILLSHADE_DEFINITION = (
+    "multi-directional shaded relief of the height (azimuths 225, 270, 315, 360 degrees, "
+    "altitude 45, Horn's gradient): 1 + 254 x shade, 0 = no data"
+)
+
+
+def fill_metadata(radius: int, resolution: float, n_filled: int) -> dict[str, Any]:
+    """The ``fill`` entry of ``metadata.json``."""
+    return {
+        "radius_px": radius,
+        "radius": radius * resolution,
+        "pixels_filled": n_filled,
+        "maps": ["depth", "height", "topography", "hillshade"],
+        "definition": "empty pixels take the Gaussian-weighted mean (sigma = radius / 2, "
+        "truncated at the radius) of the pixels with data around them, where those hold "
+        "more of the weight than a pixel on the straight edge of a large hole (which stays "
+        "empty); count and coverage are those of the points",
+    }
+
+
+def add_terrain(
+    jobs: FileJobs,
+    depth: NDArray[Any],
+    resolution: float,
+    grid_desc: Mapping[str, Any],
+    outputs: OutputOptions,
+    tags: list[Any],
+) -> None:
+    """``height.tif`` and ``hillshade.tif`` (:func:`terrain_layer`) with their PNGs, where
+    ``outputs`` asks."""
+    if outputs.wants("height"):
+        add_map(
+            jobs,
+            "height",
+            terrain_layer("height", depth, resolution),
+            grid_desc,
+            outputs,
+            tags=tags,
+        )
+    if not outputs.wants("hillshade"):
+        return
+    shade = _Once(lambda: terrain_layer("hillshade", depth, resolution))
+    desc = {"map": "hillshade", "hillshade": HILLSHADE_DEFINITION, **grid_desc}
+    jobs.add(
+        "hillshade.tif",
+        lambda p: write_tiff(
+            p,
+            shade(),
+            description=desc,
+            extratags=tags,
+            compression=outputs.compression,
+            workers=1,
+            nodata=0,
+        ),
+    )
+    if outputs.png:
+        from ..viz import write_hillshade_png
+
+        size = outputs.preview_size
+        jobs.add("hillshade.png", lambda p: write_hillshade_png(p, shade(), max_side=size))
+
+
+class _Once:
+    """A value computed once, by whichever writing thread asks first."""
+
+    def __init__(self, make: Callable[[], NDArray[Any]]) -> None:
+        self._make: Callable[[], NDArray[Any]] | None = make
+        self._value: NDArray[Any] | None = None
+        self._lock = threading.Lock()
+
+    def __call__(self) -> NDArray[Any]:
+        with self._lock:
+            if self._make is not None:
+                self._value, self._make = self._make(), None
+        assert self._value is not None
+        return self._value
+
+
 def raster_layers(raster: Any) -> dict[str, NDArray[Any]]:
     """``rgb`` and ``labels`` of ``raster`` where it has them (for ``maps.npz``)."""
     layers = {"rgb": raster.rgb, "labels": raster.labels}
@@ -359,4 +531,4 @@ def add_colour_and_labels(
     if raster.labels is not None and outputs.wants("labels"):
         labels = raster.labels
         shown = np.where(labels >= 0, labels.astype(np.float32), np.nan)
-        add_map(jobs, "labels", labels, grid_desc, outputs, tags=tags, shown=shown)
+        add_map(jobs, "labels", labels, grid_desc, outputs, tags=tags, shown=shown, nodata=-1)

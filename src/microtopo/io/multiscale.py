@@ -6,6 +6,8 @@
 - ``smoothed.tif topography.tif valleys.tif peaks.tif coverage.tif``: float32, one band per
   scale (band k, 1-based as GDAL counts, is ``sigma[k-1]`` of ``metadata.json``), NaN = no
   data, row 0 at the top; ``depth.tif``, ``count.tif`` (and ``labels.tif``) single-band;
+- ``height.tif`` and ``hillshade.tif`` (single-band, as for one scale; ``fill`` fills the
+  depth, height, hillshade and every band of the topography alike);
 - ``{map}_s{k}.png`` (k from 0): 8-bit renders of every band, ``depth.png``, ``count.png``
   (and ``color.png``, ``labels.png``); ``overview.png`` with ``figure=True`` (``--figure``);
 - ``maps.npz`` (with ``--npz``): the stacks of shape (scales, rows, cols) by name,
@@ -82,27 +84,33 @@ def write_multiscale(
         OutputOptions,
         add_colour_and_labels,
         add_map,
+        add_terrain,
         check_points_format,
+        depth_layers,
+        georeference,
         grid_description,
         raster_layers,
-        tiff_tags,
         with_quality,
     )
 
     outputs = OutputOptions() if outputs is None else outputs
     check_points_format(points_format)
     grid_desc = grid_description(maps)
-    _, tags = tiff_tags(maps.plane, maps.grid, None)
+    geo, tags = georeference(maps)
     t0 = time.perf_counter()
     with atomic_output_dir(outdir, overwrite=overwrite) as tmp:
         jobs = FileJobs(tmp)
+        layers, fill = depth_layers(maps, outputs)
         for name in ("depth", "count"):
             if outputs.wants(name):
-                add_map(jobs, name, maps.map(name), grid_desc, outputs, tags=tags)
+                values = layers["depth"] if name == "depth" else maps.count
+                add_map(jobs, name, values, grid_desc, outputs, tags=tags)
+        add_terrain(jobs, layers["depth"], maps.resolution, grid_desc, outputs, tags)
         for name in MULTIBAND_MAPS:
             if outputs.wants(name):
                 bands = {"bands_sigma": list(maps.sigmas)}
-                add_map(jobs, name, maps.map(name), grid_desc, outputs, tags=tags, bands=bands)
+                values = layers.get(name, maps.map(name))
+                add_map(jobs, name, values, grid_desc, outputs, tags=tags, bands=bands)
         raster = maps.raster
         add_colour_and_labels(jobs, raster, grid_desc, outputs, tags)
         more: dict[str, NDArray[Any]] = {}
@@ -134,6 +142,10 @@ def write_multiscale(
         meta = maps.metadata()
         meta["mesh_mode"] = raster.mesh_mode
         meta["outputs"] = outputs.describe(maps.depth.shape)
+        if geo is not None:
+            meta["georeferencing"] = geo
+        if fill is not None:
+            meta["fill"] = fill
         meta.setdefault("timings", {})["write"] = time.perf_counter() - t0
         if extra_metadata:
             meta.update(extra_metadata)

@@ -77,6 +77,7 @@ def write_tiff(
     compression: str = DEFAULT_COMPRESSION,
     workers: int | None = None,
     band_names: Sequence[str] | None = None,
+    nodata: int | None = None,
 ) -> None:
     """Write a map as a tiled, compressed TIFF.
 
@@ -88,7 +89,8 @@ def write_tiff(
     alone says where its pixels are. ``extratags`` are written as given (tifffile's
     ``(code, dtype, count, value, writeonce)``), e.g. the GeoTIFF tags of
     :func:`microtopo.io.geotiff.georeferencing`; float maps then also get
-    ``GDAL_NODATA = nan``. ``workers``: threads encoding the tiles (default: all cores).
+    ``GDAL_NODATA = nan``, integer maps ``GDAL_NODATA = nodata`` when it is given (the
+    hillshade's 0, the labels' -1). ``workers``: threads encoding the tiles (default: all cores).
     ``band_names`` (one per band of a stack) become GDAL's band descriptions (the
     ``GDAL_METADATA`` tag), which QGIS and rasterio show.
 
@@ -134,8 +136,9 @@ def write_tiff(
         else:
             kwargs["shape"] = (source.rows, source.cols)
         kwargs["dtype"] = dtype
-    if np.issubdtype(dtype, np.floating) and tags:
-        tags.append((42113, "s", 0, "nan", True))  # GDAL_NODATA
+    if tags and (np.issubdtype(dtype, np.floating) or nodata is not None):
+        value = "nan" if np.issubdtype(dtype, np.floating) else str(int(nodata or 0))
+        tags.append((42113, "s", 0, value, True))  # GDAL_NODATA
     if band_names:
         tags.append((42112, "s", 0, _gdal_metadata(band_names), True))
     tifffile.imwrite(

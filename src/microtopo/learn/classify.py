@@ -883,7 +883,7 @@ class Classification:
         depth = np.asarray(self.maps.depth, dtype=np.float64)
         smooth = np.asarray(self.maps.smoothed, dtype=np.float64)
         relief = np.where(np.isfinite(depth), depth, smooth)  # scattered empty pixels filled
-        shade = hillshade(relief, self.maps.resolution)
+        shade = hillshade(-relief, self.maps.resolution, azimuths=(315.0,), altitude=35.0)
         shown = np.isfinite(shade)
         grey = np.where(shown, 0.15 + 0.8 * np.nan_to_num(shade, nan=0.0), 0.0)
         rgb = np.repeat(grey[..., None], 3, axis=2)

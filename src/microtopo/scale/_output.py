@@ -11,6 +11,10 @@ The output contract of ``microtopo extract`` holds, with these differences (reco
   pixels and its maps, held whole, fit in the available memory; otherwise it is left out
   and ``scale.npz`` says why;
 - ``points.ply`` (``--points``) is not produced;
+- ``height.tif`` and ``hillshade.tif`` are computed a band of rows at a time from the
+  depth grid (:class:`~microtopo.scale._store.DerivedGrid`); with ``--fill R`` the filled
+  depth and topography are made once into scratch grids, a band at a time with R rows
+  of context (equal to the in-memory fill);
 - with ``zarr=True`` (``--zarr``): ``maps.zarr``, a Zarr group with every grid (depth,
   count, the maps, rgb and labels when present) chunked by tile.
 """
@@ -28,7 +32,7 @@ from numpy.typing import NDArray
 
 from .._version import __version__
 from ..types import GridSpec, Plane
-from ._store import RawGrid
+from ._store import DerivedGrid, RawGrid
 
 if TYPE_CHECKING:
     from ..io.maps import OutputOptions
@@ -76,13 +80,13 @@ def write_outputs(
 ) -> dict[str, Any]:
     """Write TIFFs, PNGs, (maps.npz, maps.zarr) and metadata.json into ``tmp``; returns the
     metadata."""
-    from ..io.maps import TIFF_MAPS, OutputOptions, tiff_tags
+    from ..io.maps import HILLSHADE_DEFINITION, TERRAIN_MAPS, TIFF_MAPS, OutputOptions, tiff_tags
     from ..io.numpy_formats import write_arrays
     from ..io.tiff import write_tiff
     from ..raster import available_memory
     from ..raster._rasterize import _human
     from ..topography import MAP_NAMES
-    from ..viz import write_map_png, write_png
+    from ..viz import write_hillshade_png, write_map_png, write_png
     from ..viz._render import preview_step
 
     outputs = OutputOptions() if outputs is None else outputs
@@ -90,24 +94,34 @@ def write_outputs(
     grid_desc = {"grid": grid.to_dict(), "plane": plane.to_dict(), "units": metadata["units"]}
     step = preview_step((grid.rows, grid.cols), outputs.preview_size)
     files: list[str] = []
-    names = [n for n in (*TIFF_MAPS, "labels") if n in raws and outputs.wants(n)]
+    sources: dict[str, Any] = dict(raws)
+    if outputs.fill is not None and outputs.wants_depth():
+        metadata["fill"] = _fill_grids(sources, outputs.fill, float(grid.resolution))
+    sources.update(_terrain_grids(sources["depth"], float(grid.resolution), outputs))
+    names = [n for n in (*TIFF_MAPS, *TERRAIN_MAPS, "labels") if n in sources and outputs.wants(n)]
     for name in names:
         log.info("writing %s.tif (tiled)%s", name, f" and {name}.png" if outputs.png else "")
-        desc = {"map": name, **grid_desc}
+        desc: dict[str, Any] = {"map": name, **grid_desc}
+        if name == "hillshade":
+            desc["hillshade"] = HILLSHADE_DEFINITION
         write_tiff(
             tmp / f"{name}.tif",
-            raws[name],
+            sources[name],
             description=desc,
             extratags=tags,
             compression=outputs.compression,
+            nodata={"hillshade": 0, "labels": -1}.get(name),
         )
         files.append(f"{name}.tif")
         if not outputs.png:
             continue
-        values = raws[name].read_strided(step)
-        if name == "labels":
-            values = np.where(values >= 0, values.astype(np.float32), np.nan)
-        write_map_png(tmp / f"{name}.png", name, values, max_side=None)
+        values = sources[name].read_strided(step)
+        if name == "hillshade":
+            write_hillshade_png(tmp / "hillshade.png", values, max_side=None)
+        else:
+            if name == "labels":
+                values = np.where(values >= 0, values.astype(np.float32), np.nan)
+            write_map_png(tmp / f"{name}.png", name, values, max_side=None)
         files.append(f"{name}.png")
         del values
     if "rgb" in raws and outputs.wants("color"):
@@ -170,3 +184,46 @@ def write_outputs(
     metadata["files"] = sorted([*files, "metadata.json"])
     (tmp / "metadata.json").write_text(json.dumps(metadata, indent=2) + "\n")
     return metadata
+
+
+def _terrain_grids(depth: Any, resolution: float, outputs: OutputOptions) -> dict[str, Any]:
+    """``height`` and ``hillshade`` as :class:`DerivedGrid` of the depth grid, where asked
+    (:func:`~microtopo.io.maps.terrain_layer`)."""
+    from functools import partial
+
+    from ..io.maps import TERRAIN_HALO, terrain_layer
+
+    dtypes = {"height": np.float32, "hillshade": np.uint8}
+    return {
+        name: DerivedGrid(
+            partial(terrain_layer, name, resolution=resolution), [depth], dtype, TERRAIN_HALO
+        )
+        for name, dtype in dtypes.items()
+        if outputs.wants(name)
+    }
+
+
+def _fill_grids(sources: dict[str, Any], radius: int, resolution: float) -> dict[str, Any]:
+    """Fill the depth and topography grids of ``sources`` (replaced by scratch grids next to
+    them), a band of rows at a time with ``radius`` rows of context: the same values as
+    :func:`~microtopo.topography.fill_depth` of the whole maps. Returns the ``fill`` entry
+    of ``metadata.json``."""
+    from ..io.maps import fill_metadata
+    from ..topography import fill_depth
+
+    depth, smoothed, topo = sources["depth"], sources["smoothed"], sources["topography"]
+    scratch = Path(depth.path).parent
+    filled_depth = RawGrid(scratch / "depth_filled.raw", depth.rows, depth.cols, depth.dtype)
+    filled_topo = RawGrid(scratch / "topography_filled.f32", depth.rows, depth.cols, np.float32)
+    band = max(256, 4 * radius)
+    n = 0
+    for r0 in range(0, depth.rows, band):
+        r1 = min(depth.rows, r0 + band)
+        a, b = max(0, r0 - radius), min(depth.rows, r1 + radius)
+        d, t, _ = fill_depth(depth.read(a, b), smoothed.read(a, b), topo.read(a, b), radius)
+        core = slice(r0 - a, r1 - a)
+        n += int(np.isnan(depth.read(r0, r1)).sum() - np.isnan(d[core]).sum())
+        filled_depth.write(r0, d[core])
+        filled_topo.write(r0, t[core])
+    sources["depth"], sources["topography"] = filled_depth, filled_topo
+    return fill_metadata(radius, resolution, n)

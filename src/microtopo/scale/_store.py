@@ -14,7 +14,7 @@ path sees them, so every aggregate, the median included, is computed per band ex
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, cast
 
@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from ..types import LABEL_NONE, GridSpec
 
-__all__ = ["Bands", "BucketWriter", "RawGrid", "aggregate_band", "record_dtype"]
+__all__ = ["Bands", "BucketWriter", "DerivedGrid", "RawGrid", "aggregate_band", "record_dtype"]
 
 #: Name stem of the scratch folders (see :func:`scratch_folder`).
 SCRATCH_STEM = ".microtopo-scratch-"
@@ -88,6 +88,50 @@ class RawGrid:
 
     def remove(self) -> None:
         self.path.unlink(missing_ok=True)
+
+
+class DerivedGrid:
+    """A map made a band of rows at a time from grids of the same shape: ``make(*bands)`` of
+    their rows ``r0 - halo : r1 + halo`` (clipped at the edges), cropped to ``r0:r1``.
+    Read like a :class:`RawGrid` (``read``, ``read_strided``, ``tiles``); nothing is held
+    beyond one band, and a band's values equal those of ``make`` on the whole grids when
+    ``make`` looks at most ``halo`` rows away."""
+
+    #: Rows computed at a time by :meth:`read_strided`.
+    BAND = 512
+
+    def __init__(
+        self,
+        make: Callable[..., NDArray[Any]],
+        sources: Sequence[Any],
+        dtype: Any,
+        halo: int = 0,
+    ) -> None:
+        self.make, self.sources, self.halo = make, list(sources), int(halo)
+        self.rows, self.cols, self.channels = sources[0].rows, sources[0].cols, 1
+        self.dtype = np.dtype(dtype)
+
+    def read(self, r0: int, r1: int) -> NDArray[Any]:
+        """Rows ``r0:r1`` (full width)."""
+        r0, r1 = max(0, r0), min(self.rows, r1)
+        a, b = max(0, r0 - self.halo), min(self.rows, r1 + self.halo)
+        out = self.make(*(src.read(a, b) for src in self.sources))
+        return np.asarray(out[r0 - a : r1 - a], dtype=self.dtype)
+
+    def read_strided(self, step: int) -> NDArray[Any]:
+        """Every ``step``-th row and column (a preview), computed a band at a time."""
+        parts = []
+        band = max(step, self.BAND // step * step)  # a multiple of step: rows stay in phase
+        for r0 in range(0, self.rows, band):
+            parts.append(self.read(r0, r0 + band)[::step, ::step])
+        return np.concatenate(parts) if parts else np.empty((0, 0), self.dtype)
+
+    def tiles(self, size: int) -> Iterator[NDArray[Any]]:
+        """Tiles of ``size`` x ``size`` in TIFF order (row-major), a band of rows at a time."""
+        for r0 in range(0, self.rows, size):
+            band = self.read(r0, r0 + size)
+            for c0 in range(0, self.cols, size):
+                yield band[:, c0 : c0 + size]
 
 
 class Bands:

@@ -40,7 +40,7 @@ from ..errors import InputError, MicrotopoError
 from ..io._atomic import io_error
 from ..io.maps import OutputOptions
 from ..raster._rasterize import grid_for, point_pixels
-from ..types import GridSpec, Plane, PointCloud
+from ..types import GridSpec, Plane, PointCloud, crs_of
 from . import _tiles
 from ._output import NPZ_MAX_PIXELS, write_outputs
 from ._store import (
@@ -113,11 +113,12 @@ class ScaleOptions:
                 "reproduce it; out-of-core extraction uses the exact Gaussian truncated at 4 "
                 "sigma (--gaussian exact, equal to the in-memory --gaussian exact)"
             )
-        if self.plane_method != "lstsq":
+        if self.plane_method not in ("lstsq", "horizontal"):
             raise InputError(
                 f"plane_method={self.plane_method!r} needs many passes over every point; the "
-                "out-of-core extraction fits the least-squares plane from combinable moments. "
-                "Fit a robust plane on a subsample and pass it as plane=..., or use lstsq"
+                "out-of-core extraction fits the least-squares (or horizontal) plane from "
+                "combinable moments. Fit a robust plane on a subsample and pass it as "
+                "plane=..., or use lstsq"
             )
         if self.aggregate not in AGGREGATES:
             raise InputError(
@@ -584,7 +585,11 @@ def run_job(
     if survey.n_points < 3:
         raise InputError(f"extracting topography needs at least 3 points, got {survey.n_points}")
     up_vec = up if up is not None else options.up
-    plane = options.plane if options.plane is not None else plane_of(survey, up=up_vec)
+    plane = (
+        options.plane
+        if options.plane is not None
+        else plane_of(survey, up=up_vec, method=options.plane_method)
+    )
     job.timings["pass1_survey"] = time.perf_counter() - t0
     resolution, res_source, sigma_px = resolve_scale(options, survey, plane)
     t = time.perf_counter()
@@ -633,7 +638,7 @@ def run_job(
         meta["scale"].update(backend_info(backend))
         if extra_metadata:
             meta.update(extra_metadata)
-        crs = survey.meta.get("crs")
+        crs = crs_of(survey.meta)
         with atomic_output_dir(out, overwrite=overwrite) as tmp:
             job.timings["total_before_writing"] = time.perf_counter() - t0
             meta["timings"] = dict(job.timings)
@@ -644,7 +649,7 @@ def run_job(
                 grid=grid,
                 tile_size=int(options.tile_size),
                 metadata=meta,
-                crs=crs if isinstance(crs, dict) else None,
+                crs=crs,
                 npz_max_pixels=int(options.npz_max_pixels),
                 zarr=bool(options.zarr),
                 outputs=options.outputs,

@@ -259,15 +259,19 @@ def _up_of(survey: Survey, up: ArrayLike | None) -> NDArray[np.float64]:
     return np.asarray(vec, dtype=np.float64) / norm
 
 
-def plane_of(survey: Survey, *, up: ArrayLike | None = None) -> Plane:
-    """The least-squares support plane of the surveyed points (as ``fit_plane``)."""
-    from ..geometry._plane import _check_degenerate, _frame
+def plane_of(survey: Survey, *, up: ArrayLike | None = None, method: str = "lstsq") -> Plane:
+    """The least-squares (or ``method="horizontal"``) support plane of the surveyed points
+    (as ``fit_plane``)."""
+    from ..geometry._plane import _check_degenerate, _frame, horizontal_plane
 
     m = survey.moments
     if m.n < 3:
         raise InputError(f"a support plane needs at least 3 points, got {m.n}")
     up_vec = _up_of(survey, up)
     _check_degenerate(np.linalg.eigvalsh(m.cov), m.mean, m.n)
+    if method == "horizontal":
+        plane = horizontal_plane(m.mean, m.cov, up_vec, m.n)
+        return replace(plane, rms=float(np.sqrt(max(m.cov[2, 2], 0.0))))
     evals, e1, e2, normal = _frame(m.mean, m.cov, up_vec)
     rms = float(np.sqrt(max(evals[0], 0.0)))
     return Plane(m.mean, e1, e2, normal, rms=rms, method="lstsq", n_points=m.n)

@@ -1,5 +1,6 @@
 """Topography: mask-aware Gaussian smoothing, topography and enhanced topography maps."""
 
+from ._fill import fill_depth, fill_gaps
 from ._gaussian import gaussian, masked_gaussian
 from ._maps import DEFAULT_WINDOW_PX, MAP_NAMES, TopographyMaps, extract
 from ._multiscale import DEFAULT_WINDOWS_PX, SCALE_MAPS, MultiScaleMaps, multiscale
@@ -15,6 +16,8 @@ __all__ = [
     "TopographyMaps",
     "extract",
     "extract_patches",
+    "fill_depth",
+    "fill_gaps",
     "gaussian",
     "masked_gaussian",
     "multiscale",

@@ -18,7 +18,7 @@ from .._jit import in_bands
 from .._version import __version__
 from ..errors import InputError
 from ..geometry._support import Support, is_curved
-from ..types import GridSpec, HeightMap, Plane, PointCloud, Raster, as_cloud
+from ..types import GridSpec, HeightMap, Plane, PointCloud, Raster, as_cloud, crs_of
 from . import _kernels
 from ._gaussian import RECURSIVE_MIN_SIGMA, GaussianMethod, filter_into
 
@@ -156,6 +156,8 @@ class TopographyMaps(RasterView):
     units: str | None = None
     source: str | None = None
     timings: dict[str, float] = field(default_factory=dict)
+    #: The input's coordinate reference system (:func:`~microtopo.types.crs_of`), or None.
+    crs: dict[str, Any] | None = None
     #: For a height map: its pixel size, reader details and levelling plane (else None).
     height_map: dict[str, Any] | None = None
 
@@ -197,7 +199,10 @@ class TopographyMaps(RasterView):
         (the plane's u, v, in the cloud's unit; y decreasing down the rows, as the TIFFs),
         one variable per map (and ``count``, ``labels``), ``attrs`` the metadata of
         ``metadata.json`` (nested entries as JSON text, so the dataset writes to netCDF).
-        rioxarray reads the transform from the coordinates.
+        rioxarray reads the transform from the coordinates. A georeferenced extraction
+        whose grid is north-up in its CRS (``plane_method="horizontal"``) has CRS
+        easting/northing coordinates instead and a CF ``spatial_ref`` variable (WKT and
+        GeoTransform) that rioxarray reads as its CRS.
 
         Examples
         --------
@@ -220,8 +225,13 @@ class TopographyMaps(RasterView):
             ) from None
         grid = self.grid
         rows, cols = self.depth.shape
-        x = grid.u0 + (np.arange(cols) + 0.5) * grid.resolution
-        y = grid.v0 - (np.arange(rows) + 0.5) * grid.resolution
+        # pixel corners -> (x, y): the plane frame, or the CRS for a north-up grid
+        a, c, e, f = grid.resolution, grid.u0, -grid.resolution, grid.v0
+        spatial_ref = self._spatial_ref()
+        if spatial_ref is not None:
+            (a, _, c), (_, e, f) = spatial_ref.pop("pixel_to_crs")
+        x = c + (np.arange(cols) + 0.5) * a
+        y = f + (np.arange(rows) + 0.5) * e
         layers: dict[str, Any] = {name: (("y", "x"), self.map(name)) for name in MAP_NAMES}
         layers["count"] = (("y", "x"), self.count)
         if self.raster.labels is not None:
@@ -232,7 +242,36 @@ class TopographyMaps(RasterView):
             for k, v in meta.items()
             if v is not None
         }
-        return xr.Dataset(layers, coords={"y": y, "x": x}, attrs=attrs)
+        coords: dict[str, Any] = {"y": y, "x": x}
+        if spatial_ref is not None:
+            coords["spatial_ref"] = ((), 0, spatial_ref)
+        ds = xr.Dataset(layers, coords=coords, attrs=attrs)
+        if spatial_ref is not None:
+            for var in ds.data_vars.values():
+                var.attrs["grid_mapping"] = "spatial_ref"
+        return ds
+
+    def _spatial_ref(self) -> dict[str, Any] | None:
+        """CF ``spatial_ref`` attributes (and the ``pixel_to_crs`` affine) of a grid that is
+        north-up in the input's CRS with a WKT to name it; None otherwise."""
+        if self.crs is None or self.raster.support is not None:
+            return None
+        from ..io.geotiff import georeferencing
+
+        geo, _ = georeferencing(self.plane, self.grid, self.crs)
+        wkt = self.crs.get("wkt") or (f"EPSG:{self.crs['epsg']}" if self.crs.get("epsg") else None)
+        affine = geo.get("pixel_to_crs")
+        if not geo["geotiff"] or wkt is None or affine is None:
+            return None
+        (a, b, c), (d, e, f) = affine
+        if b != 0 or d != 0:  # rotated in the CRS: no 1D coordinates
+            return None
+        return {
+            "crs_wkt": wkt,
+            "spatial_ref": wkt,
+            "GeoTransform": f"{c!r} {a!r} {b!r} {f!r} {d!r} {e!r}",
+            "pixel_to_crs": affine,
+        }
 
     @property
     def window_px(self) -> float:
@@ -549,8 +588,10 @@ def extract(
         The side of the surface the scanner saw (default +z or the scanner position).
     plane : Plane, optional
         Use this support plane instead of fitting one.
-    plane_method : {"lstsq", "robust"}
-        How the plane is fitted (see :func:`~microtopo.fit_plane`).
+    plane_method : {"lstsq", "robust", "horizontal"}
+        How the plane is fitted (see :func:`~microtopo.fit_plane`); ``"horizontal"`` is
+        terrain mode: the level plane of the coordinates, maps north-up (a GeoTIFF with a
+        plain pixel scale for a georeferenced input).
     gaussian_method : {"auto", "recursive", "exact"}
         See :func:`~microtopo.topography.gaussian`.
     log_floor : float, optional
@@ -763,6 +804,7 @@ def extract(
         units=units,
         source=meta.get("source"),
         timings=timings,
+        crs=crs_of(meta),
         height_map=None if height_map is None else _height_map_metadata(height_map, level),
     )
 

@@ -104,6 +104,8 @@ class MultiScaleMaps(RasterView):
     units: str | None = None
     source: str | None = None
     timings: dict[str, float] = field(default_factory=dict)
+    #: The input's coordinate reference system (as :attr:`TopographyMaps.crs`).
+    crs: dict[str, Any] | None = None
 
     @property
     def n_scales(self) -> int:
@@ -153,6 +155,7 @@ class MultiScaleMaps(RasterView):
             units=self.units,
             source=self.source,
             timings=self.timings,
+            crs=self.crs,
         )
 
     def map(self, name: str) -> NDArray[Any]:
@@ -333,10 +336,12 @@ min_coverage, progress, mesh_mode
     if isinstance(source, TopographyMaps):
         first, raster = source, source.raster
         resolution_source, units, src = source.resolution_source, source.units, source.source
+        crs = source.crs
         sig = _scales_px(sigmas, windows, raster.grid.resolution)
     elif isinstance(source, Raster):
         raster = source
         resolution_source, units, src = "given", None, None
+        crs = None
         sig = _scales_px(sigmas, windows, raster.grid.resolution)
     else:
         cloud = as_cloud(source)
@@ -364,6 +369,7 @@ min_coverage, progress, mesh_mode
         timings.update({k: v for k, v in first.timings.items() if k != "total"})
         raster = first.raster
         resolution_source, units, src = first.resolution_source, first.units, first.source
+        crs = first.crs
         sig = _scales_px(sigmas, windows, raster.grid.resolution)
     res = raster.grid.resolution
     rows, cols = raster.grid.shape
@@ -445,6 +451,7 @@ min_coverage, progress, mesh_mode
         units=units,
         source=src,
         timings=timings,
+        crs=crs,
         **stacks,
     )
 

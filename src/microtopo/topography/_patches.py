@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
-from ..types import LABEL_NONE, GridSpec, PointCloud, Raster, as_cloud
+from ..types import LABEL_NONE, GridSpec, PointCloud, Raster, as_cloud, crs_of
 from ._maps import DERIVED_MAPS, MAP_DTYPE, MIN_COVERAGE, SPACING_SOURCES, TopographyMaps, extract
 
 if TYPE_CHECKING:
@@ -324,6 +324,7 @@ min_coverage, progress, mesh_mode
         units=cloud.units,
         source=cloud.meta.get("source"),
         timings=timings,
+        crs=crs_of(cloud.meta),
         **mosaic,
     )
     views = tuple(_view(whole, m, off) for m, off in zip(maps, offsets, strict=True))

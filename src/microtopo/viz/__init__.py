@@ -2,6 +2,7 @@
 
 from ._overview import PANELS, multiscale_figure, overview_figure, save_figure
 from ._render import (
+    MULTIDIRECTIONAL,
     PREVIEW_MAX_SIDE,
     STYLES,
     hillshade,
@@ -9,11 +10,13 @@ from ._render import (
     render,
     render_indexed,
     render_map,
+    write_hillshade_png,
     write_map_png,
     write_png,
 )
 
 __all__ = [
+    "MULTIDIRECTIONAL",
     "PANELS",
     "PREVIEW_MAX_SIDE",
     "STYLES",
@@ -25,6 +28,7 @@ __all__ = [
     "render_indexed",
     "render_map",
     "save_figure",
+    "write_hillshade_png",
     "write_map_png",
     "write_png",
 ]

@@ -47,7 +47,9 @@ def _draw(
             ax.imshow(np.dstack([small(maps.raster.rgb), alpha]), **shown)
             ax.set_title("appearance (mean colour)")
         else:
-            relief = hillshade(small(maps.depth), maps.resolution * step)
+            relief = hillshade(
+                -small(maps.depth), maps.resolution * step, azimuths=(315.0,), altitude=35.0
+            )
             ax.imshow(relief, cmap="gray", vmin=0, vmax=1, **shown)
             ax.set_title("shaded relief")
         return

@@ -19,13 +19,18 @@ probability    ``magma``    0 to 1 (an engraving probability of ``classify``)
 
 from __future__ import annotations
 
+import math
 import os
+from collections.abc import Sequence
 from typing import IO, Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import InputError
 
 __all__ = [
+    "MULTIDIRECTIONAL",
     "PREVIEW_MAX_SIDE",
     "STYLES",
     "hillshade",
@@ -33,9 +38,14 @@ __all__ = [
     "render",
     "render_indexed",
     "render_map",
+    "write_hillshade_png",
     "write_map_png",
     "write_png",
 ]
+
+#: Light azimuths (degrees clockwise from north, the image's up) of the multi-directional
+#: hillshade: the four of gdaldem's ``-multidirectional`` (after Mark, 1992).
+MULTIDIRECTIONAL = (225.0, 270.0, 315.0, 360.0)
 
 #: name -> (colour map, stretch); stretch is "percentile", "symmetric", "count" or "unit".
 STYLES: dict[str, tuple[str, str]] = {
@@ -52,6 +62,7 @@ STYLES: dict[str, tuple[str, str]] = {
     "coverage": ("gray", "unit"),
     "labels": ("viridis", "unit"),
     "probability": ("magma", "unit"),
+    "hillshade": ("gray", "byte"),
 }
 
 
@@ -84,6 +95,8 @@ def limits_for(values: NDArray[Any], stretch: str) -> tuple[float, float]:
         lo, hi = 0.0, float(np.percentile(finite, 99))
     elif stretch == "unit":
         lo, hi = 0.0, 1.0
+    elif stretch == "byte":  # values stored as 1-255 (0 = no data): palette index = value
+        lo, hi = 1.0, 255.0
     elif stretch == "percentile_high":
         lo, hi = (float(x) for x in np.percentile(finite, [1, 99.5]))
     else:
@@ -168,21 +181,111 @@ def render_map(name: str, values: NDArray[Any]) -> NDArray[np.uint8]:
 
 
 def hillshade(
-    depth: NDArray[Any], resolution: float, *, azimuth: float = 315.0, altitude: float = 35.0
-) -> NDArray[np.float64]:
-    """Shaded relief in [0, 1] of a depth map lit from ``azimuth``/``altitude`` degrees.
+    height: ArrayLike,
+    resolution: float,
+    *,
+    azimuths: Sequence[float] = MULTIDIRECTIONAL,
+    altitude: float = 45.0,
+    z_factor: float = 1.0,
+) -> NDArray[np.float32]:
+    """Shaded relief in [0, 1] of a height map (up = +height, row 0 at the top, north up),
+    NaN where empty.
 
-    Height is minus the depth; NaN stays NaN. Azimuth is measured clockwise from the top of
-    the image (the default lights from the top left, as cartographers do).
+    The slope is Horn's 3 x 3 gradient in true units (``resolution``: the pixel size in
+    the height's unit, so slopes are right); a missing neighbour takes the value of the
+    centre pixel, so a speckled map is not punched through (fill it first with
+    :func:`fill_gaps` for clean slopes). The shade of one light is Lambert's
+    ``cos(angle between the surface normal and the light)``, clipped at 0; with several
+    ``azimuths`` each light is weighted by the squared component of the gradient along
+    its direction (the oblique weighting of Mark, 1992, as gdaldem's
+    ``-multidirectional`` does), so every slope is lit across rather than along. A flat
+    pixel gets ``sin(altitude)``.
+
+    Parameters
+    ----------
+    height : ndarray of shape (rows, cols)
+        Heights (NaN where empty).
+    resolution : float
+        Pixel size, in the unit of the heights.
+    azimuths : sequence of float
+        Light directions, degrees clockwise from north (up the image); default the four
+        of :data:`MULTIDIRECTIONAL`; ``(315,)`` is the classic single light.
+    altitude : float
+        Light elevation above the horizon, degrees.
+    z_factor : float
+        Vertical exaggeration.
+
+    Returns
+    -------
+    ndarray of float32 (``hillshade.tif`` stores ``1 + 254 * shade`` as uint8, 0 = no
+    data, as gdaldem writes it)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> flat = np.zeros((5, 5))
+    >>> round(float(hillshade(flat, 1.0)[2, 2]), 4)  # sin(45 degrees)
+    0.7071
+    >>> east_up = np.tile(np.arange(5.0), (5, 1))  # 45 degrees up to the east
+    >>> [round(float(hillshade(east_up, 1.0, azimuths=(a,))[2, 2]), 3) for a in (270, 90)]
+    [1.0, 0.0]
     """
-    height = -np.asarray(depth, dtype=np.float64)
-    gy, gx = np.gradient(height, resolution)  # gy along rows (down the image)
-    az, alt = np.radians(azimuth), np.radians(altitude)
-    # light direction in (x right, y up, z toward the viewer); image rows go down
-    lx, ly, lz = np.sin(az) * np.cos(alt), np.cos(az) * np.cos(alt), np.sin(alt)
-    nx, ny, nz = -gx, gy, np.ones_like(gx)
-    shade = (lx * nx + ly * ny + lz * nz) / np.sqrt(nx * nx + ny * ny + nz * nz)
-    return np.asarray(np.clip(shade, 0.0, 1.0))
+    if not (math.isfinite(resolution) and resolution > 0):
+        raise InputError(f"resolution must be a finite length > 0, got {resolution}")
+    if not 0.0 < altitude <= 90.0:
+        raise InputError(f"altitude must be in (0, 90] degrees, got {altitude}")
+    if not azimuths:
+        raise InputError("give at least one light azimuth")
+    h = np.asarray(height, dtype=np.float32) * np.float32(z_factor)
+    if h.ndim != 2:
+        raise InputError(f"hillshade takes a 2D map, got shape {h.shape}")
+    valid = np.isfinite(h)
+    padded = np.pad(h, 1, mode="edge")
+    centre = padded[1:-1, 1:-1]
+
+    def at(dr: int, dc: int) -> NDArray[np.float32]:
+        n = padded[1 + dr : padded.shape[0] - 1 + dr, 1 + dc : padded.shape[1] - 1 + dc]
+        return np.where(np.isnan(n), centre, n)
+
+    # Horn (1981): x east (columns), y north (up the image, against the rows)
+    east = (at(-1, 1) + 2 * at(0, 1) + at(1, 1)) - (at(-1, -1) + 2 * at(0, -1) + at(1, -1))
+    north = (at(-1, -1) + 2 * at(-1, 0) + at(-1, 1)) - (at(1, -1) + 2 * at(1, 0) + at(1, 1))
+    gx = east / np.float32(8 * resolution)
+    gy = north / np.float32(8 * resolution)
+    # unit normal (-gx, -gy, 1) / n; light (sin az cos alt, cos az cos alt, sin alt)
+    norm = np.sqrt(1 + gx * gx + gy * gy)
+    alt = math.radians(altitude)
+    shade = np.zeros(h.shape, np.float32)
+    weights = np.zeros(h.shape, np.float32)
+    for az in azimuths:
+        lx, ly = math.sin(math.radians(az)), math.cos(math.radians(az))
+        lit = np.maximum(
+            (math.sin(alt) - math.cos(alt) * (lx * gx + ly * gy)) / norm, np.float32(0)
+        )
+        if len(azimuths) == 1:
+            shade = lit
+            break
+        w = (lx * gx + ly * gy) ** 2
+        shade += w * lit
+        weights += w
+    if len(azimuths) > 1:
+        flat = weights <= 0
+        shade = np.where(flat, np.float32(math.sin(alt)), shade / np.where(flat, 1, weights))
+    return np.where(valid, np.clip(shade, 0, 1), np.float32(np.nan)).astype(np.float32)
+
+
+def write_hillshade_png(
+    path: str | os.PathLike[str] | IO[bytes],
+    stored: NDArray[np.uint8],
+    *,
+    max_side: int | None = PREVIEW_MAX_SIDE,
+) -> None:
+    """Render a stored hillshade (uint8 1-255, 0 = no data, as ``hillshade.tif``) in grey
+    at preview size, transparent where there is no data."""
+    shown = preview(np.asarray(stored), max_side)
+    write_map_png(
+        path, "hillshade", np.where(shown > 0, shown, np.nan).astype(np.float32), max_side=None
+    )
 
 
 def write_png(
