@@ -160,6 +160,9 @@ def test_outputs_and_preview_size_choose_the_files(scan, tmp_path, capsys):
         (["--outputs", "topography,slope"], "the outputs must name maps among"),
         (["--compression", "gzip"], "invalid choice"),
         (["--preview-size", "0"], "--preview-size"),
+        (["--fill", "0"], "--fill"),
+        (["--fill", "65"], "fill must be a radius of 1 to 64 pixels"),
+        (["--plane-method", "level"], "invalid choice"),
     ],
 )
 def test_bad_output_options_exit_2_before_any_work(argv, message, scan, tmp_path, capsys):
@@ -170,6 +173,19 @@ def test_bad_output_options_exit_2_before_any_work(argv, message, scan, tmp_path
         code, err = int(exc.code or 0), capsys.readouterr().err
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_terrain_mode_and_fill_from_the_command_line(scan, tmp_path, capsys):
+    out = tmp_path / "dem"
+    argv = ["extract", scan, "-o", out, "--plane-method", "horizontal", "--fill", "2", "-q"]
+    code, _, err = run_cli(argv, capsys)
+    assert code == 0, err
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["plane"]["normal"] == [0.0, 0.0, 1.0] and meta["plane"]["method"] == "horizontal"
+    assert meta["fill"]["radius_px"] == 2
+    assert {"height.tif", "height.png", "hillshade.tif", "hillshade.png"} <= set(meta["files"])
+    depth, height = tifffile.imread(out / "depth.tif"), tifffile.imread(out / "height.tif")
+    np.testing.assert_array_equal(height, -depth)
 
 
 def test_extract_prints_where_and_logs_the_resolution(scan, tmp_path, capsys):

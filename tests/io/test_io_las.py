@@ -246,3 +246,56 @@ def test_a_corrupt_layer_size_is_refused_before_decoding(tmp_path: Path, point_f
     (tmp_path / "cut.laz").write_bytes(good[: start + record + 6])
     with pytest.raises(FileFormatError):
         read_las(tmp_path / "cut.laz")
+
+
+def _las_with(tmp_path: Path, *, rgb_top: int, n: int = 300) -> Path:
+    """A LAS 1.4 file (format 7) with colours up to ``rgb_top`` and a ``3f8`` array
+    dimension ``normal`` described as laspy users describe it."""
+    header = laspy.LasHeader(version="1.4", point_format=7)
+    header.add_extra_dims(
+        [laspy.ExtraBytesParams(name="normal", type="3f8", description="unit normal")]
+    )
+    las = laspy.LasData(header)
+    las.points = laspy.ScaleAwarePointRecord.zeros(n, header=header)
+    rng = np.random.default_rng(3)
+    las.x, las.y, las.z = rng.uniform(0, 10, n), rng.uniform(0, 10, n), rng.normal(0, 0.01, n)
+    for band in ("red", "green", "blue"):
+        las[band] = rng.integers(0, rgb_top + 1, n)
+    las["normal"] = rng.normal(size=(n, 3))
+    path = tmp_path / f"in{rgb_top}.las"
+    las.write(path)
+    return path
+
+
+@pytest.mark.parametrize("rgb_top", [255, 65535])
+def test_colours_and_array_dimensions_come_back_as_read(tmp_path: Path, rgb_top: int) -> None:
+    src = _las_with(tmp_path, rgb_top=rgb_top)
+    cloud = read_points(src)
+    assert cloud.meta["las"]["rgb_bits"] == (8 if rgb_top == 255 else 16)
+    assert cloud.meta["las"]["extra_arrays"] == {"normal": 3}
+    out = write_points(tmp_path / "out.las", cloud, fields={"topography": np.zeros(len(cloud))})
+    a, b = laspy.read(src), laspy.read(out)
+    for band in ("red", "green", "blue"):
+        if rgb_top == 255:  # 8-bit values in the 16-bit fields: not rescaled x 257
+            np.testing.assert_array_equal(b[band], a[band])
+        else:  # true 16-bit colours: microtopo holds 8 bits, the high byte is kept
+            np.testing.assert_array_equal(b[band] >> 8, a[band] >> 8)
+    assert b["normal"].shape == (len(cloud), 3)
+    np.testing.assert_array_equal(b["normal"], a["normal"])
+    described = {
+        d: b.point_format.dimension_by_name(d).description
+        for d in b.point_format.extra_dimension_names
+    }
+    assert described["normal"] == "unit normal"
+    assert described["topography"].startswith("microtopo T=D-D^")
+
+
+def test_multi_scale_fields_are_described(tmp_path: Path) -> None:
+    out = write_las(
+        tmp_path / "m.las",
+        np.random.default_rng(0).random((10, 3)),
+        fields={"valleys_s1": np.zeros(10), "mine": np.ones(10)},
+    )
+    las = laspy.read(out)
+    desc = {d: las.point_format.dimension_by_name(d).description for d in ("valleys_s1", "mine")}
+    assert desc == {"valleys_s1": "microtopo Ev=ln(G*max(T,0)) s1", "mine": ""}

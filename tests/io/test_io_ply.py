@@ -385,3 +385,23 @@ def test_missing_file_and_directory(tmp_path: Path) -> None:
         read_ply(tmp_path / "none.ply")
     with pytest.raises(MicrotopoIOError, match="folder"):
         read_ply(tmp_path)
+
+
+def test_a_textured_mesh_keeps_its_texture_file_and_coordinates(tmp_path: Path) -> None:
+    from microtopo.io import write_points
+
+    src = tmp_path / "scan" / "mesh.ply"
+    src.parent.mkdir()
+    src.write_text(
+        "ply\nformat ascii 1.0\ncomment TextureFile bark.png\nelement vertex 4\n"
+        "property float x\nproperty float y\nproperty float z\nproperty float texture_u\n"
+        "property float texture_v\nelement face 2\nproperty list uchar int vertex_indices\n"
+        "end_header\n0 0 0 0 0\n1 0 0 1 0\n1 1 0.1 1 1\n0 1 0 0 1\n3 0 1 2\n3 0 2 3\n"
+    )
+    (tmp_path / "maps").mkdir()
+    out = write_points(tmp_path / "maps" / "points.ply", read_points(src))
+    header = read_ply_header(out)
+    assert "TextureFile ../scan/bark.png" in header.comments  # found from the new folder
+    back = read_points(out)
+    np.testing.assert_array_equal(back.fields["texture_u"], [0, 1, 1, 0])
+    assert back.faces is not None and len(back.faces) == 2

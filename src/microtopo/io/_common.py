@@ -464,6 +464,34 @@ class Column:
     kind: str
 
 
+#: What microtopo's per-point output fields hold (``points.<format>``): the descriptions
+#: of their LAS extra dimensions (at most 32 characters each).
+FIELD_DESCRIPTIONS = {
+    "topography": "microtopo T=D-D^ (>0 valley)",
+    "valleys": "microtopo Ev=ln(G*max(T,0))",
+    "peaks": "microtopo Ep=ln(G*max(-T,0))",
+    "quality": "microtopo T (MeshLab quality)",
+    "patch": "microtopo patch index",
+    "probability": "microtopo P(engraved)",
+    "label": "class label",
+}
+
+
+def field_description(name: str) -> str | None:
+    """The description of a per-point output field (:data:`FIELD_DESCRIPTIONS`; a
+    multi-scale ``valleys_s1`` is that of ``valleys`` at scale 1), or None.
+
+    Examples
+    --------
+    >>> field_description("valleys_s1"), field_description("intensity")
+    ('microtopo Ev=ln(G*max(T,0)) s1', None)
+    """
+    stem, _, scale = name.rpartition("_s")
+    if stem in FIELD_DESCRIPTIONS and scale.isdigit():
+        return f"{FIELD_DESCRIPTIONS[stem]} s{scale}"
+    return FIELD_DESCRIPTIONS.get(name)
+
+
 def writer_columns(
     cloud: PointCloud,
     fields: Mapping[str, Any] | None,

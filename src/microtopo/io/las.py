@@ -442,6 +442,7 @@ def _las_meta(source: str, header: Any, checked: Mapping[str, Any]) -> dict[str,
     fmt = "laz" if checked["compressed"] else "las"
     date = header.creation_date
     extra = list(header.point_format.extra_dimension_names)
+    dims = [header.point_format.dimension_by_name(n) for n in extra]
     meta: dict[str, Any] = {
         "source": source,
         "format": fmt,
@@ -456,6 +457,12 @@ def _las_meta(source: str, header: Any, checked: Mapping[str, Any]) -> dict[str,
             "generating_software": str(header.generating_software).strip("\x00 "),
             "creation_date": date.isoformat() if date else None,
             "extra_dimensions": extra,
+            # array dimensions (read as fields name_0, name_1, ...) and descriptions, so
+            # that write_las gives them back as they were
+            "extra_arrays": {d.name: int(d.num_elements) for d in dims if d.num_elements > 1},
+            "extra_descriptions": {
+                d.name: str(d.description).strip("\x00 ") for d in dims if d.description
+            },
         },
         "vlrs": [
             {
@@ -546,7 +553,17 @@ def read_las(path: str | os.PathLike[str], *, label_column: LabelColumn = None) 
         raise _wrap(source, exc) from None
     roles = assign_roles(names, label_column=label_column, what="LAS point format", source=source)
     units = meta.get("crs", {}).get("units")
-    return build_cloud(names, cols, roles, meta=meta, units=units)
+    mode = None
+    if roles.rgb is not None:
+        mode = rgb_mode_of(np.stack([cols[i] for i in roles.rgb], axis=1))
+        meta["las"]["rgb_bits"] = _rgb_bits(mode)
+    return build_cloud(names, cols, roles, meta=meta, units=units, rgb_mode=mode)
+
+
+def _rgb_bits(mode: str) -> int:
+    """8 when a file's colours are 8-bit values in the 16-bit fields (``rgb_mode`` "u8",
+    written back unscaled), else 16."""
+    return 8 if mode == "u8" else 16
 
 
 def iter_las(
@@ -604,6 +621,7 @@ def _las_chunks(
                 )
                 if roles.rgb is not None and mode is None:
                     mode = rgb_mode_of(np.stack([cols[i] for i in roles.rgb], axis=1))
+                    meta["las"]["rgb_bits"] = _rgb_bits(mode)
                 done += len(points)
                 yield build_cloud(names, cols, roles, meta=meta, units=units, rgb_mode=mode)
     except (MemoryError, OSError, MicrotopoError, KeyboardInterrupt, SystemExit, GeneratorExit):
@@ -660,7 +678,40 @@ def _fits(values: NDArray[Any], lo: float, hi: float, integral: bool) -> bool:
 def _extra_type(values: NDArray[Any]) -> str:
     if values.dtype.kind == "b":
         return "u1"
-    return values.dtype.newbyteorder("<").str.lstrip("<|=")
+    code = values.dtype.newbyteorder("<").str.lstrip("<|=")
+    return f"{values.shape[1]}{code}" if values.ndim == 2 else code
+
+
+def _regroup_arrays(
+    extras: list[tuple[str, NDArray[Any]]], arrays: Mapping[str, int]
+) -> list[tuple[str, NDArray[Any]]]:
+    """``name_0 .. name_{n-1}`` fields of an input array dimension ``name`` (of ``n``
+    elements) back into one (P, n) array, in the place of the first; others as they are."""
+    by_name = dict(extras)
+    out: list[tuple[str, NDArray[Any]]] = []
+    used: set[str] = set()
+    for name, values in extras:
+        if name in used:
+            continue
+        stem, _, k = name.rpartition("_")
+        n = arrays.get(stem)
+        parts = [f"{stem}_{j}" for j in range(n or 0)]
+        if k == "0" and n and all(p in by_name for p in parts):
+            cols = [by_name[p] for p in parts]
+            if len({c.dtype for c in cols}) == 1 and stem not in by_name:
+                out.append((stem, np.stack(cols, axis=1)))
+                used.update(parts)
+                continue
+        out.append((name, values))
+    return out
+
+
+def _description(name: str, given: Mapping[str, str]) -> str:
+    """An extra dimension's description (at most 32 bytes, as LAS stores it)."""
+    from ._common import field_description
+
+    text = given.get(name) or field_description(name) or ""
+    return text.encode("ascii", "replace")[:32].decode("ascii")
 
 
 def write_las(
@@ -702,6 +753,12 @@ def write_las(
       offsets sit at the centre of the points.
     * **Colours** are stored as 16-bit values (8-bit value x 257), as the LAS
       specification says; :func:`read_las` turns them back into the same 8-bit colours.
+      A cloud read from a LAS file whose colours were 8-bit values in the 16-bit fields
+      (``meta["las"]["rgb_bits"] == 8``) gets them back unscaled, as they were read.
+    * **Array dimensions** of the input (``normal`` of type ``3f8``, read as the fields
+      ``normal_0 .. normal_2``) are written back as one array dimension, and every extra
+      dimension has a description: the input's, or for microtopo's per-point fields
+      their meaning (:data:`~microtopo.io._common.FIELD_DESCRIPTIONS`).
     * **Labels** go into ``classification`` when they fit (0-31 for point formats 0-5,
       0-255 for 6-10); otherwise into an extra dimension ``label`` (int32), which
       :func:`read_las` prefers over ``classification``.
@@ -793,9 +850,17 @@ def write_las(
                 "and at most 32 characters; rename the field"
             )
         extras.append((name, col.values))
+    if src is not None:
+        extras = _regroup_arrays(extras, src.get("extra_arrays") or {})
     if extras:
+        given = (src or {}).get("extra_descriptions") or {}
         header.add_extra_dims(
-            [laspy.ExtraBytesParams(name=n, type=_extra_type(v)) for n, v in extras]
+            [
+                laspy.ExtraBytesParams(
+                    name=n, type=_extra_type(v), description=_description(n, given)
+                )
+                for n, v in extras
+            ]
         )
     crs = pc.meta.get("crs")
     if isinstance(crs, Mapping):
@@ -806,7 +871,8 @@ def write_las(
     las.Y = ints[:, 1]
     las.Z = ints[:, 2]
     if pc.rgb is not None:
-        rgb16 = pc.rgb.astype(np.uint16) * np.uint16(257)  # 0-255 -> 0-65535
+        scale = 1 if src is not None and src.get("rgb_bits") == 8 else 257  # 0-255 -> 0-65535
+        rgb16 = pc.rgb.astype(np.uint16) * np.uint16(scale)
         las.red, las.green, las.blue = rgb16[:, 0], rgb16[:, 1], rgb16[:, 2]
     for name, values in assign.items():
         las[name] = values.astype(np.float64) if values.dtype.kind == "b" else values
