@@ -26,7 +26,7 @@ def describe_height_map(path: str, height_map: Any) -> dict[str, Any]:
         "measured_pixels": int(measured.sum()),
         "heights": {"min": float(h[measured].min()), "max": float(h[measured].max())},
     }
-    for key in ("channel", "channels", "instrument", "reader"):
+    for key in ("channel", "channels", "instrument", "reader", "resampled"):
         if height_map.meta.get(key) is not None:
             info[key] = height_map.meta[key]
     return info
@@ -110,6 +110,13 @@ def _text(info: dict[str, Any]) -> str:
         for key in ("channel", "instrument", "reader"):
             if key in info:
                 lines.append(f"  {key + ':':11s} {info[key]}")
+        if "resampled" in info:
+            r = info["resampled"]
+            rows0, cols0 = r["shape"]
+            lines.append(
+                f"  resampled:  from {rows0} x {cols0} pixels of {r['pixel_x']:.6g} x "
+                f"{r['pixel_y']:.6g} (x by y), linearly along the {r['axis']}"
+            )
         return "\n".join(lines)
     lines = [f"{info['input']}: {info['format']}, {info['n_points']:,} points"]
     if "n_faces" in info:

@@ -385,9 +385,11 @@ def read_surface(
 ) -> PointCloud | HeightMap:
     """Read a point cloud or a height map, whichever the file holds.
 
-    Instrument and TIFF files are height maps; NPY/NPZ files are read as height maps when
-    ``pixel_size`` is given (or, for ``.npz``, when the archive has ``heights`` and no
-    ``xyz``), else as points; every other format as points (:func:`read_points`).
+    Instrument and TIFF files are height maps; NPY/NPZ and text files are read as height
+    maps when ``pixel_size`` is given (or, for ``.npz``, when the archive has ``heights``
+    and no ``xyz``; for text, when it is a height matrix: a matrix header or rows of more
+    numbers than a point has, gzipped too), else as points; every other format as points
+    (:func:`read_points`).
 
     Examples
     --------
@@ -406,12 +408,21 @@ def read_surface(
         return read_height_map(p, format=fmt.name, pixel_size=pixel_size, channel=channel)
     if fmt.name == "npz" and fmt.height_map is not None and _npz_holds_heights(p):
         return read_height_map(p, format=fmt.name, channel=channel)
+    if fmt.name == "xyz" and fmt.height_map is not None and _text_holds_heights(p):
+        return read_height_map(p, format=fmt.name, channel=channel)
     if pixel_size is not None or channel is not None:
         raise InputError(
             f"{p.name}: pixel_size and channel apply to height maps; a {fmt.name!r} file "
             "holds points"
         )
     return read_points(p, format=fmt.name, label_column=label_column)
+
+
+def _text_holds_heights(p: Path) -> bool:
+    """Whether a text file holds a height matrix (:func:`microtopo.io.xyz.holds_height_matrix`)."""
+    from .xyz import holds_height_matrix
+
+    return holds_height_matrix(p)
 
 
 def _npz_holds_heights(p: Path) -> bool:
@@ -581,7 +592,9 @@ register_format(
     writer="microtopo.io.xyz:write_xyz",
     chunks="microtopo.io.xyz:iter_xyz",
     gzip=True,
-    description="whitespace/comma/semicolon-delimited text, one point per line",
+    height_map="microtopo.io.surfacetopography:read_text_matrix",
+    description="whitespace/comma/semicolon-delimited text, one point per line, or a text "
+    "height matrix (one row of heights per line)",
 )
 register_format(
     "csv",

@@ -29,12 +29,98 @@ from ..types import HeightMap
 from ._common import check_readable, normalise_unit
 from .numpy_formats import load_npy, load_npz
 
-__all__ = ["read_npy_height_map", "read_npz_height_map", "read_tiff_height_map"]
+__all__ = [
+    "read_npy_height_map",
+    "read_npz_height_map",
+    "read_tiff_height_map",
+    "resample_square",
+]
 
 HEIGHT_KEYS = ("heights", "height", "z")
 #: microtopo maps that hold depths (minus heights): read back as heights with their sign flipped.
 _DEPTH_MAPS = ("depth", "smoothed", "topography")
 _MODEL_PIXEL_SCALE, _GDAL_NODATA = 33550, 42113
+
+
+#: Bytes an extraction needs per pixel of its map (checked before a resampled map is made).
+_BYTES_PER_PIXEL = 128
+
+
+def resample_square(
+    heights: NDArray[np.float64], pixel_x: float, pixel_y: float, *, source: str = "map"
+) -> tuple[NDArray[np.float64], float, dict[str, Any]]:
+    """Resample a height map of rectangular pixels onto square pixels of the finer pitch.
+
+    Only the coarser axis is resampled, by linear interpolation between its two nearest
+    samples (the finer axis keeps its samples as they are, so no detail is lost and
+    nothing aliases); a new pixel is measured only where both of them are (NaN
+    propagates). The first row and column stay where they were; the extent along the
+    resampled axis loses less than one new pixel at its far end.
+
+    Parameters
+    ----------
+    heights : ndarray of shape (rows, cols)
+        Row 0 at the top; NaN where not measured.
+    pixel_x, pixel_y : float
+        Pixel sides along the columns (x) and the rows (y).
+    source : str
+        Named in the messages.
+
+    Returns
+    -------
+    heights : ndarray
+        The map on square pixels.
+    pixel_size : float
+        ``min(pixel_x, pixel_y)``.
+    info : dict
+        ``pixel_x``, ``pixel_y`` (the original sides), ``axis`` ("rows" or "columns"),
+        ``method`` and ``shape`` (the original shape), for ``meta["resampled"]``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> z = np.array([[0.0, 1.0], [2.0, 3.0], [4.0, np.nan]])   # 3 rows of 2 x 1 pixels
+    >>> out, size, info = resample_square(z, 1.0, 2.0)
+    >>> out.shape, size, info["axis"]
+    ((5, 2), 1.0, 'rows')
+    >>> out[:, 0].tolist(), bool(np.isnan(out[3, 1]))
+    ([0.0, 1.0, 2.0, 3.0, 4.0], True)
+    """
+    from ..errors import ResourceError
+    from ..raster import available_memory
+    from ..raster._rasterize import _human
+
+    pitch = min(pixel_x, pixel_y)
+    axis = 0 if pixel_y > pixel_x else 1
+    coarse = max(pixel_x, pixel_y)
+    n = heights.shape[axis]
+    m = math.floor((n - 1) * coarse / pitch * (1 + 1e-12)) + 1
+    shape = (m, heights.shape[1]) if axis == 0 else (heights.shape[0], m)
+    need = _BYTES_PER_PIXEL * shape[0] * shape[1]
+    if need > 0.8 * available_memory():
+        raise ResourceError(
+            f"{source}: resampling its {pixel_x:g} x {pixel_y:g} pixels to square ones of "
+            f"{pitch:g} makes a {shape[0]} x {shape[1]} map whose extraction needs about "
+            f"{_human(need)}, more than the memory available; resample it coarser first, or "
+            "give --pixel-size to take the pixels as square"
+        )
+    t = np.arange(m) * (pitch / coarse)  # new samples in old sample units
+    lo = np.minimum(np.floor(t).astype(np.intp), n - 1)
+    hi = np.minimum(lo + 1, n - 1)
+    w = t - lo
+    a = np.take(heights, lo, axis=axis)
+    b = np.take(heights, hi, axis=axis)
+    w = w[:, None] if axis == 0 else w[None, :]
+    with np.errstate(invalid="ignore"):
+        out = np.where(w == 0.0, a, (1.0 - w) * a + w * b)
+    info = {
+        "pixel_x": float(pixel_x),
+        "pixel_y": float(pixel_y),
+        "axis": "rows" if axis == 0 else "columns",
+        "method": "linear interpolation along the coarser axis onto its finer pitch",
+        "shape": list(heights.shape),
+    }
+    return np.ascontiguousarray(out), float(pitch), info
 
 
 def _fail(source: str, message: str) -> FileFormatError:

@@ -22,8 +22,9 @@ import numpy as np
 from ..errors import FileFormatError, InputError, MissingDependencyError
 from ..types import HeightMap
 from ._common import check_readable, normalise_unit
+from .heightmap import resample_square
 
-__all__ = ["FORMATS", "read_instrument_file", "read_surfacetopography"]
+__all__ = ["FORMATS", "read_instrument_file", "read_surfacetopography", "read_text_matrix"]
 
 #: microtopo format name -> (suffixes, SurfaceTopography format name, description).
 FORMATS: dict[str, tuple[tuple[str, ...], str, str]] = {
@@ -55,29 +56,31 @@ FORMATS: dict[str, tuple[tuple[str, ...], str, str]] = {
     "tmd": ((".tmd",), "tmd", "GelSight TMD"),
 }
 #: Largest relative difference of the two pixel sides still taken as a square pixel (their
-#: mean is used: a lateral error of at most 0.05 %).
+#: mean is used: a lateral error of at most 0.05 %); beyond it the map is resampled
+#: (:func:`microtopo.io.heightmap.resample_square`).
 SQUARE_TOLERANCE = 1e-3
 INSTALL = "pip install 'microtopo[metrology]'"
 
 
-def _open(path: os.PathLike[str], st_format: str | None) -> Any:
+def _open(what: Any, st_format: str | None, source: str) -> Any:
+    """SurfaceTopography's reader of ``what`` (a path, or a text stream)."""
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # NuMPI warns about mpi4py on import
             from SurfaceTopography import open_topography
     except ImportError as exc:
         raise MissingDependencyError(
-            f"reading {os.fspath(path)} needs SurfaceTopography: {INSTALL}"
+            f"reading {source} needs SurfaceTopography: {INSTALL}"
         ) from exc
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            return open_topography(os.fspath(path), format=st_format)
+            return open_topography(what, format=st_format)
     except (MemoryError, OSError):
         raise
     except Exception as exc:  # SurfaceTopography raises many types on unreadable files
         raise FileFormatError(
-            f"{os.fspath(path)}: SurfaceTopography cannot read it as {st_format or 'a height map'} "
+            f"{source}: SurfaceTopography cannot read it as {st_format or 'a height map'} "
             f"({type(exc).__name__}: {' '.join(str(exc).split())[:200]})"
         ) from None
 
@@ -124,12 +127,57 @@ def read_instrument_file(
         ``reader`` (SurfaceTopography and its version), ``physical_size``.
     """
     p = check_readable(path)
+    return _height_map(_open(p, st_format, str(p)), str(p), pixel_size, channel)
+
+
+def read_text_matrix(
+    path: str | os.PathLike[str], *, pixel_size: float | None = None, channel: Any = None
+) -> HeightMap:
+    """Read a text height matrix (one row of heights per line, optionally under a header
+    such as MountainsMap's and Gwyddion's ``h=``, ``w=``, ``pixel size=``; gzipped too)
+    with SurfaceTopography's ASC reader.
+
+    Gzip is decompressed first, within the memory budget of a whole text read (counted as
+    it expands: :func:`microtopo.io.xyz.open_text`). A matrix without a pixel size in its
+    header needs ``pixel_size``.
+    """
+    from .xyz import is_gzip, open_text
+
+    p = check_readable(path)
     source = str(p)
-    reader = _open(p, st_format)
+    what: Any = p
+    if is_gzip(p):
+        import gzip
+        import io
+        import zlib
+
+        try:
+            with open_text(p, whole=True) as f:
+                what = io.StringIO(f.read())
+        except (EOFError, zlib.error, gzip.BadGzipFile) as exc:
+            raise FileFormatError(
+                f"{source}: the gzip data is corrupt or truncated ({exc})"
+            ) from None
+    return _height_map(_open(what, "asc", source), source, pixel_size, channel, "asc")
+
+
+def _height_map(
+    reader: Any, source: str, pixel_size: float | None, channel: Any, fmt: str | None = None
+) -> HeightMap:
+    """The height map of a SurfaceTopography reader's channel, in image order."""
     ch = _channel(reader, channel, source)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        topo = ch.topography()
+        sizes = None
+        if ch.physical_sizes is None:
+            if pixel_size is None:
+                raise InputError(
+                    f"{source}: the file does not say its pixel size; give it: microtopo "
+                    "extract FILE --pixel-size P (Python: pixel_size=P), in the unit of the "
+                    "heights"
+                )
+            sizes = tuple(float(n) * float(pixel_size) for n in ch.nb_grid_pts)
+        topo = ch.topography(physical_sizes=sizes) if sizes is not None else ch.topography()
         if topo.dim != 2:
             raise FileFormatError(f"{source}: channel {ch.name!r} is a line scan, not a height map")
         if not topo.is_uniform:
@@ -140,28 +188,28 @@ def read_instrument_file(
         unit = topo.unit
         info = dict(topo.info)
     heights = np.ma.filled(np.ma.asarray(h, dtype=np.float64), np.nan)
+    image = np.ascontiguousarray(heights.T[::-1])  # heights[ix, iy] -> rows from the top
     dx, dy = sx / nx, sy / ny
-    if pixel_size is None and abs(dx - dy) > SQUARE_TOLERANCE * max(dx, dy):
-        raise FileFormatError(
-            f"{source}: the pixels are not square ({dx:.6g} x {dy:.6g} {unit}); microtopo "
-            "needs square pixels: resample the map first (e.g. in Gwyddion or MountainsMap), "
-            "or give --pixel-size to take them as square"
-        )
-    size = float(pixel_size) if pixel_size is not None else 0.5 * (dx + dy)
     instrument = info.get("instrument", {})
     import SurfaceTopography
 
-    meta = {
+    meta: dict[str, Any] = {
         "source": source,
-        "format": str(reader.format()),
+        "format": fmt or str(reader.format()),
         "channel": str(ch.name),
         "channels": [str(c.name) for c in reader.channels],
         "instrument": instrument.get("name") if isinstance(instrument, dict) else None,
         "reader": f"SurfaceTopography {SurfaceTopography.__version__}",
         "physical_size": [sx, sy],
     }
-    image = np.ascontiguousarray(heights.T[::-1])  # heights[ix, iy] -> rows from the top
-    return HeightMap(image, size, units=normalise_unit(str(unit)) if unit else None, meta=meta)
+    if pixel_size is not None:
+        size = float(pixel_size)
+    elif abs(dx - dy) <= SQUARE_TOLERANCE * max(dx, dy):
+        size = 0.5 * (dx + dy)
+    else:
+        image, size, meta["resampled"] = resample_square(image, dx, dy, source=source)
+    units = normalise_unit(str(unit)) if unit else None
+    return HeightMap(image, size, units=units, meta=meta)
 
 
 def read_surfacetopography(

@@ -82,9 +82,53 @@ def _detect_delimiter(line: str) -> str | None:
     return None
 
 
-def _is_gzip(path: Path) -> bool:
+def is_gzip(path: Path) -> bool:
     with open(path, "rb") as f:
         return f.read(2) == _GZIP_MAGIC
+
+
+#: A header line of the text height matrices SurfaceTopography's ASC reader takes
+#: (MountainsMap/Gwyddion ``h=``, ``w=``, ``pixel size=``; Wyko; SPIP; ``x-pixels``).
+_MATRIX_HEADER = re.compile(
+    r"^\s*#?\s*(?:(?:h|w|nx|ny|x-pixels|y-pixels|pixel size)\s*[:=]"
+    r"|wyko ascii data file format|file format\s*=\s*ascii)",
+    re.IGNORECASE,
+)
+#: Lines looked at by :func:`holds_height_matrix`.
+_SNIFF_LINES = 64
+
+
+def holds_height_matrix(path: str | os.PathLike[str]) -> bool:
+    """Whether a text file holds a height matrix (a row of heights per line), not points:
+    a matrix header line, or a first data line of more numbers than a point has columns
+    (``MAX_POINT_COLUMNS``). Reads at most the first 64 lines (gzip too).
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> import numpy as np
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = pathlib.Path(tmp) / "map.txt"
+    ...     np.savetxt(path, np.zeros((4, 40)))
+    ...     holds_height_matrix(path)
+    True
+    """
+    from .numpy_formats import MAX_POINT_COLUMNS
+
+    try:
+        with open_text(Path(path)) as f:
+            for line in itertools.islice(f, _SNIFF_LINES):
+                text = line.strip()
+                if _MATRIX_HEADER.match(text):
+                    return True
+                if not text or text.startswith(("#", "//")):
+                    continue
+                tokens = re.split(r"[\s,;]+", text)
+                if all(_is_number(t) for t in tokens):
+                    return len(tokens) > MAX_POINT_COLUMNS
+    except (OSError, EOFError, zlib.error, UnicodeError):
+        return False
+    return False
 
 
 class _Budgeted(io.BufferedIOBase):
@@ -123,10 +167,10 @@ class _Budgeted(io.BufferedIOBase):
         super().close()
 
 
-def _open_text(path: Path, *, whole: bool = False) -> IO[str]:
+def open_text(path: Path, *, whole: bool = False) -> IO[str]:
     """The file as text (utf-8, undecodable bytes replaced), decompressing gzip; ``whole``:
     for a read of the whole file, which must fit the memory budget (checked as it goes)."""
-    if _is_gzip(path):
+    if is_gzip(path):
         unpacked = gzip.GzipFile(path, "rb")  # closed with the text wrapper
         raw = cast(IO[bytes], unpacked)
         if whole:
@@ -260,7 +304,7 @@ def _diagnose(path: Path, lay: _Layout, source: str, detail: str) -> FileFormatE
 
 
 def _find_bad_line(path: Path, lay: _Layout, source: str, detail: str) -> FileFormatError:
-    with _open_text(path) as f:
+    with open_text(path) as f:
         found = _bad_line(enumerate(f, start=1), lay, source)
     return found or _fail(source, f"could not parse the data: {detail}")
 
@@ -298,7 +342,7 @@ def _loadtxt(path: Path, lay: _Layout, source: str) -> NDArray[np.float64]:
     last: Exception | None = None
     for comments in ("#", ["#", "//"]):  # one marker is about twice as fast
         try:
-            with _open_text(path, whole=True) as f, warnings.catch_warnings():
+            with open_text(path, whole=True) as f, warnings.catch_warnings():
                 warnings.simplefilter("ignore", UserWarning)  # "input contained no data"
                 data = np.loadtxt(
                     f,
@@ -440,8 +484,8 @@ def read_xyz(path: str | os.PathLike[str], *, label_column: LabelColumn = None) 
     source = str(p)
     suffix = _text_suffix(p)
     try:
-        compressed = _is_gzip(p)
-        with _open_text(p) as f:
+        compressed = is_gzip(p)
+        with open_text(p) as f:
             lay = _scan(f, source)
     except (EOFError, zlib.error, gzip.BadGzipFile) as exc:
         raise _fail(source, f"the gzip data is corrupt or truncated ({exc})") from None
@@ -540,8 +584,8 @@ def _xyz_chunks(p: Path, chunk_size: int, label_column: LabelColumn) -> Iterator
     source = str(p)
     suffix = _text_suffix(p)
     try:
-        compressed = _is_gzip(p)
-        with _open_text(p) as f:
+        compressed = is_gzip(p)
+        with open_text(p) as f:
             lay = _scan(f, source)
         if lay.ncols and lay.ncols < 3:
             raise _fail(
@@ -567,7 +611,7 @@ def _xyz_chunks(p: Path, chunk_size: int, label_column: LabelColumn) -> Iterator
         names: list[str] = []
         mode = None
         label_ok: bool | None = None
-        with _open_text(p) as f:
+        with open_text(p) as f:
             for _ in range(lay.skiprows):
                 f.readline(LINE_LIMIT)
             line_no = lay.skiprows + 1

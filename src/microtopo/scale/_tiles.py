@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from .._jit import in_bands
 from ..errors import InputError
 from ..topography import _kernels as tk
-from ..topography._gaussian import EXACT_TRUNCATE, filter_into
+from ..topography._gaussian import exact_radius, filter_into
 from ..topography._maps import DERIVED_MAPS, MAP_DTYPE, enhance_maps
 
 __all__ = [
@@ -50,7 +50,7 @@ CHAIN_MAPS: tuple[str, ...] = DERIVED_MAPS
 
 def kernel_radius(sigma_px: float) -> int:
     """Radius in pixels of the truncated Gaussian (``int(4 sigma + 0.5)``, as scipy)."""
-    return int(EXACT_TRUNCATE * float(sigma_px) + 0.5)
+    return exact_radius(sigma_px)
 
 
 def halo_pixels(sigma_px: float) -> int:

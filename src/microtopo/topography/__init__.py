@@ -1,6 +1,6 @@
 """Topography: mask-aware Gaussian smoothing, topography and enhanced topography maps."""
 
-from ._gaussian import gaussian, masked_gaussian
+from ._gaussian import auto_method, gaussian, masked_gaussian
 from ._maps import DEFAULT_WINDOW_PX, MAP_NAMES, TopographyMaps, extract
 from ._multiscale import DEFAULT_WINDOWS_PX, SCALE_MAPS, MultiScaleMaps, multiscale
 from ._patches import PatchMaps, extract_patches
@@ -13,6 +13,7 @@ __all__ = [
     "MultiScaleMaps",
     "PatchMaps",
     "TopographyMaps",
+    "auto_method",
     "extract",
     "extract_patches",
     "gaussian",

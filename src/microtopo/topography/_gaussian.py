@@ -12,15 +12,33 @@ from .._jit import in_bands
 from ..errors import InputError
 from . import _kernels
 
-__all__ = ["RECURSIVE_MIN_SIGMA", "GaussianMethod", "gaussian", "masked_gaussian"]
+__all__ = [
+    "EXACT_HEIGHT_MAP_PIXELS",
+    "RECURSIVE_MIN_SIGMA",
+    "GaussianMethod",
+    "auto_method",
+    "gaussian",
+    "masked_gaussian",
+]
 
 GaussianMethod = Literal["auto", "recursive", "exact"]
 
 #: Below this sigma (pixels) ``"auto"`` uses the exact filter: its kernel is short anyway,
 #: and the recursive approximation loses accuracy on so few samples.
 RECURSIVE_MIN_SIGMA = 3.0
+#: Height maps of at most this many pixels are filtered exactly by ``"auto"``: their form
+#: can be hundreds of times their S-L surface (polished silicon: 700 times), and the
+#: recursive kernel's shape error (5e-4 of its peak, relatively large in the tail that
+#: the normalised convolution sees near borders and holes) then shows in T: correlation
+#: 0.99927 with the ISO filter on mnt-2, 1 - 1e-10 exact. The exact filter runs by FFT,
+#: 2-4 times the recursive cost at these sizes; beyond them the recursive one keeps the
+#: cost flat (a 4000 x 4000 map: 0.1 against 1 s per filter).
+EXACT_HEIGHT_MAP_PIXELS = 1 << 22
 #: The exact filter truncates the kernel at this many sigmas (scipy's default).
 EXACT_TRUNCATE = 4.0
+#: Kernels of more than this half-width (pixels) are applied by FFT (same result; the
+#: direct filter's cost grows with the kernel, the FFT's does not: measured crossover).
+FFT_MIN_RADIUS = 24
 
 # Deriche (1993): g(x) ~ exp(-x^2 / 2) for x >= 0 as two damped cosines (max error 5.2e-4).
 _A0, _A1, _B0, _B1 = 1.6800, 3.7350, 1.7830, 1.7230
@@ -57,9 +75,24 @@ def _resolve(sigma: float, method: str) -> str:
         raise InputError(f"sigma must be a finite number of pixels > 0, got {sigma}")
     if method not in ("auto", "recursive", "exact"):
         raise InputError(f"method must be 'auto', 'recursive' or 'exact', got {method!r}")
-    if method == "auto":
-        return "recursive" if sigma >= RECURSIVE_MIN_SIGMA else "exact"
-    return method
+    return auto_method(sigma) if method == "auto" else method
+
+
+def auto_method(sigma: float, *, height_map_pixels: int | None = None) -> str:
+    """The filter ``"auto"`` stands for: ``"exact"`` below :data:`RECURSIVE_MIN_SIGMA`
+    pixels and for height maps of up to :data:`EXACT_HEIGHT_MAP_PIXELS` pixels
+    (``height_map_pixels``), ``"recursive"`` otherwise.
+
+    Examples
+    --------
+    >>> auto_method(2.0), auto_method(10.0), auto_method(10.0, height_map_pixels=960 * 1280)
+    ('exact', 'recursive', 'exact')
+    """
+    if sigma < RECURSIVE_MIN_SIGMA:
+        return "exact"
+    if height_map_pixels is not None and height_map_pixels <= EXACT_HEIGHT_MAP_PIXELS:
+        return "exact"
+    return "recursive"
 
 
 def gaussian(
@@ -82,7 +115,9 @@ def gaussian(
         depend on sigma; it approximates the untruncated sampled Gaussian to within
         1e-3 of the kernel's peak (measured against ``"exact"`` in the tests and reported in
         ``DESIGN.md``). ``"exact"``: :func:`scipy.ndimage.gaussian_filter` truncated at
-        4 sigma. ``"auto"``: recursive from 3 pixels up, exact below.
+        4 sigma (by FFT beyond a half-width of :data:`FFT_MIN_RADIUS` pixels: same
+        result, a cost that does not grow with sigma). ``"auto"``: recursive from 3
+        pixels up, exact below (:func:`auto_method`).
     out : ndarray of shape (M, N), float64, optional
         Where to write the result (must not be ``image``).
 
@@ -130,14 +165,12 @@ def filter_into(
                 image = np.maximum(what * np.nan_to_num(src, nan=0.0), 0.0)
         else:
             image = np.nan_to_num(src, nan=0.0)
-        ndimage.gaussian_filter(
-            image,
-            sigma,
-            output=out,
-            mode="constant",
-            cval=0.0,
-            truncate=EXACT_TRUNCATE,
-        )
+        if exact_radius(sigma) <= FFT_MIN_RADIUS:
+            ndimage.gaussian_filter(
+                image, sigma, output=out, mode="constant", cval=0.0, truncate=EXACT_TRUNCATE
+            )
+        else:
+            _fft_gaussian(image, sigma, out)
         return out
     coef = iir_coefficients(sigma)
     if what == _kernels.INDICATOR:
@@ -150,6 +183,36 @@ def filter_into(
     in_bands(_kernels.iir_rows, _kernels.row_blocks(src.shape[0]), src, tmp, coef, what)
     in_bands(_kernels.iir_cols, _kernels.col_blocks(src.shape[1]), tmp, out, coef)
     return out
+
+
+def exact_radius(sigma: float) -> int:
+    """Half-width in pixels of the exact kernel (scipy's: ``int(truncate * sigma + 0.5)``)."""
+    return int(EXACT_TRUNCATE * float(sigma) + 0.5)
+
+
+def _fft_gaussian(image: NDArray[np.float64], sigma: float, out: NDArray[np.floating]) -> None:
+    """scipy's truncated, zero-padded Gaussian computed by FFT along each axis: the same
+    kernel (``exp(-x^2 / 2 sigma^2)`` for ``|x| <= radius``, normalised to sum 1) and the same
+    result to rounding (1e-16 of the data's range), at a cost that does not grow with sigma.
+    Each axis is padded to at least ``n + radius`` samples, so the circular convolution
+    is the linear one on the map."""
+    import scipy.fft as sfft
+
+    radius = exact_radius(sigma)
+    taps = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
+    taps /= taps.sum()
+    result: NDArray[np.float64] = image
+    for axis in (1, 0):
+        n = result.shape[axis]
+        length = sfft.next_fast_len(n + radius, real=True)
+        kernel = np.zeros(length)
+        kernel[: radius + 1] = taps[radius:]
+        kernel[length - radius :] = taps[:radius]
+        spectrum = sfft.rfft(result, n=length, axis=axis, workers=-1)
+        spectrum *= sfft.rfft(kernel).reshape((-1, 1) if axis == 0 else (1, -1))
+        full = sfft.irfft(spectrum, n=length, axis=axis, workers=-1)
+        result = full[:, :n] if axis == 1 else full[:n]
+    out[...] = result
 
 
 def masked_gaussian(

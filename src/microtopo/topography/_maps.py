@@ -20,7 +20,7 @@ from ..errors import InputError
 from ..geometry._support import Support, is_curved
 from ..types import GridSpec, HeightMap, Plane, PointCloud, Raster, as_cloud
 from . import _kernels
-from ._gaussian import RECURSIVE_MIN_SIGMA, GaussianMethod, filter_into
+from ._gaussian import GaussianMethod, auto_method, filter_into
 
 if TYPE_CHECKING:
     from ..io.maps import OutputOptions
@@ -552,7 +552,8 @@ def extract(
     plane_method : {"lstsq", "robust"}
         How the plane is fitted (see :func:`~microtopo.fit_plane`).
     gaussian_method : {"auto", "recursive", "exact"}
-        See :func:`~microtopo.topography.gaussian`.
+        See :func:`~microtopo.topography.gaussian`; ``"auto"`` also filters height maps of
+        up to 2**22 pixels exactly (:func:`~microtopo.topography.auto_method`).
     log_floor : float, optional
         Smallest value taken by the log in Ev and Ep (cloud units); default 1e-3 x the
         resolution.
@@ -702,7 +703,8 @@ def extract(
         )
     method = gaussian_method
     if method == "auto":
-        method = "recursive" if sigma_px >= RECURSIVE_MIN_SIGMA else "exact"
+        pixels = None if height_map is None else rows * cols
+        method = auto_method(sigma_px, height_map_pixels=pixels)
     log.info(
         "grid %d x %d, sigma %.4g (%.3g px, W = %.3g px), %s Gaussian",
         rows,
@@ -769,7 +771,7 @@ def extract(
 
 def _height_map_metadata(height_map: HeightMap, level: dict[str, Any] | None) -> dict[str, Any]:
     """``metadata.json`` ``height_map``: the input grid, the reader's details, the levelling."""
-    keep = ("format", "channel", "instrument", "reader", "physical_size")
+    keep = ("format", "channel", "instrument", "reader", "physical_size", "resampled")
     out: dict[str, Any] = {
         "pixel_size": height_map.pixel_size,
         "shape": list(height_map.shape),

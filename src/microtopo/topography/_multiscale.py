@@ -43,7 +43,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError, ResourceError
 from ..types import GridSpec, Plane, PointCloud, Raster, as_cloud
-from ._gaussian import RECURSIVE_MIN_SIGMA, GaussianMethod, filter_into
+from ._gaussian import GaussianMethod, auto_method, filter_into
 from ._kernels import INDICATOR
 from ._maps import (
     DERIVED_MAPS,
@@ -261,7 +261,7 @@ def _scales_px(
 
 def _method(sigma_px: float, gaussian_method: str) -> str:
     if gaussian_method == "auto":
-        return "recursive" if sigma_px >= RECURSIVE_MIN_SIGMA else "exact"
+        return auto_method(sigma_px)
     if gaussian_method not in ("recursive", "exact"):
         raise InputError(
             f"gaussian_method must be 'auto', 'recursive' or 'exact', got {gaussian_method!r}"
