@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 import microtopo
-from microtopo.errors import FileFormatError
 
 pytestmark = pytest.mark.realdata
 
@@ -24,11 +23,8 @@ RAW = (
 if not RAW.is_dir():  # the worktrees sit beside shared/
     RAW = Path("/work/shared/data/real/metrology-surfacetopography/raw")
 FILES = sorted(p.name for p in RAW.iterdir()) if RAW.is_dir() else []
-#: Files the reader refuses, and why (asserted, so the list stays true).
-NOT_READ = {
-    "matrix-2.txt.gz": "a gzipped text matrix: .txt is the point-cloud text format",
-    "x3p-2.x3p": "pixels of 0.128 x 0.315 um are not square",
-}
+#: Files the reader refuses, and why (none: every file SurfaceTopography reads is read).
+NOT_READ: dict[str, str] = {}
 #: Parameters that must agree within 1 % with surfalize on the same S-L surface.
 AGREE = ("Sa", "Sq", "Ssk", "Sku", "Sdq")
 
@@ -48,7 +44,7 @@ def _core(measured: np.ndarray, sigma_px: float) -> np.ndarray:
 
 #: Maps whose S-L surface is so small against their form (mnt-2: polished silicon, rms
 #: 0.14 % of the levelled heights) that the recursive Gaussian's kernel error (5e-4 of its
-#: peak) shows: correlation 0.99927 there; the exact Gaussian gives 1 - 1e-10.
+#: peak) shows: correlation 0.99927 there. ``"auto"`` filters such maps exactly.
 RECURSIVE_FLOOR = {"mnt-2.mnt": 0.999}
 
 
@@ -72,26 +68,42 @@ def extracted() -> dict[str, microtopo.TopographyMaps]:
 
 
 @pytest.fixture(scope="module")
-def extracted_exact() -> dict[str, microtopo.TopographyMaps]:
-    return _extract_all("exact")
+def extracted_recursive() -> dict[str, microtopo.TopographyMaps]:
+    return _extract_all("recursive")
 
 
-def test_refused_files_say_why() -> None:
+def test_every_file_is_read_by_the_cli_path() -> None:
+    """read_surface (what ``microtopo info/extract`` call) reads every file: the gzipped
+    text matrix and the non-square X3P (resampled onto its finer pitch) too."""
     if not FILES:
         pytest.skip(f"real data not found: {RAW}")
     pytest.importorskip("SurfaceTopography", reason="SurfaceTopography not installed")
-    for name in NOT_READ:
-        with pytest.raises(FileFormatError, match=r"square|point clouds"):
-            microtopo.read_height_map(RAW / name)
+    assert not NOT_READ
+    for name in FILES:
+        surface = microtopo.read_surface(RAW / name)
+        assert isinstance(surface, microtopo.HeightMap), name
+    matrix = microtopo.read_surface(RAW / "matrix-2.txt.gz")
+    assert matrix.shape == (650, 650) and matrix.pixel_size == pytest.approx(3.69862e-7)
+    x3p = microtopo.read_surface(RAW / "x3p-2.x3p")
+    info = x3p.meta["resampled"]
+    assert (info["pixel_x"], info["pixel_y"]) == pytest.approx((1.27657e-7, 3.14582e-7), rel=1e-5)
+    assert x3p.pixel_size == pytest.approx(info["pixel_x"])
+    assert x3p.shape == (1 + int(649 * info["pixel_y"] / info["pixel_x"]), 650)
 
 
-@pytest.mark.parametrize("method", ["auto", "exact"])
+def test_auto_filters_the_real_maps_exactly(
+    extracted: dict[str, microtopo.TopographyMaps],
+) -> None:
+    assert {m.gaussian_method for m in extracted.values()} == {"exact"}
+
+
+@pytest.mark.parametrize("method", ["auto", "recursive"])
 @pytest.mark.parametrize("name", [n for n in FILES if n not in NOT_READ])
 def test_topography_is_the_iso_high_pass(
     name: str,
     method: str,
     extracted: dict[str, microtopo.TopographyMaps],
-    extracted_exact: dict[str, microtopo.TopographyMaps],
+    extracted_recursive: dict[str, microtopo.TopographyMaps],
 ) -> None:
     """Correlation >= 0.9999 with surfalize's Gaussian high-pass at lambda_c = 1/5 of the
     shorter side, on pixels >= 3 sigma from the borders and holes. surfalize's filter
@@ -103,7 +115,7 @@ def test_topography_is_the_iso_high_pass(
     surfalize = _surfalize()
     from surfalize.filter import GaussianFilter
 
-    maps = (extracted if method == "auto" else extracted_exact)[name]
+    maps = (extracted if method == "auto" else extracted_recursive)[name]
     heights = -maps.depth  # the levelled height map
     measured = np.isfinite(heights)
     core = _core(measured, maps.sigma_px)
@@ -118,7 +130,7 @@ def test_topography_is_the_iso_high_pass(
 
     reference = heights - low(np.where(measured, heights, 0.0)) / low(measured * 1.0)
     r = np.corrcoef(maps.sl_surface[core], reference[core])[0, 1]
-    floor = RECURSIVE_FLOOR.get(name, 0.9999) if method == "auto" else 0.9999
+    floor = RECURSIVE_FLOOR.get(name, 0.9999) if method == "recursive" else 0.9999
     assert r >= floor, f"{name}: correlation {r:.8f}"
 
 

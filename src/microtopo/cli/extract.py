@@ -95,6 +95,12 @@ def add_output_options(parser: argparse.ArgumentParser) -> None:
         "maps; microtopo features reads either)",
     )
     group.add_argument(
+        "--x3p",
+        action="store_true",
+        help="also write topography.x3p (the ISO S-L surface, heights up) and depth.x3p (the "
+        "levelled heights): X3P, ISO 25178-72, lengths in metres",
+    )
+    group.add_argument(
         "--compression",
         choices=COMPRESSIONS,
         default=DEFAULT_COMPRESSION,
@@ -133,6 +139,7 @@ def output_options_from(args: argparse.Namespace) -> OutputOptions:
     return OutputOptions(
         maps=args.outputs or OUTPUT_NAMES,
         npz=args.npz,
+        x3p=args.x3p,
         compression=args.compression,
         preview_size=args.preview_size,
     )

@@ -90,6 +90,9 @@ class OutputOptions:
         Longest side of the PNG renders in pixels; None = full size (``--preview-size``).
     png : bool
         Write the PNG renders at all.
+    x3p : bool
+        Also write ``topography.x3p`` and ``depth.x3p`` (ISO 25178-72, in metres;
+        :mod:`microtopo.io.x3p`; ``--x3p``).
 
     Examples
     --------
@@ -106,6 +109,7 @@ class OutputOptions:
     compression: str = DEFAULT_COMPRESSION
     preview_size: int | None = PREVIEW_MAX_SIDE
     png: bool = True
+    x3p: bool = False
 
     def __post_init__(self) -> None:
         unknown = [m for m in self.maps if m not in OUTPUT_NAMES]
@@ -142,6 +146,7 @@ class OutputOptions:
             ),
             "png_step": step,
             "npz": self.npz,
+            "x3p": self.x3p,
         }
 
 
@@ -246,6 +251,10 @@ def write_maps(
             arrays.update(raster_layers(maps.raster))
             arrays.update(more)
             jobs.add("maps.npz", lambda p: write_arrays(p, arrays, compress=False))
+        if outputs.x3p:
+            from .x3p import add_x3p
+
+            add_x3p(jobs, maps)
         if cloud is not None:
             from . import write_points
 
