@@ -10,6 +10,7 @@ import tifffile
 
 import microtopo
 from microtopo.errors import FileFormatError, InputError
+from microtopo.cli import main
 from microtopo.io import read_height_map, read_points, read_surface
 
 
@@ -105,3 +106,86 @@ def test_height_map_validation() -> None:
         microtopo.HeightMap(np.full((3, 3), np.nan), pixel_size=1.0)
     with pytest.raises(InputError, match="pixel_size"):
         microtopo.HeightMap(np.zeros((3, 3)), pixel_size=0.0)
+
+
+def _matrix_text(z: np.ndarray, header: bool) -> str:
+    rows = "\n".join(" ".join(f"{v:.6f}" for v in row) for row in z)
+    if not header:
+        return rows + "\n"
+    lines = [
+        f"h={z.shape[0]} w={z.shape[1]}",
+        "pixel size=2.5e-07 m",
+        "data unit=m",
+        "height conversion factor (-> m)=1e-06",
+    ]
+    return "\n".join(lines) + "\n" + rows + "\n"
+
+
+def test_gzipped_text_matrix_is_a_height_map(tmp_path: Path) -> None:
+    """A MountainsMap/Gwyddion text matrix (``.txt.gz``): read by SurfaceTopography's ASC
+    reader after decompression, not as points."""
+    pytest.importorskip("SurfaceTopography", reason="SurfaceTopography not installed")
+    import gzip
+
+    z = np.random.default_rng(5).standard_normal((12, 30))
+    path = tmp_path / "matrix.txt.gz"
+    path.write_bytes(gzip.compress(_matrix_text(z, header=True).encode()))
+    hm = read_surface(path)
+    assert isinstance(hm, microtopo.HeightMap)
+    assert hm.shape == z.shape and hm.units == "m"
+    assert hm.pixel_size == pytest.approx(2.5e-7)
+    # the first line is y = 0, the bottom row of the image, as SurfaceTopography reads it
+    assert np.allclose(hm.heights, np.round(z, 6)[::-1] * 1e-6, rtol=1e-9, atol=0)
+    assert main(["info", str(path)]) == 0
+
+
+def test_headerless_text_matrix_needs_a_pixel_size(tmp_path: Path) -> None:
+    pytest.importorskip("SurfaceTopography", reason="SurfaceTopography not installed")
+    z = np.random.default_rng(6).standard_normal((8, 20))
+    path = tmp_path / "matrix.txt"
+    path.write_text(_matrix_text(z, header=False))
+    with pytest.raises(InputError, match="pixel size"):
+        read_surface(path)
+    hm = read_surface(path, pixel_size=0.5)
+    assert isinstance(hm, microtopo.HeightMap)
+    assert hm.shape == z.shape and hm.pixel_size == 0.5
+    assert np.allclose(hm.heights, np.round(z, 6)[::-1])
+    # points with few columns stay points
+    pts = tmp_path / "points.txt"
+    pts.write_text("0 0 0\n1 0 0\n0 1 1\n")
+    assert isinstance(read_surface(pts), microtopo.PointCloud)
+
+
+def test_gzipped_matrix_expanding_past_the_memory_budget_is_refused(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    pytest.importorskip("SurfaceTopography", reason="SurfaceTopography not installed")
+    import gzip
+
+    from microtopo.errors import ResourceError
+
+    path = tmp_path / "big.txt.gz"
+    path.write_bytes(gzip.compress(_matrix_text(np.zeros((400, 400)), header=True).encode()))
+    monkeypatch.setenv("MICROTOPO_MEMORY_LIMIT", "200K")
+    with pytest.raises(ResourceError, match="expands"):
+        read_surface(path)
+
+
+def test_non_square_pixels_are_resampled_onto_the_finer_pitch() -> None:
+    from microtopo.io.heightmap import resample_square
+
+    rows, cols = 7, 5
+    y = np.arange(rows)[::-1, None] * 3.0  # pixels 1 wide, 3 high: a ramp up the rows
+    z = np.broadcast_to(2.0 * y + 0.0 * np.arange(cols), (rows, cols)).copy()
+    z[2, 1] = np.nan
+    out, size, info = resample_square(z, 1.0, 3.0)
+    assert size == 1.0 and info["axis"] == "rows" and info["shape"] == [rows, cols]
+    assert out.shape == (1 + (rows - 1) * 3, cols)
+    yy = 18.0 - np.arange(out.shape[0])[:, None]  # the new row centres, from the top
+    finite = np.isfinite(out)
+    assert np.allclose(out[finite], np.broadcast_to(2.0 * yy, out.shape)[finite])
+    assert np.array_equal(out[::3], z, equal_nan=True)  # the old rows are kept as they are
+    # a new row is measured only where both of its neighbours are
+    assert np.isnan(out[4:9, 1]).all() and np.isfinite(out[3, 1]) and np.isfinite(out[9, 1])
+    wide, size, info = resample_square(z.T.copy(), 3.0, 1.0)
+    assert info["axis"] == "columns" and np.array_equal(wide, out.T, equal_nan=True)

@@ -139,7 +139,8 @@ def read_text_matrix(
 
     Gzip is decompressed first, within the memory budget of a whole text read (counted as
     it expands: :func:`microtopo.io.xyz.open_text`). A matrix without a pixel size in its
-    header needs ``pixel_size``.
+    header needs ``pixel_size``. The lines are rows of increasing y, as SurfaceTopography
+    reads them: the first line is the bottom row of the image.
     """
     from .xyz import is_gzip, open_text
 
