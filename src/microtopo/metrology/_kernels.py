@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .._jit import jit, prange
 
 
@@ -18,8 +20,13 @@ def gradient_sums(z, dx, out):
     triangulations, i.e. half the sum of its four corner triangles.
     """
     rows, cols = z.shape
-    cell = dx * dx
+    inv2 = 1.0 / (dx * dx)
+    dx2 = dx * dx
+    # ``s - s == 0`` holds for a finite sum only (NaN or inf heights are not measured). The
+    # cells' areas go into a row buffer first: that loop has no reduction, so it vectorises
+    # (4 square roots a cell) without reordering any sum; the buffer is then summed in order
     for r in prange(rows):
+        buf = np.empty(max(cols - 1, 1))
         gx = 0.0
         nx = 0
         gy = 0.0
@@ -27,48 +34,42 @@ def gradient_sums(z, dx, out):
         area = 0.0
         cells = 0
         for c in range(cols - 1):
-            a = z[r, c]
-            b = z[r, c + 1]
-            if math.isfinite(a) and math.isfinite(b):
-                d = (b - a) / dx
-                gx += d * d
-                nx += 1
+            d = z[r, c + 1] - z[r, c]
+            ok = d - d == 0.0
+            gx += d * d if ok else 0.0
+            nx += 1 if ok else 0
         if r + 1 < rows:
             for c in range(cols):
-                a = z[r, c]
-                b = z[r + 1, c]
-                if math.isfinite(a) and math.isfinite(b):
-                    d = (b - a) / dx
-                    gy += d * d
-                    ny += 1
+                d = z[r + 1, c] - z[r, c]
+                ok = d - d == 0.0
+                gy += d * d if ok else 0.0
+                ny += 1 if ok else 0
             for c in range(cols - 1):
                 z00 = z[r, c]
                 z01 = z[r, c + 1]
                 z10 = z[r + 1, c]
                 z11 = z[r + 1, c + 1]
-                if not (
-                    math.isfinite(z00)
-                    and math.isfinite(z01)
-                    and math.isfinite(z10)
-                    and math.isfinite(z11)
-                ):
-                    continue
-                # x edges (bottom = row r, top = row r+1) and y edges (left, right), scaled
-                xb = (dx * (z01 - z00)) ** 2
-                xt = (dx * (z11 - z10)) ** 2
-                yl = (dx * (z10 - z00)) ** 2
-                yr = (dx * (z11 - z01)) ** 2
-                cz = cell * cell
-                area += 0.25 * (
-                    math.sqrt(xb + yl + cz)
-                    + math.sqrt(xb + yr + cz)
-                    + math.sqrt(xt + yr + cz)
-                    + math.sqrt(xt + yl + cz)
+                total = z00 + z01 + z10 + z11
+                ok = total - total == 0.0
+                # x edges (bottom = row r, top = row r+1) and y edges (left, right); the
+                # triangle of edges a, b has area dx sqrt(a^2 + b^2 + dx^2) / 2
+                xb = (z01 - z00) ** 2
+                xt = (z11 - z10) ** 2
+                yl = (z10 - z00) ** 2
+                yr = (z11 - z01) ** 2
+                a = (
+                    math.sqrt(xb + yl + dx2)
+                    + math.sqrt(xb + yr + dx2)
+                    + math.sqrt(xt + yr + dx2)
+                    + math.sqrt(xt + yl + dx2)
                 )
-                cells += 1
-        out[r, 0] = gx
+                buf[c] = a if ok else 0.0
+                cells += 1 if ok else 0
+            for c in range(cols - 1):
+                area += buf[c]
+        out[r, 0] = gx * inv2
         out[r, 1] = nx
-        out[r, 2] = gy
+        out[r, 2] = gy * inv2
         out[r, 3] = ny
-        out[r, 4] = area
+        out[r, 4] = 0.25 * dx * area
         out[r, 5] = cells

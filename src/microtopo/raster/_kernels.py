@@ -277,3 +277,52 @@ def rasterize_triangles(
                     if (z > depth[p]) if farthest else (z < depth[p]):
                         depth[p] = z
                         winner[p] = t
+
+
+@jit()
+def level_row_sums(h, x, zref, out, lo, hi):
+    """Per row r of the rows ``lo <= r < hi``: (count, sum x, sum x^2, sum z, sum x z) of
+    the finite heights ``z = h - zref``, ``x`` the columns' centred coordinates."""
+    cols = h.shape[1]
+    for r in range(lo, hi):
+        n = 0.0
+        sx = 0.0
+        sxx = 0.0
+        sz = 0.0
+        sxz = 0.0
+        for c in range(cols):
+            z = h[r, c]
+            if math.isfinite(z):
+                z -= zref
+                xc = x[c]
+                n += 1.0
+                sx += xc
+                sxx += xc * xc
+                sz += z
+                sxz += xc * z
+        out[r, 0] = n
+        out[r, 1] = sx
+        out[r, 2] = sxx
+        out[r, 3] = sz
+        out[r, 4] = sxz
+
+
+@jit()
+def level_apply(h, x, y, z0, slope_x, slope_y, depth, count, squares, lo, hi):
+    """``depth = z0 + slope_x x + slope_y y - h`` and ``count = 1`` where ``h`` is finite
+    (NaN and 0 elsewhere), and per row the sum of the squared depths."""
+    cols = h.shape[1]
+    for r in range(lo, hi):
+        base = z0 + slope_y * y[r]
+        s = 0.0
+        for c in range(cols):
+            z = h[r, c]
+            if math.isfinite(z):
+                d = base + slope_x * x[c] - z
+                depth[r, c] = d
+                count[r, c] = 1
+                s += d * d
+            else:
+                depth[r, c] = np.nan
+                count[r, c] = 0
+        squares[r] = s

@@ -332,30 +332,47 @@ def height_map_raster(height_map: HeightMap) -> tuple[Raster, dict[str, Any]]:
     >>> round(level["dz_dx"], 6), round(level["dz_dy"], 6)
     (0.5, 1.0)
     """
+
     h = height_map.heights
     grid = height_map.grid()
-    measured = np.isfinite(h)
-    n = int(measured.sum())
-    x, _ = grid.centre_of(0, np.arange(grid.cols))
-    _, y = grid.centre_of(np.arange(grid.rows), 0)
-    per_col = measured.sum(axis=0).astype(np.float64)
-    per_row = measured.sum(axis=1).astype(np.float64)
-    xc, yc = float(per_col @ x) / n, float(per_row @ y) / n
-    dx, dy = x - xc, y - yc
-    z = np.where(measured, h, 0.0)
-    mean = float(z.sum()) / n
-    col_z, row_z = z.sum(axis=0) - mean * per_col, z.sum(axis=1) - mean * per_row
-    sxy = float(dy @ (measured.astype(np.float64) @ dx)) if n < h.size else 0.0
-    normal = np.array([[per_col @ dx**2, sxy], [sxy, per_row @ dy**2]])
-    rhs = np.array([col_z @ dx, row_z @ dy])
+    rows, cols = h.shape
+    x, _ = grid.centre_of(0, np.arange(cols))
+    _, y = grid.centre_of(np.arange(rows), 0)
+    x0, y0 = float(np.mean(x)), float(np.mean(y))  # moments about the map's centre
+    x, y = np.asarray(x, dtype=np.float64) - x0, np.asarray(y, dtype=np.float64) - y0
+    sample = h[:: max(1, rows // 64), :: max(1, cols // 64)]
+    finite = sample[np.isfinite(sample)]
+    zref = float(finite.mean()) if finite.size else 0.0  # heights about a typical one
+    sums = np.empty((rows, 5))
+    in_bands(_kernels.level_row_sums, rows, h, x, zref, sums)
+    n_r, sx_r, sxx_r, sz_r, sxz_r = sums.T
+    n = int(n_r.sum())
+    if n == 0:
+        raise InputError("the height map has no measured pixel (all NaN); check its no-data value")
+    xc, yc = float(sx_r.sum()) / n, float(n_r @ y) / n
+    mean = float(sz_r.sum()) / n
+    # centred normal equations of z = mean + a (x - xc) + b (y - yc)
+    sxx = float(sxx_r.sum()) - n * xc * xc
+    syy = float(n_r @ (y * y)) - n * yc * yc
+    sxy = float(sx_r @ y) - n * xc * yc
+    sxz = float(sxz_r.sum()) - n * xc * mean
+    syz = float(sz_r @ y) - n * yc * mean
+    normal = np.array([[sxx, sxy], [sxy, syy]])
+    rhs = np.array([sxz, syz])
     if abs(np.linalg.det(normal)) <= 1e-12 * float(np.trace(normal)) ** 2:
         raise InputError(
             "the measured pixels of the height map lie on one line: no plane can be levelled; "
             "check the map's no-data pixels"
         )
-    slope_x, slope_y = np.linalg.solve(normal, rhs)
-    depth = (mean + slope_y * dy)[:, None] + (slope_x * dx)[None, :] - h
-    rms = float(np.sqrt(np.nanmean(depth**2)))
+    slope_x, slope_y = (float(v) for v in np.linalg.solve(normal, rhs))
+    depth = np.empty((rows, cols))
+    count = np.empty((rows, cols), dtype=np.int32)
+    squares = np.empty(rows)
+    z0 = zref + mean - slope_x * xc - slope_y * yc
+    in_bands(_kernels.level_apply, rows, h, x, y, z0, slope_x, slope_y, depth, count, squares)
+    rms = math.sqrt(float(squares.sum()) / n)
+    mean += zref
+    xc, yc = xc + x0, yc + y0
     plane = dataclasses.replace(
         INSTRUMENT_FRAME, rms=rms, method="height map: least-squares level plane", n_points=n
     )
@@ -363,8 +380,8 @@ def height_map_raster(height_map: HeightMap) -> tuple[Raster, dict[str, Any]]:
         grid=grid,
         plane=plane,
         depth=depth,
-        count=measured.astype(np.int32),
-        pixel_of_point=np.flatnonzero(measured),
+        count=count,
+        pixel_of_point=np.arange(n) if n == h.size else np.flatnonzero(count),
         aggregate=HEIGHT_MAP,
     )
     level = {
