@@ -9,8 +9,8 @@ import pytest
 import tifffile
 
 import microtopo
-from microtopo.errors import FileFormatError, InputError
 from microtopo.cli import main
+from microtopo.errors import FileFormatError, InputError
 from microtopo.io import read_height_map, read_points, read_surface
 
 

@@ -35,7 +35,7 @@ def _surfacetopography_read(path: Path) -> tuple[np.ndarray, tuple[float, float]
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 def test_round_trip_through_surfacetopography(tmp_path: Path, dtype: type) -> None:
     rng = np.random.default_rng(0)
-    z = rng.standard_normal((30, 47)).astype(dtype)
+    z: np.ndarray = rng.standard_normal((30, 47)).astype(dtype)
     z[3, 5] = z[29, 0] = np.nan
     path = write_x3p(tmp_path / "a.x3p", z, pixel_size=2.5, units="mm")
     heights, (dx, dy), unit = _surfacetopography_read(path)

@@ -83,8 +83,10 @@ def test_every_file_is_read_by_the_cli_path() -> None:
         surface = microtopo.read_surface(RAW / name)
         assert isinstance(surface, microtopo.HeightMap), name
     matrix = microtopo.read_surface(RAW / "matrix-2.txt.gz")
+    assert isinstance(matrix, microtopo.HeightMap)
     assert matrix.shape == (650, 650) and matrix.pixel_size == pytest.approx(3.69862e-7)
     x3p = microtopo.read_surface(RAW / "x3p-2.x3p")
+    assert isinstance(x3p, microtopo.HeightMap)
     info = x3p.meta["resampled"]
     assert (info["pixel_x"], info["pixel_y"]) == pytest.approx((1.27657e-7, 3.14582e-7), rel=1e-5)
     assert x3p.pixel_size == pytest.approx(info["pixel_x"])

@@ -21,12 +21,13 @@ import datetime as dt
 import hashlib
 import os
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 from xml.sax.saxutils import escape
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from .._units import convert_length
 from ..errors import InputError
@@ -222,24 +223,28 @@ def add_x3p(jobs: FileJobs, maps: TopographyMaps) -> None:
     units = maps.units
     metres_per(units)  # before any file is written
     date = _source_date(maps.source)
-    surfaces: dict[str, Any] = {
+    surfaces: dict[str, Callable[[], NDArray[np.floating]]] = {
         "topography.x3p": lambda: maps.sl_surface,
         "depth.x3p": lambda: np.negative(maps.depth),
     }
-    for name, make in surfaces.items():
-        jobs.add(
-            name,
-            lambda p, make=make, name=name: write_x3p(
-                p,
-                make(),
+
+    def writer(name: str) -> Callable[[Path], object]:
+        def write(path: Path) -> Path:
+            return write_x3p(
+                path,
+                surfaces[name](),
                 pixel_size=maps.resolution,
                 units=units,
                 origin=(float(x0), float(y0)),
                 date=date,
                 comment=f"microtopo {name[:-4]}: {X3P_MAPS[name]}",
                 overwrite=True,
-            ),
-        )
+            )
+
+        return write
+
+    for name in surfaces:
+        jobs.add(name, writer(name))
 
 
 def _source_date(source: Any) -> dt.datetime | None:

@@ -701,7 +701,7 @@ def extract(
             f"sigma is {sigma_px:.4g} pixels but the map is only {rows} x {cols} pixels; "
             "the smoothed surface would be a plane: use a sigma below the size of the scan"
         )
-    method = gaussian_method
+    method: str = gaussian_method
     if method == "auto":
         pixels = None if height_map is None else rows * cols
         method = auto_method(sigma_px, height_map_pixels=pixels)
