@@ -105,6 +105,9 @@ class OutputOptions:
         Fill the scattered empty pixels of the depth, height, topography and hillshade
         within this many pixels (``--fill R``; :func:`microtopo.topography.fill_gaps`);
         None (the default) leaves them empty.
+    x3p : bool
+        Also write ``topography.x3p`` and ``height.x3p`` (ISO 25178-72, in metres;
+        :mod:`microtopo.io.x3p`; ``--x3p``).
 
     Examples
     --------
@@ -122,6 +125,7 @@ class OutputOptions:
     preview_size: int | None = PREVIEW_MAX_SIDE
     png: bool = True
     fill: int | None = None
+    x3p: bool = False
 
     def __post_init__(self) -> None:
         unknown = [m for m in self.maps if m not in OUTPUT_NAMES]
@@ -167,6 +171,7 @@ class OutputOptions:
             ),
             "png_step": step,
             "npz": self.npz,
+            "x3p": self.x3p,
         }
 
     def wants_depth(self) -> bool:
@@ -279,6 +284,10 @@ def write_maps(
             arrays.update(raster_layers(maps.raster))
             arrays.update(more)
             jobs.add("maps.npz", lambda p: write_arrays(p, arrays, compress=False))
+        if outputs.x3p:
+            from .x3p import add_x3p
+
+            add_x3p(jobs, maps)
         if cloud is not None:
             from . import write_points
 

@@ -20,7 +20,7 @@ from ..errors import InputError
 from ..geometry._support import Support, is_curved
 from ..types import GridSpec, HeightMap, Plane, PointCloud, Raster, as_cloud, crs_of
 from . import _kernels
-from ._gaussian import RECURSIVE_MIN_SIGMA, GaussianMethod, filter_into
+from ._gaussian import GaussianMethod, auto_method, filter_into
 
 if TYPE_CHECKING:
     from ..io.maps import OutputOptions
@@ -593,7 +593,8 @@ def extract(
         terrain mode: the level plane of the coordinates, maps north-up (a GeoTIFF with a
         plain pixel scale for a georeferenced input).
     gaussian_method : {"auto", "recursive", "exact"}
-        See :func:`~microtopo.topography.gaussian`.
+        See :func:`~microtopo.topography.gaussian`; ``"auto"`` also filters height maps of
+        up to 2**22 pixels exactly (:func:`~microtopo.topography.auto_method`).
     log_floor : float, optional
         Smallest value taken by the log in Ev and Ep (cloud units); default 1e-3 x the
         resolution.
@@ -741,9 +742,10 @@ def extract(
             f"sigma is {sigma_px:.4g} pixels but the map is only {rows} x {cols} pixels; "
             "the smoothed surface would be a plane: use a sigma below the size of the scan"
         )
-    method = gaussian_method
+    method: str = gaussian_method
     if method == "auto":
-        method = "recursive" if sigma_px >= RECURSIVE_MIN_SIGMA else "exact"
+        pixels = None if height_map is None else rows * cols
+        method = auto_method(sigma_px, height_map_pixels=pixels)
     log.info(
         "grid %d x %d, sigma %.4g (%.3g px, W = %.3g px), %s Gaussian",
         rows,
@@ -811,7 +813,7 @@ def extract(
 
 def _height_map_metadata(height_map: HeightMap, level: dict[str, Any] | None) -> dict[str, Any]:
     """``metadata.json`` ``height_map``: the input grid, the reader's details, the levelling."""
-    keep = ("format", "channel", "instrument", "reader", "physical_size")
+    keep = ("format", "channel", "instrument", "reader", "physical_size", "resampled")
     out: dict[str, Any] = {
         "pixel_size": height_map.pixel_size,
         "shape": list(height_map.shape),
