@@ -143,9 +143,8 @@ def test_a_curved_support_says_why_it_is_not_georeferenced(
     assert not geo["geotiff"] and "curved support" in geo["reason"]
     assert geo["crs"]["epsg"] == 32632
     assert sum("not georeferenced" in r.getMessage() for r in caplog.records) == 1
-    assert "ProjectedCSTypeGeoKey" not in (
-        tifffile.TiffFile(out / "depth.tif").pages[0].geotiff_tags or {}
-    )
+    with tifffile.TiffFile(out / "depth.tif") as tif:
+        assert "ProjectedCSTypeGeoKey" not in (tif.pages[0].geotiff_tags or {})
 
 
 def test_to_xarray_round_trips_through_rioxarray(tmp_path: Path) -> None:

@@ -163,7 +163,7 @@ def _main_xml(
     comment: str,
 ) -> str:
     """``main.xml`` of ISO 5436-2 / ISO 25178-72 for a surface (FeatureType SUR)."""
-    from .. import __version__
+    from .._version import __version__
 
     def axis(name: str, offset: float) -> str:
         return (
