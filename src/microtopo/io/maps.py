@@ -414,10 +414,7 @@ def terrain_layer(name: str, depth: NDArray[Any], resolution: float) -> NDArray[
         return np.negative(depth, dtype=np.float32)
     from ..viz import hillshade
 
-    shade = hillshade(np.negative(depth, dtype=np.float32), resolution)
-    out = (1 + np.rint(254 * np.nan_to_num(shade, nan=0.0))).astype(np.uint8)
-    out[np.isnan(shade)] = 0
-    return out
+    return hillshade(depth, resolution, z_factor=-1.0, as_bytes=True)
 
 
 #: ``hillshade.tif``'s description of its values.

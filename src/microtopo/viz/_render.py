@@ -187,7 +187,8 @@ def hillshade(
     azimuths: Sequence[float] = MULTIDIRECTIONAL,
     altitude: float = 45.0,
     z_factor: float = 1.0,
-) -> NDArray[np.float32]:
+    as_bytes: bool = False,
+) -> NDArray[Any]:
     """Shaded relief in [0, 1] of a height map (up = +height, row 0 at the top, north up),
     NaN where empty.
 
@@ -213,12 +214,14 @@ def hillshade(
     altitude : float
         Light elevation above the horizon, degrees.
     z_factor : float
-        Vertical exaggeration.
+        Vertical exaggeration (-1 shades a depth map as its height).
+    as_bytes : bool
+        Return the stored form of ``hillshade.tif`` instead: uint8 ``1 + 254 * shade``,
+        0 = no data, as gdaldem writes it.
 
     Returns
     -------
-    ndarray of float32 (``hillshade.tif`` stores ``1 + 254 * shade`` as uint8, 0 = no
-    data, as gdaldem writes it)
+    ndarray of float32 in [0, 1], NaN where empty (uint8 with ``as_bytes``)
 
     Examples
     --------
@@ -236,42 +239,29 @@ def hillshade(
         raise InputError(f"altitude must be in (0, 90] degrees, got {altitude}")
     if not azimuths:
         raise InputError("give at least one light azimuth")
-    h = np.asarray(height, dtype=np.float32) * np.float32(z_factor)
+    from .._jit import in_bands
+    from . import _kernels
+
+    h = np.ascontiguousarray(height, dtype=np.float32)
     if h.ndim != 2:
         raise InputError(f"hillshade takes a 2D map, got shape {h.shape}")
-    valid = np.isfinite(h)
-    padded = np.pad(h, 1, mode="edge")
-    centre = padded[1:-1, 1:-1]
-
-    def at(dr: int, dc: int) -> NDArray[np.float32]:
-        n = padded[1 + dr : padded.shape[0] - 1 + dr, 1 + dc : padded.shape[1] - 1 + dc]
-        return np.where(np.isnan(n), centre, n)
-
-    # Horn (1981): x east (columns), y north (up the image, against the rows)
-    east = (at(-1, 1) + 2 * at(0, 1) + at(1, 1)) - (at(-1, -1) + 2 * at(0, -1) + at(1, -1))
-    north = (at(-1, -1) + 2 * at(-1, 0) + at(-1, 1)) - (at(1, -1) + 2 * at(1, 0) + at(1, 1))
-    gx = east / np.float32(8 * resolution)
-    gy = north / np.float32(8 * resolution)
-    # unit normal (-gx, -gy, 1) / n; light (sin az cos alt, cos az cos alt, sin alt)
-    norm = np.sqrt(1 + gx * gx + gy * gy)
+    az = np.radians(np.asarray(azimuths, dtype=np.float64))
     alt = math.radians(altitude)
-    shade = np.zeros(h.shape, np.float32)
-    weights = np.zeros(h.shape, np.float32)
-    for az in azimuths:
-        lx, ly = math.sin(math.radians(az)), math.cos(math.radians(az))
-        lit = np.maximum(
-            (math.sin(alt) - math.cos(alt) * (lx * gx + ly * gy)) / norm, np.float32(0)
+    out = np.empty(h.shape, np.uint8 if as_bytes else np.float32)
+    if h.size:
+        in_bands(
+            _kernels.hillshade_bytes if as_bytes else _kernels.hillshade,
+            h.shape[0],
+            h,
+            float(resolution),
+            float(z_factor),
+            np.sin(az),
+            np.cos(az),
+            math.sin(alt),
+            math.cos(alt),
+            out,
         )
-        if len(azimuths) == 1:
-            shade = lit
-            break
-        w = (lx * gx + ly * gy) ** 2
-        shade += w * lit
-        weights += w
-    if len(azimuths) > 1:
-        flat = weights <= 0
-        shade = np.where(flat, np.float32(math.sin(alt)), shade / np.where(flat, 1, weights))
-    return np.where(valid, np.clip(shade, 0, 1), np.float32(np.nan)).astype(np.float32)
+    return out
 
 
 def write_hillshade_png(
