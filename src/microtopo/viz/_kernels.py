@@ -15,7 +15,7 @@ from .._jit import jit
 
 
 @jit()
-def hillshade(height, resolution, z_factor, lx, ly, sin_alt, cos_alt, out, lo, hi):  # type: ignore[no-untyped-def]
+def hillshade(height, resolution, z_factor, lx, ly, sin_alt, cos_alt, out, lo, hi):
     """Shade in [0, 1] (NaN where ``height`` is NaN) of rows ``lo:hi`` into ``out``."""
     for r in range(lo, hi):
         for c in range(height.shape[1]):
@@ -23,7 +23,7 @@ def hillshade(height, resolution, z_factor, lx, ly, sin_alt, cos_alt, out, lo, h
 
 
 @jit()
-def hillshade_bytes(height, resolution, z_factor, lx, ly, sin_alt, cos_alt, out, lo, hi):  # type: ignore[no-untyped-def]
+def hillshade_bytes(height, resolution, z_factor, lx, ly, sin_alt, cos_alt, out, lo, hi):
     """The shade stored as gdaldem stores it, ``1 + round(254 shade)`` (uint8, 0 where
     ``height`` is NaN), of rows ``lo:hi`` into ``out``."""
     for r in range(lo, hi):
@@ -33,7 +33,7 @@ def hillshade_bytes(height, resolution, z_factor, lx, ly, sin_alt, cos_alt, out,
 
 
 @numba.njit(inline="always")
-def _shade(height, r, c, resolution, z_factor, lx, ly, sin_alt, cos_alt):  # type: ignore[no-untyped-def]
+def _shade(height, r, c, resolution, z_factor, lx, ly, sin_alt, cos_alt):
     """The shade of pixel ``(r, c)``: Horn's 3 x 3 gradient of ``z_factor * height``, edge
     pixels repeated beyond the borders, a NaN neighbour taking the centre's value;
     Lambert's shade of each light ``(lx, ly)`` (horizontal unit vectors) at elevation
