@@ -106,6 +106,10 @@ class PointCloud:
         Triangles of a mesh, as indices into the points (converted to int64). Every index
         must lie in ``[0, P)``; polygons are triangulated by the readers. ``None`` for a
         point cloud.
+    texcoords : ndarray of shape (F, 6), optional
+        Per-corner texture coordinates of each triangle (``u0 v0 u1 v1 u2 v2``, float32), as
+        MeshLab's ``texcoord`` face list holds them; the texture image is named by the
+        reader's ``meta["comments"]`` (``TextureFile``). Needs ``faces``.
 
     Examples
     --------
@@ -126,6 +130,7 @@ class PointCloud:
     units: str | None = None
     meta: Mapping[str, Any] = field(default_factory=dict)
     faces: NDArray[np.int64] | None = None
+    texcoords: NDArray[np.float32] | None = None
 
     def __post_init__(self) -> None:
         try:
@@ -170,6 +175,14 @@ class PointCloud:
         set_(self, "meta", dict(self.meta))
         if self.faces is not None:
             set_(self, "faces", _coerce_faces(self.faces, n))
+        if self.texcoords is not None:
+            uv = np.asarray(self.texcoords, dtype=np.float32)
+            if uv.shape != (self.n_faces, 6):
+                raise InputError(
+                    f"texcoords must have shape ({self.n_faces}, 6), one u, v pair per "
+                    f"corner of each triangle, got {uv.shape}"
+                )
+            set_(self, "texcoords", uv)
 
     def __len__(self) -> int:
         return int(self.xyz.shape[0])

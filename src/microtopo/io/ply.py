@@ -16,6 +16,7 @@ chunks from a memory map.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import logging
 import os
@@ -755,8 +756,11 @@ def _scan_error(code: int, el: PlyElement, source: str) -> FileFormatError:
 
 def _binary_polygons(
     path: Path, header: PlyHeader, face: PlyElement, which: int, source: str
-) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """(vertices per polygon, their indices one after the other) of a binary face element."""
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float32] | None]:
+    """(vertices per polygon, their indices one after the other, the per-corner
+    ``texcoord`` of a triangle mesh or None) of a binary face element; the texture
+    coordinates are read where every face is a triangle with six of them (MeshLab's
+    layout)."""
     bo = header.byte_order
     file_size = path.stat().st_size
     offset = header.body_offset
@@ -765,7 +769,7 @@ def _binary_polygons(
             break
         offset = _skip_binary_element(path, el, offset, file_size, bo, source)
     if face.count == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), None
     _check_list_element_fits(face, file_size - offset, source, "")
     buf = np.memmap(path, dtype=np.uint8, mode="r")
     try:
@@ -778,7 +782,18 @@ def _binary_polygons(
             items = table[f"\x00list{k}_items"]
             flat = items.reshape(-1).astype(np.int64)
             counts = np.full(face.count, fixed[1][k], dtype=np.int64)
-            return counts, flat
+            lists = [p for p in face.properties if p.is_list]
+            uv = None
+            for j, prop in enumerate(lists):
+                triangles = fixed[1][k] == 3
+                if (
+                    prop.name == "texcoord"
+                    and prop.dtype[0] == "f"
+                    and fixed[1][j] == 6
+                    and triangles
+                ):
+                    uv = np.array(table[f"\x00list{j}_items"], dtype=np.float32)
+            return counts, flat, uv
         from ._kernels import ply_list_scan
 
         props = face.properties
@@ -806,7 +821,7 @@ def _binary_polygons(
             raise _scan_error(end, face, source)
         flat = np.empty(int(counts.sum()), dtype=np.int64)
         ply_list_scan(*args, flat, True)
-        return counts, flat
+        return counts, flat, None
     finally:
         del buf
 
@@ -863,28 +878,36 @@ def _ascii_polygons(
 
 def _read_faces(
     path: Path, header: PlyHeader, n_vertices: int, source: str, meta: dict[str, Any]
-) -> NDArray[np.int64] | None:
+) -> tuple[NDArray[np.int64] | None, NDArray[np.float32] | None]:
     from ._common import fan_triangulate
 
     face = header.element("face")
     if face is None:
-        return None
+        return None, None
     which = _face_index_property(face, source)
     if which is None:
         meta["faces_ignored"] = (
             f"the face element has no {' or '.join(FACE_INDEX_NAMES)} list property"
         )
-        return None
+        return None, None
+    uv = None
     if header.format == "ascii":
         counts, flat = _ascii_polygons(path, header, face, which, source)
     else:
-        counts, flat = _binary_polygons(path, header, face, which, source)
+        counts, flat, uv = _binary_polygons(path, header, face, which, source)
     tris, dropped = fan_triangulate(counts, flat, n_vertices, source=source)
     if dropped:
         meta["degenerate_faces_dropped"] = dropped
     if bool((counts > 3).any()):
         meta["polygons_triangulated"] = int((counts > 3).sum())
-    return tris
+    has_uv = any(p.name == "texcoord" for p in face.properties if p.is_list)
+    if has_uv and (uv is None or dropped):
+        uv = None
+        meta["texcoords_ignored"] = (
+            "per-corner texture coordinates are read from binary triangle meshes with six "
+            "per face and no degenerate face"
+        )
+    return tris, uv
 
 
 def read_ply(
@@ -963,14 +986,15 @@ def read_ply(
     except OSError as exc:
         raise MicrotopoIOError(f"cannot read {p}: {exc}") from exc
     meta = _header_meta(p, header, vertex)
-    tris = None
+    tris = uv = None
     if faces:
         try:
-            tris = _read_faces(p, header, vertex.count, source, meta)
+            tris, uv = _read_faces(p, header, vertex.count, source, meta)
         except OSError as exc:
             raise MicrotopoIOError(f"cannot read {p}: {exc}") from exc
     units = units_from_comments([*header.comments, *header.obj_info])
-    return build_cloud(names, columns, roles, meta=meta, units=units, faces=tris)
+    cloud = build_cloud(names, columns, roles, meta=meta, units=units, faces=tris)
+    return cloud if uv is None else dataclasses.replace(cloud, texcoords=uv)
 
 
 def iter_ply(
@@ -1142,9 +1166,8 @@ def write_ply(
     <version>`` and, if ``cloud.units`` is set, ``comment units <unit>``; no timestamps.
     A textured mesh read from PLY keeps its ``comment TextureFile`` lines (MeshLab's),
     the path made relative to the new file's folder so the texture is still found, and
-    its per-vertex texture coordinates (``texture_u``/``texture_v`` or ``s``/``t``, read as
-    fields). Per-corner coordinates (a face ``texcoord`` list) are not read, so they are
-    not written.
+    its texture coordinates: per vertex (``texture_u``/``texture_v`` or ``s``/``t``, read as
+    fields) or per corner (``cloud.texcoords``, written as the face list ``texcoord``).
 
     Examples
     --------
@@ -1194,9 +1217,12 @@ def write_ply(
     lines += [f"property {t} {c.name}" for c, t in zip(columns, types, strict=True)]
     tris = pc.faces if faces and pc.faces is not None else None
     index_type = "int" if len(pc) < 2**31 else "uint"
+    uv = pc.texcoords if tris is not None else None
     if tris is not None:
         lines.append(f"element face {len(tris)}")
         lines.append(f"property list uchar {index_type} vertex_indices")
+    if uv is not None:
+        lines.append("property list uchar float texcoord")
     lines.append("end_header")
     head = ("\n".join(lines) + "\n").encode("utf-8")
     dtypes = [np.dtype("<" + PLY_TYPES[t]) for t in types]
@@ -1215,14 +1241,22 @@ def write_ply(
                 f.write(chunk.encode("ascii"))
         if tris is not None:
             idx_dt = np.dtype("<i4" if index_type == "int" else "<u4")
+            layout = [("n", "u1"), ("v", idx_dt, (3,))]
+            if uv is not None:
+                layout += [("m", "u1"), ("t", "<f4", (6,))]
             if binary:
-                table = np.empty(len(tris), dtype=[("n", "u1"), ("v", idx_dt, (3,))])
+                table = np.empty(len(tris), dtype=layout)
                 table["n"] = 3
                 table["v"] = tris
+                if uv is not None:
+                    table["m"] = 6
+                    table["t"] = uv
                 f.write(table.view(np.uint8).data if len(tris) else b"")
             else:
                 three = np.full(len(tris), 3, dtype=np.uint8)
                 cols = [three, *(tris[:, j].astype(idx_dt) for j in range(3))]
+                if uv is not None:
+                    cols += [np.full(len(tris), 6, np.uint8), *(uv[:, j] for j in range(6))]
                 for chunk in format_text_rows(cols, " "):
                     f.write(chunk.encode("ascii"))
     return Path(path)

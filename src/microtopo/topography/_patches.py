@@ -135,6 +135,7 @@ class PatchMaps:
                 units=cloud.units,
                 meta=cloud.meta,
                 faces=cloud.faces,
+                texcoords=cloud.texcoords,
             )
         return write_maps(
             self.mosaic,
