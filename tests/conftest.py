@@ -8,6 +8,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
+
+#: Hypothesis profiles: ``ci`` (the default) is derandomized with no example database, so a
+#: run is reproducible and leaves nothing behind; ``dev`` searches more widely, at random,
+#: and remembers failing examples (``HYPOTHESIS_PROFILE=dev pytest``).
+settings.register_profile("ci", derandomize=True, database=None, deadline=None, print_blob=True)
+settings.register_profile("dev", max_examples=500, deadline=None)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 #: The real scans: ``$MICROTOPO_REAL_DATA``, else ``../shared/data/real`` beside the checkout.
 REAL_DATA = Path(

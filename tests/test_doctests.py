@@ -23,6 +23,23 @@ def test_docstring_examples(name: str, tmp_path, monkeypatch) -> None:
     module = importlib.import_module(name)
     result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
     assert result.failed == 0
+    if name in NEED_EXAMPLES:  # a check that would pass for a module without any
+        assert result.attempted > 0, f"{name} has public names but no example ran"
+
+
+#: Public modules (no leading underscore, not a package ``__init__`` re-exporting its
+#: submodules) with public names: each must hold at least one example.
+NEED_EXAMPLES = [
+    name
+    for name in MODULES
+    if not any(part.startswith("_") for part in name.split("."))
+    and not hasattr(importlib.import_module(name), "__path__")
+    and getattr(importlib.import_module(name), "__all__", None)
+]
+
+
+def test_the_example_check_covers_the_public_modules() -> None:
+    assert len(NEED_EXAMPLES) >= 20 and "microtopo.io.maps" in NEED_EXAMPLES
 
 
 def test_public_functions_have_examples() -> None:

@@ -20,7 +20,17 @@ __all__ = [
 
 
 class MicrotopoError(Exception):
-    """Base class of every error raised by microtopo on purpose."""
+    """Base class of every error raised by microtopo on purpose.
+
+    Examples
+    --------
+    >>> import numpy as np, microtopo
+    >>> try:
+    ...     microtopo.extract(np.zeros((2, 3)))
+    ... except ValueError as exc:  # an InputError is also a ValueError
+    ...     print(type(exc).__name__, isinstance(exc, MicrotopoError))
+    InputError True
+    """
 
 
 class InputError(MicrotopoError, ValueError):

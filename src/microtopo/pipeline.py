@@ -29,7 +29,14 @@ __all__ = ["ExtractOptions", "extract_to_folder"]
 
 @dataclass(frozen=True)
 class ExtractOptions:
-    """Options of :func:`microtopo.extract` as the command line gives them."""
+    """Options of :func:`microtopo.extract` as the command line gives them.
+
+    Examples
+    --------
+    >>> opts = ExtractOptions(sigma=2.0, plane_method="horizontal")
+    >>> opts.as_kwargs()["plane_method"], opts.is_multiscale
+    ('horizontal', False)
+    """
 
     resolution: float | str | None = None
     sigma: float | None = None
@@ -120,6 +127,17 @@ def extract_to_folder(
     rasterized by its faces, a curved support, patches, several scales -- is refused with
     a ResourceError before it is read); ``zarr`` also writes ``maps.zarr`` (out of core).
     See ``DESIGN.md``, "Scale".
+
+    Examples
+    --------
+    >>> import numpy as np, tempfile, pathlib, json
+    >>> from microtopo import PointCloud
+    >>> g = np.mgrid[0:40, 0:40].reshape(2, -1).T * 0.1
+    >>> cloud = PointCloud(np.c_[g, 0.01 * np.sin(g[:, 0] * 9)], units="mm")
+    >>> out = extract_to_folder(cloud, pathlib.Path(tempfile.mkdtemp()) / "maps",
+    ...                         ExtractOptions(resolution=0.1, sigma=0.4), quiet=True)
+    >>> json.loads((out / "metadata.json").read_text())["units"]
+    'mm'
     """
     from ._jit import announce_first_compile
     from .io import read_surface

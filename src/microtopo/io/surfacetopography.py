@@ -141,6 +141,14 @@ def read_text_matrix(
     it expands: :func:`microtopo.io.xyz.open_text`). A matrix without a pixel size in its
     header needs ``pixel_size``. The lines are rows of increasing y, as SurfaceTopography
     reads them: the first line is the bottom row of the image.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "map.txt"
+    >>> _ = path.write_text("\\n".join(" ".join(str(r + c) for c in range(20)) for r in range(3)))
+    >>> read_text_matrix(path, pixel_size=0.5).shape
+    (3, 20)
     """
     from .xyz import is_gzip, open_text
 

@@ -387,7 +387,18 @@ def _jsonable(obj: Any) -> Any:
 def write_report(
     evaluation: Evaluation, outdir: str | os.PathLike[str], *, overwrite: bool = False
 ) -> Path:
-    """Write the report files (see the module docstring) into ``outdir``; returns it."""
+    """Write the report files (see the module docstring) into ``outdir``; returns it.
+
+    Examples
+    --------
+    The files of a report, and the columns of its ``results.csv`` (one row per method and
+    fold):
+
+    >>> REPORT_FILES[:3]
+    ('results.csv', 'summary.csv', 'summary.md')
+    >>> RESULT_COLUMNS[:6]
+    ('method', 'representation', 'feature', 'split', 'fold', 'f1')
+    """
     ev = evaluation
     summary = ev.summary()
     sig = ev.significance()
