@@ -195,9 +195,9 @@ CASES: dict[str, tuple[str, str]] = {
         "mesh",
     ),
     "extract unknown format": ("extract {grid.ply} -o {out} --format bogus", "unknown format"),
-    "extract recursive out of core": (
-        "extract {grid.ply} -o {out} --chunk-size 100 --gaussian recursive",
-        "infinite impulse",
+    "extract unknown gaussian": (
+        "extract {grid.ply} -o {out} --chunk-size 100 --gaussian iir",
+        "invalid choice",
     ),
     "extract points out of core": (
         "extract {grid.ply} -o {out} --tile-size 16 --points",

@@ -152,6 +152,7 @@ def test_a_streamed_grid_too_large_to_hold_skips_maps_npz(
     monkeypatch.setenv(LIMIT, "4M")
     out = tmp_path / "out"
     argv = ["extract", scan, "-o", out, "--resolution", "0.01", "--sigma", "0.05"]
+    argv += ["--gaussian", "exact"]  # the recursive filter's wider halo would not fit 4 MB
     argv += ["--tile-size", "64", "--npz", "-q"]
     result = cli(argv, capsys)
     assert result.code == 0, result.err

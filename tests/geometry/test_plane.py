@@ -56,7 +56,8 @@ def _reference_plane(xyz: np.ndarray) -> tuple[np.ndarray, float]:
 
 @pytest.mark.parametrize("offset", [1e6, 1e7])
 @pytest.mark.parametrize(
-    "method", ["lstsq", pytest.param("robust", marks=pytest.mark.slow)]  # 70 s without the JIT
+    "method",
+    ["lstsq", pytest.param("robust", marks=pytest.mark.slow)],  # 70 s without the JIT
 )
 def test_georeferenced_offsets_match_a_long_double_reference(offset, method):
     # 400 k points of a tilted 2 x 2 plane with 1e-6 noise at a UTM-northing-sized offset:

@@ -49,12 +49,14 @@ def ply(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def in_memory(ply: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """In-memory outputs (exact Gaussian) for each aggregate, computed once."""
+    """In-memory outputs for each aggregate (exact Gaussian), and with the default filter
+    (``auto``: recursive here), computed once."""
     base = tmp_path_factory.mktemp("inmem")
     outs = {}
     for agg in ("mean", "median"):
         options = ExtractOptions(window=WINDOW, gaussian_method="exact", aggregate=agg)
         outs[agg] = extract_to_folder(ply, base / agg, options, quiet=True)
+    outs["default"] = extract_to_folder(ply, base / "default", ExtractOptions(window=WINDOW))
     return outs
 
 
@@ -147,18 +149,24 @@ def test_halo_is_twice_the_radius() -> None:
 # ------------------------------------------------------------------ streaming equality
 
 
+@pytest.mark.parametrize("method", ["exact", "auto"])
 @pytest.mark.parametrize("n_chunks", [1, 2, 4])
 def test_streaming_equals_in_memory(
-    ply: Path, in_memory: dict[str, Path], tmp_path: Path, n_chunks: int
+    ply: Path, in_memory: dict[str, Path], tmp_path: Path, n_chunks: int, method: str
 ) -> None:
+    """The same filter as in memory (issue 18): the exact one gives the same numbers, the
+    default (recursive) one the same to its weights beyond the tiles' reach."""
     n = len(read_points(ply))
-    options = ScaleOptions(window=WINDOW, chunk_size=math.ceil(n / n_chunks), tile_size=16)
+    options = ScaleOptions(
+        window=WINDOW, chunk_size=math.ceil(n / n_chunks), tile_size=16, gaussian_method=method
+    )
     out = extract_streaming(ply, tmp_path / "out", options)
-    ratios = assert_same_maps(out, in_memory["mean"])
-    if n_chunks == 1:  # same plane, same sums: the same numbers
+    reference = in_memory["mean" if method == "exact" else "default"]
+    ratios = assert_same_maps(out, reference)
+    if n_chunks == 1 and method == "exact":  # same plane, same sums: the same numbers
         assert max(ratios.values()) == 0.0
     meta = json.loads((out / "metadata.json").read_text())
-    ref = json.loads((in_memory["mean"] / "metadata.json").read_text())
+    ref = json.loads((reference / "metadata.json").read_text())
     contract = {"microtopo_version", "input", "n_points", "plane", "resolution", "sigma"}
     contract |= {"window_px", "grid", "units", "aggregate", "log_floor", "timings", "files"}
     assert contract <= set(meta)
@@ -166,8 +174,10 @@ def test_streaming_equals_in_memory(
         assert meta[key] == ref[key], key
     same_grid(meta["grid"], ref["grid"])
     np.testing.assert_allclose(meta["sigma_px"], ref["sigma_px"], rtol=1e-12)
-    assert meta["gaussian_method"] == ref["gaussian_method"] == "exact"
-    assert meta["scale"]["halo_px"] == 26 and meta["scale"]["tile_size"] == 16
+    want = "exact" if method == "exact" else "recursive"  # sigma 3.3 px: auto is recursive
+    assert meta["gaussian_method"] == ref["gaussian_method"] == want
+    assert meta["scale"]["halo_px"] == (26 if method == "exact" else 68)
+    assert meta["scale"]["tile_size"] == 16
     assert sorted(meta["files"]) == sorted(ref["files"])
 
 
@@ -176,7 +186,12 @@ def test_streaming_many_bands_and_median(
 ) -> None:
     """The median is exact per band; tiny bands and tiles still give the same maps."""
     options = ScaleOptions(
-        window=WINDOW, aggregate="median", chunk_size=3000, tile_size=16, band_budget=1
+        window=WINDOW,
+        aggregate="median",
+        chunk_size=3000,
+        tile_size=16,
+        band_budget=1,
+        gaussian_method="exact",
     )
     out = extract_streaming(ply, tmp_path / "out", options)
     meta = json.loads((out / "metadata.json").read_text())
@@ -218,7 +233,7 @@ def test_large_files_are_streamed_by_default(
 @pytest.mark.parametrize(
     ("options", "match"),
     [
-        (ScaleOptions(gaussian_method="recursive"), "infinite impulse response"),
+        (ScaleOptions(gaussian_method="iir"), "'auto', 'recursive' or 'exact'"),
         (ScaleOptions(plane_method="robust"), "many passes"),
         (ScaleOptions(resolution="nn"), "windows"),
         (ScaleOptions(tile_size=20), "multiple of 16"),
@@ -302,16 +317,26 @@ def client():
     cluster.close()
 
 
-@pytest.mark.parametrize(("n_chunks", "tile"), [(1, 64), (4, 16)])
+@pytest.mark.parametrize(
+    ("n_chunks", "tile", "method"), [(1, 64, "exact"), (4, 16, "exact"), (4, 16, "auto")]
+)
 def test_dask_equals_in_memory(
-    client, ply: Path, in_memory: dict[str, Path], tmp_path: Path, n_chunks: int, tile: int
+    client,
+    ply: Path,
+    in_memory: dict[str, Path],
+    tmp_path: Path,
+    n_chunks: int,
+    tile: int,
+    method: str,
 ) -> None:
     from microtopo.scale import extract_dask
 
     n = len(read_points(ply))
-    options = ScaleOptions(window=WINDOW, chunk_size=math.ceil(n / n_chunks), tile_size=tile)
+    options = ScaleOptions(
+        window=WINDOW, chunk_size=math.ceil(n / n_chunks), tile_size=tile, gaussian_method=method
+    )
     out = extract_dask(ply, tmp_path / "out", options, client=client)
-    assert_same_maps(out, in_memory["mean"])
+    assert_same_maps(out, in_memory["mean" if method == "exact" else "default"])
     meta = json.loads((out / "metadata.json").read_text())
     assert meta["scale"]["mode"] == "dask" and meta["scale"]["dask_workers"] == 2
 
@@ -327,7 +352,12 @@ def test_dask_median_and_scattered_text_chunks(client, tmp_path: Path) -> None:
     )
     ref = extract_to_folder(path, tmp_path / "ref", options, quiet=True)
     scale = ScaleOptions(
-        window=WINDOW, resolution=0.1, aggregate="median", chunk_size=1500, tile_size=32
+        window=WINDOW,
+        resolution=0.1,
+        aggregate="median",
+        chunk_size=1500,
+        tile_size=32,
+        gaussian_method="exact",
     )
     out = extract_dask(path, tmp_path / "out", scale, client=client)
     assert_same_maps(out, ref)
@@ -386,5 +416,5 @@ def test_cli_scheduler_address(
     address = client.scheduler.address
     argv = ["extract", str(ply), "-o", str(out), "--window", str(WINDOW), "--quiet"]
     assert main([*argv, "--scheduler", address, "--chunk-size", "6000"]) == 0
-    assert_same_maps(out, in_memory["mean"])
+    assert_same_maps(out, in_memory["default"])  # the default filter, as in memory
     assert json.loads((out / "metadata.json").read_text())["scale"]["mode"] == "dask"

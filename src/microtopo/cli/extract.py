@@ -254,7 +254,7 @@ def add_scale_options(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group(
         "out of core",
         "stream the file in bounded memory (any of these options; also chosen by itself for "
-        "a file too large for memory); uses the exact Gaussian (4 sigma)",
+        "a file too large for memory); the maps equal the in-memory ones (same --gaussian)",
     )
     group.add_argument(
         "--chunk-size",

@@ -5,21 +5,24 @@ points or the whole grid:
 
 - :func:`extract_streaming` streams a file three times (plane moments and sample; extent;
   points bucketed by row band of the grid), aggregates each band alone, then filters the
-  grid tile by tile with a halo of twice the Gaussian's radius and writes tiled TIFFs;
+  grid tile by tile with a halo of twice the Gaussian's reach and writes tiled TIFFs;
 - :func:`extract_dask` runs the same stages on Dask: point partitions reduced into the
   plane moments and bounds, shuffled by row band and aggregated per band, filters with
   ``map_overlap``, the coverage sample with ``map_blocks``; on a ``dask.distributed``
   cluster given by its address, or a local one started for the job.
 
-Both equal the in-memory extraction with ``gaussian_method="exact"`` (the recursive
-Gaussian has infinite support, so no finite halo reproduces it); see ``DESIGN.md``,
-"Scale". Building blocks: :class:`Moments` (Chan's combinable moments), :class:`Survey`,
-:func:`halo_pixels`, :func:`kernel_radius`.
+Both equal the in-memory extraction with the same filter: exactly with
+``gaussian_method="exact"``; with the default (``"auto"``: the recursive Gaussian from 3
+pixels up), to the recursive filter's weights beyond the tiles' reach of 10 sigma (below
+the maps' float32 resolution); see ``DESIGN.md``, "Scale". Building blocks: :class:`Moments`
+(Chan's combinable moments), :class:`Survey`, :func:`halo_pixels`, :func:`kernel_radius`.
 
 Examples
 --------
->>> halo_pixels(62 / 6)  # the paper's W = 62 px: sigma 10.3 px, radius 41 px
+>>> halo_pixels(62 / 6)  # the paper's W = 62 px: sigma 10.3 px, exact radius 41 px
 82
+>>> halo_pixels(62 / 6, "recursive")  # the recursive filter's reach: 10 sigma
+208
 """
 
 from __future__ import annotations

@@ -147,6 +147,7 @@ def _coverage_block(
     count: np.ndarray,
     *,
     sigma_px: float,
+    method: str,
     radius: int,
     layout: tuple[tuple[int, ...], ...],
     cols: int,
@@ -155,7 +156,7 @@ def _coverage_block(
 ) -> np.ndarray:
     assert block_id is not None
     rs, cs = _crop(block_id, layout, radius)
-    cov = _tiles.coverage_window(count, sigma_px)
+    cov = _tiles.coverage_window(count, sigma_px, method)
     r0 = sum(layout[0][: block_id[0]])
     c0 = sum(layout[1][: block_id[1]])
     sample = _tiles.coverage_sample(cov[rs, cs], count[rs, cs], r0, c0, cols, stride)
@@ -169,6 +170,7 @@ def _chain_block(
     count: np.ndarray,
     *,
     sigma_px: float,
+    method: str,
     halo: int,
     threshold: float,
     floor: float,
@@ -177,7 +179,7 @@ def _chain_block(
 ) -> np.ndarray:
     assert block_id is not None
     rs, cs = _crop(block_id, layout, halo)
-    maps = _tiles.chain(depth, count, sigma_px, threshold, floor)
+    maps = _tiles.chain(depth, count, sigma_px, threshold, floor, method)
     return np.stack([maps[name][rs, cs] for name in _tiles.CHAIN_MAPS])
 
 
@@ -384,7 +386,8 @@ class DaskBackend:
             # smaller than the halo is merged with its neighbour)
             return arr.rechunk(tuple(ensure_minimum_chunksize(size, c) for c in arr.chunks))
 
-        radius = _tiles.kernel_radius(sigma_px)
+        method = job.options.gaussian_method
+        radius = _tiles.kernel_radius(sigma_px, method)
         halo = 2 * radius
         stride = _tiles.coverage_stride(grid.size)
         count = fit(self._arrays["count"], radius)
@@ -394,6 +397,7 @@ class DaskBackend:
             _coverage_block,
             cov_in,
             sigma_px=sigma_px,
+            method=method,
             radius=radius,
             layout=chunks,
             chunks=tuple((1,) * len(c) for c in chunks),
@@ -415,6 +419,7 @@ class DaskBackend:
             d_in,
             c_in,
             sigma_px=sigma_px,
+            method=method,
             halo=halo,
             threshold=threshold,
             floor=floor,

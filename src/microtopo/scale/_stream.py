@@ -77,8 +77,9 @@ _BYTES_PER_PIXEL = 24
 class ScaleOptions:
     """Options of an out-of-core extraction (those of :func:`microtopo.extract` + scale).
 
-    ``gaussian_method`` must be ``"exact"`` or ``"auto"`` (which means exact here): the
-    recursive filter has infinite support, so no finite halo reproduces it.
+    ``gaussian_method`` as for :func:`microtopo.extract` (``"auto"``, the default, is the
+    in-memory default: recursive from 3 pixels up), resolved once sigma is known; tiles
+    take a halo of the filter's reach (:func:`~microtopo.scale.halo_pixels`).
     """
 
     resolution: float | str | None = None
@@ -88,7 +89,7 @@ class ScaleOptions:
     up: tuple[float, float, float] | None = None
     plane: Plane | None = None
     plane_method: str = "lstsq"
-    gaussian_method: str = "exact"
+    gaussian_method: str = "auto"
     log_floor: float | None = None
     min_coverage: float = 0.5
     mesh_mode: str | None = None
@@ -106,12 +107,10 @@ class ScaleOptions:
         """Check the options that the out-of-core path cannot honour, with the fix."""
         from ..raster import AGGREGATES
 
-        if self.gaussian_method not in ("auto", "exact"):
+        if self.gaussian_method not in ("auto", "recursive", "exact"):
             raise InputError(
-                f"gaussian_method={self.gaussian_method!r} cannot be tiled: the recursive "
-                "Gaussian has an infinite impulse response, so tiles with a finite halo cannot "
-                "reproduce it; out-of-core extraction uses the exact Gaussian truncated at 4 "
-                "sigma (--gaussian exact, equal to the in-memory --gaussian exact)"
+                "gaussian_method must be 'auto', 'recursive' or 'exact', got "
+                f"{self.gaussian_method!r}"
             )
         if self.plane_method not in ("lstsq", "horizontal"):
             raise InputError(
@@ -143,7 +142,16 @@ class ScaleOptions:
             from ._dask import import_optional
 
             import_optional("zarr", "pip install 'microtopo[scale]'  (or: pip install zarr)")
-        return replace(self, gaussian_method="exact")
+        return self
+
+    def method_for(self, sigma_px: float) -> str:
+        """The Gaussian these options stand for at ``sigma_px`` (``"auto"`` resolved as the
+        in-memory extraction resolves it: :func:`~microtopo.topography.auto_method`)."""
+        from ..topography import auto_method
+
+        if self.gaussian_method == "auto":
+            return auto_method(sigma_px)
+        return self.gaussian_method
 
 
 @dataclass
@@ -314,7 +322,8 @@ def maps_stream(
     """Grid passes: coverage sample (halo r), then the chain (halo 2r); returns the
     coverage threshold. The maps go to raw float32 grids added to ``raws``."""
     size = int(job.options.tile_size)
-    radius = _tiles.kernel_radius(sigma_px)
+    method = job.options.gaussian_method
+    radius = _tiles.kernel_radius(sigma_px, method)
     halo = 2 * radius
     stride = _tiles.coverage_stride(grid.size)
     samples: list[np.ndarray] = []
@@ -329,7 +338,7 @@ def maps_stream(
             tile = _tiles.Tile(r0, r1, c0, min(grid.cols, c0 + size))
             win = _tiles.window_of(tile, radius, grid.rows, grid.cols)
             cnt = count[:, win.c0 : win.c1]
-            cov = _tiles.coverage_window(cnt, sigma_px)
+            cov = _tiles.coverage_window(cnt, sigma_px, method)
             sl = (slice(tile.r0 - w0, tile.r1 - w0), slice(tile.c0 - win.c0, tile.c1 - win.c0))
             samples.append(
                 _tiles.coverage_sample(cov[sl], cnt[sl], tile.r0, tile.c0, grid.cols, stride)
@@ -352,7 +361,12 @@ def maps_stream(
             tile = _tiles.Tile(r0, r1, c0, min(grid.cols, c0 + size))
             win = _tiles.window_of(tile, halo, grid.rows, grid.cols)
             maps = _tiles.chain(
-                depth[:, win.c0 : win.c1], count[:, win.c0 : win.c1], sigma_px, threshold, floor
+                depth[:, win.c0 : win.c1],
+                count[:, win.c0 : win.c1],
+                sigma_px,
+                threshold,
+                floor,
+                method,
             )
             sl = (slice(tile.r0 - w0, tile.r1 - w0), slice(tile.c0 - win.c0, tile.c1 - win.c0))
             for name in _tiles.CHAIN_MAPS:
@@ -422,7 +436,8 @@ def base_metadata(
     options = job.options
     first = survey.first
     units = job.units or survey.units
-    radius = _tiles.kernel_radius(sigma_px)
+    method = options.gaussian_method
+    radius = _tiles.kernel_radius(sigma_px, method)
     meta: dict[str, Any] = {
         "input": str(survey.meta.get("source", job.path)),
         "n_points": survey.n_points,
@@ -434,7 +449,7 @@ def base_metadata(
         "sigma_px": sigma_px,
         "window_px": WINDOW_SIGMAS * sigma_px,
         "window_definition": "W = 6 sigma (support +-3 sigma)",
-        "gaussian_method": "exact",
+        "gaussian_method": method,
         "grid": grid.to_dict(),
         "aggregate": options.aggregate,
         "log_floor": floor,
@@ -456,10 +471,16 @@ def base_metadata(
             "mode": mode,
             "chunk_size": int(options.chunk_size),
             "tile_size": int(options.tile_size),
-            "kernel": "exact Gaussian truncated at 4 sigma (scipy.ndimage.gaussian_filter)",
+            "kernel": (
+                "exact Gaussian truncated at 4 sigma (scipy.ndimage.gaussian_filter)"
+                if method == "exact"
+                else "recursive (Deriche) Gaussian, as in memory; a tile's window reaches "
+                f"{_tiles.RECURSIVE_REACH_SIGMAS:g} sigma, beyond which its weights hold "
+                "2e-8 of their sum"
+            ),
             "kernel_radius_px": radius,
             "halo_px": 2 * radius,
-            "halo_definition": "2 x kernel radius: D -> D^ -> T -> Tv -> G*Tv chains two filters",
+            "halo_definition": "2 x kernel reach: D -> D^ -> T -> Tv -> G*Tv chains two filters",
             "coverage_threshold": threshold,
             "coverage_sample_stride": _tiles.coverage_stride(grid.size),
             "row_bands": job.info.get("bands"),
@@ -485,9 +506,9 @@ def extract_streaming(
     """Extract the maps of a point file of any size in bounded memory, into ``outdir``.
 
     The outputs are those of :func:`microtopo.pipeline.extract_to_folder` (tiled TIFFs; see
-    :mod:`microtopo.scale` for the differences) and equal to the in-memory extraction run
-    with ``gaussian_method="exact"`` (``options.gaussian_method`` must be ``"exact"`` or
-    ``"auto"``, which means exact here).
+    :mod:`microtopo.scale` for the differences) and equal to the in-memory extraction with
+    the same ``gaussian_method``: exactly for ``"exact"``, to the recursive filter's weights
+    beyond its reach (below float32 resolution) for the default ``"auto"``.
 
     Parameters
     ----------
@@ -592,6 +613,7 @@ def run_job(
     )
     job.timings["pass1_survey"] = time.perf_counter() - t0
     resolution, res_source, sigma_px = resolve_scale(options, survey, plane)
+    job.options = options = replace(options, gaussian_method=options.method_for(sigma_px))
     t = time.perf_counter()
     bounds = backend.bounds(job, plane)
     grid = grid_for(bounds, resolution, in_memory=False)
@@ -608,7 +630,7 @@ def run_job(
         grid.cols,
         grid.size / 1e6,
         sigma_px,
-        _tiles.halo_pixels(sigma_px),
+        _tiles.halo_pixels(sigma_px, options.gaussian_method),
         backend.mode,
     )
     parent = Path(options.scratch_dir) if options.scratch_dir else out.absolute().parent
@@ -681,7 +703,7 @@ def stream_memory(
     band, and a row of tiles with its halo (rows of depth and count, the float32 output
     rows, one tile's window through the chain)."""
     tile = min(int(options.tile_size), grid.rows)
-    halo = _tiles.halo_pixels(sigma_px)
+    halo = _tiles.halo_pixels(sigma_px, options.method_for(sigma_px))
     rows = min(grid.rows, tile + 2 * halo)
     side = min(grid.cols, int(options.tile_size)) + 2 * halo
     tile_row = (

@@ -1,8 +1,11 @@
 """The topography chain on one tile with its halo, and the tile layout.
 
-A tile of the output needs the depth map around it out to the *total* support of the
-chained filters. With the exact Gaussian truncated at ``EXACT_TRUNCATE`` sigmas the kernel
-radius is ``r = int(4 sigma + 0.5)`` pixels (scipy's rule), and:
+A tile of the output needs the depth map around it out to the *total* reach of the chained
+filters. A filter's reach ``r`` (:func:`kernel_radius`) is, for the exact Gaussian
+truncated at ``EXACT_TRUNCATE`` sigmas, its radius ``int(4 sigma + 0.5)`` pixels (scipy's
+rule); for the recursive (Deriche) Gaussian, whose impulse response never ends,
+``RECURSIVE_REACH_SIGMAS`` (10) sigmas, beyond which its weights hold 2e-8 of their sum
+(measured on its impulse response, 1D; 4e-5 beyond 6 sigma, 4e-7 beyond 8). Then:
 
 - G*M and G*D at a pixel read D within r;
 - D^ and T = D - D^ therefore read D within r;
@@ -10,17 +13,18 @@ radius is ``r = int(4 sigma + 0.5)`` pixels (scipy's rule), and:
 
 So a tile computed on a window that extends ``halo = 2r`` pixels beyond it on each side
 (clipped at the grid's border, where the filter's own zero padding then equals the
-in-memory zero padding) gives *the same numbers* as the whole map filtered at once: each
-output pixel is the same weighted sum, in the same order, of the same inputs. Tiles may be
-smaller than the halo.
-
-The recursive (Deriche) Gaussian has an infinite impulse response, so no finite halo
-reproduces it; tiled and streamed extractions use the exact truncated filter (see
-``DESIGN.md``, "Scale").
+in-memory zero padding) gives the numbers of the whole map filtered at once: with the exact
+filter *the same numbers* (each output pixel is the same weighted sum, in the same order,
+of the same inputs); with the recursive one the same to the weights left out beyond the
+reach, below the float32 resolution of the maps (measured: an 834 x 834 grid of a
+paraboloid 100x its relief, tiles of 64 px, streamed = in memory bit for bit at 10 sigma,
+1.8e-7 of the range at 8, 2.1e-6 at 6). Tiles may be smaller than the halo. So streamed,
+tiled and Dask extractions use the in-memory default filter (``"auto"``) too.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -48,20 +52,28 @@ __all__ = [
 CHAIN_MAPS: tuple[str, ...] = DERIVED_MAPS
 
 
-def kernel_radius(sigma_px: float) -> int:
-    """Radius in pixels of the truncated Gaussian (``int(4 sigma + 0.5)``, as scipy)."""
+#: Sigmas beyond which the recursive Gaussian's weights are left out of a tile's window.
+RECURSIVE_REACH_SIGMAS = 10.0
+
+
+def kernel_radius(sigma_px: float, method: str = "exact") -> int:
+    """Reach in pixels of the Gaussian ``method`` (``"exact"`` or ``"recursive"``): the
+    truncated filter's radius (``int(4 sigma + 0.5)``, as scipy), or
+    :data:`RECURSIVE_REACH_SIGMAS` sigmas of the recursive one."""
+    if method == "recursive":
+        return math.ceil(RECURSIVE_REACH_SIGMAS * sigma_px)
     return exact_radius(sigma_px)
 
 
-def halo_pixels(sigma_px: float) -> int:
-    """Halo a tile needs for the whole chain D -> D^ -> T -> Tv -> G*Tv: twice the radius.
+def halo_pixels(sigma_px: float, method: str = "exact") -> int:
+    """Halo a tile needs for the whole chain D -> D^ -> T -> Tv -> G*Tv: twice the reach.
 
     Examples
     --------
-    >>> kernel_radius(62 / 6), halo_pixels(62 / 6)
-    (41, 82)
+    >>> kernel_radius(62 / 6), halo_pixels(62 / 6), halo_pixels(62 / 6, "recursive")
+    (41, 82, 208)
     """
-    return 2 * kernel_radius(sigma_px)
+    return 2 * kernel_radius(sigma_px, method)
 
 
 def coverage_stride(size: int) -> int:
@@ -103,10 +115,12 @@ def check_tile_size(tile_size: int) -> int:
     return int(tile_size)
 
 
-def coverage_window(count: NDArray[np.integer], sigma_px: float) -> NDArray[np.float32]:
+def coverage_window(
+    count: NDArray[np.integer], sigma_px: float, method: str
+) -> NDArray[np.float32]:
     """G*M on a window of the count map (float32, as ``extract`` stores it)."""
     cov = np.empty(count.shape, dtype=MAP_DTYPE)
-    filter_into(np.ascontiguousarray(count), sigma_px, "exact", cov, None, tk.INDICATOR)
+    filter_into(np.ascontiguousarray(count), sigma_px, method, cov, None, tk.INDICATOR)
     return cov
 
 
@@ -144,8 +158,10 @@ def chain(
     sigma_px: float,
     threshold: float,
     floor: float,
+    method: str,
 ) -> dict[str, NDArray[np.float32]]:
-    """The maps of :func:`microtopo.extract` on a window, with its kernels and dtypes.
+    """The maps of :func:`microtopo.extract` on a window, with its kernels and dtypes and
+    the Gaussian ``method`` (``"exact"`` or ``"recursive"``).
 
     Valid (equal to the whole-map result) on the window less a margin of
     :func:`halo_pixels` on each side that is not the grid's border.
@@ -161,12 +177,12 @@ def chain(
     out = {name: buffer() for name in names}
     coverage, smoothed, topography = buffer(), buffer(), buffer()
     # as in extract: G * (D M) in valleys_smoothed, the scratch in valleys, until computed
-    filter_into(count, sigma_px, "exact", coverage, out["valleys"], tk.INDICATOR)
-    filter_into(depth, sigma_px, "exact", out["valleys_smoothed"], out["valleys"])
+    filter_into(count, sigma_px, method, coverage, out["valleys"], tk.INDICATOR)
+    filter_into(depth, sigma_px, method, out["valleys_smoothed"], out["valleys"])
     num = out["valleys_smoothed"]
     in_bands(tk.topography, shape[0], depth, coverage, num, threshold, smoothed, topography)
     enhance_maps(
-        topography, coverage, smoothed, sigma_px, "exact", floor, tuple(out[n] for n in names)
+        topography, coverage, smoothed, sigma_px, method, floor, tuple(out[n] for n in names)
     )
     return {"smoothed": smoothed, "topography": topography, "coverage": coverage, **out}
 
