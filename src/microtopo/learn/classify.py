@@ -28,9 +28,10 @@ than one block.
 
 **Security.** Models are shared ("here is my rock-art model"), so a model file must not be
 able to run code. :meth:`Model.save` writes the skops format (a zip of JSON and NumPy
-arrays, no pickle); :func:`load_model` accepts only the types of model data in it
-(scikit-learn's, NumPy's, SciPy's, imbalanced-learn's and microtopo's own estimators,
-:data:`TRUSTED_MODULES`) and refuses a file naming any other type. A pickle model (what
+arrays, no pickle); :func:`load_model` accepts, beyond the types skops itself trusts, only
+the few types the models of :func:`train` hold (:data:`MODEL_TYPES`, by their full names)
+and refuses a file naming any other: a whole package cannot be trusted, since skops calls
+some of the names a file gives (``numpy.testing``'s ``runstring`` executes its argument). A pickle model (what
 microtopo 0.1 wrote) loads only with ``trust=True`` (``--trust``): unpickling runs
 whatever the file holds.
 """
@@ -100,8 +101,21 @@ SPACING_TOLERANCE = 2.0
 #: Identifies a microtopo model file.
 MODEL_FORMAT = "microtopo-model"
 MODEL_FORMAT_VERSION = 2
-#: Modules whose types a model file may name (model data: constructed, never called).
-TRUSTED_MODULES = ("sklearn.", "numpy.", "scipy.", "imblearn.", "microtopo.learn.")
+#: The types, beyond those skops trusts itself, that the models of :func:`train` hold (every
+#: classifier of ``--classifier``, the dense model): the only others a model file may name.
+MODEL_TYPES = frozenset(
+    {
+        "imblearn.ensemble._forest.BalancedRandomForestClassifier",
+        "imblearn.ensemble._weight_boosting.RUSBoostClassifier",
+        "imblearn.pipeline.Pipeline",
+        "imblearn.under_sampling._prototype_selection._random_under_sampler.RandomUnderSampler",
+        "microtopo.learn._boost.RUSBoost",
+        "microtopo.learn.dense.DenseEstimator",
+        "numpy.dtype",
+        "sklearn.ensemble._hist_gradient_boosting.predictor.TreePredictor",
+        "sklearn.tree._tree.Tree",
+    }
+)
 #: Model kinds of :func:`train`.
 MODEL_KINDS = ("dense", "blocks")
 #: The default kind of :func:`train` (measured: see DESIGN.md, "Dense classification").
@@ -230,8 +244,9 @@ class Model:
 def load_model(path: str | os.PathLike[str], *, trust: bool = False) -> Model:
     """Read a model written by :meth:`Model.save` / ``microtopo train``.
 
-    The file is refused when it names a type outside :data:`TRUSTED_MODULES` (a file made
-    to run code when loaded names ``builtins.eval``, ``os.system``, ...). ``trust=True``
+    The file is refused when it names a type that skops does not trust and that is not in
+    :data:`MODEL_TYPES` (a file made to run code when loaded names ``builtins.eval``,
+    ``os.system``, a NumPy function that executes its argument...). ``trust=True``
     (``--trust``) also loads such a file, and the pickle models of microtopo 0.1: only for
     files you made or whose maker you trust, since unpickling runs any code they hold.
 
@@ -302,7 +317,7 @@ def _load_skops(p: Path, trust: bool) -> Any:
     import skops.io as sio
 
     untrusted = sio.get_untrusted_types(file=p)
-    foreign = [t for t in untrusted if not t.startswith(TRUSTED_MODULES)]
+    foreign = [t for t in untrusted if t not in MODEL_TYPES]
     if foreign and not trust:
         shown = ", ".join(foreign[:4]) + (", ..." if len(foreign) > 4 else "")
         raise FileFormatError(
