@@ -217,18 +217,34 @@ def test_a_scan_far_larger_than_memory(tmp_path: Path) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["huge.ply"]
 
 
-def test_gzip_text_beyond_the_memory_budget_is_refused_as_it_is_read(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+@pytest.mark.parametrize("members", [1, 2], ids=["trailer", "counted"])
+def test_gzip_text_beyond_the_memory_budget_is_refused_before_it_is_parsed(
+    members: int,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """The size of gzip text is not known before it is read: a small .xyz.gz that expands
-    past the budget is stopped while decompressing (issue 21), and streams with chunks."""
+    past the budget is refused before parsing (issue 21). One
+    member: its trailer tells the size; a small second member hides it (as a file beyond
+    4 GiB does), and the bytes are counted."""
     import gzip
+
+    import microtopo.io.xyz as xyz
 
     path = tmp_path / "big.xyz.gz"
     with gzip.open(path, "wt", compresslevel=1) as f:
         block = "".join(f"{k % 97} {k % 89} {k % 7}.5\n" for k in range(20_000))
         for _ in range(10):  # 200 k lines, 2.8 MB of text in 0.75 MB of gzip
             f.write(block)
+    if members == 2:
+        with open(path, "ab") as f:
+            f.write(gzip.compress(b"1 2 3\n"))
+
+    def never(*args: object, **kwargs: object) -> None:
+        raise AssertionError("parsed before the size was checked")
+
+    monkeypatch.setattr(xyz.np, "loadtxt", never)
     assert path.stat().st_size < 1_000_000
     monkeypatch.setenv(LIMIT, "2M")
     result = cli(["info", path], capsys)

@@ -87,55 +87,57 @@ def _is_gzip(path: Path) -> bool:
         return f.read(2) == _GZIP_MAGIC
 
 
-class _Budgeted(io.BufferedIOBase):
-    """A decompressed stream that raises :class:`ResourceError` once more than ``limit``
-    bytes came out of it: the size of gzip text is not known before it is read (a 13 MB
-    ``.xyz.gz`` expanded to 2 GB past the memory budget)."""
+#: Deflate's largest expansion (bytes out per byte in).
+_MAX_DEFLATE_RATIO = 1032
 
-    def __init__(self, raw: gzip.GzipFile, limit: float, path: Path) -> None:
-        self.raw, self.limit, self.path, self.count = raw, limit, path, 0
 
-    def readable(self) -> bool:
-        return True
+def _check_expansion(path: Path, limit: float) -> None:
+    """Refuse gzip text that expands to more than ``limit`` bytes, before any is parsed: the
+    size of gzip text is not known before it is read (a 13 MB ``.xyz.gz`` expanded to 2 GB
+    past the memory budget; counted while parsing, the refusal came after 27 s). A file too
+    small to reach the limit passes at once; the trailer's size (modulo 4 GiB, of the last
+    member: never more than the truth) refuses at once; otherwise a pass that only
+    decompresses counts the bytes, stopping at the limit (about 1 s per 400 MB, several
+    times less than parsing them). A corrupt stream is left to the read to report."""
+    size = path.stat().st_size
+    if size * _MAX_DEFLATE_RATIO <= limit:
+        return
+    with open(path, "rb") as f:
+        f.seek(-4, os.SEEK_END)
+        total = int.from_bytes(f.read(4), "little")
+    if total <= limit:
+        total = 0
+        try:
+            with gzip.GzipFile(path, "rb") as g:
+                while total <= limit and (chunk := g.read(1 << 22)):
+                    total += len(chunk)
+        except (OSError, EOFError, zlib.error):
+            return
+    if total > limit:
+        from ..errors import ResourceError
+        from ..raster._rasterize import _human
 
-    def _counted(self, data: bytes) -> bytes:
-        self.count += len(data)
-        if self.count > self.limit:
-            from ..errors import ResourceError
-            from ..raster._rasterize import _human
-
-            raise ResourceError(
-                f"{self.path} expands to more than {_human(self.count)} of text, more than a "
-                f"whole read fits in the available memory ({_human(self.limit)} for the text); "
-                "extract it out of core (microtopo extract --chunk-size N streams text), or "
-                "read it in chunks with microtopo.io.iter_points"
-            )
-        return data
-
-    def read(self, size: int | None = -1) -> bytes:
-        return self._counted(self.raw.read(-1 if size is None else size))
-
-    def read1(self, size: int = -1) -> bytes:
-        return self._counted(self.raw.read1(size))
-
-    def close(self) -> None:
-        self.raw.close()
-        super().close()
+        raise ResourceError(
+            f"{path} expands to more than {_human(limit)} of text, more than a whole read "
+            f"fits in the available memory ({_human(limit)} for the text); extract it out of "
+            "core (microtopo extract --chunk-size N streams text), or read it in chunks with "
+            "microtopo.io.iter_points"
+        )
 
 
 def _open_text(path: Path, *, whole: bool = False) -> IO[str]:
     """The file as text (utf-8, undecodable bytes replaced), decompressing gzip; ``whole``:
-    for a read of the whole file, which must fit the memory budget (checked as it goes)."""
+    for a read of the whole file, which must fit the memory budget (checked first)."""
     if _is_gzip(path):
-        unpacked = gzip.GzipFile(path, "rb")  # closed with the text wrapper
-        raw = cast(IO[bytes], unpacked)
         if whole:
             from ..raster import available_memory
             from ._common import READ_BYTES_PER_FILE_BYTE
 
-            limit = 0.8 * available_memory() / READ_BYTES_PER_FILE_BYTE["xyz"]
-            raw = cast(IO[bytes], _Budgeted(unpacked, limit, path))
-        return io.TextIOWrapper(raw, encoding="utf-8", errors="replace", newline=None)
+            _check_expansion(path, 0.8 * available_memory() / READ_BYTES_PER_FILE_BYTE["xyz"])
+        unpacked = gzip.GzipFile(path, "rb")  # closed with the text wrapper
+        return io.TextIOWrapper(
+            cast(IO[bytes], unpacked), encoding="utf-8", errors="replace", newline=None
+        )
     return open(path, encoding="utf-8", errors="replace", newline=None)
 
 
