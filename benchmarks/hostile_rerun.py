@@ -33,8 +33,9 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -60,7 +61,7 @@ def build_fixtures(fix: Path) -> None:
         ("ds", ["synth", fix / "ds", "--surfaces", "2", "--points", "20000"]),
         ("maps", ["extract", fix / "ds" / "surface_00.ply", "-o", fix / "maps", "--npz"]),
         ("model.skops", ["train", fix / "ds", "-o", fix / "model.skops", "--model", "blocks"]),
-        ("big", ["synth", fix / "big", "--surfaces", "1", "--points", "1000000"]),
+        ("big", ["synth", fix / "big", "--surfaces", "1", "--points", "600000"]),
     ]
     for name, args in steps:
         if not (fix / name).exists():
@@ -93,11 +94,8 @@ def tree(root: Path) -> dict[str, str]:
             elif stat.S_ISDIR(st.st_mode):
                 out[rel] = "dir"
             elif stat.S_ISREG(st.st_mode):
-                h = hashlib.sha256()
                 with open(p, "rb") as fh:
-                    for chunk in iter(lambda fh=fh: fh.read(1 << 20), b""):
-                        h.update(chunk)
-                out[rel] = h.hexdigest()
+                    out[rel] = hashlib.file_digest(fh, "sha256").hexdigest()
             else:
                 out[rel] = f"special {stat.S_IFMT(st.st_mode):o}"
     return out
@@ -118,26 +116,33 @@ class Case:
     problems (a marker file a payload made, a diagnosis that misses the cause...)."""
 
     name: str
-    prepare: Callable[[Path], list[object]]
+    prepare: Callable[[Path], Sequence[object]]
     expect: int | tuple[int, ...] = 2
     outputs: tuple[str, ...] = ()
     env: dict[str, str] = field(default_factory=dict)
     check: Callable[[Path, str], list[str]] | None = None
     cwd: str = "."
     issue: bool = False  # a reproduction listed in issue 21
-    run: Callable[[Case, Path, list[object]], tuple[int, str, float]] | None = None
+    run: Callable[[Case, Path, Sequence[object]], tuple[int, str, float]] | None = None
 
 
 FIX = Path()  # set in main()
 
 
-def copy(folder: Path, *names: str) -> None:
+def copy(folder: Path, *names: str) -> Path:
+    """The shared inputs ``names`` copied into ``folder``; returns the folder."""
     for name in names:
         src = FIX / name
         if src.is_dir():
             shutil.copytree(src, folder / name, symlinks=True)
         else:
             shutil.copy2(src, folder / name)
+    return folder
+
+
+def touch(path: Path) -> Path:
+    path.touch()
+    return path
 
 
 def scan(folder: Path) -> Path:
@@ -177,18 +182,22 @@ def absent(name: str) -> Callable[[Path, str], list[str]]:
 def issue_cases() -> list[Case]:
     cases: list[Case] = []
 
-    def add(name: str, prepare: Callable[[Path], list[object]], **kw: object) -> None:
+    def add(name: str, prepare: Callable[[Path], Sequence[object]], **kw: object) -> None:
         cases.append(Case(name, prepare, issue=True, **kw))  # type: ignore[arg-type]
 
-    def ds(f: Path) -> None:
-        copy(f, "ds")
+    def ds(f: Path) -> Path:
+        return copy(f, "ds")
 
-    add("train -o ds/surface_00.ply --overwrite",
-        lambda f: (ds(f), ["train", "ds", "-o", "ds/surface_00.ply", "--overwrite"])[1])
-    add("features maps -o maps/maps.npz --overwrite",
-        lambda f: (copy(f, "maps"), ["features", "maps", "-o", "maps/maps.npz", "--overwrite"])[1])
+    add(
+        "train -o ds/surface_00.ply --overwrite",
+        lambda f: (ds(f), ["train", "ds", "-o", "ds/surface_00.ply", "--overwrite"])[1],
+    )
+    add(
+        "features maps -o maps/maps.npz --overwrite",
+        lambda f: (copy(f, "maps"), ["features", "maps", "-o", "maps/maps.npz", "--overwrite"])[1],
+    )
 
-    def listed_elsewhere(f: Path, links: bool) -> list[object]:
+    def listed_elsewhere(f: Path, links: bool) -> Sequence[object]:
         (f / "other").mkdir()
         info = json.loads((FIX / "ds" / "dataset.json").read_text())
         for name in info["files"]:
@@ -203,27 +212,36 @@ def issue_cases() -> list[Case]:
             (f / "ev" / "dataset.json").write_text(json.dumps(info))
         return ["evaluate", "ev", "-o", "other", "--overwrite"]
 
-    add("evaluate ev -o other --overwrite (dataset.json lists ../other/*.ply)",
-        lambda f: listed_elsewhere(f, False))
-    add("evaluate ev -o other --overwrite (the surfaces are links)",
-        lambda f: listed_elsewhere(f, True))
+    add(
+        "evaluate ev -o other --overwrite (dataset.json lists ../other/*.ply)",
+        lambda f: listed_elsewhere(f, False),
+    )
+    add(
+        "evaluate ev -o other --overwrite (the surfaces are links)",
+        lambda f: listed_elsewhere(f, True),
+    )
 
-    def demo_over(f: Path) -> list[object]:
+    def demo_over(f: Path) -> Sequence[object]:
         (f / "mine").mkdir()
         (f / "mine" / "thesis.tex").write_text("years of work")
         return ["demo", "-o", "mine", "--n-points", "20000"]
 
     add("demo -o DIR over a folder of other files", demo_over)
-    add("two concurrent extract runs to one OUTDIR", lambda f: (copy(f, "big"), [])[1],
-        expect=0, outputs=("X",), run=run_concurrent)
+    add(
+        "two concurrent extract runs to one OUTDIR",
+        lambda f: (copy(f, "big"), [])[1],
+        expect=0,
+        outputs=("X",),
+        run=run_concurrent,
+    )
 
-    def fifo(f: Path) -> list[object]:
+    def fifo(f: Path) -> Sequence[object]:
         os.mkfifo(f / "f.xyz")
         return ["info", "f.xyz"]
 
     add("info FIFO", fifo)
 
-    def degenerate_obj(f: Path) -> list[object]:
+    def degenerate_obj(f: Path) -> Sequence[object]:
         with open(f / "d.obj", "w") as fh:
             fh.writelines(f"v {x} {y} {z}\n" for x, y, z in grid(30).tolist())
             fh.write("f 1 1 1\n" * 1_000_000)
@@ -231,28 +249,38 @@ def issue_cases() -> list[Case]:
 
     add("extract OBJ of 1e6 faces on one vertex", degenerate_obj, check=says("--mesh-mode"))
 
-    def npy_3n(f: Path) -> list[object]:
+    def npy_3n(f: Path) -> Sequence[object]:
         np.save(f / "t.npy", grid(30).T.copy())
         return ["extract", "t.npy", "-o", "out"]
 
     add("extract (3, N) .npy", npy_3n)
-    add("extract --workers 1000",
-        lambda f: ["extract", scan(f).name, "-o", "out", "--workers", "1000"])
+    add(
+        "extract --workers 1000",
+        lambda f: ["extract", scan(f).name, "-o", "out", "--workers", "1000"],
+    )
 
-    def bomb(f: Path, command: str) -> list[object]:
+    def bomb(f: Path, command: str) -> Sequence[object]:
         os.link(FIX / "bomb.xyz.gz", f / "bomb.xyz.gz")  # 2 GB of text: not copied
         return [command, "bomb.xyz.gz"] + (["-o", "out"] if command == "extract" else [])
 
     for command in ("info", "extract"):
-        add(f"{command} .xyz.gz -> 2 GB, MICROTOPO_MEMORY_LIMIT=500M",
-            lambda f, c=command: bomb(f, c), env={"MICROTOPO_MEMORY_LIMIT": "500M"},
-            check=says("expands"))
-    add("extract --chunk-size 1", lambda f: ["extract", scan(f).name, "-o", "out", "--chunk-size", "1"])
-    add("extract coordinates of 1e308",
+        add(
+            f"{command} .xyz.gz -> 2 GB, MICROTOPO_MEMORY_LIMIT=500M",
+            partial(bomb, command=command),
+            env={"MICROTOPO_MEMORY_LIMIT": "500M"},
+            check=says("expands"),
+        )
+    add(
+        "extract --chunk-size 1",
+        lambda f: ["extract", scan(f).name, "-o", "out", "--chunk-size", "1"],
+    )
+    add(
+        "extract coordinates of 1e308",
         lambda f: ["extract", write_xyz(f / "h.xyz", grid(20) * 1e307).name, "-o", "out"],
-        check=says("overflow"))
+        check=says("overflow"),
+    )
 
-    def las_scale(f: Path) -> list[object]:
+    def las_scale(f: Path) -> Sequence[object]:
         sys.path.insert(0, str(REPO / "src"))
         from microtopo import PointCloud
         from microtopo.io import write_points
@@ -265,60 +293,75 @@ def issue_cases() -> list[Case]:
 
     add("extract LAS with scale 1e300", las_scale)
 
-    def loop_in(f: Path) -> list[object]:
+    def loop_in(f: Path) -> Sequence[object]:
         os.symlink("loop.ply", f / "loop.ply")
         return ["extract", "loop.ply", "-o", "out"]
 
-    def loop_out(f: Path) -> list[object]:
+    def loop_out(f: Path) -> Sequence[object]:
         os.symlink("lo", f / "lo")
         return ["extract", scan(f).name, "-o", "lo"]
 
     add("extract a symlink loop as input", loop_in)
     add("extract a symlink loop as output", loop_out)
-    add("extract -o NAME longer than the file system allows",
-        lambda f: ["extract", scan(f).name, "-o", "x" * 300])
-    add("extract --scheduler tcp://127.0.0.1:1",
-        lambda f: ["extract", scan(f).name, "-o", "out", "--scheduler", "tcp://127.0.0.1:1"])
+    add(
+        "extract -o NAME longer than the file system allows",
+        lambda f: ["extract", scan(f).name, "-o", "x" * 300],
+    )
+    add(
+        "extract --scheduler tcp://127.0.0.1:1",
+        lambda f: ["extract", scan(f).name, "-o", "out", "--scheduler", "tcp://127.0.0.1:1"],
+    )
 
-    def corrupt_npz(f: Path) -> list[object]:
+    def corrupt_npz(f: Path) -> Sequence[object]:
         copy(f, "maps")
         (f / "maps" / "maps.npz").write_bytes(b"PK\x03\x04 this is not a zip")
         return ["features", "maps", "-o", "f.npz"]
 
     add("features a corrupt maps.npz", corrupt_npz)
 
-    def no_params(f: Path) -> list[object]:
+    def no_params(f: Path) -> Sequence[object]:
         import skops.io as sio
 
-        sio.dump({"format": "microtopo-model", "format_version": 2, "estimator": None},
-                 f / "m.skops")
+        sio.dump(
+            {"format": "microtopo-model", "format_version": 2, "estimator": None}, f / "m.skops"
+        )
         return ["classify", "m.skops", scan(f).name, "-o", "out"]
 
     add("classify a model dict without params", no_params)
-    add("features --group 1e20", lambda f: ["features", scan(f).name, "-o", "f.npz", "--group", "1e20"])
+    add(
+        "features --group 1e20",
+        lambda f: ["features", scan(f).name, "-o", "f.npz", "--group", "1e20"],
+    )
     add("synth --spacing 1e-300", lambda f: ["synth", "s", "--spacing", "1e-300"])
-    add("extract a grid offset by 1e15",
+    add(
+        "extract a grid offset by 1e15",
         lambda f: ["extract", write_xyz(f / "o.xyz", grid(12) + 1e15).name, "-o", "out"],
-        check=says("offset"))
+        check=says("offset"),
+    )
 
-    def outlier(f: Path) -> list[object]:
+    def outlier(f: Path) -> Sequence[object]:
         xyz = grid(40)
         xyz[0, 2] = 1e5
         return ["extract", write_xyz(f / "o.xyz", xyz).name, "-o", "out"]
 
-    add("extract one z outlier (diagnosis: --plane-method robust)", outlier,
-        check=says("--plane-method robust"))
-    add("extract --up 1e308,1e308,1e308",
-        lambda f: ["extract", scan(f).name, "-o", "out", "--up", "1e308,1e308,1e308"])
+    add(
+        "extract one z outlier (diagnosis: --plane-method robust)",
+        outlier,
+        check=says("--plane-method robust"),
+    )
+    add(
+        "extract --up 1e308,1e308,1e308",
+        lambda f: ["extract", scan(f).name, "-o", "out", "--up", "1e308,1e308,1e308"],
+    )
     add('extract -o ""', lambda f: ["extract", scan(f).name, "-o", ""])
 
-    def dangling(f: Path) -> list[object]:
+    def dangling(f: Path) -> Sequence[object]:
         os.symlink("nowhere/maps", f / "dl")
         return ["extract", scan(f).name, "-o", "dl"]
 
     add("extract -o a dangling symlink", dangling)
 
-    def pickle_payload(f: Path) -> list[object]:
+    def pickle_payload(f: Path) -> Sequence[object]:
         import pickle
 
         class Payload:
@@ -330,10 +373,13 @@ def issue_cases() -> list[Case]:
         )
         return ["classify", "m.joblib", scan(f).name, "-o", "out"]
 
-    add("classify a pickle model with a code payload", pickle_payload,
-        check=lambda f, e: absent("PWNED")(f, e) + says("--trust")(f, e))
+    add(
+        "classify a pickle model with a code payload",
+        pickle_payload,
+        check=lambda f, e: absent("PWNED")(f, e) + says("--trust")(f, e),
+    )
 
-    def skops_payload(f: Path, module: str, func: str) -> list[object]:
+    def skops_payload(f: Path, module: str, func: str) -> Sequence[object]:
         import zipfile
 
         code = f"open({str(f / 'PWNED')!r}, 'w').close()"
@@ -345,38 +391,68 @@ def issue_cases() -> list[Case]:
                 z.writestr(name, json.dumps(schema) if name == "schema.json" else src.read(name))
         return ["classify", "m.skops", scan(f).name, "-o", "out"]
 
-    add("classify a skops model calling builtins.exec",
-        lambda f: skops_payload(f, "builtins", "exec"), check=absent("PWNED"))
+    add(
+        "classify a skops model calling builtins.exec",
+        lambda f: skops_payload(f, "builtins", "exec"),
+        check=absent("PWNED"),
+    )
     return cases
 
 
-def skops_call(module: str, func: str, args: list[object]) -> dict[str, object]:
+def skops_call(module: str, func: str, args: Sequence[object]) -> dict[str, object]:
     """A skops node that calls ``module.func(*args)`` when loaded (ConstructorFromReduceNode)."""
 
     def node(value: object) -> dict[str, object]:
         if isinstance(value, dict):
-            return {"__class__": "dict", "__module__": "builtins", "__loader__": "DictNode",
-                    "content": {}, "key_types": {"__class__": "list", "__module__": "builtins",
-                                                 "__loader__": "ListNode", "content": []}}
-        return {"__class__": "str", "__module__": "builtins", "__loader__": "JsonNode",
-                "content": json.dumps(value), "is_json": True}
+            return {
+                "__class__": "dict",
+                "__module__": "builtins",
+                "__loader__": "DictNode",
+                "content": {},
+                "key_types": {
+                    "__class__": "list",
+                    "__module__": "builtins",
+                    "__loader__": "ListNode",
+                    "content": [],
+                },
+            }
+        return {
+            "__class__": "str",
+            "__module__": "builtins",
+            "__loader__": "JsonNode",
+            "content": json.dumps(value),
+            "is_json": True,
+        }
 
-    return {"__class__": func, "__module__": module, "__loader__": "ConstructorFromReduceNode",
-            "content": {"__class__": "tuple", "__module__": "builtins",
-                        "__loader__": "TupleNode", "content": [node(a) for a in args]}}
+    return {
+        "__class__": func,
+        "__module__": module,
+        "__loader__": "ConstructorFromReduceNode",
+        "content": {
+            "__class__": "tuple",
+            "__module__": "builtins",
+            "__loader__": "TupleNode",
+            "content": [node(a) for a in args],
+        },
+    }
 
 
 # ------------------------------------------------------------------ special runs
 
 
-def run_concurrent(case: Case, folder: Path, argv: list[object]) -> tuple[int, str, float]:
+def run_concurrent(case: Case, folder: Path, argv: Sequence[object]) -> tuple[int, str, float]:
     """Two extractions of the 1 M-point scan to one OUTDIR, started together, with other
     sigmas: one must exit 0, the other 2, and X must be complete and be the winner's."""
     t0 = time.perf_counter()
     big = folder / "big" / "surface_00.ply"
     procs = {
-        sigma: subprocess.Popen(microtopo("extract", big, "-o", "X", "--sigma", sigma, "-q"),
-                                cwd=folder, env=ENV, stderr=subprocess.PIPE, text=True)
+        sigma: subprocess.Popen(
+            microtopo("extract", big, "-o", "X", "--sigma", sigma, "-q"),
+            cwd=folder,
+            env=ENV,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         for sigma in ("0.7", "1.5")
     }
     got = {s: (p.wait(timeout=300), p.stderr.read() if p.stderr else "") for s, p in procs.items()}
@@ -398,7 +474,11 @@ def run_concurrent(case: Case, folder: Path, argv: list[object]) -> tuple[int, s
     else:
         problems.append("no X/metadata.json")
     err = " | ".join(e.strip() for _, e in got.values() if e.strip())
-    return (0 if not problems else 99), err + ("" if not problems else " PROBLEMS: " + "; ".join(problems)), wall
+    return (
+        (0 if not problems else 99),
+        err + ("" if not problems else " PROBLEMS: " + "; ".join(problems)),
+        wall,
+    )
 
 
 # ------------------------------------------------------------------------- runner
@@ -428,13 +508,22 @@ def run_case(case: Case, folder: Path) -> Row:
         code, err, wall = case.run(case, folder, argv)
     else:
         t0 = time.perf_counter()
-        proc = subprocess.run(microtopo(*argv, "-q"), cwd=folder / case.cwd,
-                              env={**ENV, **case.env}, capture_output=True, text=True, timeout=300)
+        proc = subprocess.run(
+            microtopo(*argv, "-q"),
+            cwd=folder / case.cwd,
+            env={**ENV, **case.env},
+            capture_output=True,
+            text=True,
+            timeout=300,
+            stdin=subprocess.DEVNULL,
+        )
         wall = time.perf_counter() - t0
         code, err = proc.returncode, proc.stderr
     after = tree(folder)
     lines = [ln for ln in err.splitlines() if ln.strip()]
-    changed = [k for k, v in before.items() if after.get(k) != v and not _under(k, case.outputs, code)]
+    changed = [
+        k for k, v in before.items() if after.get(k) != v and not _under(k, case.outputs, code)
+    ]
     new = [k for k in after if k not in before and not _under(k, case.outputs, code)]
     new += [f"/tmp/{n}" for n in logs() - logs_before]
     expect = case.expect if isinstance(case.expect, tuple) else (case.expect,)
@@ -483,21 +572,31 @@ def main() -> int:
         row = run_case(case, folder)
         rows.append(row)
         mark = "ok  " if row.ok else "FAIL"
-        print(f"{mark} {row.code:>3} {row.seconds:5.1f}s {'intact' if row.intact else 'CHANGED':7} "
-              f"{'-' if not row.left else 'LEFT'} {'I' if case.issue else 'N'} {case.name}"
-              + ("" if row.ok else f"  [{'; '.join(row.problems)}]"), flush=True)
+        print(
+            f"{mark} {row.code:>3} {row.seconds:5.1f}s {'intact' if row.intact else 'CHANGED':7} "
+            f"{'-' if not row.left else 'LEFT'} {'I' if case.issue else 'N'} {case.name}"
+            + ("" if row.ok else f"  [{'; '.join(row.problems)}]"),
+            flush=True,
+        )
         if row.last:
             print(f"       {row.last[:200]}", flush=True)
+        while MOUNTS:
+            subprocess.run(["umount", MOUNTS.pop()], check=False)
         if not args.keep:
             _remove(folder)
     if args.markdown:
         print("\n| case | exit | s | inputs intact | leftovers | ok |\n|---|---|---|---|---|---|")
         for r in rows:
-            print(f"| {r.case.name} | {r.code} | {r.seconds:.1f} | {'yes' if r.intact else 'NO'} | "
-                  f"{', '.join(r.left) or 'none'} | {'yes' if r.ok else 'NO: ' + '; '.join(r.problems)} |")
+            verdict = "yes" if r.ok else "NO: " + "; ".join(r.problems)
+            print(
+                f"| {r.case.name} | {r.code} | {r.seconds:.1f} | {'yes' if r.intact else 'NO'} | "
+                f"{', '.join(r.left) or 'none'} | {verdict} |"
+            )
     failed = [r for r in rows if not r.ok]
-    print(f"\n{len(rows) - len(failed)} of {len(rows)} cases meet the target; "
-          f"slowest {max(r.seconds for r in rows):.1f} s")
+    print(
+        f"\n{len(rows) - len(failed)} of {len(rows)} cases meet the target; "
+        f"slowest {max(r.seconds for r in rows):.1f} s"
+    )
     return 1 if failed else 0
 
 
@@ -511,7 +610,396 @@ def _remove(folder: Path) -> None:
 
 
 def hostile_cases() -> list[Case]:
+    """Variations in the same spirit, not in docs/reliability.md before this re-run."""
+    cases: list[Case] = []
+
+    def add(name: str, prepare: Callable[[Path], Sequence[object]], **kw: object) -> None:
+        cases.append(Case(name, prepare, **kw))  # type: ignore[arg-type]
+
+    def ds_link(f: Path) -> Path:
+        os.symlink("ds", copy(f, "ds") / "dl")
+        return f
+
+    add(
+        "train ds -o dl/surface_00.ply --overwrite (dl -> ds)",
+        lambda f: (ds_link(f), ["train", "ds", "-o", "dl/surface_00.ply", "--overwrite"])[1],
+    )
+    add(
+        "evaluate ds -o dl --overwrite (dl -> ds)",
+        lambda f: (ds_link(f), ["evaluate", "ds", "-o", "dl", "--overwrite"])[1],
+    )
+    add(
+        "extract surface_00.ply -o . --overwrite, inside the input's folder",
+        lambda f: (copy(f, "ds"), ["extract", "surface_00.ply", "-o", ".", "--overwrite"])[1],
+        cwd="ds",
+    )
+    add(
+        "extract ds/surface_00.ply -o ds/.. --overwrite",
+        lambda f: (copy(f, "ds"), ["extract", "ds/surface_00.ply", "-o", "ds/..", "--overwrite"])[
+            1
+        ],
+    )
+    add(
+        "classify model.skops model.skops (the model as the scan)",
+        lambda f: (copy(f, "model.skops"), ["classify", "model.skops", "model.skops", "-o", "out"])[
+            1
+        ],
+    )
+    add(
+        "train ds --surfaces 0 0 (a surface given twice)",
+        lambda f: (
+            copy(f, "ds"),
+            ["train", "ds", "--model", "blocks", "--surfaces", "0", "0", "-o", "m.skops"],
+        )[1],
+    )
+    add(
+        "classify -o model.skops --overwrite (the output is the model)",
+        lambda f: (
+            copy(f, "model.skops"),
+            ["classify", "model.skops", scan(f).name, "-o", "model.skops", "--overwrite"],
+        )[1],
+    )
+    add(
+        "train ds -o ds --overwrite",
+        lambda f: (copy(f, "ds"), ["train", "ds", "-o", "ds", "--overwrite"])[1],
+    )
+    add(
+        "features maps -o maps/f.npz (inside the maps folder)",
+        lambda f: (copy(f, "maps"), ["features", "maps", "-o", "maps/f.npz"])[1],
+    )
+
+    # Hard links: outputs are renamed into place, never written through, so the input's
+    # other name keeps its bytes (a correct result).
+    def hard_link(f: Path) -> Sequence[object]:
+        os.link(scan(f), f / "hl.npz")
+        return ["features", "scan.ply", "-o", "hl.npz", "--overwrite"]
+
+    add(
+        "features scan.ply -o hl.npz --overwrite (hl.npz: a hard link of the input)",
+        hard_link,
+        expect=0,
+        outputs=("hl.npz",),
+    )
+
+    def hard_linked_folder(f: Path) -> Sequence[object]:
+        copy(f, "ds")
+        os.link(f / "ds" / "surface_00.ply", f / "hl.ply")
+        return ["extract", "hl.ply", "-o", "ds", "--overwrite"]
+
+    add(
+        "extract hl.ply -o ds --overwrite (ds holds the input's other name)",
+        hard_linked_folder,
+        expect=0,
+        outputs=("ds",),
+    )
+
+    def read_only(f: Path) -> Sequence[object]:
+        (f / "ro").mkdir()
+        (f / "ro").chmod(0o555)
+        return ["extract", scan(f).name, "-o", "ro/out"]
+
+    root = os.geteuid() == 0
+    add(
+        "extract -o ro/out (a read-only parent" + (", as root)" if root else ")"),
+        read_only,
+        expect=0 if root else 2,
+        outputs=("ro/out",),
+    )
+    add(
+        "extract unicode and spaces in both paths",
+        lambda f: (
+            scan(f).rename(f / "é scan 🙂.ply"),
+            ["extract", "é scan 🙂.ply", "-o", "sortie é 🙂"],
+        )[1],
+        expect=0,
+        outputs=("sortie é 🙂",),
+    )
+    add(
+        "extract a newline in both names",
+        lambda f: (scan(f).rename(f / "a\nb.ply"), ["extract", "a\nb.ply", "-o", "o\nut"])[1],
+        expect=0,
+        outputs=("o\nut",),
+    )
+    add(
+        "extract --resolution 50 (a 1 x 1 grid)",
+        lambda f: ["extract", scan(f).name, "-o", "out", "--resolution", "50"],
+    )
+    add("extract --sigma 0", lambda f: ["extract", scan(f).name, "-o", "out", "--sigma", "0"])
+    nan_options = [
+        ("extract", "--sigma"),
+        ("extract", "--resolution"),
+        ("extract", "--window"),
+        ("extract", "--cutoff"),
+        ("extract", "--up"),
+        ("extract", "--chunk-size"),
+        ("extract", "--tile-size"),
+        ("features", "--block"),
+        ("features", "--stride"),
+        ("features", "--min-valid"),
+        ("features", "--value-range"),
+        ("classify", "--threshold"),
+        ("classify", "--stride"),
+        ("synth", "--difficulty"),
+        ("synth", "--label-fraction"),
+        ("synth", "--spacing"),
+        ("train", "--learning-rate"),
+        ("train", "--block"),
+        ("evaluate", "--buffer"),
+        ("evaluate", "--tile"),
+        ("demo", "--sigma"),
+    ]
+    for command, option in nan_options:
+        add(f"{command} {option} nan", partial(nan_argv, command=command, option=option))
+    for ext in (
+        "ply",
+        "xyz",
+        "csv",
+        "txt",
+        "xyz.gz",
+        "npy",
+        "npz",
+        "las",
+        "laz",
+        "pcd",
+        "obj",
+        "stl",
+        "e57",
+        "tif",
+        "x3p",
+    ):
+        text = ext in ("xyz", "csv", "txt", "xyz.gz")  # an empty cloud (0 points) by design
+        add(
+            f"info a zero-byte .{ext}" + (" (0 points)" if text else ""),
+            partial(empty_file, ext=ext, command="info"),
+            expect=0 if text else 2,
+        )
+    for ext in ("ply", "xyz"):
+        add(
+            f"extract a zero-byte .{ext}",
+            partial(empty_file, ext=ext, command="extract"),
+        )
+    add(
+        "info a one-line text file named .sur (read as an ASC map without pixel size)",
+        lambda f: ((f / "t.sur").write_text("x\n"), ["info", "t.sur"])[1],
+    )
+    add(
+        "Ctrl-C while writing, --overwrite over previous outputs",
+        previous_outputs,
+        expect=130,
+        run=run_interrupted,
+    )
+
+    def fifo_out(f: Path) -> Sequence[object]:
+        os.mkfifo(f / "f.npz")
+        return ["features", scan(f).name, "-o", "f.npz", "--overwrite"]
+
+    add("features -o a FIFO --overwrite", fifo_out)
+    if root:
+
+        def device_out(f: Path) -> Sequence[object]:
+            os.mknod(f / "null", stat.S_IFCHR | 0o666, os.makedev(1, 3))
+            return ["features", scan(f).name, "-o", "null", "--overwrite"]
+
+        add(
+            "features -o a character device (as /dev/null) --overwrite: writes null.npz",
+            device_out,
+            expect=0,
+            outputs=("null.npz",),
+        )
+
+        def device_model(f: Path) -> Sequence[object]:
+            copy(f, "ds")
+            os.mknod(f / "null", stat.S_IFCHR | 0o666, os.makedev(1, 3))
+            return ["train", "ds", "-o", "null", "--overwrite"]
+
+        add("train -o a character device (as /dev/null) --overwrite", device_model)
+
+    def precious(f: Path) -> Sequence[object]:
+        (f / "precious").mkdir()
+        (f / "precious" / "thesis.tex").write_text("years of work")
+        os.symlink("precious", f / "out")
+        return ["extract", scan(f).name, "-o", "out", "--overwrite"]
+
+    add(
+        "extract -o LINK --overwrite, the link to a folder of other files",
+        precious,
+        expect=0,
+        outputs=("out",),
+    )
+
+    def fifo_member(f: Path) -> Sequence[object]:
+        copy(f, "ds")
+        (f / "ds" / "surface_01.ply").unlink()
+        os.mkfifo(f / "ds" / "surface_01.ply")
+        return ["train", "ds", "-o", "m.skops"]
+
+    add("train ds whose second surface is a FIFO", fifo_member)
+    add("extract a folder as input", lambda f: (copy(f, "ds"), ["extract", "ds", "-o", "out"])[1])
+    add("info a folder", lambda f: (copy(f, "ds"), ["info", "ds"])[1])
+    add(
+        "extract with MICROTOPO_MEMORY_LIMIT=banana",
+        lambda f: ["extract", scan(f).name, "-o", "out"],
+        env={"MICROTOPO_MEMORY_LIMIT": "banana"},
+    )
+
+    def link_to_fifo(f: Path) -> Sequence[object]:
+        os.mkfifo(f / "f.xyz")
+        os.symlink("f.xyz", f / "l.xyz")
+        return ["info", "l.xyz"]
+
+    add("info a link to a FIFO", link_to_fifo)
+    add("info /dev/stdin (stdin: /dev/null)", lambda f: ["info", "/dev/stdin"])
+    add("extract -o /proc/out", lambda f: ["extract", scan(f).name, "-o", "/proc/out"])
+    add(
+        "extract -o scan.ply/out (the parent is a file)",
+        lambda f: ["extract", scan(f).name, "-o", "scan.ply/out"],
+    )
+
+    def runstring(f: Path) -> Sequence[object]:
+        import zipfile
+
+        code = f"open({str(f / 'PWNED')!r}, 'w').close()"
+        schema = json.loads(zipfile.ZipFile(FIX / "model.skops").read("schema.json"))
+        schema["content"]["estimator"] = skops_call(
+            "numpy.testing._private.utils", "runstring", [code, {}]
+        )
+        with zipfile.ZipFile(FIX / "model.skops") as src, zipfile.ZipFile(f / "m.skops", "w") as z:
+            for name in src.namelist():
+                z.writestr(name, json.dumps(schema) if name == "schema.json" else src.read(name))
+        return ["classify", "m.skops", scan(f).name, "-o", "out"]
+
+    add(
+        "classify a skops model calling numpy.testing's runstring (exec)",
+        runstring,
+        check=absent("PWNED"),
+    )
+
+    def hidden_bomb(f: Path) -> Sequence[object]:
+        shutil.copy2(FIX / "bomb.xyz.gz", f / "b.xyz.gz")
+        with open(f / "b.xyz.gz", "ab") as fh:  # the trailer now tells 6 bytes
+            fh.write(gzip.compress(b"1 2 3\n"))
+        return ["info", "b.xyz.gz"]
+
+    add(
+        "info .xyz.gz -> 2 GB behind a small last member, MICROTOPO_MEMORY_LIMIT=500M",
+        hidden_bomb,
+        env={"MICROTOPO_MEMORY_LIMIT": "500M"},
+        check=says("expands"),
+    )
+
+    def previous_output_cwd(f: Path) -> Sequence[object]:
+        scan(f)
+        (f / "out").mkdir()
+        (f / "out" / "old.txt").write_text("a previous run")
+        return ["extract", "../scan.ply", "-o", ".", "--overwrite"]
+
+    add(
+        "extract ../scan.ply -o . --overwrite from inside a previous output",
+        previous_output_cwd,
+        cwd="out",
+        expect=0,
+        outputs=("out",),
+    )
+    if _can_mount():
+        add("extract to a full file system (a 300 KB tmpfs)", full_disk, outputs=())
+    return cases
+
+
+def empty_file(f: Path, ext: str, command: str) -> Sequence[object]:
+    touch(f / f"empty.{ext}")
+    return [command, f"empty.{ext}"] + (["-o", "out"] if command == "extract" else [])
+
+
+def nan_argv(f: Path, command: str, option: str) -> Sequence[object]:
+    value = "nan,0,1" if option == "--up" else "nan,1" if option == "--value-range" else "nan"
+    if command in ("extract", "features"):
+        return [
+            command,
+            scan(f).name,
+            "-o",
+            "out.npz" if command == "features" else "out",
+            option,
+            value,
+        ]
+    if command == "classify":
+        copy(f, "model.skops")
+        return [command, "model.skops", scan(f).name, "-o", "out", option, value]
+    if command in ("train", "evaluate"):
+        copy(f, "ds")
+        return [command, "ds", "-o", "out", option, value]
+    if command == "synth":
+        return [command, "out", option, value]
+    return [command, "-o", "out", option, value]
+
+
+def _can_mount() -> bool:
+    if os.geteuid() != 0 or not shutil.which("mount"):
+        return False
+    probe = Path(tempfile.mkdtemp())
+    try:
+        done = subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", probe], capture_output=True
+        )
+        if done.returncode == 0:
+            subprocess.run(["umount", probe], check=True)
+        return done.returncode == 0
+    finally:
+        probe.rmdir()
+
+
+def full_disk(f: Path) -> Sequence[object]:
+    """A real full disk: a 300 KB tmpfs (unmounted by run_case's caller, see main)."""
+    scan(f)
+    (f / "tiny").mkdir()
+    subprocess.run(["mount", "-t", "tmpfs", "-o", "size=300k", "tmpfs", f / "tiny"], check=True)
+    MOUNTS.append(f / "tiny")
+    return ["extract", "scan.ply", "-o", "tiny/out"]
+
+
+MOUNTS: list[Path] = []
+
+
+def previous_outputs(folder: Path) -> Sequence[object]:
+    copy(folder, "big")
+    big = folder / "big" / "surface_00.ply"
+    subprocess.run(microtopo("extract", big, "-o", "X", "-q"), cwd=folder, env=ENV, check=True)
     return []
+
+
+def run_interrupted(case: Case, folder: Path, argv: Sequence[object]) -> tuple[int, str, float]:
+    """SIGINT once the new outputs are being written (a file in the partial folder) of an
+    extraction with --overwrite over previous outputs: exit 130, the previous outputs
+    byte-identical, nothing else left."""
+    big = folder / "big" / "surface_00.ply"
+    before = tree(folder)
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(
+        microtopo("extract", big, "-o", "X", "--overwrite", "--sigma", "1.5", "-q"),
+        cwd=folder,
+        env=ENV,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 120
+    while proc.poll() is None and time.monotonic() < deadline:
+        partial = [p for p in folder.iterdir() if ".X.partial-" in p.name]
+        if partial and any(partial[0].iterdir()):
+            proc.send_signal(signal.SIGINT)
+            break
+        time.sleep(0.005)
+    err = proc.communicate(timeout=60)[1]
+    wall = time.perf_counter() - t0
+    problems = []
+    if tree(folder) != before:
+        problems.append("X is not the previous output, or something was left")
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    if len(lines) != 1:
+        problems.append(f"{len(lines)} lines")
+    return (
+        proc.returncode if not problems else 99,
+        err.strip() + ("" if not problems else " PROBLEMS: " + "; ".join(problems)),
+        wall,
+    )
 
 
 if __name__ == "__main__":

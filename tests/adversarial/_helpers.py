@@ -188,16 +188,24 @@ def cli(args: list[Any], capsys: pytest.CaptureFixture[str]) -> Result:
 
 
 def cli_process(
-    args: list[Any], *, env: Mapping[str, str] | None = None, timeout: float = HANG_SECONDS
+    args: list[Any],
+    *,
+    env: Mapping[str, str] | None = None,
+    timeout: float = HANG_SECONDS,
+    cwd: Path = REPO,
 ) -> Result:
-    """Run ``python -m microtopo ARGS`` (killed, and the test failed, if it hangs)."""
+    """Run ``python -m microtopo ARGS`` in ``cwd``, stdin empty (killed, and the test
+    failed, if it hangs)."""
+    src = str(REPO / "src")
+    path = os.pathsep.join(p for p in (src, os.environ.get("PYTHONPATH")) if p)
     run = subprocess.run(
         [sys.executable, "-m", "microtopo", *map(str, args)],
         capture_output=True,
         text=True,
         timeout=timeout,
-        cwd=REPO,
-        env={**os.environ, **(env or {})},
+        cwd=cwd,
+        stdin=subprocess.DEVNULL,
+        env={**os.environ, "PYTHONPATH": path, **(env or {})},
     )
     return Result(run.returncode, run.stdout, run.stderr)
 

@@ -273,6 +273,31 @@ CASES: dict[str, tuple[str, str]] = {
         "train {one-class.ply} -o {one-class.ply} --overwrite",
         "would replace the input",
     ),
+    "train output is the data set": (
+        "train {single-class-set} -o {single-class-set} --overwrite",
+        "would replace the input",
+    ),
+    "train a surface named twice": (
+        "train {single-class-set} -o {out}.joblib --surfaces 0 0",
+        "named twice",
+    ),
+    "train learning rate nan": (
+        "train {one-class.ply} -o {out}.joblib --learning-rate nan",
+        "finite number > 0",
+    ),
+    "classify output is the model": (
+        "classify {not-a-model.joblib} {grid.ply} -o {not-a-model.joblib} --overwrite",
+        "would replace the input",
+    ),
+    "classify stride nan": (
+        "classify {not-a-model.joblib} {grid.ply} -o {out} --stride nan",
+        "finite number > 0",
+    ),
+    "features min valid nan": ("features {grid.ply} -o {out}.npz --min-valid nan", "fraction"),
+    "features value range nan": ("features {grid.ply} -o {out}.npz --value-range nan,1", "LO < HI"),
+    "evaluate buffer nan": ("evaluate {single-class-set} -o {out} --buffer nan", "finite number"),
+    "synth difficulty nan": ("synth {out} --difficulty nan", "difficulty"),
+    "extract cutoff nan": ("extract {grid.ply} -o {out} --cutoff nan", "cutoff"),
     # classify
     "classify corrupt model": ("classify {not-a-model.joblib} {grid.ply} -o {out}", "model"),
     "classify a scan as model": ("classify {grid.ply} {grid.ply} -o {out}", "model"),
@@ -362,6 +387,15 @@ def model(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
 
     assert main([str(a) for a in argv]) == 0
     return path, data / "surface_01.ply"
+
+
+def test_classify_the_model_as_its_own_scan(
+    model: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path, _ = model
+    before = snapshot(path)
+    result = cli(["classify", path, path, "-o", tmp_path / "out", "-q"], capsys)
+    assert_refused(result, inputs=before, outputs=[tmp_path / "out"], match="suffix|format")
 
 
 @pytest.mark.parametrize(

@@ -105,25 +105,30 @@ def _check_inputs_kept(args: argparse.Namespace) -> None:
     inputs = [getattr(args, k, None) for k in ("input", "dataset", "model")]
     if isinstance(output, str):
         named = [i for i in inputs if isinstance(i, str)]
-        check_inputs_kept(output, [f for i in named for f in _files_read(i)])
+        read = [_files_read(i) for i in named]
+        check_inputs_kept(
+            output, [f for files, _ in read for f in files], listed=[i for _, i in read if i]
+        )
 
 
-def _files_read(path: str) -> list[str]:
-    """``path`` and, for a folder, the files a command reads from it."""
+def _files_read(path: str) -> tuple[list[str], str | None]:
+    """``path`` and, for a folder, the files a command reads from it; and the folder when
+    it is a maps folder, which an output must not go into (it is one run's output: a file
+    added there is lost to the next ``extract --overwrite`` of it)."""
     from pathlib import Path
 
     folder = Path(path)
     if not folder.is_dir():
-        return [path]
+        return [path], None
     if (folder / "metadata.json").is_file():  # a folder of maps (features, classify)
-        return [path, *(str(p) for p in folder.iterdir())]
+        return [path, *(str(p) for p in folder.iterdir())], path
     from ..learn._data import dataset_surfaces
 
     try:
         surfaces = dataset_surfaces(folder)
     except MicrotopoError:  # not a data set: the command itself says what is wrong
-        return [path]
-    return [path, str(folder / "dataset.json"), *(str(s.path) for s in surfaces)]
+        return [path], None
+    return [path, str(folder / "dataset.json"), *(str(s.path) for s in surfaces)], None
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -24,7 +24,7 @@ import re
 import shutil
 import socket
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from .._signals import signals_deferred
@@ -147,6 +147,8 @@ def _check_path(path: str | os.PathLike[str]) -> Path:
     if not str(os.fspath(path)).strip():
         raise MicrotopoIOError("the output path is empty; give a folder or file name with -o")
     out = Path(path)
+    if out.name in ("", ".", ".."):  # "-o ." has no name of its own to rename
+        out = Path(os.path.realpath(out))
     parent = out.absolute().parent
     try:
         name_max = os.pathconf(parent if parent.is_dir() else "/", "PC_NAME_MAX")
@@ -187,16 +189,28 @@ def check_output_dir(path: str | os.PathLike[str], *, overwrite: bool = False) -
             f"output folder {out} already exists and is not empty; "
             "pass --overwrite (overwrite=True) to replace it, or choose another folder"
         )
-    if not parent.is_dir():
-        raise MicrotopoIOError(f"cannot create {out}: its parent folder {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise MicrotopoIOError(f"cannot create {out}: its parent folder {parent} is not writable")
+    _check_parent(out, parent, "create")
     return out
 
 
-def check_inputs_kept(output: str | os.PathLike[str], inputs: list[str | os.PathLike[str]]) -> None:
-    """Refuse an output that is one of the inputs or a folder holding one: replacing it
-    (``--overwrite``) would destroy the input."""
+def _check_parent(out: Path, parent: Path, action: str) -> None:
+    if not parent.is_dir():
+        what = "is a file, not a folder" if parent.exists() else "does not exist"
+        raise MicrotopoIOError(f"cannot {action} {out}: its parent {parent} {what}")
+    if not os.access(parent, os.W_OK):
+        raise MicrotopoIOError(f"cannot {action} {out}: its parent folder {parent} is not writable")
+
+
+def check_inputs_kept(
+    output: str | os.PathLike[str],
+    inputs: list[str | os.PathLike[str]],
+    *,
+    listed: Sequence[str | os.PathLike[str]] = (),
+) -> None:
+    """Refuse an output that is one of the ``inputs`` or a folder holding one: replacing it
+    (``--overwrite``) would destroy the input; and one inside a ``listed`` folder (an input
+    folder of maps: one run's output, whose next ``--overwrite`` would take the file with
+    it). Links are followed."""
     out = Path(os.path.realpath(output))  # realpath: a link loop is not an error here
     for src in inputs:
         s = Path(os.path.realpath(src))
@@ -204,6 +218,12 @@ def check_inputs_kept(output: str | os.PathLike[str], inputs: list[str | os.Path
             raise MicrotopoIOError(
                 f"the output {output} would replace the input {src}; choose an output that is "
                 "neither the input nor a folder holding it"
+            )
+    for folder in listed:
+        if Path(os.path.realpath(folder)) in out.parents:
+            raise MicrotopoIOError(
+                f"the output {output} lies inside the input maps folder {folder} (the next "
+                "extract --overwrite of it would delete it); choose an output outside it"
             )
 
 
@@ -288,14 +308,16 @@ def check_output_file(path: str | os.PathLike[str], *, overwrite: bool = False) 
     parent = out.absolute().parent
     if out.is_dir():
         raise MicrotopoIOError(f"cannot write {out}: it is a folder; give a file name")
+    if out.exists() and not out.is_file():  # --overwrite would put a file in its place
+        raise MicrotopoIOError(
+            f"output {out} is not a regular file (a pipe, device or socket): microtopo writes "
+            "files and would replace it; choose another output"
+        )
     if out.exists() and not overwrite:
         raise MicrotopoIOError(
             f"{out} already exists; pass --overwrite (overwrite=True) to replace it"
         )
-    if not parent.is_dir():
-        raise MicrotopoIOError(f"cannot write {out}: folder {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise MicrotopoIOError(f"cannot write {out}: folder {parent} is not writable")
+    _check_parent(out, parent, "write")
     return out
 
 

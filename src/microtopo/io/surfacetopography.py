@@ -76,10 +76,14 @@ def _open(path: os.PathLike[str], st_format: str | None) -> Any:
     except (MemoryError, OSError):
         raise
     except Exception as exc:  # SurfaceTopography raises many types on unreadable files
-        raise FileFormatError(
-            f"{os.fspath(path)}: SurfaceTopography cannot read it as {st_format or 'a height map'} "
-            f"({type(exc).__name__}: {' '.join(str(exc).split())[:200]})"
-        ) from None
+        raise _unreadable(path, st_format, exc) from None
+
+
+def _unreadable(path: os.PathLike[str], st_format: str | None, exc: Exception) -> FileFormatError:
+    return FileFormatError(
+        f"{os.fspath(path)}: SurfaceTopography cannot read it as {st_format or 'a height map'} "
+        f"({type(exc).__name__}: {' '.join(str(exc).split())[:200]})"
+    )
 
 
 def _channel(reader: Any, channel: Any, source: str) -> Any:
@@ -129,7 +133,12 @@ def read_instrument_file(
     ch = _channel(reader, channel, source)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        topo = ch.topography()
+        try:
+            topo = ch.topography()
+        except (MemoryError, OSError):
+            raise
+        except Exception as exc:  # a text file taken for an ASC map with no pixel size...
+            raise _unreadable(p, st_format, exc) from None
         if topo.dim != 2:
             raise FileFormatError(f"{source}: channel {ch.name!r} is a line scan, not a height map")
         if not topo.is_uniform:

@@ -118,11 +118,16 @@ def dataset_surfaces(path: str | os.PathLike[str]) -> list[Surface]:
             raise InputError(
                 f"{index} is not a microtopo data set description (a 'files' list): {exc}"
             ) from None
-        missing = [f.name for f in files if not f.is_file()]
+        missing = [f.name for f in files if not f.exists()]
         if missing:
             raise MicrotopoIOError(
-                f"data set {root}: {', '.join(missing)} listed in dataset.json are missing"
+                f"data set {root}: {', '.join(missing)}, listed in dataset.json, "
+                f"{'is' if len(missing) == 1 else 'are'} missing"
             )
+        from ..io._common import check_readable
+
+        for f in files:  # a folder, a FIFO (reading it would wait forever)...
+            check_readable(f)
     else:
         files = []
         for p in sorted(root.iterdir()):

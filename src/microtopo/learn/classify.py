@@ -31,9 +31,9 @@ able to run code. :meth:`Model.save` writes the skops format (a zip of JSON and 
 arrays, no pickle); :func:`load_model` accepts, beyond the types skops itself trusts, only
 the few types the models of :func:`train` hold (:data:`MODEL_TYPES`, by their full names)
 and refuses a file naming any other: a whole package cannot be trusted, since skops calls
-some of the names a file gives (``numpy.testing``'s ``runstring`` executes its argument). A pickle model (what
-microtopo 0.1 wrote) loads only with ``trust=True`` (``--trust``): unpickling runs
-whatever the file holds.
+some of the names a file gives (``numpy.testing``'s ``runstring`` executes its argument).
+A pickle model (what microtopo 0.1 wrote) loads only with ``trust=True`` (``--trust``):
+unpickling runs whatever the file holds.
 """
 
 from __future__ import annotations
