@@ -229,7 +229,7 @@ def issue_cases() -> list[Case]:
     add("demo -o DIR over a folder of other files", demo_over)
     add(
         "two concurrent extract runs to one OUTDIR",
-        lambda f: (copy(f, "big"), [])[1],
+        lambda f: (copy(f, "big"), ["extract"])[1],
         expect=0,
         outputs=("X",),
         run=run_concurrent,
@@ -441,38 +441,44 @@ def skops_call(module: str, func: str, args: Sequence[object]) -> dict[str, obje
 
 
 def run_concurrent(case: Case, folder: Path, argv: Sequence[object]) -> tuple[int, str, float]:
-    """Two extractions of the 1 M-point scan to one OUTDIR, started together, with other
-    sigmas: one must exit 0, the other 2, and X must be complete and be the winner's."""
+    """Two runs writing one new output, started together on the 600 k-point scan with
+    another option each (``extract`` to one OUTDIR, ``features`` to one file; no
+    --overwrite): one must exit 0, the other 2, and the output be complete and the
+    winner's."""
+    command = str(argv[0])
     t0 = time.perf_counter()
     big = folder / "big" / "surface_00.ply"
+    out, option, values = ("X", "--sigma", ("0.7", "1.5"))
+    if command == "features":
+        out, option, values = ("f.npz", "--block", ("2", "3"))
     procs = {
-        sigma: subprocess.Popen(
-            microtopo("extract", big, "-o", "X", "--sigma", sigma, "-q"),
+        v: subprocess.Popen(
+            microtopo(command, big, "-o", out, option, v, "-q"),
             cwd=folder,
             env=ENV,
             stderr=subprocess.PIPE,
             text=True,
         )
-        for sigma in ("0.7", "1.5")
+        for v in values
     }
-    got = {s: (p.wait(timeout=300), p.stderr.read() if p.stderr else "") for s, p in procs.items()}
+    got = {v: (p.wait(timeout=300), p.stderr.read() if p.stderr else "") for v, p in procs.items()}
     wall = time.perf_counter() - t0
     codes = sorted(c for c, _ in got.values())
-    problems = []
-    if codes != [0, 2]:
-        problems.append(f"exits {codes}")
-    winner = [s for s, (c, _) in got.items() if c == 0]
-    meta = folder / "X" / "metadata.json"
-    if winner and meta.is_file():
-        text = meta.read_text()
-        sigma = json.loads(text).get("sigma")
-        if sigma is None or abs(float(sigma) - float(winner[0])) > 1e-9:
-            problems.append(f"X holds sigma {sigma}, the winner ran {winner[0]}")
-        expected = {"depth.tif", "topography.tif", "valleys.tif", "peaks.tif", "metadata.json"}
-        if not expected <= {p.name for p in (folder / "X").iterdir()}:
-            problems.append("X incomplete")
-    else:
-        problems.append("no X/metadata.json")
+    problems = [] if codes == [0, 2] else [f"exits {codes}"]
+    winner = [v for v, (c, _) in got.items() if c == 0]
+    try:
+        if command == "features":
+            with np.load(folder / out) as z:
+                held = json.loads(str(z["metadata"]))["block"]
+        else:
+            held = json.loads((folder / out / "metadata.json").read_text())["sigma"]
+            expected = {"depth.tif", "topography.tif", "valleys.tif", "peaks.tif"}
+            if not expected <= {p.name for p in (folder / out).iterdir()}:
+                problems.append(f"{out} incomplete")
+        if not winner or abs(float(held) - float(winner[0])) > 1e-9:
+            problems.append(f"{out} holds {option} {held}, the winner ran {winner}")
+    except (OSError, ValueError, KeyError) as exc:
+        problems.append(f"{out} unreadable: {exc}")
     err = " | ".join(e.strip() for _, e in got.values() if e.strip())
     return (
         (0 if not problems else 99),
@@ -595,7 +601,7 @@ def main() -> int:
     failed = [r for r in rows if not r.ok]
     print(
         f"\n{len(rows) - len(failed)} of {len(rows)} cases meet the target; "
-        f"slowest {max(r.seconds for r in rows):.1f} s"
+        f"slowest {max((r.seconds for r in rows), default=0):.1f} s"
     )
     return 1 if failed else 0
 
@@ -899,6 +905,13 @@ def hostile_cases() -> list[Case]:
         cwd="out",
         expect=0,
         outputs=("out",),
+    )
+    add(
+        "two concurrent features runs to one new file",
+        lambda f: (copy(f, "big"), ["features"])[1],
+        expect=0,
+        outputs=("f.npz",),
+        run=run_concurrent,
     )
     if _can_mount():
         add("extract to a full file system (a 300 KB tmpfs)", full_disk, outputs=())

@@ -290,6 +290,20 @@ def test_a_folder_another_run_completed_meanwhile_is_kept(tmp_path: Path) -> Non
     assert sorted(p.name for p in out.iterdir()) == ["mine.txt"]
 
 
+def test_a_file_another_run_completed_meanwhile_is_kept(tmp_path: Path) -> None:
+    """The same for an output file (features, train, a points file): placed only if its
+    name is still free at that moment."""
+    out = tmp_path / "f.npz"
+    refused = pytest.raises(MicrotopoIOError, match=r"output file .* written by another run")
+    with refused, atomic.atomic_file(out) as tmp:
+        tmp.write_text("second run")
+        out.write_text("first run")  # the other run's rename, while this one was writing
+    assert out.read_text() == "first run" and leftovers(tmp_path) == []
+    with atomic.atomic_file(out, overwrite=True) as tmp:  # --overwrite replaces it
+        tmp.write_text("third run")
+    assert out.read_text() == "third run" and leftovers(tmp_path) == []
+
+
 def test_two_concurrent_extractions_one_wins(
     scan: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:

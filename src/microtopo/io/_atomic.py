@@ -288,12 +288,30 @@ def _swap(tmp: Path, out: Path, old: list[Path], *, overwrite: bool) -> None:
     os.chmod(out, 0o777 & ~_umask())
 
 
-def _appeared(out: Path) -> MicrotopoIOError:
+def _appeared(out: Path, what: str = "output folder") -> MicrotopoIOError:
     return MicrotopoIOError(
-        f"output folder {out} was written by another run while this one was working; it was "
+        f"{what} {out} was written by another run while this one was working; it was "
         "kept and this run's outputs were discarded: pass --overwrite to replace it, or "
-        "choose another folder"
+        f"choose another {what.split()[-1]}"
     )
+
+
+def _place_new(tmp: Path, out: Path) -> None:
+    """Rename ``tmp`` to ``out`` only if ``out`` does not exist, checked at that moment (a
+    hard link fails on an existing name): of two runs writing one new file, the second
+    fails instead of replacing the first one's file."""
+    try:
+        os.link(tmp, out)
+    except FileExistsError:
+        raise _appeared(out, "output file") from None
+    except OSError as exc:  # a file system without hard links: check, then rename
+        if exc.errno not in (errno.EPERM, errno.EOPNOTSUPP, errno.EMLINK, errno.EXDEV):
+            raise
+        if out.exists():
+            raise _appeared(out, "output file") from None
+        os.replace(tmp, out)
+    else:
+        tmp.unlink()
 
 
 def _umask() -> int:
@@ -341,7 +359,10 @@ def atomic_file(path: str | os.PathLike[str], *, overwrite: bool = False) -> Ite
     try:
         yield tmp
         os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, out)
+        if overwrite:
+            os.replace(tmp, out)
+        else:
+            _place_new(tmp, out)
     except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
