@@ -913,8 +913,20 @@ def hostile_cases() -> list[Case]:
         outputs=("f.npz",),
         run=run_concurrent,
     )
+    add(
+        "extract -o a path beyond PATH_MAX",
+        lambda f: ["extract", scan(f).name, "-o", "/".join(["d" * 200] * 22) + "/out"],
+    )
+    add(
+        "extract -s.ply (a name starting with a dash)",
+        lambda f: ["extract", "-s.ply", "-o", "o"],
+    )
     if _can_mount():
         add("extract to a full file system (a 300 KB tmpfs)", full_disk, outputs=())
+        add(
+            "extract --overwrite on a nearly full file system: previous outputs kept",
+            partial(full_disk, size="700k", previous=True),
+        )
     return cases
 
 
@@ -960,13 +972,19 @@ def _can_mount() -> bool:
         probe.rmdir()
 
 
-def full_disk(f: Path) -> Sequence[object]:
-    """A real full disk: a 300 KB tmpfs (unmounted by run_case's caller, see main)."""
+def full_disk(f: Path, size: str = "300k", previous: bool = False) -> Sequence[object]:
+    """A real full disk: a tmpfs of ``size`` (unmounted after the case, see main); with
+    ``previous``, the outputs of a first run there, to be replaced with --overwrite by a
+    run that needs more room than is left."""
     scan(f)
     (f / "tiny").mkdir()
-    subprocess.run(["mount", "-t", "tmpfs", "-o", "size=300k", "tmpfs", f / "tiny"], check=True)
+    subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", f / "tiny"], check=True)
     MOUNTS.append(f / "tiny")
-    return ["extract", "scan.ply", "-o", "tiny/out"]
+    argv: list[object] = ["extract", "scan.ply", "-o", "tiny/out"]
+    if not previous:
+        return argv
+    subprocess.run(microtopo(*argv, "-q"), cwd=f, env=ENV, check=True)
+    return [*argv, "--overwrite", "--npz", "--points", "--sigma", "1"]
 
 
 MOUNTS: list[Path] = []

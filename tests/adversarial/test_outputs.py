@@ -333,7 +333,7 @@ def test_two_concurrent_extractions_one_wins(
     assert leftovers(tmp_path) == []
 
 
-@pytest.mark.parametrize("case", ["empty", "dangling link", "name too long"])
+@pytest.mark.parametrize("case", ["empty", "dangling link", "name too long", "path too long"])
 def test_an_output_path_that_cannot_be_written_is_refused_before_any_work(
     case: str,
     scan: Path,
@@ -352,8 +352,10 @@ def test_an_output_path_that_cannot_be_written_is_refused_before_any_work(
     elif case == "dangling link":
         out, phrase = str(tmp_path / "link"), "which does not exist"
         os.symlink(tmp_path / "nowhere" / "maps", out)
-    else:
+    elif case == "name too long":
         out, phrase = str(tmp_path / ("x" * 250)), "choose a shorter output name"
+    else:  # beyond PATH_MAX: before, exit 1 (an OSError from the first look at it)
+        out, phrase = str(tmp_path.joinpath(*["d" * 200] * 22, "out")), "shorter output path"
     result = cli(["extract", scan, "-o", out, *SIGMA], capsys)
     assert result.code == 2 and phrase in result.err
     assert len(result.err.strip().splitlines()) == 1

@@ -143,13 +143,25 @@ _TEMP_NAME_EXTRA = len(".partial-") + 1 + 24 + 16
 
 def _check_path(path: str | os.PathLike[str]) -> Path:
     """Refuse, before any work, an output path that cannot be written: empty, a dangling
-    link, or a name too long for its folder's file system (with the temporary name)."""
+    link, a name too long for its folder's file system or a path too long for the system
+    (with the temporary name)."""
     if not str(os.fspath(path)).strip():
         raise MicrotopoIOError("the output path is empty; give a folder or file name with -o")
     out = Path(path)
     if out.name in ("", ".", ".."):  # "-o ." has no name of its own to rename
         out = Path(os.path.realpath(out))
     parent = out.absolute().parent
+    try:
+        path_max = os.pathconf("/", "PC_PATH_MAX")
+    except (OSError, ValueError):
+        path_max = 4096
+    size = len(os.fsencode(str(out.absolute()))) + _TEMP_NAME_EXTRA
+    if size >= path_max:  # before any look at it: the system refuses such paths outright
+        raise MicrotopoIOError(
+            f"output path {str(out)[:40]}...{str(out)[-20:]} is {size - _TEMP_NAME_EXTRA} bytes "
+            f"long; this system allows {path_max} per path (microtopo needs {_TEMP_NAME_EXTRA} "
+            "more for the temporary name): choose a shorter output path"
+        )
     try:
         name_max = os.pathconf(parent if parent.is_dir() else "/", "PC_NAME_MAX")
     except (OSError, ValueError):
