@@ -119,9 +119,8 @@ def _check_expansion(path: Path, limit: float) -> None:
 
         raise ResourceError(
             f"{path} expands to more than {_human(limit)} of text, more than a whole read "
-            f"fits in the available memory ({_human(limit)} for the text); extract it out of "
-            "core (microtopo extract --chunk-size N streams text), or read it in chunks with "
-            "microtopo.io.iter_points"
+            "fits in the available memory; extract it out of core (microtopo extract "
+            "--chunk-size N streams text), or read it in chunks with microtopo.io.iter_points"
         )
 
 
