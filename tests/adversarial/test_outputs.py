@@ -290,6 +290,20 @@ def test_a_folder_another_run_completed_meanwhile_is_kept(tmp_path: Path) -> Non
     assert sorted(p.name for p in out.iterdir()) == ["mine.txt"]
 
 
+def test_a_file_another_run_completed_meanwhile_is_kept(tmp_path: Path) -> None:
+    """The same for an output file (features, train, a points file): placed only if its
+    name is still free at that moment."""
+    out = tmp_path / "f.npz"
+    refused = pytest.raises(MicrotopoIOError, match=r"output file .* written by another run")
+    with refused, atomic.atomic_file(out) as tmp:
+        tmp.write_text("second run")
+        out.write_text("first run")  # the other run's rename, while this one was writing
+    assert out.read_text() == "first run" and leftovers(tmp_path) == []
+    with atomic.atomic_file(out, overwrite=True) as tmp:  # --overwrite replaces it
+        tmp.write_text("third run")
+    assert out.read_text() == "third run" and leftovers(tmp_path) == []
+
+
 def test_two_concurrent_extractions_one_wins(
     scan: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -319,7 +333,7 @@ def test_two_concurrent_extractions_one_wins(
     assert leftovers(tmp_path) == []
 
 
-@pytest.mark.parametrize("case", ["empty", "dangling link", "name too long"])
+@pytest.mark.parametrize("case", ["empty", "dangling link", "name too long", "path too long"])
 def test_an_output_path_that_cannot_be_written_is_refused_before_any_work(
     case: str,
     scan: Path,
@@ -338,8 +352,10 @@ def test_an_output_path_that_cannot_be_written_is_refused_before_any_work(
     elif case == "dangling link":
         out, phrase = str(tmp_path / "link"), "which does not exist"
         os.symlink(tmp_path / "nowhere" / "maps", out)
-    else:
+    elif case == "name too long":
         out, phrase = str(tmp_path / ("x" * 250)), "choose a shorter output name"
+    else:  # beyond PATH_MAX: before, exit 1 (an OSError from the first look at it)
+        out, phrase = str(tmp_path.joinpath(*["d" * 200] * 22, "out")), "shorter output path"
     result = cli(["extract", scan, "-o", out, *SIGMA], capsys)
     assert result.code == 2 and phrase in result.err
     assert len(result.err.strip().splitlines()) == 1

@@ -24,7 +24,7 @@ import re
 import shutil
 import socket
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from .._signals import signals_deferred
@@ -143,11 +143,25 @@ _TEMP_NAME_EXTRA = len(".partial-") + 1 + 24 + 16
 
 def _check_path(path: str | os.PathLike[str]) -> Path:
     """Refuse, before any work, an output path that cannot be written: empty, a dangling
-    link, or a name too long for its folder's file system (with the temporary name)."""
+    link, a name too long for its folder's file system or a path too long for the system
+    (with the temporary name)."""
     if not str(os.fspath(path)).strip():
         raise MicrotopoIOError("the output path is empty; give a folder or file name with -o")
     out = Path(path)
+    if out.name in ("", ".", ".."):  # "-o ." has no name of its own to rename
+        out = Path(os.path.realpath(out))
     parent = out.absolute().parent
+    try:
+        path_max = os.pathconf("/", "PC_PATH_MAX")
+    except (OSError, ValueError):
+        path_max = 4096
+    size = len(os.fsencode(str(out.absolute()))) + _TEMP_NAME_EXTRA
+    if size >= path_max:  # before any look at it: the system refuses such paths outright
+        raise MicrotopoIOError(
+            f"output path {str(out)[:40]}...{str(out)[-20:]} is {size - _TEMP_NAME_EXTRA} bytes "
+            f"long; this system allows {path_max} per path (microtopo needs {_TEMP_NAME_EXTRA} "
+            "more for the temporary name): choose a shorter output path"
+        )
     try:
         name_max = os.pathconf(parent if parent.is_dir() else "/", "PC_NAME_MAX")
     except (OSError, ValueError):
@@ -187,16 +201,28 @@ def check_output_dir(path: str | os.PathLike[str], *, overwrite: bool = False) -
             f"output folder {out} already exists and is not empty; "
             "pass --overwrite (overwrite=True) to replace it, or choose another folder"
         )
-    if not parent.is_dir():
-        raise MicrotopoIOError(f"cannot create {out}: its parent folder {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise MicrotopoIOError(f"cannot create {out}: its parent folder {parent} is not writable")
+    _check_parent(out, parent, "create")
     return out
 
 
-def check_inputs_kept(output: str | os.PathLike[str], inputs: list[str | os.PathLike[str]]) -> None:
-    """Refuse an output that is one of the inputs or a folder holding one: replacing it
-    (``--overwrite``) would destroy the input."""
+def _check_parent(out: Path, parent: Path, action: str) -> None:
+    if not parent.is_dir():
+        what = "is a file, not a folder" if parent.exists() else "does not exist"
+        raise MicrotopoIOError(f"cannot {action} {out}: its parent {parent} {what}")
+    if not os.access(parent, os.W_OK):
+        raise MicrotopoIOError(f"cannot {action} {out}: its parent folder {parent} is not writable")
+
+
+def check_inputs_kept(
+    output: str | os.PathLike[str],
+    inputs: list[str | os.PathLike[str]],
+    *,
+    listed: Sequence[str | os.PathLike[str]] = (),
+) -> None:
+    """Refuse an output that is one of the ``inputs`` or a folder holding one: replacing it
+    (``--overwrite``) would destroy the input; and one inside a ``listed`` folder (an input
+    folder of maps: one run's output, whose next ``--overwrite`` would take the file with
+    it). Links are followed."""
     out = Path(os.path.realpath(output))  # realpath: a link loop is not an error here
     for src in inputs:
         s = Path(os.path.realpath(src))
@@ -204,6 +230,12 @@ def check_inputs_kept(output: str | os.PathLike[str], inputs: list[str | os.Path
             raise MicrotopoIOError(
                 f"the output {output} would replace the input {src}; choose an output that is "
                 "neither the input nor a folder holding it"
+            )
+    for folder in listed:
+        if Path(os.path.realpath(folder)) in out.parents:
+            raise MicrotopoIOError(
+                f"the output {output} lies inside the input maps folder {folder} (the next "
+                "extract --overwrite of it would delete it); choose an output outside it"
             )
 
 
@@ -268,12 +300,30 @@ def _swap(tmp: Path, out: Path, old: list[Path], *, overwrite: bool) -> None:
     os.chmod(out, 0o777 & ~_umask())
 
 
-def _appeared(out: Path) -> MicrotopoIOError:
+def _appeared(out: Path, what: str = "output folder") -> MicrotopoIOError:
     return MicrotopoIOError(
-        f"output folder {out} was written by another run while this one was working; it was "
+        f"{what} {out} was written by another run while this one was working; it was "
         "kept and this run's outputs were discarded: pass --overwrite to replace it, or "
-        "choose another folder"
+        f"choose another {what.split()[-1]}"
     )
+
+
+def _place_new(tmp: Path, out: Path) -> None:
+    """Rename ``tmp`` to ``out`` only if ``out`` does not exist, checked at that moment (a
+    hard link fails on an existing name): of two runs writing one new file, the second
+    fails instead of replacing the first one's file."""
+    try:
+        os.link(tmp, out)
+    except FileExistsError:
+        raise _appeared(out, "output file") from None
+    except OSError as exc:  # a file system without hard links: check, then rename
+        if exc.errno not in (errno.EPERM, errno.EOPNOTSUPP, errno.EMLINK, errno.EXDEV):
+            raise
+        if out.exists():
+            raise _appeared(out, "output file") from None
+        os.replace(tmp, out)
+    else:
+        tmp.unlink()
 
 
 def _umask() -> int:
@@ -288,14 +338,16 @@ def check_output_file(path: str | os.PathLike[str], *, overwrite: bool = False) 
     parent = out.absolute().parent
     if out.is_dir():
         raise MicrotopoIOError(f"cannot write {out}: it is a folder; give a file name")
+    if out.exists() and not out.is_file():  # --overwrite would put a file in its place
+        raise MicrotopoIOError(
+            f"output {out} is not a regular file (a pipe, device or socket): microtopo writes "
+            "files and would replace it; choose another output"
+        )
     if out.exists() and not overwrite:
         raise MicrotopoIOError(
             f"{out} already exists; pass --overwrite (overwrite=True) to replace it"
         )
-    if not parent.is_dir():
-        raise MicrotopoIOError(f"cannot write {out}: folder {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise MicrotopoIOError(f"cannot write {out}: folder {parent} is not writable")
+    _check_parent(out, parent, "write")
     return out
 
 
@@ -319,7 +371,10 @@ def atomic_file(path: str | os.PathLike[str], *, overwrite: bool = False) -> Ite
     try:
         yield tmp
         os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, out)
+        if overwrite:
+            os.replace(tmp, out)
+        else:
+            _place_new(tmp, out)
     except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()

@@ -79,10 +79,14 @@ def _open(what: Any, st_format: str | None, source: str) -> Any:
     except (MemoryError, OSError):
         raise
     except Exception as exc:  # SurfaceTopography raises many types on unreadable files
-        raise FileFormatError(
-            f"{source}: SurfaceTopography cannot read it as {st_format or 'a height map'} "
-            f"({type(exc).__name__}: {' '.join(str(exc).split())[:200]})"
-        ) from None
+        raise _unreadable(source, st_format, exc) from None
+
+
+def _unreadable(source: str, st_format: str | None, exc: Exception) -> FileFormatError:
+    return FileFormatError(
+        f"{source}: SurfaceTopography cannot read it as {st_format or 'a height map'} "
+        f"({type(exc).__name__}: {' '.join(str(exc).split())[:200]})"
+    )
 
 
 def _channel(reader: Any, channel: Any, source: str) -> Any:
@@ -186,7 +190,12 @@ def _height_map(
                     "heights"
                 )
             sizes = tuple(float(n) * float(pixel_size) for n in ch.nb_grid_pts)
-        topo = ch.topography(physical_sizes=sizes) if sizes is not None else ch.topography()
+        try:
+            topo = ch.topography(physical_sizes=sizes) if sizes is not None else ch.topography()
+        except (MemoryError, OSError):
+            raise
+        except Exception as exc:  # a text file taken for an ASC map with no pixel size...
+            raise _unreadable(source, st_format, exc) from None
         if topo.dim != 2:
             raise FileFormatError(f"{source}: channel {ch.name!r} is a line scan, not a height map")
         if not topo.is_uniform:
