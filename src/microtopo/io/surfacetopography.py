@@ -195,7 +195,7 @@ def _height_map(
         except (MemoryError, OSError):
             raise
         except Exception as exc:  # a text file taken for an ASC map with no pixel size...
-            raise _unreadable(source, st_format, exc) from None
+            raise _unreadable(source, fmt, exc) from None
         if topo.dim != 2:
             raise FileFormatError(f"{source}: channel {ch.name!r} is a line scan, not a height map")
         if not topo.is_uniform:
