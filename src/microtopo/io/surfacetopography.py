@@ -131,7 +131,7 @@ def read_instrument_file(
         ``reader`` (SurfaceTopography and its version), ``physical_size``.
     """
     p = check_readable(path)
-    return _height_map(_open(p, st_format, str(p)), str(p), pixel_size, channel)
+    return _height_map(_open(p, st_format, str(p)), str(p), pixel_size, channel, st_format)
 
 
 def read_text_matrix(
@@ -183,6 +183,13 @@ def _height_map(
         warnings.simplefilter("ignore")
         sizes = None
         if ch.physical_sizes is None:
+            if fmt != "asc" and pixel_size is None:
+                # an instrument file records its pixel size: one without may not be one
+                raise _unreadable(
+                    source,
+                    fmt,
+                    ValueError("it gives no pixel size; if it is a height map, add --pixel-size P"),
+                )
             if pixel_size is None:
                 raise InputError(
                     f"{source}: the file does not say its pixel size; give it: microtopo "
