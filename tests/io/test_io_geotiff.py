@@ -82,13 +82,18 @@ def test_geotiff_pixels_land_on_their_points(tmp_path: Path) -> None:
     assert back.meta["crs"]["epsg"] == 32632
 
 
-def test_tilted_plane_gets_no_geotiff_tags(tmp_path: Path) -> None:
-    out = extract_to_folder(
-        _terrain(tilt=20), tmp_path / "t", ExtractOptions(resolution=1.0, sigma=5.0), quiet=True
-    )
+def test_tilted_plane_gets_no_geotiff_tags(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    with caplog.at_level("WARNING", logger="microtopo"):
+        out = extract_to_folder(
+            _terrain(tilt=20), tmp_path / "t", ExtractOptions(resolution=1.0, sigma=5.0), quiet=True
+        )
     geo = json.loads((out / "metadata.json").read_text())["georeferencing"]
     assert not geo["geotiff"] and "tilted" in geo["reason"] and len(geo["plane_to_crs"]) == 4
     assert _geo(out / "depth.tif") == {}
+    said = [r.getMessage() for r in caplog.records if "not georeferenced" in r.getMessage()]
+    assert len(said) == 1 and "--plane-method horizontal" in said[0]  # once, with the fix
 
 
 def test_axis_aligned_grid_uses_pixel_scale_and_tiepoint(tmp_path: Path) -> None:

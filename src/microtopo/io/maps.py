@@ -359,6 +359,8 @@ def tiff_tags(
     if crs is None:
         return None, frame_tags(grid)
     geo, tags = georeferencing(plane, grid, crs)
+    if not tags:
+        log.warning("not georeferenced: %s (or --plane-method horizontal)", geo["reason"])
     return geo, tags or frame_tags(grid)
 
 
