@@ -30,9 +30,9 @@ def _waves(amplitude: float = 0.05, wavelength: float = 2.0, side: int = 200, se
     return microtopo.extract(xyz, resolution=RES, sigma=3.0), k
 
 
-def test_hessian_of_sinusoidal_waves_matches_the_analytic_curvature() -> None:
+@pytest.mark.parametrize("sigma", [0.15, 0.5])  # 1.5 px: the full grid; 5 px: a pyramid level
+def test_hessian_of_sinusoidal_waves_matches_the_analytic_curvature(sigma: float) -> None:
     maps, k = _waves()
-    sigma = 0.15  # 1.5 px
     X = pixel_features(maps, scales=[sigma]).reshape(*maps.grid.shape, -1)
     inner = X[40:-40, 40:-40]
     t = inner[..., _col("t", 1)]
@@ -70,7 +70,7 @@ def test_bands_give_the_whole_map_result() -> None:
     maps = microtopo.extract(xyz, resolution=RES, sigma=1.0)
     scales = [0.1, 0.3, 0.8]
     whole = pixel_features(maps, scales=scales)
-    bands = list(iter_pixel_features(maps, scales=scales, band_bytes=2 * 2**20))
+    bands = list(iter_pixel_features(maps, scales=scales, band_bytes=2**20))
     assert len(bands) > 3
     banded = np.concatenate([X for *_, X in bands])
     scale = np.nanpercentile(np.abs(whole), 99, axis=0)

@@ -24,10 +24,17 @@ def test_forest_equals_scikit_learn_with_missing_values() -> None:
     X[rng.random(X.shape) < 0.1] = np.nan
     clf = HistGradientBoostingClassifier(max_iter=40, class_weight="balanced").fit(X, y)
     Xt = rng.normal(size=(2000, 6)).astype(np.float32)
-    Xt[rng.random(Xt.shape) < 0.2] = np.nan
-    got = Forest.from_classifier(clf).probability(Xt)
-    assert got.dtype == np.float32
-    assert np.max(np.abs(got - clf.predict_proba(Xt)[:, 1])) < 1e-6
+    Xt[:1000][rng.random((1000, 6)) < 0.2] = np.nan  # the rows after 1000 have no NaN
+    forest = Forest.from_classifier(clf)
+    # values on and next to the split thresholds, where float32 rounding would show
+    thr = forest.threshold[np.isfinite(forest.threshold)]
+    on = thr[rng.integers(0, thr.size, size=(400, 6))].astype(np.float32)
+    Xt[1200:1600] = np.nextafter(on, rng.choice([-np.inf, np.inf], size=on.shape))
+    Xt[1600:] = on
+    for data in (Xt, Xt.astype(np.float64)):
+        got = forest.probability(data)
+        assert got.dtype == np.float32
+        assert np.max(np.abs(got - clf.predict_proba(data)[:, 1])) < 1e-6
     with pytest.raises(InputError, match="binary"):
         Forest.from_classifier(object())
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from .._jit import jit, prange
@@ -498,26 +499,6 @@ def sift_descriptors(patches, size, cells, n_orient, out):
 
 
 @jit(parallel=True)
-def normalise_rows(num, weight, min_weight, out):
-    """``out = num / weight`` where ``weight >= min_weight``, NaN elsewhere."""
-    rows, cols = num.shape
-    for r in prange(rows):
-        for c in range(cols):
-            w = weight[r, c]
-            out[r, c] = num[r, c] / w if w >= min_weight else np.nan
-
-
-@jit(parallel=True)
-def mean_of_parts(pos, neg, weight, min_weight, out):
-    """``out = (pos - neg) / weight`` where ``weight >= min_weight``, NaN elsewhere."""
-    rows, cols = pos.shape
-    for r in prange(rows):
-        for c in range(cols):
-            w = weight[r, c]
-            out[r, c] = (pos[r, c] - neg[r, c]) / w if w >= min_weight else np.nan
-
-
-@jit(parallel=True)
 def fill_where_empty(depth, fallback, out):
     """``out`` = ``depth`` where finite, else ``fallback``."""
     rows, cols = depth.shape
@@ -528,38 +509,125 @@ def fill_where_empty(depth, fallback, out):
 
 
 @jit(parallel=True)
-def scale_features(
-    weight, smooth, tv, tp, t2, fine, floor, step, sigma, min_weight, inv, r0, r1, out, col
-):
-    """The seven per-pixel features of one scale, rows ``r0:r1`` of the band, into
-    ``out[(r - r0) * cols + c, col:col + 7]``: ``fine - smooth``, the local standard
-    deviation of T, the log-enhanced valleys and peaks, the two Hessian eigenvalues of
-    ``smooth`` (larger first) times sigma^2, and |grad smooth| times sigma. ``smooth`` is the
-    normalised local mean of T (NaN where the weight is too small); ``tv``, ``tp``, ``t2``
-    are the raw Gaussian sums of T+, T- and T^2, normalised here by ``weight``. Lengths are
-    multiplied by ``inv`` and the logs shifted by ``log(inv)`` (relative features)."""
-    rows, cols = smooth.shape
-    nan = np.float32(np.nan)
-    s2 = sigma * sigma * inv
-    log_inv = math.log(inv)
-    inv_step2 = 1.0 / (step * step)
-    for r in prange(r0, r1):
+def bank_inputs(t, count, grey, t_pos, t_neg, t_sq, mask, grey_m):
+    """The filter bank's inputs from the topography ``t`` (NaN: none): its positive
+    part, the positive part of ``-t``, ``t^2``, the data mask ``count > 0`` (as 0/1) and,
+    where ``grey`` has rows, the grey level times the mask (NaN counts as 0 everywhere)."""
+    rows, cols = t.shape
+    has_grey = grey.shape[0] == rows
+    for r in prange(rows):
         for c in range(cols):
-            p = (r - r0) * cols + c
+            v = t[r, c]
+            if v != v:
+                v = 0.0
+            t_pos[r, c] = v if v > 0.0 else 0.0
+            t_neg[r, c] = -v if v < 0.0 else 0.0
+            t_sq[r, c] = v * v
+            mask[r, c] = 1.0 if count[r, c] > 0 else 0.0
+            if has_grey:
+                g = grey[r, c]
+                grey_m[r, c] = g if g == g and count[r, c] > 0 else 0.0
+
+
+@jit(parallel=True)
+def halve(src, out):
+    """Means of 2 x 2 blocks of every map of ``src`` (n, R, C) into ``out``
+    (n, ceil(R/2), ceil(C/2)); pixels beyond the border count as 0."""
+    n, rows, cols = src.shape
+    orows, ocols = out.shape[1], out.shape[2]
+    for r in prange(orows):
+        r0 = 2 * r
+        r1 = min(r0 + 1, rows - 1)
+        last = r1 == r0
+        for k in range(n):
+            for c in range(ocols):
+                c0 = 2 * c
+                c1 = c0 + 1
+                acc = src[k, r0, c0]
+                if c1 < cols:
+                    acc += src[k, r0, c1]
+                if not last:
+                    acc += src[k, r1, c0]
+                    if c1 < cols:
+                        acc += src[k, r1, c1]
+                out[k, r, c] = 0.25 * acc
+
+
+@numba.njit(inline="always")
+def _corner(u, n):
+    """Bilinear neighbours of the level coordinate ``u`` on ``n`` samples (clamped)."""
+    u = min(max(u, 0.0), n - 1.0)
+    i0 = min(int(u), n - 1)
+    return i0, min(i0 + 1, n - 1), u - i0
+
+
+@jit()
+def _columns_of(factor, cols, ccols):
+    """Bilinear neighbours and weights of every full-resolution column on a level."""
+    j0 = np.empty(cols, dtype=np.int64)
+    j1 = np.empty(cols, dtype=np.int64)
+    fv = np.empty(cols)
+    for c in range(cols):
+        j0[c], j1[c], fv[c] = _corner((c + 0.5) / factor - 0.5, ccols)
+    return j0, j1, fv
+
+
+@jit(parallel=True)
+def upsample(coarse, factor, r0, r1, cols, out):
+    """Bilinear interpolation of the pyramid level ``coarse`` (rows, cols, n maps; each
+    pixel the mean of ``factor`` x ``factor`` pixels) at the full-resolution rows
+    ``r0:r1`` and columns ``0:cols`` into ``out`` (r1 - r0, cols, n)."""
+    crows, ccols, n = coarse.shape
+    jj0, jj1, ff = _columns_of(factor, cols, ccols)
+    for r in prange(r0, r1):
+        i0, i1, fu = _corner((r + 0.5) / factor - 0.5, crows)
+        for c in range(cols):
+            j0, j1, fv = jj0[c], jj1[c], ff[c]
+            w00, w01 = (1.0 - fu) * (1.0 - fv), (1.0 - fu) * fv
+            w10, w11 = fu * (1.0 - fv), fu * fv
+            for m in range(n):
+                out[r - r0, c, m] = (
+                    w00 * coarse[i0, j0, m] + w01 * coarse[i0, j1, m]
+                    + w10 * coarse[i1, j0, m] + w11 * coarse[i1, j1, m]
+                )  # fmt: skip
+
+
+#: Shape maps of a scale (:func:`smooth_and_shape`): the Hessian's dxx, dyy, dxy times
+#: sigma^2 and the gradient's dx, dy times sigma.
+N_SHAPE = 5
+
+
+@numba.njit(inline="always")
+def _shape_columns(dxx, dyy, dxy, gx, gy, out, p, col):
+    """hmax, hmin (the Hessian's eigenvalues, larger first) and |grad| at ``out[p, col:]``."""
+    half = 0.5 * (dxx + dyy)
+    rad = math.sqrt(0.25 * (dxx - dyy) * (dxx - dyy) + dxy * dxy)
+    out[p, col] = half + rad
+    out[p, col + 1] = half - rad
+    out[p, col + 2] = math.sqrt(gx * gx + gy * gy)
+
+
+@jit(parallel=True)
+def smooth_and_shape(weight, pos, neg, min_weight, step, sigma, inv, smooth, shape):
+    """The normalised local mean of T, ``smooth = (pos - neg) / weight`` (NaN where the
+    weight is below ``min_weight``), and its shape maps into ``shape`` (:data:`N_SHAPE`,
+    rows, cols): second derivatives times ``sigma^2``, first ones times ``sigma`` (lengths
+    times ``inv``), from differences of valid neighbours (a missing one takes the centre's
+    value); NaN where ``smooth`` is."""
+    rows, cols = weight.shape
+    for r in prange(rows):
+        for c in range(cols):
             w = weight[r, c]
+            smooth[r, c] = (pos[r, c] - neg[r, c]) / w if w >= min_weight else np.nan
+    s2 = sigma * sigma * inv / (step * step)
+    s1 = sigma * inv / (2.0 * step)
+    for r in prange(rows):
+        for c in range(cols):
             s = smooth[r, c]
-            if not (w >= min_weight) or not math.isfinite(s):
-                for k in range(7):
-                    out[p, col + k] = nan
+            if not math.isfinite(s):
+                for k in range(N_SHAPE):
+                    shape[k, r, c] = np.nan
                 continue
-            out[p, col] = (fine[r, c] - s) * inv
-            mv = tv[r, c] / w
-            mp = tp[r, c] / w
-            mean = mv - mp
-            var = t2[r, c] / w - mean * mean
-            out[p, col + 1] = math.sqrt(var) * inv if var > 0.0 else 0.0
-            out[p, col + 2] = math.log(mv if mv > floor else floor) + log_inv
-            out[p, col + 3] = math.log(mp if mp > floor else floor) + log_inv
             left = smooth[r, c - 1] if c > 0 else np.nan
             right = smooth[r, c + 1] if c + 1 < cols else np.nan
             up = smooth[r - 1, c] if r > 0 else np.nan
@@ -572,18 +640,168 @@ def scale_features(
                 up = s
             if not math.isfinite(down):
                 down = s
-            dxx = (left - 2.0 * s + right) * inv_step2
-            dyy = (up - 2.0 * s + down) * inv_step2
             dxy = 0.0
             if 0 < r < rows - 1 and 0 < c < cols - 1:
                 a = smooth[r + 1, c + 1] - smooth[r + 1, c - 1]
                 b = smooth[r - 1, c + 1] - smooth[r - 1, c - 1]
                 if math.isfinite(a) and math.isfinite(b):
-                    dxy = (a - b) * 0.25 * inv_step2
-            half = 0.5 * (dxx + dyy)
-            rad = math.sqrt(0.25 * (dxx - dyy) * (dxx - dyy) + dxy * dxy)
-            out[p, col + 4] = (half + rad) * s2
-            out[p, col + 5] = (half - rad) * s2
-            gx = (right - left) / (2.0 * step)
-            gy = (down - up) / (2.0 * step)
-            out[p, col + 6] = math.sqrt(gx * gx + gy * gy) * sigma * inv
+                    dxy = (a - b) * 0.25
+            shape[0, r, c] = (left - 2.0 * s + right) * s2
+            shape[1, r, c] = (up - 2.0 * s + down) * s2
+            shape[2, r, c] = dxy * s2
+            shape[3, r, c] = (right - left) * s1
+            shape[4, r, c] = (down - up) * s1
+
+
+@jit(parallel=True)
+def scale_features(weight, pos, neg, sq, shape, fine, floor, min_weight, inv, r0, out, col):
+    """The seven per-pixel features of one scale into ``out[r * cols + c, col:col + 7]``
+    from the band maps' rows ``r0:r0 + out.shape[0] // cols``: ``fine`` minus the local mean
+    of T, the local standard deviation of T, the log-enhanced valleys and peaks, the
+    Hessian's eigenvalues and |grad| (from the ``shape`` maps, :func:`smooth_and_shape`).
+    ``weight``, ``pos``, ``neg``, ``sq`` are the Gaussian means of the data mask, T+, T- and
+    T^2; NaN where the weight is below ``min_weight``. Lengths are multiplied by ``inv``
+    and the logs shifted by ``log(inv)``."""
+    cols = weight.shape[1]
+    n_rows = out.shape[0] // cols
+    nan = np.float32(np.nan)
+    log_inv = math.log(inv)
+    for i in prange(n_rows):
+        r = r0 + i
+        for c in range(cols):
+            p = i * cols + c
+            w = weight[r, c]
+            if not (w >= min_weight) or not math.isfinite(shape[0, r, c]):
+                for k in range(7):
+                    out[p, col + k] = nan
+                continue
+            mv = pos[r, c] / w
+            mp = neg[r, c] / w
+            mean = mv - mp
+            var = sq[r, c] / w - mean * mean
+            out[p, col] = (fine[r, c] - mean) * inv
+            out[p, col + 1] = math.sqrt(var) * inv if var > 0.0 else 0.0
+            out[p, col + 2] = math.log(mv if mv > floor else floor) + log_inv
+            out[p, col + 3] = math.log(mp if mp > floor else floor) + log_inv
+            _shape_columns(
+                shape[0, r, c], shape[1, r, c], shape[2, r, c], shape[3, r, c], shape[4, r, c],
+                out, p, col + 4,
+            )  # fmt: skip
+
+
+#: Maps of a pyramid level (:func:`level_features`) before the colour one.
+N_LEVEL = 5 + N_SHAPE
+
+
+@jit(parallel=True)
+def level_features(weight, pos, neg, sq, grey_m, shape, floor, min_weight, inv, out):
+    """The values of one scale on its pyramid level, for :func:`coarse_features`: into
+    ``out`` (rows, cols, maps) the mask's mean, the local mean of T, the local standard
+    deviation, the log-enhanced valleys and peaks, the :data:`N_SHAPE` shape maps and (if
+    ``grey_m`` has rows) the grey level's mean; 0 where the weight is below
+    ``min_weight`` (the mask's mean says where). Interpolating these linear quantities, and
+    not the eigenvalues or |grad|, keeps a sign change of a curvature from leaking into
+    the other eigenvalue between level pixels."""
+    rows, cols = weight.shape
+    log_inv = math.log(inv)
+    has_grey = grey_m.shape[0] == rows
+    for r in prange(rows):
+        for c in range(cols):
+            w = weight[r, c]
+            out[r, c, 0] = w
+            if not (w >= min_weight) or not math.isfinite(shape[0, r, c]):
+                out[r, c, 0] = 0.0
+                for k in range(1, out.shape[2]):
+                    out[r, c, k] = 0.0
+                continue
+            mv = pos[r, c] / w
+            mp = neg[r, c] / w
+            mean = mv - mp
+            var = sq[r, c] / w - mean * mean
+            out[r, c, 1] = mean
+            out[r, c, 2] = math.sqrt(var) * inv if var > 0.0 else 0.0
+            out[r, c, 3] = math.log(mv if mv > floor else floor) + log_inv
+            out[r, c, 4] = math.log(mp if mp > floor else floor) + log_inv
+            for k in range(N_SHAPE):
+                out[r, c, 5 + k] = shape[k, r, c]
+            if has_grey:
+                out[r, c, N_LEVEL] = grey_m[r, c] / w
+
+
+@jit(parallel=True)
+def coarse_features(level, factor, r0, r1, off, t, fine, make_fine, grey, min_weight, inv, out, col, ccol):
+    """The features of one pyramid scale at the full-resolution rows ``r0:r1`` into
+    ``out[(r - r0) * cols + c]``, by bilinear interpolation of its ``level`` (see
+    :func:`level_features`; each level pixel the mean of ``factor`` x ``factor`` pixels)
+    over the corners where it is defined; ``t_k`` is ``fine`` minus the interpolated local
+    mean, the eigenvalues and |grad| come from the interpolated derivatives. Band arrays
+    ``t``, ``fine``, ``grey`` are indexed by row ``r + off``; with ``make_fine``, ``fine``
+    (T, or the local mean where T is missing) is written first. Colour columns at ``ccol``
+    (if >= 0). NaN where the interpolated mask mean is below ``min_weight``."""
+    crows, ccols, n = level.shape
+    cols = t.shape[1]
+    nan = np.float32(np.nan)
+    jj0, jj1, ff = _columns_of(factor, cols, ccols)
+    for r in prange(r0, r1):
+        i0, i1, fu = _corner((r + 0.5) / factor - 0.5, crows)
+        rr = r + off
+        v = np.empty(n)
+        for c in range(cols):
+            j0, j1, fv = jj0[c], jj1[c], ff[c]
+            w00, w01 = (1.0 - fu) * (1.0 - fv), (1.0 - fu) * fv
+            w10, w11 = fu * (1.0 - fv), fu * fv
+            p = (r - r0) * cols + c
+            a00, a01 = level[i0, j0, 0], level[i0, j1, 0]
+            a10, a11 = level[i1, j0, 0], level[i1, j1, 0]
+            w = w00 * a00 + w01 * a01 + w10 * a10 + w11 * a11
+            if not (w >= min_weight):
+                if make_fine:
+                    fine[rr, c] = t[rr, c]
+                for k in range(7):
+                    out[p, col + k] = nan
+                if ccol >= 0:
+                    out[p, ccol] = nan
+                    out[p, ccol + 1] = nan
+                continue
+            # a level pixel without values holds 0s: renormalise over the defined corners
+            d00 = w00 if a00 > 0.0 else 0.0
+            d01 = w01 if a01 > 0.0 else 0.0
+            d10 = w10 if a10 > 0.0 else 0.0
+            d11 = w11 if a11 > 0.0 else 0.0
+            norm = 1.0 / (d00 + d01 + d10 + d11)
+            d00, d01, d10, d11 = d00 * norm, d01 * norm, d10 * norm, d11 * norm
+            for m in range(1, n):
+                v[m] = (
+                    d00 * level[i0, j0, m] + d01 * level[i0, j1, m]
+                    + d10 * level[i1, j0, m] + d11 * level[i1, j1, m]
+                )  # fmt: skip
+            if make_fine:
+                x = t[rr, c]
+                fine[rr, c] = x if math.isfinite(x) else v[1]
+            out[p, col] = (fine[rr, c] - v[1]) * inv
+            out[p, col + 1] = v[2]
+            out[p, col + 2] = v[3]
+            out[p, col + 3] = v[4]
+            _shape_columns(v[5], v[6], v[7], v[8], v[9], out, p, col + 4)
+            if ccol >= 0:
+                g = grey[rr, c]
+                out[p, ccol] = v[N_LEVEL]
+                out[p, ccol + 1] = (g if g == g else v[N_LEVEL]) - v[N_LEVEL]
+
+
+@jit(parallel=True)
+def colour_features(weight, grey_m, grey, min_weight, r0, out, col):
+    """The colour columns of one scale (``grey_k``: the Gaussian mean of the grey level;
+    ``contrast_k``: the pixel's grey level, or that mean where it has none, minus it) into
+    ``out[r * cols + c, col:col + 2]``, rows ``r0:`` of the band maps."""
+    cols = weight.shape[1]
+    n_rows = out.shape[0] // cols
+    for i in prange(n_rows):
+        r = r0 + i
+        for c in range(cols):
+            p = i * cols + c
+            w = weight[r, c]
+            m = grey_m[r, c] / w if w >= min_weight else np.nan
+            g = grey[r, c]
+            out[p, col] = m
+            out[p, col + 1] = (g if g == g else m) - m

@@ -53,6 +53,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
+from ..topography._gaussian import EXACT_TRUNCATE
 from . import _kernels
 from .representations import GREY_WEIGHTS
 
@@ -77,9 +78,10 @@ COLOUR_FEATURES = ("grey", "contrast")
 DEFAULT_BAND_BYTES = 512 * 2**20
 #: A pixel whose Gaussian weight of data is below this has no features at that scale.
 MIN_WEIGHT = 1e-3
-#: Halo of a band, in sigmas of the largest scale.
-HALO_SIGMAS = 8.0
-_N_BUFFERS = 11  # float32 maps per band row besides the output
+#: Scales from this many pixels up are computed on a level of a pyramid (:func:`pyramid_level`).
+PYRAMID_MIN_PX = 4.0
+_N_BUFFERS = 14  # float32 maps per band row besides the output
+_NONE = np.empty((0, 0), dtype=np.float32)  # a map a kernel is told there is not
 
 
 def pixel_feature_names(n_scales: int, colour: bool = False) -> list[str]:
@@ -141,6 +143,69 @@ def relief_scale(maps: TopographyMaps) -> float:
     return max(scale, float(maps.log_floor))
 
 
+def pyramid_level(sigma_px: float) -> tuple[int, float]:
+    """Where a scale of ``sigma_px`` pixels is computed: the pyramid factor ``f`` (1: the
+    full grid; from :data:`PYRAMID_MIN_PX` up, the power of 2 that leaves 2-4 pixels of
+    the level) and the sigma on that level, in its pixels. The level's pixels are means of
+    f x f pixels and are read back by bilinear interpolation; box (variance ~f^2/12) and
+    interpolation (~f^2/6) are taken off the level's Gaussian, so the three together have
+    the scale's variance.
+
+    >>> pyramid_level(2.0), pyramid_level(16.0)[0], round(pyramid_level(16.0)[1], 3)
+    ((1, 2.0), 8, 1.936)
+    """
+    if sigma_px < PYRAMID_MIN_PX:
+        return 1, float(sigma_px)
+    factor = 2 ** int(math.floor(math.log2(sigma_px / 2.0)))
+    return factor, math.sqrt((sigma_px / factor) ** 2 - 0.25)
+
+
+def _pyramid(stack: NDArray[np.float32], factors: Sequence[int]) -> dict[int, NDArray[np.float32]]:
+    """Levels of ``stack`` (n, rows, cols) at the given factors (powers of 2), by halving."""
+    levels: dict[int, NDArray[np.float32]] = {}
+    cur, f = stack, 1
+    top = max(factors, default=1)
+    while f < top:
+        n, r, c = cur.shape
+        nxt = np.empty((n, (r + 1) // 2, (c + 1) // 2), dtype=np.float32)
+        _kernels.halve(cur, nxt)
+        cur, f = nxt, 2 * f
+        if f in factors:
+            levels[f] = cur
+    return levels
+
+
+def _filter_stack(stack: NDArray[np.float32], sigma_px: float) -> NDArray[np.float32]:
+    """Every map of ``stack`` (n, rows, cols) smoothed by the truncated Gaussian."""
+    from ..topography._gaussian import filter_into
+
+    out = np.empty_like(stack)
+    scratch = np.empty(stack.shape[1:], dtype=np.float32)
+    for k in range(stack.shape[0]):
+        filter_into(stack[k], sigma_px, "exact", out[k], scratch)
+    return out
+
+
+def smooth_maps(images: Sequence[NDArray[np.float32]], sigma_px: float) -> list[NDArray[np.float32]]:
+    """Gaussian means of whole maps (NaN counts as 0) at ``sigma_px`` pixels, as the filter
+    bank computes them: the truncated Gaussian below :data:`PYRAMID_MIN_PX`, a pyramid
+    level above (:func:`pyramid_level`). float32.
+
+    >>> img = np.zeros((64, 64), np.float32); img[32, 32] = 1
+    >>> [round(float(m.sum()), 3) for m in smooth_maps([img], 1.0) + smooth_maps([img], 8.0)]
+    [1.0, 1.0]
+    """
+    stack = np.stack([np.nan_to_num(np.asarray(m, dtype=np.float32)) for m in images])
+    factor, sig = pyramid_level(sigma_px)
+    if factor == 1:
+        return list(_filter_stack(stack, sig))
+    coarse = np.ascontiguousarray(np.moveaxis(_filter_stack(_pyramid(stack, [factor])[factor], sig), 0, -1))
+    rows, cols = stack.shape[1:]
+    full = np.empty((rows, cols, coarse.shape[2]), dtype=np.float32)
+    _kernels.upsample(coarse, factor, 0, rows, cols, full)
+    return [full[..., k] for k in range(coarse.shape[2])]
+
+
 def iter_pixel_features(
     maps: TopographyMaps,
     *,
@@ -172,8 +237,7 @@ def iter_pixel_features(
     X : ndarray of shape ((r1 - r0) * cols, n_features), float32
         Row-major over the band's pixels; columns as :func:`pixel_feature_names`.
     """
-    from ..topography._gaussian import _resolve, filter_into
-    from ..topography._kernels import AS_IS, INDICATOR, NEGATIVE, POSITIVE
+    from ..topography._gaussian import filter_into
 
     sc = check_scales(scales)
     res = float(maps.resolution)
@@ -184,55 +248,81 @@ def iter_pixel_features(
     names = pixel_feature_names(len(sc), colour)
     n_feat = len(names)
     rows, cols = maps.grid.shape
-    halo = math.ceil(HALO_SIGMAS * max(spx)) + 2
+    floor = float(maps.log_floor)
+    inv = 1.0 / relief_scale(maps) if relative else 1.0
+    # the bank's inputs, whole maps: mask, T+, T-, T^2 (and grey x mask)
+    n_in = 5 if grey is not None else 4
+    stack = np.empty((n_in, rows, cols), dtype=np.float32)
+    t_full = np.asarray(maps.topography, dtype=np.float32)
+    _kernels.bank_inputs(
+        t_full, maps.count, grey if grey is not None else _NONE,
+        stack[1], stack[2], stack[3], stack[0], stack[4] if grey is not None else stack[0],
+    )  # fmt: skip
+    levels = [pyramid_level(s) for s in spx]
+    pyr = _pyramid(stack, sorted({f for f, _ in levels if f > 1}))
+    # coarse scales: the level's smoothed inputs and the shape of their mean, whole maps
+    coarse: dict[int, NDArray[np.float32]] = {}
+    for k, (f, sig) in enumerate(levels):
+        if f == 1:
+            continue
+        sm = _filter_stack(pyr[f], sig)
+        shape = np.empty((_kernels.N_SHAPE, *sm.shape[1:]), dtype=np.float32)
+        smooth = np.empty(sm.shape[1:], dtype=np.float32)
+        _kernels.smooth_and_shape(sm[0], sm[1], sm[2], MIN_WEIGHT, res * f, sc[k], inv, smooth, shape)
+        coarse[k] = np.empty((*sm.shape[1:], _kernels.N_LEVEL + (grey is not None)), np.float32)
+        _kernels.level_features(
+            sm[0], sm[1], sm[2], sm[3], sm[4] if grey is not None else _NONE, shape,
+            floor, MIN_WEIGHT, inv, coarse[k],
+        )  # fmt: skip
+    del pyr
+    fine_px = [sig for f, sig in levels if f == 1]
+    halo = (int(EXACT_TRUNCATE * max(fine_px) + 0.5) + 1) if fine_px else 1
     per_row = 4 * cols * (_N_BUFFERS + n_feat)
     band = max(16, int(band_bytes) // per_row - 2 * halo)
     depth = maps.depth
-    floor = float(maps.log_floor)
-    inv = 1.0 / relief_scale(maps) if relative else 1.0
-    methods = [_resolve(s, "auto") for s in spx]
+    n_maps = n_in + _kernels.N_SHAPE  # a scale's maps: the smoothed inputs and its shape
     for r0 in range(0, rows, band):
         r1 = min(rows, r0 + band)
         a0, a1 = max(0, r0 - halo), min(rows, r1 + halo)
-        cnt = np.ascontiguousarray(maps.count[a0:a1])
-        t = np.ascontiguousarray(maps.topography[a0:a1], dtype=np.float32)
-        t2 = t * t
-        shape = t.shape
-        w, smooth, tv, tp, ts, scratch, fine = (np.empty(shape, np.float32) for _ in range(7))
+        h0, h1 = r0 - a0, r1 - a0
         out = np.empty(((r1 - r0) * cols, n_feat), dtype=np.float32)
-        core = slice(r0 - a0, r1 - a0)
-        out[:, 0] = t[core].ravel() * np.float32(inv)
+        t = t_full[a0:a1]
+        out[:, 0] = t[h0:h1].ravel() * np.float32(inv)
         d = np.where(np.isfinite(depth[a0:a1]), depth[a0:a1], maps.smoothed[a0:a1])
-        g = np.empty(shape, np.float64)
+        g = np.empty(d.shape, np.float64)
         _kernels.gradient_magnitude(d, res, g)
-        out[:, 1] = g[core].ravel()
+        out[:, 1] = g[h0:h1].ravel()
         del d, g
+        buf = np.empty((n_maps, a1 - a0, cols), dtype=np.float32)
+        smooth = np.empty((a1 - a0, cols), dtype=np.float32)
+        scratch = np.empty((a1 - a0, cols), dtype=np.float32)
+        fine = np.empty((a1 - a0, cols), dtype=np.float32)
+        grey_band = grey[a0:a1] if grey is not None else fine
         col = 2
-        for k, (s, m) in enumerate(zip(spx, methods, strict=True)):
-            filter_into(cnt, s, m, w, scratch, INDICATOR)
-            filter_into(t, s, m, tv, scratch, POSITIVE)
-            filter_into(t, s, m, tp, scratch, NEGATIVE)
-            filter_into(t2, s, m, ts, scratch, AS_IS)
-            _kernels.mean_of_parts(tv, tp, w, MIN_WEIGHT, smooth)
-            if k == 0:
-                _kernels.fill_where_empty(t, smooth, fine)
-            _kernels.scale_features(
-                w, smooth, tv, tp, ts, fine, floor, res, s * res, MIN_WEIGHT, inv,
-                r0 - a0, r1 - a0, out, col,
-            )  # fmt: skip
+        ccol = 2 + len(SCALE_FEATURES) * len(sc)
+        for k, (f, sig) in enumerate(levels):
+            if f == 1:
+                for j in range(n_in):
+                    filter_into(stack[j, a0:a1], sig, "exact", buf[j], scratch)
+                shape = buf[n_in:]
+                _kernels.smooth_and_shape(
+                    buf[0], buf[1], buf[2], MIN_WEIGHT, res, sc[k], inv, smooth, shape
+                )  # fmt: skip
+                if k == 0:
+                    _kernels.fill_where_empty(t, smooth, fine)
+                _kernels.scale_features(
+                    buf[0], buf[1], buf[2], buf[3], shape, fine, floor, MIN_WEIGHT, inv, h0,
+                    out, col,
+                )  # fmt: skip
+                if grey is not None:
+                    _kernels.colour_features(buf[0], buf[4], grey[a0:a1], MIN_WEIGHT, h0, out, ccol)
+            else:
+                _kernels.coarse_features(
+                    coarse[k], f, r0, r1, h0 - r0, t, fine, k == 0, grey_band, MIN_WEIGHT,
+                    inv, out, col, ccol if grey is not None else -1,
+                )  # fmt: skip
             col += len(SCALE_FEATURES)
-        if grey is not None:
-            gb = np.ascontiguousarray(grey[a0:a1])
-            gfine = None
-            for s, m in zip(spx, methods, strict=True):
-                filter_into(cnt, s, m, w, scratch, INDICATOR)
-                filter_into(gb, s, m, tv, scratch, AS_IS)
-                _kernels.normalise_rows(tv, w, MIN_WEIGHT, smooth)
-                if gfine is None:
-                    gfine = np.where(np.isfinite(gb), gb, smooth)
-                out[:, col] = smooth[core].ravel()
-                out[:, col + 1] = (gfine - smooth)[core].ravel()
-                col += len(COLOUR_FEATURES)
+            ccol += len(COLOUR_FEATURES)
         yield r0, r1, out
 
 

@@ -194,13 +194,32 @@ class Forest:
     def probability(self, X: NDArray[np.floating]) -> NDArray[np.float32]:
         """Probability of the second class for every row of ``X`` (n, d), float32."""
         arr = np.ascontiguousarray(X)
+        if arr.dtype == np.float32:
+            thr = _below_in_float32(self.threshold)
+        else:
+            arr, thr = arr.astype(np.float64, copy=False), self.threshold
         raw = np.empty(arr.shape[0], dtype=np.float64)
         _kernels.forest_raw(
-            arr, self.feature, self.threshold, self.nan_right, self.child, self.value,
+            arr, self.feature, thr, self.nan_right, self.child, self.value,
             self.roots, self.depths, self.baseline, raw,
         )  # fmt: skip
         with np.errstate(over="ignore"):
             return (1.0 / (1.0 + np.exp(-raw))).astype(np.float32)
+
+
+def _below_in_float32(threshold: NDArray[np.float64]) -> NDArray[np.float32]:
+    """The largest float32 at or below each threshold: for a float32 ``x``,
+    ``x > t32`` exactly when ``x > t`` (so the walk compares in float32, as fast, and
+    splits as scikit-learn's float64 comparison does).
+
+    >>> t = np.array([0.1, 1.0, np.inf])
+    >>> bool(np.all(_below_in_float32(t) <= t)), _below_in_float32(t)[1]
+    (True, np.float32(1.0))
+    """
+    t32 = threshold.astype(np.float32)
+    above = t32.astype(np.float64) > threshold
+    t32[above] = np.nextafter(t32[above], np.float32(-np.inf))
+    return t32
 
 
 def balanced_rows(y: NDArray[np.int64], rng: np.random.Generator) -> NDArray[np.int64]:
@@ -401,29 +420,28 @@ def context_features(
     >>> X.shape, float(X[0, 0]), float(X[1, 0])
     ((2, 9), 0.0, 1.0)
     """
-    from ..topography._gaussian import _resolve, filter_into
-    from ..topography._kernels import AS_IS, INDICATOR
+    from ..features.pixels import smooth_maps
 
     rows, cols = probability.shape
-    valid = np.isfinite(probability)
     idx = np.arange(rows * cols) if pixels is None else np.asarray(pixels, dtype=np.int64)
     out = np.empty((idx.size, len(context_names())), dtype=np.float32)
-    out[:, 0] = probability.ravel()[idx]
-    p = np.ascontiguousarray(probability, dtype=np.float32)
-    p2 = p * p
-    mask = valid.astype(np.float32)
-    w, num, num2, scratch = (np.empty((rows, cols), np.float32) for _ in range(4))
+    p = np.asarray(probability, dtype=np.float32)
+    out[:, 0] = p.ravel()[idx]
+    mask = np.isfinite(p).astype(np.float32)
+    with np.errstate(invalid="ignore"):
+        p2 = p * p
     for k, sig in enumerate(CONTEXT_SCALES_PX):
-        m = _resolve(sig, "auto")
-        filter_into(mask, sig, m, w, scratch, INDICATOR)
-        filter_into(p, sig, m, num, scratch, AS_IS)
-        ok = w.ravel()[idx] > MIN_CONTEXT_WEIGHT
-        mean = np.where(ok, num.ravel()[idx] / np.maximum(w.ravel()[idx], 1e-12), np.nan)
+        spread = sig in (4.0, 16.0)
+        sm = smooth_maps([mask, p, p2] if spread else [mask, p], sig)
+        w = sm[0].ravel()[idx]
+        ok = w > MIN_CONTEXT_WEIGHT
+        wd = np.maximum(w, 1e-12)
+        mean = np.where(ok, sm[1].ravel()[idx] / wd, np.nan)
         out[:, 1 + k] = mean
-        if sig in (4.0, 16.0):
-            filter_into(p2, sig, m, num2, scratch, AS_IS)
-            var = num2.ravel()[idx] / np.maximum(w.ravel()[idx], 1e-12) - mean * mean
+        if spread:
+            var = sm[2].ravel()[idx] / wd - mean * mean
             out[:, len(CONTEXT_SCALES_PX) + 1 + (sig == 16.0)] = np.sqrt(np.maximum(var, 0.0))
+        del sm
     return out
 
 

@@ -52,6 +52,20 @@ def iir_coefficients(sigma: float) -> NDArray[np.float64]:
     )
 
 
+def exact_weights(sigma: float) -> NDArray[np.float64]:
+    """The "exact" filter's kernel: the Gaussian sampled on the integers within
+    ``EXACT_TRUNCATE`` sigmas (radius rounded as scipy's), summing to 1.
+
+    >>> w = exact_weights(1.0)
+    >>> w.size, round(float(w.sum()), 12)
+    (9, 1.0)
+    """
+    radius = int(EXACT_TRUNCATE * float(sigma) + 0.5)
+    x = np.arange(-radius, radius + 1, dtype=np.float64)
+    phi = np.exp(-0.5 * (x / float(sigma)) ** 2)
+    return phi / phi.sum()
+
+
 def _resolve(sigma: float, method: str) -> str:
     if not (math.isfinite(sigma) and sigma > 0):
         raise InputError(f"sigma must be a finite number of pixels > 0, got {sigma}")
@@ -81,8 +95,9 @@ def gaussian(
         ``"recursive"``: Deriche's 4th-order recursive filter, whose cost per pixel does not
         depend on sigma; it approximates the untruncated sampled Gaussian to within
         1e-3 of the kernel's peak (measured against ``"exact"`` in the tests and reported in
-        ``DESIGN.md``). ``"exact"``: :func:`scipy.ndimage.gaussian_filter` truncated at
-        4 sigma. ``"auto"``: recursive from 3 pixels up, exact below.
+        ``DESIGN.md``). ``"exact"``: the sampled Gaussian truncated at 4 sigma, as
+        :func:`scipy.ndimage.gaussian_filter` (equal to it to rounding, tested), in
+        parallel numba kernels. ``"auto"``: recursive from 3 pixels up, exact below.
     out : ndarray of shape (M, N), float64, optional
         Where to write the result (must not be ``image``).
 
@@ -120,33 +135,19 @@ def filter_into(
     reused between calls by callers that filter several maps. ``what`` filters a
     transform of ``src`` instead (``_kernels.POSITIVE``: its positive part,
     ``NEGATIVE``: that of ``-src``, ``INDICATOR``: ``src > 0``; NaN counts as zero)."""
-    if method == "exact":
-        from scipy import ndimage
-
-        if what == _kernels.INDICATOR:
-            image = (src > 0).astype(np.float64)
-        elif what in (_kernels.POSITIVE, _kernels.NEGATIVE):
-            with np.errstate(invalid="ignore"):
-                image = np.maximum(what * np.nan_to_num(src, nan=0.0), 0.0)
-        else:
-            image = np.nan_to_num(src, nan=0.0)
-        ndimage.gaussian_filter(
-            image,
-            sigma,
-            output=out,
-            mode="constant",
-            cval=0.0,
-            truncate=EXACT_TRUNCATE,
-        )
-        return out
-    coef = iir_coefficients(sigma)
     if what == _kernels.INDICATOR:
         # the mask is made in ``out`` (the rows pass reads all of it before the columns pass
         # writes): the row kernel then sees only the map types, not the count's integers,
         # which saves a compiled specialisation (4-5 s of the first run) for 10 ms of work
         np.greater(src, 0, out=out)
         src, what = out, _kernels.AS_IS
-    tmp = np.empty(src.shape, dtype=np.float64) if scratch is None else scratch
+    tmp = np.empty(src.shape, dtype=out.dtype) if scratch is None else scratch
+    if method == "exact":
+        weights = exact_weights(sigma).astype(out.dtype)
+        in_bands(_kernels.fir_rows, src.shape[0], src, tmp, weights, what)
+        in_bands(_kernels.fir_cols, src.shape[0], tmp, out, weights)
+        return out
+    coef = iir_coefficients(sigma)
     in_bands(_kernels.iir_rows, _kernels.row_blocks(src.shape[0]), src, tmp, coef, what)
     in_bands(_kernels.iir_cols, _kernels.col_blocks(src.shape[1]), tmp, out, coef)
     return out

@@ -196,3 +196,45 @@ def enhance(num, coverage, smoothed, floor, out_smoothed, out_log, r0, r1):
             t2 = t * t
             poly = t * (2.0 + t2 * (2.0 / 3.0 + t2 * (0.4 + t2 * (2.0 / 7.0 + t2 * (2.0 / 9.0)))))
             out_log[r, c] = e * _LN2 + poly if smoothed[r, c] == smoothed[r, c] else np.nan
+
+
+@jit()
+def fir_rows(src, dst, weights, what, r0, r1):
+    """Correlate the rows ``r0 <= r < r1`` of ``src`` (axis 1, transformed as ``what``
+    says) with the odd-length ``weights``, zero outside the image, into ``dst``: the
+    truncated ("exact") Gaussian. Sums in the type of ``weights``; the inner loop runs
+    along the row and vectorises."""
+    rows, cols = src.shape
+    radius = (weights.shape[0] - 1) // 2
+    buf = np.zeros(cols + 2 * radius, dtype=weights.dtype)
+    acc = np.empty(cols, dtype=weights.dtype)
+    for r in range(r0, r1):
+        for c in range(cols):
+            buf[radius + c] = _input(src[r, c], what)
+        acc[:] = 0.0
+        for k in range(weights.shape[0]):
+            w = weights[k]
+            for c in range(cols):
+                acc[c] += w * buf[c + k]
+        for c in range(cols):
+            dst[r, c] = acc[c]
+
+
+@jit()
+def fir_cols(src, dst, weights, r0, r1):
+    """Correlate the columns of ``src`` (axis 0; no NaN: the rows pass's output) with
+    ``weights`` into the rows ``r0 <= r < r1`` of ``dst`` (zero outside the image)."""
+    rows, cols = src.shape
+    radius = (weights.shape[0] - 1) // 2
+    acc = np.empty(cols, dtype=weights.dtype)
+    for r in range(r0, r1):
+        acc[:] = 0.0
+        for k in range(weights.shape[0]):
+            rr = r + k - radius
+            if rr < 0 or rr >= rows:
+                continue
+            w = weights[k]
+            for c in range(cols):
+                acc[c] += w * src[rr, c]
+        for c in range(cols):
+            dst[r, c] = acc[c]
