@@ -1,28 +1,37 @@
-"""Benchmark: ``classify`` of a 12.3 M-point scan with a dense model, against extraction.
+"""Benchmark: ``classify`` of a 12.3 M-point scan with a dense model, stage by stage.
 
 Trains a dense model (``microtopo.learn.train`` defaults: scales chosen by cross-validation,
-two stages) on three small synthetic surfaces, generates one synthetic rock-art scan of
-``--points`` points at the same spacing (0.07 mm; the paper's size by default), then times
-in the same process, best of ``--repeat``:
+two stages) on three small synthetic surfaces at the paper's spacing (0.07 mm), or loads
+``--model``; takes the scan of ``--scan`` (default ``/tmp/bench/s/surface_00.ply``, made with
+``microtopo synth /tmp/bench/s --surfaces 1 --points 12300000 --seed 0`` when missing), then,
+best of ``--repeat``:
 
-- ``extract`` alone at the model's resolution and sigma (the baseline), and
-- ``classify`` (extraction, per-pixel features band by band, both stages of trees),
+- ``microtopo classify MODEL SCAN -o OUT`` as a user runs it (a fresh process: start-up,
+  reading the PLY, classifying, writing the maps);
+- in this process: ``extract`` alone at the model's resolution and sigma (the baseline), and
+  ``classify`` of the loaded cloud with its stages (extraction, first-stage features and
+  trees, context features and trees).
 
-and prints both, the ratio, and the breakdown of classify (features, trees).
+    python benchmarks/bench_classify.py [--scan PLY] [--repeat 3] [--model M]
 
-    python benchmarks/bench_classify.py [--points 12300000] [--repeat 3]
-
-Target on a 2-core machine: classify <= 10 s (see DESIGN.md, "Dense classification").
+Target on a 2-core machine: ``classify`` <= 10 s (see DESIGN.md, "Dense classification").
+The machine's load average is printed with the figures: other jobs slow every stage.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+DEFAULT_SCAN = Path("/tmp/bench/s/surface_00.ply")
+STAGES = ("extract", "features", "trees", "context_features", "context_trees")
 
 
 def _train():  # type: ignore[no-untyped-def]
@@ -38,57 +47,87 @@ def _train():  # type: ignore[no-untyped-def]
         return train(dataset_surfaces(tmp))
 
 
+def _scan(path: Path) -> Path:
+    if not path.exists():
+        print(f"making {path} (microtopo synth, about 80 s)", flush=True)
+        subprocess.run(
+            [sys.executable, "-m", "microtopo", "synth", str(path.parent), "--surfaces", "1",
+             "--points", "12300000", "--seed", "0", "-q"],
+            check=True,
+        )  # fmt: skip
+    return path
+
+
+def _load() -> str:
+    return " ".join(f"{v:.1f}" for v in os.getloadavg())
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--points", type=int, default=12_300_000)
+    parser.add_argument("--scan", type=Path, default=DEFAULT_SCAN)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--model", type=Path, help="use this dense model instead of training")
     parser.add_argument("--save-model", type=Path, help="save the trained model here")
+    parser.add_argument("--no-cli", action="store_true", help="skip the command-line runs")
     args = parser.parse_args()
 
     import numba
 
     from microtopo import extract
-    from microtopo.datasets import synthetic_scan
+    from microtopo.io import read_points
     from microtopo.learn import classify, load_model
 
     t = time.perf_counter()
     model = load_model(args.model) if args.model is not None else _train()
     t_train = time.perf_counter() - t
-    if args.save_model is not None:
-        model.save(args.save_model, overwrite=True)
     print(f"model: scales {model.params['scales_px']} px, context {model.params['context']}, "
-          f"{model.training['n_estimators']} trees, trained in {t_train:.1f} s")  # fmt: skip
-    side = 0.07 * args.points**0.5  # the paper's spacing at any size
-    cloud = synthetic_scan(seed=0, n_points=args.points, size=(side, side))
-    kw = {"resolution": model.resolution, "sigma": model.sigma}
-    maps = extract(cloud, **kw)  # compile
-    print(f"scan: {len(cloud):,} points, grid {maps.grid.shape[0]} x {maps.grid.shape[1]}, "
-          f"numba threads {numba.get_num_threads()}")  # fmt: skip
-    del maps
-    t_ext = []
-    for _ in range(args.repeat):
+          f"{model.training['n_estimators']} trees, ready in {t_train:.1f} s")  # fmt: skip
+    scan = _scan(args.scan)
+    with tempfile.TemporaryDirectory() as tmp:
+        model_path = args.save_model or Path(tmp) / "model.skops"
+        model.save(model_path, overwrite=True)
+        t_cli = []
+        for k in range(0 if args.no_cli else args.repeat):
+            cmd = [sys.executable, "-m", "microtopo", "classify", str(model_path), str(scan),
+                   "-o", str(Path(tmp) / f"out{k}"), "-q"]  # fmt: skip
+            t = time.perf_counter()
+            subprocess.run(cmd, check=True)
+            t_cli.append(time.perf_counter() - t)
         t = time.perf_counter()
-        maps = extract(cloud, **kw)
-        t_ext.append(time.perf_counter() - t)
+        cloud = read_points(scan)
+        t_read = time.perf_counter() - t
+        kw = {"resolution": model.resolution, "sigma": model.sigma}
+        maps = extract(cloud, **kw)  # compile
+        print(f"scan: {len(cloud):,} points, grid {maps.grid.shape[0]} x {maps.grid.shape[1]}, "
+              f"numba threads {numba.get_num_threads()}, read in {t_read:.2f} s")  # fmt: skip
         del maps
-    x = cloud.xyz[:, 0]
-    corner = np.flatnonzero(x < np.quantile(x, 0.05))
-    classify(model, cloud.subset(corner))  # compile the kernels on a strip of the scan
-    best = None
-    t_cls = []
-    for _ in range(args.repeat):
-        t = time.perf_counter()
-        result = classify(model, cloud)
-        t_cls.append(time.perf_counter() - t)
-        if best is None or t_cls[-1] <= min(t_cls):
-            best = dict(result.timings)
-        del result
+        t_ext = []
+        for _ in range(args.repeat):
+            t = time.perf_counter()
+            maps = extract(cloud, **kw)
+            t_ext.append(time.perf_counter() - t)
+            del maps
+        x = cloud.xyz[:, 0]
+        classify(model, cloud.subset(np.flatnonzero(x < np.quantile(x, 0.05))))  # compile
+        best: dict[str, float] = {}
+        t_cls, cpu = [], []
+        for _ in range(args.repeat):
+            t, c = time.perf_counter(), time.process_time()
+            result = classify(model, cloud)
+            t_cls.append(time.perf_counter() - t)
+            cpu.append(time.process_time() - c)
+            if t_cls[-1] <= min(t_cls):
+                best = dict(result.timings)
+            del result
     e, c = min(t_ext), min(t_cls)
-    assert best is not None
-    print(f"extract alone  {e:7.2f} s (best of {args.repeat})")
-    print(f"classify       {c:7.2f} s (best of {args.repeat}): extract {best['extract']:.2f}, "
-          f"features {best['features']:.2f}, trees {best['trees']:.2f}")  # fmt: skip
+    print(f"load average {_load()}")
+    if t_cli:
+        print(f"microtopo classify (command) {min(t_cli):7.2f} s (best of {len(t_cli)}; "
+              f"all {', '.join(f'{v:.1f}' for v in t_cli)})")  # fmt: skip
+    print(f"extract alone                {e:7.2f} s (best of {args.repeat})")
+    print(f"classify (in process)        {c:7.2f} s (best of {args.repeat}; "
+          f"all {', '.join(f'{v:.1f}' for v in t_cls)}; CPU {min(cpu):.1f} s)")  # fmt: skip
+    print("  stages of the best: " + ", ".join(f"{s} {best.get(s, 0.0):.2f}" for s in STAGES))
     print(f"ratio classify / extract: {c / e:.1f}x")
 
 

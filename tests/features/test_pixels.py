@@ -70,9 +70,9 @@ def test_bands_give_the_whole_map_result() -> None:
     maps = microtopo.extract(xyz, resolution=RES, sigma=1.0)
     scales = [0.1, 0.3, 0.8]
     whole = pixel_features(maps, scales=scales)
-    bands = list(iter_pixel_features(maps, scales=scales, band_bytes=2**20))
+    bands = [X.copy() for *_, X in iter_pixel_features(maps, scales=scales, band_bytes=2**20)]
     assert len(bands) > 3
-    banded = np.concatenate([X for *_, X in bands])
+    banded = np.concatenate(bands)
     scale = np.nanpercentile(np.abs(whole), 99, axis=0)
     assert np.array_equal(np.isnan(whole), np.isnan(banded))
     assert np.nanmax(np.abs(whole - banded) / scale) < 1e-4

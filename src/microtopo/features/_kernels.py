@@ -508,14 +508,14 @@ def fill_where_empty(depth, fallback, out):
             out[r, c] = d if math.isfinite(d) else fallback[r, c]
 
 
-@jit(parallel=True)
-def bank_inputs(t, count, grey, t_pos, t_neg, t_sq, mask, grey_m):
+@jit()
+def bank_inputs(t, count, grey, t_pos, t_neg, t_sq, mask, grey_m, lo, hi):
     """The filter bank's inputs from the topography ``t`` (NaN: none): its positive
     part, the positive part of ``-t``, ``t^2``, the data mask ``count > 0`` (as 0/1) and,
     where ``grey`` has rows, the grey level times the mask (NaN counts as 0 everywhere)."""
     rows, cols = t.shape
     has_grey = grey.shape[0] == rows
-    for r in prange(rows):
+    for r in range(lo, hi):
         for c in range(cols):
             v = t[r, c]
             if v != v:
@@ -529,13 +529,13 @@ def bank_inputs(t, count, grey, t_pos, t_neg, t_sq, mask, grey_m):
                 grey_m[r, c] = g if g == g and count[r, c] > 0 else 0.0
 
 
-@jit(parallel=True)
-def halve(src, out):
+@jit()
+def halve(src, out, lo, hi):
     """Means of 2 x 2 blocks of every map of ``src`` (n, R, C) into ``out``
     (n, ceil(R/2), ceil(C/2)); pixels beyond the border count as 0."""
     n, rows, cols = src.shape
     orows, ocols = out.shape[1], out.shape[2]
-    for r in prange(orows):
+    for r in range(lo, hi):
         r0 = 2 * r
         r1 = min(r0 + 1, rows - 1)
         last = r1 == r0
@@ -572,27 +572,25 @@ def _columns_of(factor, cols, ccols):
     return j0, j1, fv
 
 
-@jit(parallel=True)
-def upsample(coarse, factor, r0, r1, cols, out):
-    """Bilinear interpolation of the pyramid level ``coarse`` (rows, cols, n maps; each
-    pixel the mean of ``factor`` x ``factor`` pixels) at the full-resolution rows
-    ``r0:r1`` and columns ``0:cols`` into ``out`` (r1 - r0, cols, n)."""
-    crows, ccols, n = coarse.shape
+@jit()
+def upsample(coarse, factor, out, lo, hi):
+    """Bilinear interpolation of the pyramid levels ``coarse`` (n maps, rows, cols; each
+    pixel the mean of ``factor`` x ``factor`` pixels) on the full-resolution grid of
+    ``out`` (n, rows, cols)."""
+    n, crows, ccols = coarse.shape
+    rows, cols = out.shape[1], out.shape[2]
     jj0, jj1, ff = _columns_of(factor, cols, ccols)
-    for r in prange(r0, r1):
+    for r in range(lo, hi):
         i0, i1, fu = _corner((r + 0.5) / factor - 0.5, crows)
-        for c in range(cols):
-            j0, j1, fv = jj0[c], jj1[c], ff[c]
-            w00, w01 = (1.0 - fu) * (1.0 - fv), (1.0 - fu) * fv
-            w10, w11 = fu * (1.0 - fv), fu * fv
-            for m in range(n):
-                out[r - r0, c, m] = (
-                    w00 * coarse[i0, j0, m] + w01 * coarse[i0, j1, m]
-                    + w10 * coarse[i1, j0, m] + w11 * coarse[i1, j1, m]
-                )  # fmt: skip
+        for m in range(n):
+            for c in range(cols):
+                j0, j1, fv = jj0[c], jj1[c], ff[c]
+                top = (1.0 - fv) * coarse[m, i0, j0] + fv * coarse[m, i0, j1]
+                bottom = (1.0 - fv) * coarse[m, i1, j0] + fv * coarse[m, i1, j1]
+                out[m, r, c] = (1.0 - fu) * top + fu * bottom
 
 
-#: Shape maps of a scale (:func:`smooth_and_shape`): the Hessian's dxx, dyy, dxy times
+#: Shape maps of a scale (:func:`shape_maps`): the Hessian's dxx, dyy, dxy times
 #: sigma^2 and the gradient's dx, dy times sigma.
 N_SHAPE = 5
 
@@ -607,21 +605,27 @@ def _shape_columns(dxx, dyy, dxy, gx, gy, out, p, col):
     out[p, col + 2] = math.sqrt(gx * gx + gy * gy)
 
 
-@jit(parallel=True)
-def smooth_and_shape(weight, pos, neg, min_weight, step, sigma, inv, smooth, shape):
+@jit()
+def local_mean(weight, pos, neg, min_weight, smooth, lo, hi):
     """The normalised local mean of T, ``smooth = (pos - neg) / weight`` (NaN where the
-    weight is below ``min_weight``), and its shape maps into ``shape`` (:data:`N_SHAPE`,
-    rows, cols): second derivatives times ``sigma^2``, first ones times ``sigma`` (lengths
-    times ``inv``), from differences of valid neighbours (a missing one takes the centre's
-    value); NaN where ``smooth`` is."""
-    rows, cols = weight.shape
-    for r in prange(rows):
+    weight is below ``min_weight``), rows ``lo:hi``."""
+    cols = weight.shape[1]
+    for r in range(lo, hi):
         for c in range(cols):
             w = weight[r, c]
             smooth[r, c] = (pos[r, c] - neg[r, c]) / w if w >= min_weight else np.nan
+
+
+@jit()
+def shape_maps(smooth, step, sigma, inv, shape, lo, hi):
+    """The shape of the local mean ``smooth`` at the scale, rows ``lo:hi``, into ``shape``
+    (:data:`N_SHAPE`, rows, cols): second derivatives times ``sigma^2``, first ones times
+    ``sigma`` (lengths times ``inv``), from differences of valid neighbours (a missing one
+    takes the centre's value); NaN where ``smooth`` is."""
+    rows, cols = smooth.shape
     s2 = sigma * sigma * inv / (step * step)
     s1 = sigma * inv / (2.0 * step)
-    for r in prange(rows):
+    for r in range(lo, hi):
         for c in range(cols):
             s = smooth[r, c]
             if not math.isfinite(s):
@@ -653,20 +657,20 @@ def smooth_and_shape(weight, pos, neg, min_weight, step, sigma, inv, smooth, sha
             shape[4, r, c] = (down - up) * s1
 
 
-@jit(parallel=True)
-def scale_features(weight, pos, neg, sq, shape, fine, floor, min_weight, inv, r0, out, col):
+@jit()
+def scale_features(weight, pos, neg, sq, shape, fine, floor, min_weight, inv, r0, out, col, lo, hi):
     """The seven per-pixel features of one scale into ``out[r * cols + c, col:col + 7]``
     from the band maps' rows ``r0:r0 + out.shape[0] // cols``: ``fine`` minus the local mean
     of T, the local standard deviation of T, the log-enhanced valleys and peaks, the
-    Hessian's eigenvalues and |grad| (from the ``shape`` maps, :func:`smooth_and_shape`).
+    Hessian's eigenvalues and |grad| (from the ``shape`` maps, :func:`shape_maps`); output
+    rows ``lo:hi``.
     ``weight``, ``pos``, ``neg``, ``sq`` are the Gaussian means of the data mask, T+, T- and
     T^2; NaN where the weight is below ``min_weight``. Lengths are multiplied by ``inv``
     and the logs shifted by ``log(inv)``."""
     cols = weight.shape[1]
-    n_rows = out.shape[0] // cols
     nan = np.float32(np.nan)
     log_inv = math.log(inv)
-    for i in prange(n_rows):
+    for i in range(lo, hi):
         r = r0 + i
         for c in range(cols):
             p = i * cols + c
@@ -693,8 +697,8 @@ def scale_features(weight, pos, neg, sq, shape, fine, floor, min_weight, inv, r0
 N_LEVEL = 5 + N_SHAPE
 
 
-@jit(parallel=True)
-def level_features(weight, pos, neg, sq, grey_m, shape, floor, min_weight, inv, out):
+@jit()
+def level_features(weight, pos, neg, sq, grey_m, shape, floor, min_weight, inv, out, lo, hi):
     """The values of one scale on its pyramid level, for :func:`coarse_features`: into
     ``out`` (rows, cols, maps) the mask's mean, the local mean of T, the local standard
     deviation, the log-enhanced valleys and peaks, the :data:`N_SHAPE` shape maps and (if
@@ -705,7 +709,7 @@ def level_features(weight, pos, neg, sq, grey_m, shape, floor, min_weight, inv, 
     rows, cols = weight.shape
     log_inv = math.log(inv)
     has_grey = grey_m.shape[0] == rows
-    for r in prange(rows):
+    for r in range(lo, hi):
         for c in range(cols):
             w = weight[r, c]
             out[r, c, 0] = w
@@ -728,10 +732,12 @@ def level_features(weight, pos, neg, sq, grey_m, shape, floor, min_weight, inv, 
                 out[r, c, N_LEVEL] = grey_m[r, c] / w
 
 
-@jit(parallel=True)
-def coarse_features(level, factor, r0, r1, off, t, fine, make_fine, grey, min_weight, inv, out, col, ccol):
-    """The features of one pyramid scale at the full-resolution rows ``r0:r1`` into
-    ``out[(r - r0) * cols + c]``, by bilinear interpolation of its ``level`` (see
+@jit()
+def coarse_features(
+    level, factor, r0, off, t, fine, make_fine, grey, min_weight, inv, out, col, ccol, lo, hi
+):
+    """The features of one pyramid scale at the full-resolution rows ``r0 + lo:r0 + hi``
+    into ``out[(r - r0) * cols + c]``, by bilinear interpolation of its ``level`` (see
     :func:`level_features`; each level pixel the mean of ``factor`` x ``factor`` pixels)
     over the corners where it is defined; ``t_k`` is ``fine`` minus the interpolated local
     mean, the eigenvalues and |grad| come from the interpolated derivatives. Band arrays
@@ -742,7 +748,7 @@ def coarse_features(level, factor, r0, r1, off, t, fine, make_fine, grey, min_we
     cols = t.shape[1]
     nan = np.float32(np.nan)
     jj0, jj1, ff = _columns_of(factor, cols, ccols)
-    for r in prange(r0, r1):
+    for r in range(r0 + lo, r0 + hi):
         i0, i1, fu = _corner((r + 0.5) / factor - 0.5, crows)
         rr = r + off
         v = np.empty(n)
@@ -789,14 +795,14 @@ def coarse_features(level, factor, r0, r1, off, t, fine, make_fine, grey, min_we
                 out[p, ccol + 1] = (g if g == g else v[N_LEVEL]) - v[N_LEVEL]
 
 
-@jit(parallel=True)
-def colour_features(weight, grey_m, grey, min_weight, r0, out, col):
+@jit()
+def colour_features(weight, grey_m, grey, min_weight, r0, out, col, lo, hi):
     """The colour columns of one scale (``grey_k``: the Gaussian mean of the grey level;
     ``contrast_k``: the pixel's grey level, or that mean where it has none, minus it) into
-    ``out[r * cols + c, col:col + 2]``, rows ``r0:`` of the band maps."""
+    ``out[i * cols + c, col:col + 2]``, output rows ``lo <= i < hi`` (row ``r0 + i`` of the
+    band maps)."""
     cols = weight.shape[1]
-    n_rows = out.shape[0] // cols
-    for i in prange(n_rows):
+    for i in range(lo, hi):
         r = r0 + i
         for c in range(cols):
             p = i * cols + c

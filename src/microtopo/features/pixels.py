@@ -3,14 +3,17 @@
 Where block features describe a square of pixels, these describe **every pixel**, so a
 classifier can say *where* an engraving is at the resolution of the scan (the filter-bank
 approach of interactive segmentation tools). All are computed from one extraction
-(:class:`~microtopo.TopographyMaps`) with the recursive Gaussian of
-:mod:`microtopo.topography` (the exact one below 3 px), normalised by the Gaussian of the
-data mask, so holes and borders do not pull them toward zero. For every scale sigma_k
-(cloud units; :func:`pixel_feature_names` lists the columns):
+(:class:`~microtopo.TopographyMaps`) with Gaussian means normalised by the Gaussian of
+the data mask, so holes and borders do not pull them toward zero. Scales below
+:data:`PYRAMID_MIN_PX` pixels use the truncated (exact) Gaussian on the full grid; larger
+ones are computed on a level of a pyramid of 2 x 2 means, where they are 2-4 pixels wide,
+and read back by bilinear interpolation (:func:`pyramid_level`): the cost of a scale does
+not grow with it, and the large ones cost a fraction of a small one. For every scale
+sigma_k (cloud units; :func:`pixel_feature_names` lists the columns):
 
 =============  ========================================================================
-``t_k``        topography at the scale: D - D^_k, D^_k = G_k*(D.M) / G_k*M (valleys > 0);
-               empty pixels take D^ of the finest scale as their D
+``t_k``        T minus its local mean at the scale, G_k*(T.M) / G_k*M (valleys > 0);
+               empty pixels take the finest local mean as their T
 ``std_k``      local standard deviation of the extraction's T (Gaussian weights)
 ``ev_k``       log of the Gaussian mean of T+ (the enhanced valleys at that scale)
 ``ep_k``       log of the Gaussian mean of T- (the enhanced peaks)
@@ -22,14 +25,16 @@ data mask, so holes and borders do not pull them toward zero. For every scale si
 ``contrast_k`` (colour scans) grey level minus ``grey_k``
 =============  ========================================================================
 
-plus two scale-free columns: ``t`` (the extraction's own T) and ``dgm`` (|grad D| of the
-filled depth). The log floor is the extraction's. Values are float32.
+plus two scale-free columns: ``t`` (the extraction's own T; where a pixel has no data,
+the finest local mean) and ``dgm`` (|grad D| of the filled depth). The log floor is the
+extraction's. Values are float32. On a pyramid level the linear quantities (means,
+derivatives) are interpolated and the eigenvalues and |grad| taken after, so that a
+change of sign of one curvature does not leak into the other.
 
 **Memory.** The features of a large scan are never all held at once:
-:func:`iter_pixel_features` computes them band of rows by band of rows, each band with a
-halo of 4 sigma of the largest scale on both sides (the Gaussian mass beyond it is below
-1e-4, smaller than the recursive filter's own error), in at most ``band_bytes`` of
-buffers; a band's result is within 1e-4 (relative) of the whole-map computation (tested).
+:func:`iter_pixel_features` computes them band of rows by band of rows (the pyramid
+levels, a quarter of the map and less, are whole); a band's halo is the exact kernel's
+radius, so a band's result equals the whole-map computation (to rounding; tested).
 
 Examples
 --------
@@ -52,6 +57,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._jit import in_bands
 from ..errors import InputError
 from ..topography._gaussian import EXACT_TRUNCATE
 from . import _kernels
@@ -62,6 +68,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "DEFAULT_BAND_BYTES",
+    "FEATURES_VERSION",
     "SCALE_FEATURES",
     "check_scales",
     "iter_pixel_features",
@@ -70,6 +77,9 @@ __all__ = [
     "relief_scale",
 ]
 
+#: Version of the features' definition, stored in dense models: a model is refused by a
+#: microtopo whose features differ (2: pyramid levels from 4 px up, exact filter below).
+FEATURES_VERSION = 2
 #: Per-scale feature columns (see the module docstring).
 SCALE_FEATURES = ("t", "std", "ev", "ep", "hmax", "hmin", "grad")
 #: Per-scale colour columns.
@@ -168,11 +178,27 @@ def _pyramid(stack: NDArray[np.float32], factors: Sequence[int]) -> dict[int, ND
     while f < top:
         n, r, c = cur.shape
         nxt = np.empty((n, (r + 1) // 2, (c + 1) // 2), dtype=np.float32)
-        _kernels.halve(cur, nxt)
+        in_bands(_kernels.halve, nxt.shape[1], cur, nxt)
         cur, f = nxt, 2 * f
         if f in factors:
             levels[f] = cur
     return levels
+
+
+def _local_shape(
+    sums: NDArray[np.float32],
+    step: float,
+    sigma: float,
+    inv: float,
+    smooth: NDArray[np.float32],
+    shape: NDArray[np.float32],
+) -> None:
+    """The local mean of T from the smoothed inputs ``sums`` (mask, T+, T-, ...) into
+    ``smooth``, and its shape maps into ``shape`` (lengths: ``step`` the pixel, ``sigma``
+    the scale)."""
+    rows = smooth.shape[0]
+    in_bands(_kernels.local_mean, rows, sums[0], sums[1], sums[2], MIN_WEIGHT, smooth)
+    in_bands(_kernels.shape_maps, rows, smooth, step, sigma, inv, shape)
 
 
 def _filter_stack(stack: NDArray[np.float32], sigma_px: float) -> NDArray[np.float32]:
@@ -186,24 +212,31 @@ def _filter_stack(stack: NDArray[np.float32], sigma_px: float) -> NDArray[np.flo
     return out
 
 
-def smooth_maps(images: Sequence[NDArray[np.float32]], sigma_px: float) -> list[NDArray[np.float32]]:
-    """Gaussian means of whole maps (NaN counts as 0) at ``sigma_px`` pixels, as the filter
-    bank computes them: the truncated Gaussian below :data:`PYRAMID_MIN_PX`, a pyramid
-    level above (:func:`pyramid_level`). float32.
+def smooth_maps(
+    images: Sequence[NDArray[np.floating]] | NDArray[np.float32], sigmas_px: Sequence[float]
+) -> Iterator[NDArray[np.float32]]:
+    """Gaussian means of whole maps at every scale of ``sigmas_px`` (pixels, ascending), as
+    the filter bank computes them: the truncated Gaussian below :data:`PYRAMID_MIN_PX`, a
+    pyramid level above (:func:`pyramid_level`; the levels are made once for all scales).
+    NaN counts as 0. Yields one array (n_images, rows, cols) of float32 per scale.
 
     >>> img = np.zeros((64, 64), np.float32); img[32, 32] = 1
-    >>> [round(float(m.sum()), 3) for m in smooth_maps([img], 1.0) + smooth_maps([img], 8.0)]
+    >>> [round(float(m.sum()), 3) for m in smooth_maps([img], [1.0, 8.0])]
     [1.0, 1.0]
     """
-    stack = np.stack([np.nan_to_num(np.asarray(m, dtype=np.float32)) for m in images])
-    factor, sig = pyramid_level(sigma_px)
-    if factor == 1:
-        return list(_filter_stack(stack, sig))
-    coarse = np.ascontiguousarray(np.moveaxis(_filter_stack(_pyramid(stack, [factor])[factor], sig), 0, -1))
-    rows, cols = stack.shape[1:]
-    full = np.empty((rows, cols, coarse.shape[2]), dtype=np.float32)
-    _kernels.upsample(coarse, factor, 0, rows, cols, full)
-    return [full[..., k] for k in range(coarse.shape[2])]
+    stack = np.stack([np.asarray(m, dtype=np.float32) for m in images])
+    np.copyto(stack, 0.0, where=~np.isfinite(stack))
+    levels = [pyramid_level(s) for s in sigmas_px]
+    pyr = {1: stack, **_pyramid(stack, sorted({f for f, _ in levels if f > 1}))}
+    for f, sig in levels:
+        smoothed = _filter_stack(pyr[f], sig)
+        if f == 1:
+            yield smoothed
+            continue
+        full = np.empty_like(stack)
+        in_bands(_kernels.upsample, full.shape[1], smoothed, f, full)
+        del smoothed
+        yield full
 
 
 def iter_pixel_features(
@@ -235,7 +268,9 @@ def iter_pixel_features(
     r0, r1 : int
         The band's rows.
     X : ndarray of shape ((r1 - r0) * cols, n_features), float32
-        Row-major over the band's pixels; columns as :func:`pixel_feature_names`.
+        Row-major over the band's pixels; columns as :func:`pixel_feature_names`. One
+        buffer serves every band (fresh pages for the features of a 12 M-pixel map cost
+        seconds): copy it to keep it past the next band.
     """
     from ..topography._gaussian import filter_into
 
@@ -254,8 +289,8 @@ def iter_pixel_features(
     n_in = 5 if grey is not None else 4
     stack = np.empty((n_in, rows, cols), dtype=np.float32)
     t_full = np.asarray(maps.topography, dtype=np.float32)
-    _kernels.bank_inputs(
-        t_full, maps.count, grey if grey is not None else _NONE,
+    in_bands(
+        _kernels.bank_inputs, rows, t_full, maps.count, grey if grey is not None else _NONE,
         stack[1], stack[2], stack[3], stack[0], stack[4] if grey is not None else stack[0],
     )  # fmt: skip
     levels = [pyramid_level(s) for s in spx]
@@ -268,11 +303,11 @@ def iter_pixel_features(
         sm = _filter_stack(pyr[f], sig)
         shape = np.empty((_kernels.N_SHAPE, *sm.shape[1:]), dtype=np.float32)
         smooth = np.empty(sm.shape[1:], dtype=np.float32)
-        _kernels.smooth_and_shape(sm[0], sm[1], sm[2], MIN_WEIGHT, res * f, sc[k], inv, smooth, shape)
+        _local_shape(sm, res * f, sc[k], inv, smooth, shape)
         coarse[k] = np.empty((*sm.shape[1:], _kernels.N_LEVEL + (grey is not None)), np.float32)
-        _kernels.level_features(
-            sm[0], sm[1], sm[2], sm[3], sm[4] if grey is not None else _NONE, shape,
-            floor, MIN_WEIGHT, inv, coarse[k],
+        in_bands(
+            _kernels.level_features, sm.shape[1], sm[0], sm[1], sm[2], sm[3],
+            sm[4] if grey is not None else _NONE, shape, floor, MIN_WEIGHT, inv, coarse[k],
         )  # fmt: skip
     del pyr
     fine_px = [sig for f, sig in levels if f == 1]
@@ -281,13 +316,13 @@ def iter_pixel_features(
     band = max(16, int(band_bytes) // per_row - 2 * halo)
     depth = maps.depth
     n_maps = n_in + _kernels.N_SHAPE  # a scale's maps: the smoothed inputs and its shape
+    whole = np.empty((min(band, rows) * cols, n_feat), dtype=np.float32)
     for r0 in range(0, rows, band):
         r1 = min(rows, r0 + band)
         a0, a1 = max(0, r0 - halo), min(rows, r1 + halo)
         h0, h1 = r0 - a0, r1 - a0
-        out = np.empty(((r1 - r0) * cols, n_feat), dtype=np.float32)
+        out = whole[: (r1 - r0) * cols]
         t = t_full[a0:a1]
-        out[:, 0] = t[h0:h1].ravel() * np.float32(inv)
         d = np.where(np.isfinite(depth[a0:a1]), depth[a0:a1], maps.smoothed[a0:a1])
         g = np.empty(d.shape, np.float64)
         _kernels.gradient_magnitude(d, res, g)
@@ -305,24 +340,27 @@ def iter_pixel_features(
                 for j in range(n_in):
                     filter_into(stack[j, a0:a1], sig, "exact", buf[j], scratch)
                 shape = buf[n_in:]
-                _kernels.smooth_and_shape(
-                    buf[0], buf[1], buf[2], MIN_WEIGHT, res, sc[k], inv, smooth, shape
-                )  # fmt: skip
+                _local_shape(buf, res, sc[k], inv, smooth, shape)
                 if k == 0:
                     _kernels.fill_where_empty(t, smooth, fine)
-                _kernels.scale_features(
-                    buf[0], buf[1], buf[2], buf[3], shape, fine, floor, MIN_WEIGHT, inv, h0,
-                    out, col,
+                in_bands(
+                    _kernels.scale_features, r1 - r0, buf[0], buf[1], buf[2], buf[3], shape,
+                    fine, floor, MIN_WEIGHT, inv, h0, out, col,
                 )  # fmt: skip
                 if grey is not None:
-                    _kernels.colour_features(buf[0], buf[4], grey[a0:a1], MIN_WEIGHT, h0, out, ccol)
+                    in_bands(
+                        _kernels.colour_features, r1 - r0, buf[0], buf[4], grey_band,
+                        MIN_WEIGHT, h0, out, ccol,
+                    )  # fmt: skip
             else:
-                _kernels.coarse_features(
-                    coarse[k], f, r0, r1, h0 - r0, t, fine, k == 0, grey_band, MIN_WEIGHT,
-                    inv, out, col, ccol if grey is not None else -1,
+                in_bands(
+                    _kernels.coarse_features, r1 - r0, coarse[k], f, r0, h0 - r0, t, fine,
+                    k == 0, grey_band, MIN_WEIGHT, inv, out, col,
+                    ccol if grey is not None else -1,
                 )  # fmt: skip
             col += len(SCALE_FEATURES)
             ccol += len(COLOUR_FEATURES)
+        out[:, 0] = fine[h0:h1].ravel() * np.float32(inv)
         yield r0, r1, out
 
 
@@ -347,7 +385,7 @@ def pixel_features(
         bands = iter_pixel_features(
             maps, scales=scales, colour=colour, relative=relative, band_bytes=band_bytes
         )
-        parts = [X for _, _, X in bands]
+        parts = [X.copy() for _, _, X in bands]
         return np.concatenate(parts) if len(parts) > 1 else parts[0]
     idx = np.asarray(pixels, dtype=np.int64).ravel()
     if idx.size and (idx.min() < 0 or idx.max() >= rows * cols):

@@ -925,6 +925,15 @@ def _check_compatible(model: Model, cloud: PointCloud, up: Any) -> Any:
     from ..raster import estimate_spacing
 
     check_cloud_for(cloud, model.params["representations"], "the scan")
+    if model.kind == "dense":
+        from ..features.pixels import FEATURES_VERSION
+
+        got = model.params.get("features_version", 1)
+        if got != FEATURES_VERSION:
+            raise InputError(
+                f"the model's per-pixel features are of version {got}, this microtopo computes "
+                f"version {FEATURES_VERSION}; retrain the model with this microtopo"
+            )
     mu, cu = model.units, cloud.units
     if mu is not None and cu is not None and str(mu) != str(cu):
         raise InputError(

@@ -45,6 +45,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._jit import in_bands
 from ..errors import InputError
 from . import _kernels
 
@@ -73,9 +74,11 @@ SCALE_CANDIDATES_PX: tuple[tuple[float, ...], ...] = (
 #: Labelled pixels sampled per class and surface for training.
 DEFAULT_PIXELS = 6000
 #: Gradient-boosting settings of the dense model (trained on class-balanced pixels).
+#: Compact: classify walks 25 x 6 tree levels per pixel (measured against 100 trees at
+#: learning rate 0.15, and 40 of depth 5, in DESIGN.md).
 DENSE_CLASSIFIER_PARAMS: dict[str, Any] = {
-    "max_iter": 100,
-    "learning_rate": 0.15,
+    "max_iter": 25,
+    "learning_rate": 0.4,
     "max_leaf_nodes": 31,
     "max_depth": 6,
     "early_stopping": False,
@@ -199,9 +202,9 @@ class Forest:
         else:
             arr, thr = arr.astype(np.float64, copy=False), self.threshold
         raw = np.empty(arr.shape[0], dtype=np.float64)
-        _kernels.forest_raw(
-            arr, self.feature, thr, self.nan_right, self.child, self.value,
-            self.roots, self.depths, self.baseline, raw,
+        in_bands(
+            _kernels.forest_raw, -(-arr.shape[0] // _kernels.ROW_BLOCK), arr, self.feature, thr,
+            self.nan_right, self.child, self.value, self.roots, self.depths, self.baseline, raw,
         )  # fmt: skip
         with np.errstate(over="ignore"):
             return (1.0 / (1.0 + np.exp(-raw))).astype(np.float32)
@@ -393,11 +396,13 @@ def choose_scales(
 
 #: Gaussian sigmas (pixels) of the context features of the second stage.
 CONTEXT_SCALES_PX = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
+#: Of these, the scales of the probability's local standard deviation.
+CONTEXT_SPREAD_PX = (4.0, 16.0)
 #: Gradient-boosting settings of the second stage (few, shallow trees: 9 features).
 CONTEXT_CLASSIFIER_PARAMS: dict[str, Any] = {
-    "max_iter": 60,
-    "learning_rate": 0.1,
-    "max_depth": 4,
+    "max_iter": 15,
+    "learning_rate": 0.3,
+    "max_depth": 3,
     "early_stopping": False,
 }
 
@@ -428,19 +433,24 @@ def context_features(
     p = np.asarray(probability, dtype=np.float32)
     out[:, 0] = p.ravel()[idx]
     mask = np.isfinite(p).astype(np.float32)
-    with np.errstate(invalid="ignore"):
-        p2 = p * p
-    for k, sig in enumerate(CONTEXT_SCALES_PX):
-        spread = sig in (4.0, 16.0)
-        sm = smooth_maps([mask, p, p2] if spread else [mask, p], sig)
-        w = sm[0].ravel()[idx]
-        ok = w > MIN_CONTEXT_WEIGHT
-        wd = np.maximum(w, 1e-12)
-        mean = np.where(ok, sm[1].ravel()[idx] / wd, np.nan)
+    p0 = np.where(mask > 0, p, np.float32(0.0))
+
+    def at(m: NDArray[np.float32]) -> NDArray[np.float32]:
+        return m.ravel() if pixels is None else m.ravel()[idx]
+
+    n = len(CONTEXT_SCALES_PX)
+    squares = smooth_maps([p0 * p0], CONTEXT_SPREAD_PX)
+    for k, sm in enumerate(smooth_maps([mask, p0], CONTEXT_SCALES_PX)):
+        w = at(sm[0])
+        wd = np.maximum(w, np.float32(1e-12))
+        mean = at(sm[1]) / wd
+        mean[w <= MIN_CONTEXT_WEIGHT] = np.nan
         out[:, 1 + k] = mean
-        if spread:
-            var = sm[2].ravel()[idx] / wd - mean * mean
-            out[:, len(CONTEXT_SCALES_PX) + 1 + (sig == 16.0)] = np.sqrt(np.maximum(var, 0.0))
+        if CONTEXT_SCALES_PX[k] in CONTEXT_SPREAD_PX:
+            var = at(next(squares)[0]) / wd - mean * mean
+            out[:, n + 1 + CONTEXT_SPREAD_PX.index(CONTEXT_SCALES_PX[k])] = np.sqrt(
+                np.maximum(var, 0.0)
+            )
         del sm
     return out
 
@@ -477,7 +487,9 @@ def dense_probability(
 ) -> NDArray[np.float32]:
     """Per-pixel probability map of the positive class (NaN where the scan has no
     smoothed map): the first stage band by band, then the context stage if the model has
-    one; ``timings`` (if given) gets the seconds of the features and of the trees."""
+    one; ``timings`` (if given) gets the seconds of the features and of the trees of the
+    first stage (``features``, ``trees``) and of the context stage (``context_features``,
+    ``context_trees``)."""
     from ..features.pixels import iter_pixel_features
 
     rows, cols = maps.grid.shape
@@ -493,18 +505,19 @@ def dense_probability(
         t_pred += t - t1
     invalid = ~np.isfinite(maps.smoothed.ravel())
     out[invalid] = np.nan
+    if timings is not None:
+        timings["features"] = t_feat
+        timings["trees"] = t_pred
     if estimator.context is not None:
         t = time.perf_counter()
         ctx = context_features(out.reshape(rows, cols))
         t1 = time.perf_counter()
-        t_feat += t1 - t
         out = Forest.from_classifier(estimator.context).probability(ctx)
         del ctx
         out[invalid] = np.nan
-        t_pred += time.perf_counter() - t1
-    if timings is not None:
-        timings["features"] = t_feat
-        timings["trees"] = t_pred
+        if timings is not None:
+            timings["context_features"] = t1 - t
+            timings["context_trees"] = time.perf_counter() - t1
     return out.reshape(rows, cols)
 
 
@@ -560,7 +573,7 @@ def train_dense(
 ) -> tuple[DenseEstimator, dict[str, Any], dict[str, Any]]:
     """Fit the dense model (see the module); returns the fitted classifier, the model's
     parameters and the training summary."""
-    from ..features.pixels import check_scales, pixel_feature_names
+    from ..features.pixels import FEATURES_VERSION, check_scales, pixel_feature_names
     from .metrics import minority_label
 
     t0 = time.perf_counter()
@@ -656,6 +669,7 @@ def train_dense(
         "context": stage2 is not None,
         "context_scales_px": list(CONTEXT_SCALES_PX) if stage2 is not None else None,
         "feature_names": pixel_feature_names(len(chosen_px), bool(use_colour)),
+        "features_version": FEATURES_VERSION,
         "classes": [int(c) for c in np.unique(y_all)],
         "positive": int(positive),
         "threshold": threshold,
