@@ -1162,7 +1162,9 @@ def classify_to_folder(
     bar.step("writing outputs")
     out = result.save(outdir, cloud=cloud if points else None, overwrite=overwrite)
     bar.done()
-    scores = result.scores(cloud.labels)
+    # the scores against the scan's labels are in the metadata (on 12 M pixels and points
+    # they cost seconds: not computed twice)
+    scores = json.loads((out / "metadata.json").read_text(encoding="utf-8"))["scores"]
     if scores and "pixels" in scores:
         log.info(
             "against the scan's labels: pixel f1 %.3f (precision %.3f, recall %.3f)",

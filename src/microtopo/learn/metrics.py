@@ -162,8 +162,6 @@ def probability_scores(
     >>> s["roc_auc"], round(s["f1"], 3), round(s["iou"], 3)
     (1.0, 0.8, 0.667)
     """
-    from sklearn.metrics import average_precision_score, roc_auc_score
-
     t = np.asarray(truth).ravel()
     p = np.asarray(probability, dtype=np.float64).ravel()
     if t.shape != p.shape:
@@ -191,6 +189,24 @@ def probability_scores(
     union = n_pred + n_true - tp
     out["iou"] = tp / union if union else nan
     if 0 < y.sum() < y.size:
-        out["roc_auc"] = float(roc_auc_score(y, q, sample_weight=ww))
-        out["average_precision"] = float(average_precision_score(y, q, sample_weight=ww))
+        out["roc_auc"], out["average_precision"] = _ranking_scores(y, q, wt)
     return out
+
+
+def _ranking_scores(
+    y: NDArray[np.int64], q: NDArray[np.float64], w: NDArray[np.float64]
+) -> tuple[float, float]:
+    """ROC AUC and average precision (scikit-learn's definitions, ties as one threshold)
+    of weighted 0/1 labels ``y`` ranked by ``q``, from one sort: scikit-learn's two
+    functions sort twice and check their input at length, 6 s of a 12 M-pixel scan's."""
+    order = np.argsort(-q, kind="stable")
+    qs = q[order]
+    pos = np.cumsum(w[order] * y[order])
+    allw = np.cumsum(w[order])
+    last = np.r_[np.flatnonzero(np.diff(qs)), qs.size - 1]  # last of every distinct value
+    tps, fps = pos[last], allw[last] - pos[last]
+    tpr = np.r_[0.0, tps / tps[-1]]
+    fpr = np.r_[0.0, fps / fps[-1]]
+    auc = float(np.sum(np.diff(fpr) * (tpr[1:] + tpr[:-1]) * 0.5))
+    ap = float(np.sum(np.diff(tpr) * tps / (tps + fps)))
+    return auc, ap
