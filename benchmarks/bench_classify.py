@@ -27,14 +27,18 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from microtopo.learn import Model
 
 DEFAULT_SCAN = Path("/tmp/bench/s/surface_00.ply")
 STAGES = ("extract", "features", "trees", "context_features", "context_trees")
 
 
-def _train():  # type: ignore[no-untyped-def]
+def _train() -> Model:
     """A dense model (``train`` defaults) on three small synthetic surfaces, 0.07 mm."""
     from microtopo.datasets import synthetic_scan
     from microtopo.io import write_points
@@ -96,15 +100,15 @@ def main() -> None:
         t = time.perf_counter()
         cloud = read_points(scan)
         t_read = time.perf_counter() - t
-        kw = {"resolution": model.resolution, "sigma": model.sigma}
-        maps = extract(cloud, **kw)  # compile
+        res, sig = model.resolution, model.sigma
+        maps = extract(cloud, resolution=res, sigma=sig)  # compile
         print(f"scan: {len(cloud):,} points, grid {maps.grid.shape[0]} x {maps.grid.shape[1]}, "
               f"numba threads {numba.get_num_threads()}, read in {t_read:.2f} s")  # fmt: skip
         del maps
         t_ext = []
         for _ in range(args.repeat):
             t = time.perf_counter()
-            maps = extract(cloud, **kw)
+            maps = extract(cloud, resolution=res, sigma=sig)
             t_ext.append(time.perf_counter() - t)
             del maps
         x = cloud.xyz[:, 0]

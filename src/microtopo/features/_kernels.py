@@ -534,7 +534,7 @@ def halve(src, out, lo, hi):
     """Means of 2 x 2 blocks of every map of ``src`` (n, R, C) into ``out``
     (n, ceil(R/2), ceil(C/2)); pixels beyond the border count as 0."""
     n, rows, cols = src.shape
-    orows, ocols = out.shape[1], out.shape[2]
+    ocols = out.shape[2]
     for r in range(lo, hi):
         r0 = 2 * r
         r1 = min(r0 + 1, rows - 1)
@@ -578,7 +578,7 @@ def upsample(coarse, factor, out, lo, hi):
     pixel the mean of ``factor`` x ``factor`` pixels) on the full-resolution grid of
     ``out`` (n, rows, cols)."""
     n, crows, ccols = coarse.shape
-    rows, cols = out.shape[1], out.shape[2]
+    cols = out.shape[2]
     jj0, jj1, ff = _columns_of(factor, cols, ccols)
     for r in range(lo, hi):
         i0, i1, fu = _corner((r + 0.5) / factor - 0.5, crows)

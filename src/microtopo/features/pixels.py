@@ -166,7 +166,7 @@ def pyramid_level(sigma_px: float) -> tuple[int, float]:
     """
     if sigma_px < PYRAMID_MIN_PX:
         return 1, float(sigma_px)
-    factor = 2 ** int(math.floor(math.log2(sigma_px / 2.0)))
+    factor = 2 ** math.floor(math.log2(sigma_px / 2.0))
     return factor, math.sqrt((sigma_px / factor) ** 2 - 0.25)
 
 

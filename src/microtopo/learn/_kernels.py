@@ -13,7 +13,9 @@ GROUP = 8
 
 
 @jit()
-def forest_raw(X, feature, threshold, nan_right, child, value, roots, depths, baseline, out, lo, hi):
+def forest_raw(
+    X, feature, threshold, nan_right, child, value, roots, depths, baseline, out, lo, hi
+):
     """Raw score (log-odds) of every row of ``X`` under a forest of binary trees.
 
     Node ``n`` sends a row to ``child[n] + 1`` where ``X[i, feature[n]] > threshold[n]``

@@ -196,11 +196,12 @@ class Forest:
 
     def probability(self, X: NDArray[np.floating]) -> NDArray[np.float32]:
         """Probability of the second class for every row of ``X`` (n, d), float32."""
-        arr = np.ascontiguousarray(X)
+        arr: NDArray[np.floating] = np.ascontiguousarray(X)
+        thr: NDArray[np.floating] = self.threshold
         if arr.dtype == np.float32:
             thr = _below_in_float32(self.threshold)
         else:
-            arr, thr = arr.astype(np.float64, copy=False), self.threshold
+            arr = arr.astype(np.float64, copy=False)
         raw = np.empty(arr.shape[0], dtype=np.float64)
         in_bands(
             _kernels.forest_raw, -(-arr.shape[0] // _kernels.ROW_BLOCK), arr, self.feature, thr,

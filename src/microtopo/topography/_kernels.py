@@ -204,7 +204,7 @@ def fir_rows(src, dst, weights, what, r0, r1):
     says) with the odd-length ``weights``, zero outside the image, into ``dst``: the
     truncated ("exact") Gaussian. Sums in the type of ``weights``; the inner loop runs
     along the row and vectorises."""
-    rows, cols = src.shape
+    cols = src.shape[1]
     radius = (weights.shape[0] - 1) // 2
     buf = np.zeros(cols + 2 * radius, dtype=weights.dtype)
     acc = np.empty(cols, dtype=weights.dtype)
