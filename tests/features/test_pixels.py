@@ -117,3 +117,38 @@ def test_relative_features_do_not_depend_on_the_depth_of_the_relief() -> None:
     assert np.nanmax(np.abs(absolute[:, t])) > 2 * np.nanmax(
         np.abs(pixel_features(a, scales=[0.1, 0.4])[:, t])
     )
+
+
+def test_features_of_the_mirrored_relief_are_mirrored_exactly() -> None:
+    """Valleys and peaks, both eigenvalues: a model sees raised relief as it sees engraved."""
+    import dataclasses
+
+    xyz = grid_cloud(90, RES, lambda x, y: 0.03 * np.sin(3 * x) * np.cos(2 * y), jitter=0.3)
+    maps = microtopo.extract(xyz, resolution=RES, sigma=1.0)
+    raster = dataclasses.replace(maps.raster, depth=-maps.raster.depth)
+    mirrored = dataclasses.replace(
+        maps, topography=-maps.topography, smoothed=-maps.smoothed, raster=raster
+    )
+    scales = [0.1, 0.6]  # 1 px on the full grid, 6 px on a pyramid level
+    a, b = pixel_features(maps, scales=scales), pixel_features(mirrored, scales=scales)
+    names = pixel_feature_names(2)
+    for k in range(2):
+        for f, g, sign in (("t", "t", -1), ("std", "std", 1), ("ev", "ep", 1),
+                           ("hmax", "hmin", -1), ("grad", "grad", 1)):  # fmt: skip
+            assert np.array_equal(
+                a[:, names.index(f"{f}_{k}")], sign * b[:, names.index(f"{g}_{k}")], equal_nan=True
+            ), (f, k)
+
+
+@pytest.mark.parametrize("sigma_px", [2.0, 6.0, 16.0])
+def test_pyramid_scales_have_the_scale_s_variance(sigma_px: float) -> None:
+    from microtopo.features.pixels import pyramid_level, smooth_maps
+
+    img = np.zeros((257, 257), np.float32)
+    img[128, 128] = 1.0
+    (out,) = next(smooth_maps([img], [sigma_px]))
+    assert out.sum() == pytest.approx(1.0, abs=1e-3)
+    r = np.arange(257) - 128.0
+    var = float((out.sum(axis=0) * r**2).sum() / out.sum())
+    assert pyramid_level(sigma_px)[0] == (1 if sigma_px < 4 else 2 ** int(np.log2(sigma_px / 2)))
+    assert np.sqrt(var) == pytest.approx(sigma_px, rel=0.05)

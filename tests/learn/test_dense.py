@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from sklearn.ensemble import HistGradientBoostingClassifier
@@ -78,6 +80,13 @@ def test_dense_model_records_the_chosen_scales_and_finds_engravings(dense_model,
     scores = result.scores(scan.labels)
     assert scores is not None and scores["points"]["roc_auc"] == pytest.approx(s["roc_auc"])
     assert {"roc_auc", "average_precision", "iou", "f1"} <= set(scores["pixels"])
+
+
+def test_a_model_of_other_features_is_refused(dense_model, dataset):
+    """Features of version 1 (no pyramid) would be read by trees fitted on others."""
+    old = dataclasses.replace(dense_model, params={**dense_model.params, "features_version": 1})
+    with pytest.raises(InputError, match=r"version 1.*retrain"):
+        classify(old, dataset / "surface_02.ply")
 
 
 def test_the_dense_model_learns_that_the_labelled_class_is_raised(dataset, tmp_path):
