@@ -30,9 +30,9 @@ def _waves(amplitude: float = 0.05, wavelength: float = 2.0, side: int = 200, se
     return microtopo.extract(xyz, resolution=RES, sigma=3.0), k
 
 
-def test_hessian_of_sinusoidal_waves_matches_the_analytic_curvature() -> None:
+@pytest.mark.parametrize("sigma", [0.15, 0.5])  # 1.5 px: the full grid; 5 px: a pyramid level
+def test_hessian_of_sinusoidal_waves_matches_the_analytic_curvature(sigma: float) -> None:
     maps, k = _waves()
-    sigma = 0.15  # 1.5 px
     X = pixel_features(maps, scales=[sigma]).reshape(*maps.grid.shape, -1)
     inner = X[40:-40, 40:-40]
     t = inner[..., _col("t", 1)]
@@ -70,9 +70,9 @@ def test_bands_give_the_whole_map_result() -> None:
     maps = microtopo.extract(xyz, resolution=RES, sigma=1.0)
     scales = [0.1, 0.3, 0.8]
     whole = pixel_features(maps, scales=scales)
-    bands = list(iter_pixel_features(maps, scales=scales, band_bytes=2 * 2**20))
+    bands = [X.copy() for *_, X in iter_pixel_features(maps, scales=scales, band_bytes=2**20)]
     assert len(bands) > 3
-    banded = np.concatenate([X for *_, X in bands])
+    banded = np.concatenate(bands)
     scale = np.nanpercentile(np.abs(whole), 99, axis=0)
     assert np.array_equal(np.isnan(whole), np.isnan(banded))
     assert np.nanmax(np.abs(whole - banded) / scale) < 1e-4
@@ -117,3 +117,38 @@ def test_relative_features_do_not_depend_on_the_depth_of_the_relief() -> None:
     assert np.nanmax(np.abs(absolute[:, t])) > 2 * np.nanmax(
         np.abs(pixel_features(a, scales=[0.1, 0.4])[:, t])
     )
+
+
+def test_features_of_the_mirrored_relief_are_mirrored_exactly() -> None:
+    """Valleys and peaks, both eigenvalues: a model sees raised relief as it sees engraved."""
+    import dataclasses
+
+    xyz = grid_cloud(90, RES, lambda x, y: 0.03 * np.sin(3 * x) * np.cos(2 * y), jitter=0.3)
+    maps = microtopo.extract(xyz, resolution=RES, sigma=1.0)
+    raster = dataclasses.replace(maps.raster, depth=-maps.raster.depth)
+    mirrored = dataclasses.replace(
+        maps, topography=-maps.topography, smoothed=-maps.smoothed, raster=raster
+    )
+    scales = [0.1, 0.6]  # 1 px on the full grid, 6 px on a pyramid level
+    a, b = pixel_features(maps, scales=scales), pixel_features(mirrored, scales=scales)
+    names = pixel_feature_names(2)
+    for k in range(2):
+        for f, g, sign in (("t", "t", -1), ("std", "std", 1), ("ev", "ep", 1),
+                           ("hmax", "hmin", -1), ("grad", "grad", 1)):  # fmt: skip
+            assert np.array_equal(
+                a[:, names.index(f"{f}_{k}")], sign * b[:, names.index(f"{g}_{k}")], equal_nan=True
+            ), (f, k)
+
+
+@pytest.mark.parametrize("sigma_px", [2.0, 6.0, 16.0])
+def test_pyramid_scales_have_the_scale_s_variance(sigma_px: float) -> None:
+    from microtopo.features.pixels import pyramid_level, smooth_maps
+
+    img = np.zeros((257, 257), np.float32)
+    img[128, 128] = 1.0
+    (out,) = next(smooth_maps([img], [sigma_px]))
+    assert out.sum() == pytest.approx(1.0, abs=1e-3)
+    r = np.arange(257) - 128.0
+    var = float((out.sum(axis=0) * r**2).sum() / out.sum())
+    assert pyramid_level(sigma_px)[0] == (1 if sigma_px < 4 else 2 ** int(np.log2(sigma_px / 2)))
+    assert np.sqrt(var) == pytest.approx(sigma_px, rel=0.05)

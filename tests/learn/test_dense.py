@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from sklearn.ensemble import HistGradientBoostingClassifier
@@ -24,10 +26,17 @@ def test_forest_equals_scikit_learn_with_missing_values() -> None:
     X[rng.random(X.shape) < 0.1] = np.nan
     clf = HistGradientBoostingClassifier(max_iter=40, class_weight="balanced").fit(X, y)
     Xt = rng.normal(size=(2000, 6)).astype(np.float32)
-    Xt[rng.random(Xt.shape) < 0.2] = np.nan
-    got = Forest.from_classifier(clf).probability(Xt)
-    assert got.dtype == np.float32
-    assert np.max(np.abs(got - clf.predict_proba(Xt)[:, 1])) < 1e-6
+    Xt[:1000][rng.random((1000, 6)) < 0.2] = np.nan  # the rows after 1000 have no NaN
+    forest = Forest.from_classifier(clf)
+    # values on and next to the split thresholds, where float32 rounding would show
+    thr = forest.threshold[np.isfinite(forest.threshold)]
+    on = thr[rng.integers(0, thr.size, size=(400, 6))].astype(np.float32)
+    Xt[1200:1600] = np.nextafter(on, rng.choice([-np.inf, np.inf], size=on.shape))
+    Xt[1600:] = on
+    for data in (Xt, Xt.astype(np.float64)):
+        got = forest.probability(data)
+        assert got.dtype == np.float32
+        assert np.max(np.abs(got - clf.predict_proba(data)[:, 1])) < 1e-6
     with pytest.raises(InputError, match="binary"):
         Forest.from_classifier(object())
 
@@ -71,6 +80,13 @@ def test_dense_model_records_the_chosen_scales_and_finds_engravings(dense_model,
     scores = result.scores(scan.labels)
     assert scores is not None and scores["points"]["roc_auc"] == pytest.approx(s["roc_auc"])
     assert {"roc_auc", "average_precision", "iou", "f1"} <= set(scores["pixels"])
+
+
+def test_a_model_of_other_features_is_refused(dense_model, dataset):
+    """Features of version 1 (no pyramid) would be read by trees fitted on others."""
+    old = dataclasses.replace(dense_model, params={**dense_model.params, "features_version": 1})
+    with pytest.raises(InputError, match=r"version 1.*retrain"):
+        classify(old, dataset / "surface_02.ply")
 
 
 def test_the_dense_model_learns_that_the_labelled_class_is_raised(dataset, tmp_path):

@@ -940,6 +940,15 @@ def _check_compatible(model: Model, cloud: PointCloud, up: Any) -> Any:
     from ..raster import estimate_spacing
 
     check_cloud_for(cloud, model.params["representations"], "the scan")
+    if model.kind == "dense":
+        from ..features.pixels import FEATURES_VERSION
+
+        got = model.params.get("features_version", 1)
+        if got != FEATURES_VERSION:
+            raise InputError(
+                f"the model's per-pixel features are of version {got}, this microtopo computes "
+                f"version {FEATURES_VERSION}; retrain the model with this microtopo"
+            )
     mu, cu = model.units, cloud.units
     if mu is not None and cu is not None and str(mu) != str(cu):
         raise InputError(
@@ -1168,7 +1177,9 @@ def classify_to_folder(
     bar.step("writing outputs")
     out = result.save(outdir, cloud=cloud if points else None, overwrite=overwrite)
     bar.done()
-    scores = result.scores(cloud.labels)
+    # the scores against the scan's labels are in the metadata (on 12 M pixels and points
+    # they cost seconds: not computed twice)
+    scores = json.loads((out / "metadata.json").read_text(encoding="utf-8"))["scores"]
     if scores and "pixels" in scores:
         log.info(
             "against the scan's labels: pixel f1 %.3f (precision %.3f, recall %.3f)",

@@ -45,6 +45,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._jit import in_bands
 from ..errors import InputError
 from . import _kernels
 
@@ -73,9 +74,11 @@ SCALE_CANDIDATES_PX: tuple[tuple[float, ...], ...] = (
 #: Labelled pixels sampled per class and surface for training.
 DEFAULT_PIXELS = 6000
 #: Gradient-boosting settings of the dense model (trained on class-balanced pixels).
+#: Compact: classify walks 25 x 6 tree levels per pixel (measured against 100 trees at
+#: learning rate 0.15, and 40 of depth 5, in DESIGN.md).
 DENSE_CLASSIFIER_PARAMS: dict[str, Any] = {
-    "max_iter": 100,
-    "learning_rate": 0.15,
+    "max_iter": 25,
+    "learning_rate": 0.4,
     "max_leaf_nodes": 31,
     "max_depth": 6,
     "early_stopping": False,
@@ -193,14 +196,34 @@ class Forest:
 
     def probability(self, X: NDArray[np.floating]) -> NDArray[np.float32]:
         """Probability of the second class for every row of ``X`` (n, d), float32."""
-        arr = np.ascontiguousarray(X)
+        arr: NDArray[np.floating] = np.ascontiguousarray(X)
+        thr: NDArray[np.floating] = self.threshold
+        if arr.dtype == np.float32:
+            thr = _below_in_float32(self.threshold)
+        else:
+            arr = arr.astype(np.float64, copy=False)
         raw = np.empty(arr.shape[0], dtype=np.float64)
-        _kernels.forest_raw(
-            arr, self.feature, self.threshold, self.nan_right, self.child, self.value,
-            self.roots, self.depths, self.baseline, raw,
+        in_bands(
+            _kernels.forest_raw, -(-arr.shape[0] // _kernels.ROW_BLOCK), arr, self.feature, thr,
+            self.nan_right, self.child, self.value, self.roots, self.depths, self.baseline, raw,
         )  # fmt: skip
         with np.errstate(over="ignore"):
             return (1.0 / (1.0 + np.exp(-raw))).astype(np.float32)
+
+
+def _below_in_float32(threshold: NDArray[np.float64]) -> NDArray[np.float32]:
+    """The largest float32 at or below each threshold: for a float32 ``x``,
+    ``x > t32`` exactly when ``x > t`` (so the walk compares in float32, as fast, and
+    splits as scikit-learn's float64 comparison does).
+
+    >>> t = np.array([0.1, 1.0, np.inf])
+    >>> bool(np.all(_below_in_float32(t) <= t)), _below_in_float32(t)[1]
+    (True, np.float32(1.0))
+    """
+    t32 = threshold.astype(np.float32)
+    above = t32.astype(np.float64) > threshold
+    t32[above] = np.nextafter(t32[above], np.float32(-np.inf))
+    return t32
 
 
 def balanced_rows(y: NDArray[np.int64], rng: np.random.Generator) -> NDArray[np.int64]:
@@ -374,11 +397,13 @@ def choose_scales(
 
 #: Gaussian sigmas (pixels) of the context features of the second stage.
 CONTEXT_SCALES_PX = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
+#: Of these, the scales of the probability's local standard deviation.
+CONTEXT_SPREAD_PX = (4.0, 16.0)
 #: Gradient-boosting settings of the second stage (few, shallow trees: 9 features).
 CONTEXT_CLASSIFIER_PARAMS: dict[str, Any] = {
-    "max_iter": 60,
-    "learning_rate": 0.1,
-    "max_depth": 4,
+    "max_iter": 15,
+    "learning_rate": 0.3,
+    "max_depth": 3,
     "early_stopping": False,
 }
 
@@ -401,29 +426,33 @@ def context_features(
     >>> X.shape, float(X[0, 0]), float(X[1, 0])
     ((2, 9), 0.0, 1.0)
     """
-    from ..topography._gaussian import _resolve, filter_into
-    from ..topography._kernels import AS_IS, INDICATOR
+    from ..features.pixels import smooth_maps
 
     rows, cols = probability.shape
-    valid = np.isfinite(probability)
     idx = np.arange(rows * cols) if pixels is None else np.asarray(pixels, dtype=np.int64)
     out = np.empty((idx.size, len(context_names())), dtype=np.float32)
-    out[:, 0] = probability.ravel()[idx]
-    p = np.ascontiguousarray(probability, dtype=np.float32)
-    p2 = p * p
-    mask = valid.astype(np.float32)
-    w, num, num2, scratch = (np.empty((rows, cols), np.float32) for _ in range(4))
-    for k, sig in enumerate(CONTEXT_SCALES_PX):
-        m = _resolve(sig, "auto")
-        filter_into(mask, sig, m, w, scratch, INDICATOR)
-        filter_into(p, sig, m, num, scratch, AS_IS)
-        ok = w.ravel()[idx] > MIN_CONTEXT_WEIGHT
-        mean = np.where(ok, num.ravel()[idx] / np.maximum(w.ravel()[idx], 1e-12), np.nan)
+    p = np.asarray(probability, dtype=np.float32)
+    out[:, 0] = p.ravel()[idx]
+    mask = np.isfinite(p).astype(np.float32)
+    p0 = np.where(mask > 0, p, np.float32(0.0))
+
+    def at(m: NDArray[np.float32]) -> NDArray[np.float32]:
+        return m.ravel() if pixels is None else m.ravel()[idx]
+
+    n = len(CONTEXT_SCALES_PX)
+    squares = smooth_maps([p0 * p0], CONTEXT_SPREAD_PX)
+    for k, sm in enumerate(smooth_maps([mask, p0], CONTEXT_SCALES_PX)):
+        w = at(sm[0])
+        wd = np.maximum(w, np.float32(1e-12))
+        mean = at(sm[1]) / wd
+        mean[w <= MIN_CONTEXT_WEIGHT] = np.nan
         out[:, 1 + k] = mean
-        if sig in (4.0, 16.0):
-            filter_into(p2, sig, m, num2, scratch, AS_IS)
-            var = num2.ravel()[idx] / np.maximum(w.ravel()[idx], 1e-12) - mean * mean
-            out[:, len(CONTEXT_SCALES_PX) + 1 + (sig == 16.0)] = np.sqrt(np.maximum(var, 0.0))
+        if CONTEXT_SCALES_PX[k] in CONTEXT_SPREAD_PX:
+            var = at(next(squares)[0]) / wd - mean * mean
+            out[:, n + 1 + CONTEXT_SPREAD_PX.index(CONTEXT_SCALES_PX[k])] = np.sqrt(
+                np.maximum(var, 0.0)
+            )
+        del sm
     return out
 
 
@@ -459,7 +488,9 @@ def dense_probability(
 ) -> NDArray[np.float32]:
     """Per-pixel probability map of the positive class (NaN where the scan has no
     smoothed map): the first stage band by band, then the context stage if the model has
-    one; ``timings`` (if given) gets the seconds of the features and of the trees."""
+    one; ``timings`` (if given) gets the seconds of the features and of the trees of the
+    first stage (``features``, ``trees``) and of the context stage (``context_features``,
+    ``context_trees``)."""
     from ..features.pixels import iter_pixel_features
 
     rows, cols = maps.grid.shape
@@ -475,18 +506,19 @@ def dense_probability(
         t_pred += t - t1
     invalid = ~np.isfinite(maps.smoothed.ravel())
     out[invalid] = np.nan
+    if timings is not None:
+        timings["features"] = t_feat
+        timings["trees"] = t_pred
     if estimator.context is not None:
         t = time.perf_counter()
         ctx = context_features(out.reshape(rows, cols))
         t1 = time.perf_counter()
-        t_feat += t1 - t
         out = Forest.from_classifier(estimator.context).probability(ctx)
         del ctx
         out[invalid] = np.nan
-        t_pred += time.perf_counter() - t1
-    if timings is not None:
-        timings["features"] = t_feat
-        timings["trees"] = t_pred
+        if timings is not None:
+            timings["context_features"] = t1 - t
+            timings["context_trees"] = time.perf_counter() - t1
     return out.reshape(rows, cols)
 
 
@@ -542,7 +574,7 @@ def train_dense(
 ) -> tuple[DenseEstimator, dict[str, Any], dict[str, Any]]:
     """Fit the dense model (see the module); returns the fitted classifier, the model's
     parameters and the training summary."""
-    from ..features.pixels import check_scales, pixel_feature_names
+    from ..features.pixels import FEATURES_VERSION, check_scales, pixel_feature_names
     from .metrics import minority_label
 
     t0 = time.perf_counter()
@@ -638,6 +670,7 @@ def train_dense(
         "context": stage2 is not None,
         "context_scales_px": list(CONTEXT_SCALES_PX) if stage2 is not None else None,
         "feature_names": pixel_feature_names(len(chosen_px), bool(use_colour)),
+        "features_version": FEATURES_VERSION,
         "classes": [int(c) for c in np.unique(y_all)],
         "positive": int(positive),
         "threshold": threshold,
