@@ -269,9 +269,8 @@ def _out_of_core(
     the options need the in-memory path)."""
     if any(a is not None for a in scale_args):
         return True
+    from ._memory import available_memory, human_bytes
     from .errors import ResourceError
-    from .raster import available_memory
-    from .raster._rasterize import _human
     from .scale._source import is_mesh_file, point_count
 
     try:
@@ -294,8 +293,8 @@ def _out_of_core(
             else "curved supports, patches and multi-scale maps are computed in memory only"
         )
         raise ResourceError(
-            f"{source}: {n:,} points need about {_human(need)} in memory but only "
-            f"{_human(have)} are available, and {why}; crop or subsample the scan, or drop "
+            f"{source}: {n:,} points need about {human_bytes(need)} in memory but only "
+            f"{human_bytes(have)} are available, and {why}; crop or subsample the scan, or drop "
             "those options so that it is extracted out of core"
         )
     log.info(

@@ -408,16 +408,15 @@ class BlockFeatures:
 def _check_table_memory(n_blocks: int, n_columns: int) -> None:
     """Refuse a feature table that would not fit in memory, before computing it (the
     columns and the table they are joined into; the blocks' pixels go in chunks)."""
+    from .._memory import available_memory, human_bytes
     from ..errors import ResourceError
-    from ..raster import available_memory
-    from ..raster._rasterize import _human
 
     need = 2 * n_blocks * n_columns * 8
     have = available_memory()
     if need > 0.8 * have:
         raise ResourceError(
-            f"{n_blocks:,} blocks x {n_columns} features need about {_human(need)} but only "
-            f"{_human(have)} of memory are available; use a larger stride or block, or fewer "
+            f"{n_blocks:,} blocks x {n_columns} features need about {human_bytes(need)} but only "
+            f"{human_bytes(have)} of memory are available; use a larger stride or block, or fewer "
             "features"
         )
 

@@ -144,9 +144,8 @@ READ_BYTES_PER_FILE_BYTE = {"ply": 2.0, "npy": 2.0, "pcd": 2.0, "stl": 2.0, "e57
 
 def check_read_memory(p: Path, format_name: str) -> None:
     """Refuse to read ``p`` whole when that would need more than the available memory."""
+    from .._memory import available_memory, human_bytes
     from ..errors import ResourceError
-    from ..raster import available_memory
-    from ..raster._rasterize import _human
 
     factor = READ_BYTES_PER_FILE_BYTE.get(format_name)
     if factor is None or p.name.lower().endswith(".gz"):
@@ -155,8 +154,9 @@ def check_read_memory(p: Path, format_name: str) -> None:
     have = available_memory()
     if need > 0.8 * have:
         raise ResourceError(
-            f"reading {p} ({_human(p.stat().st_size)}) whole needs about {_human(need)} of "
-            f"memory but only {_human(have)} are available; extract it out of core "
+            f"reading {p} ({human_bytes(p.stat().st_size)}) whole needs about "
+            f"{human_bytes(need)} of memory but only {human_bytes(have)} are available; "
+            "extract it out of core "
             "(microtopo extract --chunk-size N streams PLY, LAS/LAZ and text files), read it "
             "in chunks with microtopo.io.iter_points, or subsample it"
         )

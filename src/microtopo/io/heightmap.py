@@ -86,9 +86,8 @@ def resample_square(
     >>> out[:, 0].tolist(), bool(np.isnan(out[3, 1]))
     ([0.0, 1.0, 2.0, 3.0, 4.0], True)
     """
+    from .._memory import available_memory, human_bytes
     from ..errors import ResourceError
-    from ..raster import available_memory
-    from ..raster._rasterize import _human
 
     pitch = min(pixel_x, pixel_y)
     axis = 0 if pixel_y > pixel_x else 1
@@ -101,7 +100,7 @@ def resample_square(
         raise ResourceError(
             f"{source}: resampling its {pixel_x:g} x {pixel_y:g} pixels to square ones of "
             f"{pitch:g} makes a {shape[0]} x {shape[1]} map whose extraction needs about "
-            f"{_human(need)}, more than the memory available; resample it coarser first, or "
+            f"{human_bytes(need)}, more than the memory available; resample it coarser first, or "
             "give --pixel-size to take the pixels as square"
         )
     t = np.arange(m) * (pitch / coarse)  # new samples in old sample units

@@ -304,7 +304,7 @@ def _check_layers(
 
 
 def _check_memory(source: str, header: Mapping[str, Any]) -> None:
-    from ..raster import available_memory
+    from .._memory import available_memory
 
     need = header["point_count"] * (3 * 8 + 3 * header["record_length"])
     have = available_memory()

@@ -158,11 +158,11 @@ def _check_expansion(path: Path, limit: float) -> None:
         except (OSError, EOFError, zlib.error):
             return
     if total > limit:
+        from .._memory import human_bytes
         from ..errors import ResourceError
-        from ..raster._rasterize import _human
 
         raise ResourceError(
-            f"{path} expands to more than {_human(limit)} of text, more than a whole read "
+            f"{path} expands to more than {human_bytes(limit)} of text, more than a whole read "
             "fits in the available memory; extract it out of core (microtopo extract "
             "--chunk-size N streams text), or read it in chunks with microtopo.io.iter_points"
         )
@@ -173,7 +173,7 @@ def open_text(path: Path, *, whole: bool = False) -> IO[str]:
     for a read of the whole file, which must fit the memory budget (checked first)."""
     if is_gzip(path):
         if whole:
-            from ..raster import available_memory
+            from .._memory import available_memory
             from ._common import READ_BYTES_PER_FILE_BYTE
 
             _check_expansion(path, 0.8 * available_memory() / READ_BYTES_PER_FILE_BYTE["xyz"])

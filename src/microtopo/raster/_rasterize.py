@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-import os
 from typing import TYPE_CHECKING, Any, Literal
 
 import numba
@@ -13,6 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._jit import in_bands
+from .._memory import available_memory, human_bytes
 from ..errors import InputError, ResourceError
 from ..types import LABEL_NONE, GridSpec, HeightMap, Plane, PointCloud, Raster, as_cloud
 from . import _kernels
@@ -41,57 +41,6 @@ MESH_MODES: tuple[str, ...] = ("faces", "vertices")
 BYTES_PER_PIXEL = 128
 #: Largest grid accepted whatever the memory (pixel indices stay exact and files stay sane).
 MAX_PIXELS = 2**31 - 1
-
-
-#: Environment variable capping :func:`available_memory` (``4G``, ``500M``, bytes).
-MEMORY_LIMIT_ENV = "MICROTOPO_MEMORY_LIMIT"
-
-
-def available_memory() -> int:
-    """Bytes of memory available to this process (MemAvailable on Linux), at most
-    ``$MICROTOPO_MEMORY_LIMIT`` when set (a size such as ``4G``, ``500M`` or bytes): a cap
-    for shared machines and containers, where MemAvailable shows the whole host."""
-    limit = os.environ.get(MEMORY_LIMIT_ENV, "").strip()
-    if limit:
-        return min(_parse_size(limit), _system_memory())
-    return _system_memory()
-
-
-def _parse_size(text: str) -> int:
-    units = {"": 1, "K": 2**10, "M": 2**20, "G": 2**30, "T": 2**40}
-    body = text.upper().removesuffix("B").removesuffix("I")
-    suffix = body[-1:] if body[-1:] in units else ""
-    try:
-        value = float(body[: len(body) - len(suffix)]) * units[suffix]
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0):
-        raise InputError(
-            f"{MEMORY_LIMIT_ENV} must be a size such as 4G, 500M or a number of bytes, got {text!r}"
-        )
-    return int(value)
-
-
-def _system_memory() -> int:
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
-    except (ValueError, OSError, AttributeError):  # pragma: no cover - non-POSIX
-        return 8 * 2**30
-
-
-def _human(nbytes: float) -> str:
-    for unit in ("B", "KB", "MB", "GB", "TB", "PB"):
-        if nbytes < 1024 or unit == "PB":
-            return f"{nbytes:.1f} {unit}"
-        nbytes /= 1024
-    raise AssertionError  # pragma: no cover
 
 
 def grid_for(
@@ -131,8 +80,8 @@ def grid_for(
         fix = resolution * math.sqrt(pixels / limit) * 1.05
         raise ResourceError(
             f"a grid of {rows} x {cols} pixels ({pixels / 1e6:.1f} M pixels, about "
-            f"{_human(need)} for the maps) at resolution {resolution:g} does not fit in the "
-            f"{_human(have)} of memory available; use a coarser resolution (>= {fix:.3g}) "
+            f"{human_bytes(need)} for the maps) at resolution {resolution:g} does not fit in the "
+            f"{human_bytes(have)} of memory available; use a coarser resolution (>= {fix:.3g}) "
             "or crop the cloud"
         )
     return GridSpec(u0=u0, v0=v0, resolution=float(resolution), rows=rows, cols=cols)

@@ -80,11 +80,10 @@ def write_outputs(
 ) -> dict[str, Any]:
     """Write TIFFs, PNGs, (maps.npz, maps.zarr) and metadata.json into ``tmp``; returns the
     metadata."""
+    from .._memory import available_memory, human_bytes
     from ..io.maps import HILLSHADE_DEFINITION, TERRAIN_MAPS, TIFF_MAPS, OutputOptions, tiff_tags
     from ..io.numpy_formats import write_arrays
     from ..io.tiff import write_tiff
-    from ..raster import available_memory
-    from ..raster._rasterize import _human
     from ..topography import MAP_NAMES
     from ..viz import write_hillshade_png, write_map_png, write_png
     from ..viz._render import preview_step
@@ -148,8 +147,8 @@ def write_outputs(
         scale["npz"] = "not asked for (--npz)"
     elif grid.size <= npz_max_pixels and npz_bytes > 0.8 * have:
         scale["npz"] = (
-            f"not written: holding the maps whole needs about {_human(npz_bytes)} of memory "
-            f"but {_human(have)} were available; the tiled TIFFs hold the same maps"
+            f"not written: holding the maps whole needs about {human_bytes(npz_bytes)} of memory "
+            f"but {human_bytes(have)} were available; the tiled TIFFs hold the same maps"
         )
         log.warning("maps.npz %s", scale["npz"])
     elif grid.size <= npz_max_pixels:

@@ -726,32 +726,31 @@ def fit_memory(
     """``options`` with the band budget lowered to half of the usable memory if it is
     larger; refuses a job whose chunks or tile rows would not fit, before any is
     allocated."""
+    from .._memory import available_memory, human_bytes
     from ..errors import ResourceError
-    from ..raster import available_memory
-    from ..raster._rasterize import _human
 
     have = available_memory()
     budget = int(0.4 * have)
     if options.band_budget > budget:
-        log.info("band budget lowered to %s (%s available)", _human(budget), _human(have))
+        log.info("band budget lowered to %s (%s available)", human_bytes(budget), human_bytes(have))
         options = replace(options, band_budget=budget)
     need = stream_memory(options, grid, sigma_px, n_points)
     if max(need.values()) <= 0.8 * have:
         return options
     raise ResourceError(
-        f"the out-of-core extraction holds up to {_human(max(need.values()))} in memory at a "
-        f"time (a chunk of points: {_human(need['chunk'])}; a band: "
-        f"{_human(need['band'])}; a row of {int(options.tile_size)}-pixel tiles across the "
-        f"{grid.cols:,}-pixel-wide grid: {_human(need['tile_row'])}) but only {_human(have)} "
-        "are available; use a smaller --chunk-size or --tile-size (chunk_size=, tile_size=), "
-        "or a coarser resolution"
+        f"the out-of-core extraction holds up to {human_bytes(max(need.values()))} in memory at a "
+        f"time (a chunk of points: {human_bytes(need['chunk'])}; a band: "
+        f"{human_bytes(need['band'])}; a row of {int(options.tile_size)}-pixel tiles across the "
+        f"{grid.cols:,}-pixel-wide grid: {human_bytes(need['tile_row'])}) but only "
+        f"{human_bytes(have)} are available; use a smaller --chunk-size or --tile-size "
+        "(chunk_size=, tile_size=), or a coarser resolution"
     )
 
 
 def check_scratch_space(parent: Path, survey: Survey, grid: GridSpec) -> None:
     """Refuse a job whose scratch files would not fit on the disk, before writing any."""
+    from .._memory import human_bytes
     from ..errors import ResourceError
-    from ..raster._rasterize import _human
 
     first = survey.first
     rgb = first is not None and first.rgb is not None
@@ -762,8 +761,8 @@ def check_scratch_space(parent: Path, survey: Survey, grid: GridSpec) -> None:
     have = disk_free(parent)
     if need > have:
         raise ResourceError(
-            f"the out-of-core extraction needs about {_human(need)} of scratch and output "
-            f"space in {parent} but only {_human(have)} are free; free space there, pass "
+            f"the out-of-core extraction needs about {human_bytes(need)} of scratch and output "
+            f"space in {parent} but only {human_bytes(have)} are free; free space there, pass "
             "scratch_dir=... on another disk, or use a coarser resolution"
         )
 

@@ -479,8 +479,7 @@ def _scale_of(
 
 
 def _check_memory(grid: GridSpec, k_scales: int, cascade: bool, sigma_max_px: float) -> None:
-    from ..raster import available_memory
-    from ..raster._rasterize import _human
+    from .._memory import available_memory, human_bytes
 
     need = grid.size * BYTES_PER_PIXEL_SCALE * k_scales
     if cascade:
@@ -490,7 +489,7 @@ def _check_memory(grid: GridSpec, k_scales: int, cascade: bool, sigma_max_px: fl
     if need > 0.8 * have:
         raise ResourceError(
             f"{k_scales} scales of a {grid.rows} x {grid.cols} grid need about "
-            f"{_human(need)} for the maps but {_human(have)} are available; use "
+            f"{human_bytes(need)} for the maps but {human_bytes(have)} are available; use "
             "fewer scales or a coarser resolution"
         )
 
