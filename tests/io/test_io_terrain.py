@@ -212,3 +212,25 @@ def test_streamed_terrain_outputs_equal_in_memory(tmp_path: Path) -> None:
     metas = [json.loads((d / "metadata.json").read_text()) for d in (mem, st)]
     assert metas[0]["fill"] == metas[1]["fill"]
     assert metas[1]["georeferencing"]["geotiff"]
+
+
+def test_fill_reaches_every_band_of_a_multi_scale_output(tmp_path: Path) -> None:
+    opts = ExtractOptions(resolution=0.5, sigmas=(2.0, 4.0), plane_method="horizontal")
+    cloud = _hillside(tilt=0.0)
+    plain = extract_to_folder(cloud, tmp_path / "p", opts, quiet=True)
+    filled = extract_to_folder(
+        cloud, tmp_path / "f", opts, quiet=True, outputs=OutputOptions(fill=2)
+    )
+    before, after = (
+        tifffile.imread(plain / "topography.tif"),
+        tifffile.imread(filled / "topography.tif"),
+    )
+    depth = tifffile.imread(filled / "depth.tif")
+    smoothed = tifffile.imread(filled / "smoothed.tif")
+    assert before.shape == after.shape == (2, *depth.shape)
+    new = np.isnan(before[0]) & ~np.isnan(depth)
+    assert new.sum() > 0
+    for k in range(2):  # T = D_filled - D^ at that scale, on the filled pixels of each band
+        np.testing.assert_allclose(after[k][new], depth[new] - smoothed[k][new], atol=1e-6)
+    meta = json.loads((filled / "metadata.json").read_text())
+    assert meta["fill"]["pixels_filled"] == int(new.sum())
