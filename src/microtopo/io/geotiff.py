@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from ..types import GridSpec, Plane
 
-__all__ = ["MAX_TILT_DEG", "frame_tags", "georeferencing", "plane_to_crs"]
+__all__ = ["MAX_TILT_DEG", "frame_tags", "georeferencing", "is_north_up", "plane_to_crs"]
 
 #: Largest angle (degrees) between the plane normal and the CRS z axis for GeoTIFF tags.
 MAX_TILT_DEG = 1.0
@@ -56,6 +56,21 @@ def frame_tags(grid: GridSpec) -> list[tuple[int, str, int, Any, bool]]:
         (_PIXEL_SCALE, "d", 3, (res, res, 0.0), True),
         (_TIEPOINT, "d", 6, (0.0, 0.0, 0.0, float(grid.u0), float(grid.v0), 0.0), True),
     ]
+
+
+def is_north_up(affine: list[list[float]], resolution: float) -> bool:
+    """Whether a ``pixel_to_crs`` affine ``[[a, b, c], [d, e, f]]`` of pixels of side
+    ``resolution`` has columns east and rows south (no rotation, to 1e-12 of the pixel
+    size): a plain pixel scale and tie point.
+
+    Examples
+    --------
+    >>> is_north_up([[0.5, 0, 10.0], [0, -0.5, 20.0]], 0.5), is_north_up([[0, 1, 0], [1, 0, 0]], 1)
+    (True, False)
+    """
+    (a, b, _), (d, e, _) = affine
+    tol = 1e-12 * resolution
+    return abs(b) <= tol and abs(d) <= tol and a > 0 and e < 0
 
 
 def plane_to_crs(plane: Plane) -> NDArray[np.float64]:
@@ -170,8 +185,7 @@ def georeferencing(
     )
     keys, doubles, ascii_ = _geokeys(crs)
     tags: list[tuple[int, str, int, Any, bool]] = []
-    tol = 1e-12 * res
-    if abs(b) <= tol and abs(d) <= tol and a > 0 and e < 0:
+    if is_north_up(affine, res):
         tags.append((_PIXEL_SCALE, "d", 3, (float(a), float(-e), 0.0), True))
         tags.append((_TIEPOINT, "d", 6, (0.0, 0.0, 0.0, float(c), float(f), 0.0), True))
     else:

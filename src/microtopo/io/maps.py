@@ -82,6 +82,15 @@ POINTS_FORMATS = ("ply", "las", "laz")
 MIN_PREVIEW_SIZE = 16
 #: Largest ``fill`` radius, pixels: gaps wider than this are holes, not speckle.
 MAX_FILL_RADIUS = 64
+#: ``hillshade.tif``'s description of its values.
+HILLSHADE_DEFINITION = (
+    "multi-directional shaded relief of the height (azimuths 225, 270, 315, 360 degrees, "
+    "altitude 45, Horn's gradient): 1 + 254 x shade, 0 = no data"
+)
+#: GDAL_NODATA of the integer maps that have a no-data value (float maps: NaN).
+NODATA = {"hillshade": 0, "labels": -1}
+#: What a map's TIFF description says besides its name, grid and plane.
+MAP_NOTES: dict[str, dict[str, str]] = {"hillshade": {"hillshade": HILLSHADE_DEFINITION}}
 
 
 @dataclass(frozen=True)
@@ -189,12 +198,11 @@ def add_map(
     tags: list[Any] | tuple[Any, ...] = (),
     shown: NDArray[Any] | None = None,
     bands: Mapping[str, Any] | None = None,
-    nodata: int | None = None,
 ) -> None:
     """Add ``name.tif`` (and ``name.png``, of ``shown`` if given) to ``jobs``: the one
     place a map becomes files. A (bands, rows, cols) stack gets one PNG per band,
     ``name_s{k}.png``, and ``bands`` in the TIFF's description."""
-    desc = {"map": name, **(bands or {}), **grid_desc}
+    desc = map_description(name, grid_desc, bands)
     sigmas = (bands or {}).get("bands_sigma")
     names = None if sigmas is None else [f"{name} sigma={s:g}" for s in sigmas]
     jobs.add(
@@ -207,7 +215,7 @@ def add_map(
             compression=outputs.compression,
             band_names=names,
             workers=1,  # the files are written in parallel (FileJobs): 10 % faster
-            nodata=nodata,
+            nodata=NODATA.get(name),
         ),
     )
     if not outputs.png:
@@ -225,6 +233,14 @@ def add_map(
             jobs.add(f"{name}_s{k}.png", one_png(png[k]))
     else:
         jobs.add(f"{name}.png", one_png(png))
+
+
+def map_description(
+    name: str, grid_desc: Mapping[str, Any], bands: Mapping[str, Any] | None = None
+) -> dict[str, Any]:
+    """The ImageDescription of ``name.tif``: the map's name and notes, its bands, the grid,
+    plane and unit (in memory and out of core alike)."""
+    return {"map": name, **MAP_NOTES.get(name, {}), **(bands or {}), **grid_desc}
 
 
 def write_maps(
@@ -268,7 +284,7 @@ def write_maps(
         layers, fill = depth_layers(maps, outputs)
         for name in TIFF_MAPS:
             if outputs.wants(name):
-                values = layers[name] if name in layers else maps.map(name)
+                values = layers.get(name, maps.map(name))
                 add_map(jobs, name, values, grid_desc, outputs, tags=tags)
         add_terrain(jobs, layers["depth"], maps.resolution, grid_desc, outputs, tags)
         add_colour_and_labels(jobs, maps.raster, grid_desc, outputs, tags)
@@ -419,13 +435,6 @@ def terrain_layer(name: str, depth: NDArray[Any], resolution: float) -> NDArray[
     return hillshade(depth, resolution, z_factor=-1.0, as_bytes=True)
 
 
-#: ``hillshade.tif``'s description of its values.
-HILLSHADE_DEFINITION = (
-    "multi-directional shaded relief of the height (azimuths 225, 270, 315, 360 degrees, "
-    "altitude 45, Horn's gradient): 1 + 254 x shade, 0 = no data"
-)
-
-
 def fill_metadata(radius: int, resolution: float, n_filled: int) -> dict[str, Any]:
     """The ``fill`` entry of ``metadata.json``."""
     return {
@@ -462,7 +471,7 @@ def add_terrain(
     if not outputs.wants("hillshade"):
         return
     shade = _Once(lambda: terrain_layer("hillshade", depth, resolution))
-    desc = {"map": "hillshade", "hillshade": HILLSHADE_DEFINITION, **grid_desc}
+    desc = map_description("hillshade", grid_desc)
     jobs.add(
         "hillshade.tif",
         lambda p: write_tiff(
@@ -472,7 +481,7 @@ def add_terrain(
             extratags=tags,
             compression=outputs.compression,
             workers=1,
-            nodata=0,
+            nodata=NODATA["hillshade"],
         ),
     )
     if outputs.png:
@@ -539,4 +548,4 @@ def add_colour_and_labels(
     if raster.labels is not None and outputs.wants("labels"):
         labels = raster.labels
         shown = np.where(labels >= 0, labels.astype(np.float32), np.nan)
-        add_map(jobs, "labels", labels, grid_desc, outputs, tags=tags, shown=shown, nodata=-1)
+        add_map(jobs, "labels", labels, grid_desc, outputs, tags=tags, shown=shown)

@@ -81,7 +81,7 @@ def write_outputs(
     """Write TIFFs, PNGs, (maps.npz, maps.zarr) and metadata.json into ``tmp``; returns the
     metadata."""
     from .._memory import available_memory, human_bytes
-    from ..io.maps import HILLSHADE_DEFINITION, TERRAIN_MAPS, TIFF_MAPS, OutputOptions, tiff_tags
+    from ..io.maps import NODATA, TERRAIN_MAPS, TIFF_MAPS, OutputOptions, map_description, tiff_tags
     from ..io.numpy_formats import write_arrays
     from ..io.tiff import write_tiff
     from ..topography import MAP_NAMES
@@ -100,16 +100,13 @@ def write_outputs(
     names = [n for n in (*TIFF_MAPS, *TERRAIN_MAPS, "labels") if n in sources and outputs.wants(n)]
     for name in names:
         log.info("writing %s.tif (tiled)%s", name, f" and {name}.png" if outputs.png else "")
-        desc: dict[str, Any] = {"map": name, **grid_desc}
-        if name == "hillshade":
-            desc["hillshade"] = HILLSHADE_DEFINITION
         write_tiff(
             tmp / f"{name}.tif",
             sources[name],
-            description=desc,
+            description=map_description(name, grid_desc),
             extratags=tags,
             compression=outputs.compression,
-            nodata={"hillshade": 0, "labels": -1}.get(name),
+            nodata=NODATA.get(name),
         )
         files.append(f"{name}.tif")
         if not outputs.png:
@@ -219,9 +216,10 @@ def _fill_grids(sources: dict[str, Any], radius: int, resolution: float) -> dict
     for r0 in range(0, depth.rows, band):
         r1 = min(depth.rows, r0 + band)
         a, b = max(0, r0 - radius), min(depth.rows, r1 + radius)
-        d, t, _ = fill_depth(depth.read(a, b), smoothed.read(a, b), topo.read(a, b), radius)
+        raw = depth.read(a, b)
+        d, t, _ = fill_depth(raw, smoothed.read(a, b), topo.read(a, b), radius)
         core = slice(r0 - a, r1 - a)
-        n += int(np.isnan(depth.read(r0, r1)).sum() - np.isnan(d[core]).sum())
+        n += int(np.isnan(raw[core]).sum() - np.isnan(d[core]).sum())
         filled_depth.write(r0, d[core])
         filled_topo.write(r0, t[core])
     sources["depth"], sources["topography"] = filled_depth, filled_topo

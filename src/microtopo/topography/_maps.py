@@ -256,16 +256,14 @@ class TopographyMaps(RasterView):
         north-up in the input's CRS with a WKT to name it; None otherwise."""
         if self.crs is None or self.raster.support is not None:
             return None
-        from ..io.geotiff import georeferencing
+        from ..io.geotiff import georeferencing, is_north_up
 
         geo, _ = georeferencing(self.plane, self.grid, self.crs)
         wkt = self.crs.get("wkt") or (f"EPSG:{self.crs['epsg']}" if self.crs.get("epsg") else None)
         affine = geo.get("pixel_to_crs")
-        if not geo["geotiff"] or wkt is None or affine is None:
-            return None
+        if wkt is None or affine is None or not is_north_up(affine, self.resolution):
+            return None  # rotated in the CRS (or not georeferenced): no 1D coordinates
         (a, b, c), (d, e, f) = affine
-        if b != 0 or d != 0:  # rotated in the CRS: no 1D coordinates
-            return None
         return {
             "crs_wkt": wkt,
             "spatial_ref": wkt,
