@@ -39,7 +39,7 @@ NEED_EXAMPLES = [
 
 
 def test_the_example_check_covers_the_public_modules() -> None:
-    assert len(NEED_EXAMPLES) >= 20 and "microtopo.io.maps" in NEED_EXAMPLES
+    assert len(NEED_EXAMPLES) >= 20 and "microtopo.outputs.maps" in NEED_EXAMPLES
 
 
 def test_public_functions_have_examples() -> None:

@@ -94,11 +94,12 @@ def is_cached(kernel: Any) -> bool:
 _announced = False
 
 
-def announce_first_compile(kernel: Any, *, quiet: bool = False) -> None:
-    """On a terminal, say once that the kernels are being compiled, when ``kernel`` (one the
-    job uses) is not in the cache yet: the first run after an install is slower."""
+def announce_first_compile(cached: bool, *, quiet: bool = False) -> None:
+    """On a terminal, say once that the kernels are being compiled, when the job's kernels
+    are not ``cached`` yet (a package's ``kernels_cached()``): the first run after an
+    install is slower."""
     global _announced
-    if _announced or quiet or not sys.stderr.isatty() or is_cached(kernel):
+    if _announced or quiet or not sys.stderr.isatty() or cached:
         return
     _announced = True
     sys.stderr.write(

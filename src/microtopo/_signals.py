@@ -11,7 +11,7 @@ falls between the two renames.
 
 A process killed outright (SIGKILL, the out-of-memory killer, a power cut) runs no code;
 the temporary names it leaves carry the host and process id, and the next run that writes
-beside them removes them (:func:`microtopo.io._atomic.remove_stale`).
+beside them removes them (:func:`microtopo._atomic.remove_stale`).
 """
 
 from __future__ import annotations

@@ -1,7 +1,8 @@
 """Length units: the one table of their sizes and the parser of lengths such as ``250um``.
 
-Unit names are first put in their canonical spelling by
-:func:`microtopo.io._common.normalise_unit` (``"µm"``, ``"micron"`` -> ``"um"``).
+Unit names are first put in their canonical spelling by :func:`normalise_unit`
+(``"µm"``, ``"micron"`` -> ``"um"``). The ISO 16610-61 cutoff wavelength of a Gaussian
+(:func:`sigma_from_cutoff`) is here too: it is the conversion of one length into another.
 """
 
 from __future__ import annotations
@@ -12,7 +13,16 @@ from fractions import Fraction
 
 from .errors import InputError
 
-__all__ = ["METRES_PER_UNIT", "convert_length", "parse_length"]
+__all__ = [
+    "CUTOFF_DEFINITION",
+    "METRES_PER_UNIT",
+    "SIGMA_PER_CUTOFF",
+    "convert_length",
+    "cutoff_from_sigma",
+    "normalise_unit",
+    "parse_length",
+    "sigma_from_cutoff",
+]
 
 #: Size of each canonical length unit in metres (exact ratios: 0.8 mm is 800 um, not
 #: 800.0000000000001).
@@ -32,9 +42,54 @@ METRES_PER_UNIT: dict[str, Fraction] = {
 _LENGTH_RE = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*([^\d\s].*)?$")
 
 
-def _canonical(unit: str | None) -> str | None:
-    from .io._common import normalise_unit
+_UNIT_ALIASES = {
+    "nm": "nm",
+    "nanometer": "nm",
+    "nanometers": "nm",
+    "nanometre": "nm",
+    "nanometres": "nm",
+    "um": "um",
+    "µm": "um",
+    "μm": "um",
+    "micron": "um",
+    "microns": "um",
+    "micrometer": "um",
+    "micrometers": "um",
+    "micrometre": "um",
+    "micrometres": "um",
+    "mm": "mm",
+    "millimeter": "mm",
+    "millimeters": "mm",
+    "millimetre": "mm",
+    "millimetres": "mm",
+    "cm": "cm",
+    "centimeter": "cm",
+    "centimeters": "cm",
+    "centimetre": "cm",
+    "centimetres": "cm",
+    "dm": "dm",
+    "m": "m",
+    "meter": "m",
+    "meters": "m",
+    "metre": "m",
+    "metres": "m",
+    "km": "km",
+    "in": "in",
+    "inch": "in",
+    "inches": "in",
+    "ft": "ft",
+    "foot": "ft",
+    "feet": "ft",
+    "us-ft": "us-ft",
+}
 
+
+def normalise_unit(text: str) -> str | None:
+    """Canonical spelling (``"mm"``, ``"um"``, ``"m"``...) of a unit name, or None if unknown."""
+    return _UNIT_ALIASES.get(text.strip().strip("\"'[]()").lower())
+
+
+def _canonical(unit: str | None) -> str | None:
     if unit is None or not unit.strip():
         return None
     return normalise_unit(unit)
@@ -94,3 +149,41 @@ def parse_length(text: str | float, units: str | None, *, what: str = "length") 
             f"{what} as a plain number in the data's unit"
         )
     return convert_length(value, unit, str(units))
+
+
+#: sigma / lambda_c of the ISO 16610-61 Gaussian weighting function
+#: s(x) = exp(-pi (x / (alpha lambda_c))^2) / (alpha lambda_c), alpha = sqrt(ln 2 / pi):
+#: sigma = alpha lambda_c / sqrt(2 pi) = lambda_c sqrt(ln 2) / (pi sqrt 2) ~ 0.18739 lambda_c,
+#: the Gaussian whose transmission is 50 % at the cutoff wavelength.
+SIGMA_PER_CUTOFF = math.sqrt(math.log(2.0) / math.pi) / math.sqrt(2.0 * math.pi)
+
+CUTOFF_DEFINITION = (
+    "cutoff = lambda_c of the ISO 16610-61 areal Gaussian filter with this sigma: "
+    "sigma = lambda_c sqrt(ln 2 / pi) / sqrt(2 pi) = 0.18739 lambda_c (50 % transmission at "
+    "wavelength lambda_c)"
+)
+
+
+def sigma_from_cutoff(cutoff: float | str, units: str | None = None) -> float:
+    """sigma of the Gaussian (the data's unit) of the ISO cutoff wavelength ``cutoff``.
+
+    ``cutoff`` is a length in the data's unit, or a string with a unit (``"250um"``,
+    ``"0.8mm"``), converted to ``units``.
+
+    Examples
+    --------
+    >>> round(sigma_from_cutoff(0.8), 6), round(sigma_from_cutoff("250um", "mm"), 6)
+    (0.149913, 0.046848)
+    """
+    return SIGMA_PER_CUTOFF * parse_length(cutoff, units, what="cutoff")
+
+
+def cutoff_from_sigma(sigma: float) -> float:
+    """The ISO cutoff wavelength lambda_c of a Gaussian of standard deviation ``sigma``.
+
+    Examples
+    --------
+    >>> round(cutoff_from_sigma(sigma_from_cutoff(2.5)), 12)
+    2.5
+    """
+    return sigma / SIGMA_PER_CUTOFF

@@ -9,84 +9,26 @@ import dataclasses
 import logging
 import os
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
+from ._atomic import check_inputs_kept, check_output_dir
 from ._progress import Progress
-from .io._atomic import check_inputs_kept, check_output_dir
+from .topography import ExtractOptions
 from .types import HeightMap, PointCloud
 
 if TYPE_CHECKING:
-    from .io.maps import OutputOptions
+    from .outputs.maps import OutputOptions
 
 log = logging.getLogger("microtopo")
 
 __all__ = ["ExtractOptions", "extract_to_folder"]
 
 
-@dataclass(frozen=True)
-class ExtractOptions:
-    """Options of :func:`microtopo.extract` as the command line gives them.
-
-    Examples
-    --------
-    >>> opts = ExtractOptions(sigma=2.0, plane_method="horizontal")
-    >>> opts.as_kwargs()["plane_method"], opts.is_multiscale
-    ('horizontal', False)
-    """
-
-    resolution: float | str | None = None
-    sigma: float | None = None
-    window: float | None = None
-    aggregate: str = "mean"
-    up: tuple[float, float, float] | None = None
-    plane_method: str = "lstsq"
-    gaussian_method: str = "auto"
-    mesh_mode: str | None = None
-    #: Support surface: "plane", "cylinder" or "quadric" (``--support``).
-    support: str = "plane"
-    #: Several scales (``--sigma S1,S2,..``, ``--window W1,W2,..``, ``--multiscale``).
-    sigmas: tuple[float, ...] | None = None
-    windows: tuple[float, ...] | None = None
-    multiscale: bool = False
-    #: ``"auto"``: split into quasi-planar patches (``--patches auto``).
-    patches: str | None = None
-    #: ISO 16610-61 cutoff wavelength instead of sigma (``--cutoff 250um``): a length in the
-    #: data's unit or with a unit; converted to sigma once the input's unit is known.
-    cutoff: float | str | None = None
-
-    @property
-    def is_multiscale(self) -> bool:
-        """Whether the maps are computed at several scales."""
-        return self.multiscale or self.sigmas is not None or self.windows is not None
-
-    @property
-    def in_memory_only(self) -> bool:
-        """Whether these options need the in-memory extraction (no streaming for them)."""
-        return self.is_multiscale or self.patches is not None or self.support != "plane"
-
-    def as_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of :func:`microtopo.extract`."""
-        return {
-            "resolution": self.resolution,
-            "sigma": self.sigma,
-            "window": self.window,
-            "aggregate": self.aggregate,
-            "up": None if self.up is None else np.asarray(self.up, dtype=float),
-            "plane_method": self.plane_method,
-            "gaussian_method": self.gaussian_method,
-            "mesh_mode": self.mesh_mode,
-            "support": self.support,
-        }
-
-
 def extract_to_folder(
     source: str | os.PathLike[str] | PointCloud | HeightMap,
     outdir: str | os.PathLike[str],
-    options: ExtractOptions = ExtractOptions(),
+    options: ExtractOptions = ExtractOptions(),  # noqa: B008 (frozen: one shared default)
     *,
     points: bool = False,
     figure: bool = False,
@@ -117,7 +59,7 @@ def extract_to_folder(
     With ``points``, the per-point maps go to ``points.<points_format>`` (``"ply"``,
     ``"las"`` or ``"laz"``). A georeferenced input (``cloud.meta["crs"]``, from LAS/LAZ)
     gets georeferenced maps (see :mod:`microtopo.io.geotiff`). ``outputs`` chooses the files
-    (:class:`~microtopo.io.maps.OutputOptions`: the maps, ``maps.npz``, the TIFF codec and
+    (:class:`~microtopo.outputs.maps.OutputOptions`: the maps, ``maps.npz``, the TIFF codec and
     the preview size); they are written on all cores with a progress bar per file.
 
     Out of core (:mod:`microtopo.scale`): ``chunk_size`` or ``tile_size`` streams the file
@@ -141,9 +83,8 @@ def extract_to_folder(
     """
     from ._jit import announce_first_compile
     from .io import read_surface
-    from .io.maps import OutputOptions, check_points_format, write_maps
-    from .topography import _kernels as topography_kernels
-    from .topography import extract
+    from .outputs.maps import OutputOptions, check_points_format, write_maps
+    from .topography import extract_with, kernels_cached
 
     outputs = OutputOptions() if outputs is None else outputs
     check_output_dir(outdir, overwrite=overwrite)
@@ -188,8 +129,8 @@ def extract_to_folder(
             extra_metadata=extra_metadata,
         )
     check_points_format(points_format)  # before the work
-    announce_first_compile(topography_kernels.enhance, quiet=quiet)
-    progress = Progress(7, quiet=quiet)
+    announce_first_compile(kernels_cached(), quiet=quiet)
+    progress = Progress(6, quiet=quiet)
     t0 = time.perf_counter()
     surface: PointCloud | HeightMap
     if isinstance(source, PointCloud | HeightMap):
@@ -200,12 +141,6 @@ def extract_to_folder(
     if units is not None:
         surface = dataclasses.replace(surface, units=units)
     read_s = time.perf_counter() - t0
-    if options.cutoff is not None:
-        from .metrology import sigma_from_cutoff
-
-        sigma = sigma_from_cutoff(options.cutoff, surface.units)
-        log.info("cutoff %s: sigma %.6g %s", options.cutoff, sigma, surface.units or "")
-        options = dataclasses.replace(options, sigma=sigma, cutoff=None)
     if isinstance(surface, HeightMap):
         log.info("height map %d x %d, pixel size %.6g", *surface.shape, surface.pixel_size)
         if options.is_multiscale or options.patches is not None:
@@ -236,7 +171,7 @@ def extract_to_folder(
         )
         progress.done()
         return out
-    maps = extract(maps_input, progress=progress.step, **options.as_kwargs())
+    maps = extract_with(maps_input, options, progress=progress.step)
     maps.timings["read"] = read_s
     progress.step("writing outputs")  # write_maps records its own time in the metadata
     out = write_maps(
@@ -271,7 +206,7 @@ def _out_of_core(
         return True
     from ._memory import available_memory, human_bytes
     from .errors import ResourceError
-    from .scale._source import is_mesh_file, point_count
+    from .scale import is_mesh_file, point_count
 
     try:
         n = point_count(source, input_format)
@@ -314,30 +249,21 @@ def _extract_out_of_core(
     outputs: OutputOptions,
     **kwargs: Any,
 ) -> Path:
-    import dataclasses
-
-    from .scale import ScaleOptions, extract_streaming
-    from .scale._stream import DEFAULT_CHUNK_SIZE, DEFAULT_TILE_SIZE
+    from .scale import DEFAULT_CHUNK_SIZE, DEFAULT_TILE_SIZE, ScaleOptions, extract_streaming
 
     chunk_size, tile_size, workers, scheduler, zarr = scale_args
-    kw = options.as_kwargs()
-    up = kw.pop("up")
-    known = {f.name for f in dataclasses.fields(ScaleOptions)}
-    kw = {k: v for k, v in kw.items() if k in known}
     scale = ScaleOptions(
-        **kw,
+        **options.fields(),
         chunk_size=DEFAULT_CHUNK_SIZE if chunk_size is None else int(chunk_size),
         tile_size=DEFAULT_TILE_SIZE if tile_size is None else int(tile_size),
         zarr=bool(zarr),
         outputs=outputs,
     )
     if workers is None and scheduler is None:
-        return extract_streaming(source, outdir, scale, up=up, **kwargs)
+        return extract_streaming(source, outdir, scale, **kwargs)
     from .scale import extract_dask
 
-    return extract_dask(
-        source, outdir, scale, workers=workers, scheduler=scheduler, up=up, **kwargs
-    )
+    return extract_dask(source, outdir, scale, workers=workers, scheduler=scheduler, **kwargs)
 
 
 def _extract_curved_or_multiscale(
@@ -357,15 +283,12 @@ def _extract_curved_or_multiscale(
     """``--patches`` (a mosaic of patch maps) or multi-scale maps (multi-band outputs)."""
     from .errors import InputError
 
-    kw = options.as_kwargs()
     if options.patches is not None:
-        from .topography import extract_patches
+        from .topography import patches_with
 
         if options.is_multiscale:
             raise InputError("--patches and multi-scale maps cannot be combined yet")
-        if options.patches != "auto":
-            raise InputError(f"--patches must be 'auto', got {options.patches!r}")
-        pm = extract_patches(cloud, patches="auto", progress=step, **kw)
+        pm = patches_with(cloud, options, progress=step)
         step("writing outputs")
         return pm.save(
             outdir,
@@ -377,18 +300,10 @@ def _extract_curved_or_multiscale(
             outputs=outputs,
             quiet=quiet,
         )
-    from .io.multiscale import write_multiscale
-    from .topography import multiscale
+    from .outputs.multiscale import write_multiscale
+    from .topography import multiscale_with
 
-    del kw["sigma"], kw["window"]
-    sigmas = options.sigmas
-    windows = options.windows
-    if sigmas is None and windows is None:
-        if options.sigma is not None:
-            sigmas = (options.sigma,)
-        elif options.window is not None:
-            windows = (options.window,)
-    ms = multiscale(cloud, sigmas=sigmas, windows=windows, progress=step, **kw)
+    ms = multiscale_with(cloud, dataclasses.replace(options, multiscale=True), progress=step)
     step("writing outputs")
     return write_multiscale(
         ms,

@@ -11,7 +11,7 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, get_args
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -40,8 +40,26 @@ def crs_of(meta: Mapping[str, Any]) -> dict[str, Any] | None:
     return dict(crs) if isinstance(crs, Mapping) else None
 
 
+# The choices of the options (:class:`microtopo.topography.ExtractOptions`), each named
+# once: the type for the checker and the tuple for the checks and the command line.
 #: How a support plane is obtained (``fit_plane(method=...)``, ``--plane-method``).
-PLANE_METHODS: tuple[str, ...] = ("lstsq", "robust", "horizontal")
+PlaneMethod = Literal["lstsq", "robust", "horizontal"]
+PLANE_METHODS: tuple[str, ...] = get_args(PlaneMethod)
+#: Per-pixel aggregation of the depths (``rasterize(aggregate=...)``, ``--aggregate``).
+Aggregate = Literal["mean", "min", "max", "median", "count"]
+AGGREGATES: tuple[str, ...] = get_args(Aggregate)
+#: How a mesh is rasterized: its triangles or its vertices as points (``--mesh-mode``).
+MeshMode = Literal["faces", "vertices"]
+MESH_MODES: tuple[str, ...] = get_args(MeshMode)
+#: How the resolution is estimated from the points (``--resolution mean|nn``).
+SpacingMethod = Literal["mean", "nn"]
+SPACING_METHODS: tuple[str, ...] = get_args(SpacingMethod)
+#: The Gaussian filter (``--gaussian``): ``"auto"`` chooses per sigma.
+GaussianMethod = Literal["auto", "recursive", "exact"]
+GAUSSIAN_METHODS: tuple[str, ...] = get_args(GaussianMethod)
+#: The support surface the relief is measured from (``--support``).
+SupportKind = Literal["plane", "cylinder", "quadric"]
+SUPPORTS: tuple[str, ...] = get_args(SupportKind)
 
 
 def _coerce_rgb(rgb: ArrayLike, n: int) -> NDArray[np.uint8]:

@@ -17,7 +17,7 @@ from typing import Any
 
 import pytest
 
-import microtopo.io._atomic as atomic
+import microtopo._atomic as atomic
 from microtopo.errors import MicrotopoIOError
 from microtopo.io import write_points
 
@@ -72,11 +72,11 @@ def _resolve(target: str) -> tuple[Any, str]:
 
 #: (function that fails, how many calls succeed first, command line after the input)
 FULL_DISK = {
-    "extract, a TIFF": ("microtopo.io.maps.write_tiff", 2, ["extract"]),
+    "extract, a TIFF": ("microtopo.outputs.maps.write_tiff", 2, ["extract"]),
     "extract, a PNG": ("microtopo.viz._render.write_png", 1, ["extract"]),
-    "extract, maps.npz": ("microtopo.io.maps.write_arrays", 0, ["extract", "--npz"]),
+    "extract, maps.npz": ("microtopo.outputs.maps.write_arrays", 0, ["extract", "--npz"]),
     "extract, points.ply": ("microtopo.io.ply.write_ply", 0, ["extract", "--points"]),
-    "extract --multiscale": ("microtopo.io.maps.write_tiff", 1, ["extract", "--multiscale"]),
+    "extract --multiscale": ("microtopo.outputs.maps.write_tiff", 1, ["extract", "--multiscale"]),
     "streaming, scratch": (
         "microtopo.scale._store.BucketWriter.append",
         0,
@@ -308,7 +308,7 @@ def test_two_concurrent_extractions_one_wins(
     scan: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The CLI view of the same: the run that swaps second exits 2 with one line."""
-    import microtopo.io._writer as writer
+    import microtopo.outputs._writer as writer
 
     out = tmp_path / "out"
     other = tmp_path / "other"

@@ -328,7 +328,7 @@ def test_internal_fault_exits_1_with_a_log(scan, tmp_path, capsys, monkeypatch):
     def boom(*a, **k):
         raise RuntimeError("simulated fault")
 
-    monkeypatch.setattr(topo, "extract", boom)
+    monkeypatch.setattr(topo, "extract_with", boom)
     code, _, err = run_cli(["extract", scan, "-o", tmp_path / "m"], capsys)
     assert code == 1
     assert "simulated fault" in err and "traceback in" in err

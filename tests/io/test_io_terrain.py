@@ -17,7 +17,7 @@ from tests.conftest import REAL_DATA, rotation
 import microtopo
 from microtopo import PointCloud
 from microtopo.io import read_points
-from microtopo.io.maps import OutputOptions
+from microtopo.outputs.maps import OutputOptions
 from microtopo.pipeline import ExtractOptions, extract_to_folder
 
 rasterio = pytest.importorskip("rasterio", reason="rasterio (GDAL) is not installed")
@@ -120,7 +120,7 @@ def test_the_crs_travels_through_save_and_multiscale(tmp_path: Path) -> None:
     ms = extract_to_folder(
         cloud,
         tmp_path / "m",
-        ExtractOptions(resolution=0.5, sigmas=(2.0, 4.0), plane_method="horizontal"),
+        ExtractOptions(resolution=0.5, sigma=(2.0, 4.0), plane_method="horizontal"),
         quiet=True,
     )
     with rasterio.open(ms / "valleys.tif") as ds:
@@ -215,7 +215,7 @@ def test_streamed_terrain_outputs_equal_in_memory(tmp_path: Path) -> None:
 
 
 def test_fill_reaches_every_band_of_a_multi_scale_output(tmp_path: Path) -> None:
-    opts = ExtractOptions(resolution=0.5, sigmas=(2.0, 4.0), plane_method="horizontal")
+    opts = ExtractOptions(resolution=0.5, sigma=(2.0, 4.0), plane_method="horizontal")
     cloud = _hillside(tilt=0.0)
     plain = extract_to_folder(cloud, tmp_path / "p", opts, quiet=True)
     filled = extract_to_folder(

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -233,16 +234,17 @@ def test_large_files_are_streamed_by_default(
 @pytest.mark.parametrize(
     ("options", "match"),
     [
-        (ScaleOptions(gaussian_method="iir"), "'auto', 'recursive' or 'exact'"),
-        (ScaleOptions(plane_method="robust"), "many passes"),
-        (ScaleOptions(resolution="nn"), "windows"),
-        (ScaleOptions(tile_size=20), "multiple of 16"),
-        (ScaleOptions(mesh_mode="faces"), "triangles"),
+        ({"gaussian_method": "iir"}, "'auto', 'recursive', 'exact'"),
+        ({"plane_method": "robust"}, "many passes"),
+        ({"resolution": "nn"}, "windows"),
+        ({"tile_size": 20}, "multiple of 16"),
+        ({"mesh_mode": "faces"}, "triangles"),
+        ({"window": (31.0, 62.0)}, "several scales"),
     ],
 )
-def test_refusals(ply: Path, tmp_path: Path, options: ScaleOptions, match: str) -> None:
-    with pytest.raises(InputError, match=match):
-        extract_streaming(ply, tmp_path / "out", options)
+def test_refusals(ply: Path, tmp_path: Path, options: dict[str, Any], match: str) -> None:
+    with pytest.raises(InputError, match=match):  # when made, or when the job starts
+        extract_streaming(ply, tmp_path / "out", ScaleOptions(**options))
     assert not (tmp_path / "out").exists()
 
 

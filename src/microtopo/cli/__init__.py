@@ -99,7 +99,7 @@ def _check_inputs_kept(args: argparse.Namespace) -> None:
     """Refuse an output (``-o``, ``OUTDIR``) that is a file the command reads or a folder
     holding one: the inputs named, and what a folder input stands for (a data set's
     surfaces wherever ``dataset.json`` puts them, a maps folder's files), links followed."""
-    from ..io._atomic import check_inputs_kept
+    from .._atomic import check_inputs_kept
 
     output = getattr(args, "output", None) or getattr(args, "outdir", None)
     inputs = [getattr(args, k, None) for k in ("input", "dataset", "model")]
@@ -122,7 +122,7 @@ def _files_read(path: str) -> tuple[list[str], str | None]:
         return [path], None
     if (folder / "metadata.json").is_file():  # a folder of maps (features, classify)
         return [path, *(str(p) for p in folder.iterdir())], path
-    from ..learn._data import dataset_surfaces
+    from ..learn import dataset_surfaces
 
     try:
         surfaces = dataset_surfaces(folder)

@@ -55,16 +55,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from .._atomic import check_output_dir
     from .._jit import announce_first_compile
-    from ..datasets import _kernels as datasets_kernels
-    from ..datasets import synthetic_scan
-    from ..io._atomic import check_output_dir
+    from ..datasets import kernels_cached, synthetic_scan
     from ..pipeline import extract_to_folder
 
     out = Path(args.output)
     overwrite = args.overwrite or _is_previous_demo(out)
     check_output_dir(out, overwrite=overwrite)  # before generating the scan
-    announce_first_compile(datasets_kernels.render_strokes, quiet=args.quiet)
+    announce_first_compile(kernels_cached(), quiet=args.quiet)
     cloud = synthetic_scan(seed=args.seed, n_points=args.n_points)
     path = extract_to_folder(
         cloud,

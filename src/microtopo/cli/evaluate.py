@@ -167,8 +167,8 @@ def add_extraction_options(parser: argparse.ArgumentParser, *, block_auto: bool 
 
 
 def extract_options(args: argparse.Namespace) -> Any:
-    """The :class:`~microtopo.pipeline.ExtractOptions` of the parsed arguments."""
-    from ..pipeline import ExtractOptions
+    """The :class:`~microtopo.topography.ExtractOptions` of the parsed arguments."""
+    from ..topography import ExtractOptions
 
     return ExtractOptions(resolution=args.resolution, sigma=args.sigma, window=args.window)
 
@@ -267,7 +267,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..io._atomic import check_output_dir
+    from .._atomic import check_output_dir
     from ..learn import evaluate
 
     check_output_dir(args.output, overwrite=args.overwrite)

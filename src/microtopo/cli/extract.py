@@ -9,8 +9,8 @@ from ._common import add_verbosity, positive_float, positive_int, resolution_val
 from ._surface import add_cutoff_option, add_height_map_options
 
 if TYPE_CHECKING:
-    from ..io.maps import OutputOptions
-    from ..pipeline import ExtractOptions
+    from ..outputs.maps import OutputOptions
+    from ..topography import ExtractOptions
 
 
 #: The line of ``microtopo --help``.
@@ -80,8 +80,8 @@ def add_extract_options(parser: argparse.ArgumentParser) -> None:
 
 def add_output_options(parser: argparse.ArgumentParser) -> None:
     """``--outputs``, ``--npz``, ``--compression``, ``--preview-size``: which files, and how."""
-    from ..io.maps import OUTPUT_NAMES
     from ..io.tiff import COMPRESSIONS, DEFAULT_COMPRESSION
+    from ..outputs.maps import OUTPUT_NAMES
     from ..viz import PREVIEW_MAX_SIDE
 
     group = parser.add_argument_group("outputs")
@@ -145,8 +145,8 @@ def preview_size(text: str) -> int | None:
 
 
 def output_options_from(args: argparse.Namespace) -> OutputOptions:
-    """The :class:`~microtopo.io.maps.OutputOptions` of parsed arguments."""
-    from ..io.maps import OUTPUT_NAMES, OutputOptions
+    """The :class:`~microtopo.outputs.maps.OutputOptions` of parsed arguments."""
+    from ..outputs.maps import OUTPUT_NAMES, OutputOptions
 
     return OutputOptions(
         maps=args.outputs or OUTPUT_NAMES,
@@ -191,16 +191,13 @@ def add_curved_options(parser: argparse.ArgumentParser) -> None:
 
 
 def options_from(args: argparse.Namespace) -> ExtractOptions:
-    """The :class:`~microtopo.pipeline.ExtractOptions` of parsed arguments."""
-    from ..pipeline import ExtractOptions
+    """The :class:`~microtopo.topography.ExtractOptions` of parsed arguments."""
+    from ..topography import ExtractOptions
 
-    sigmas, windows = args.sigma, args.window
     return ExtractOptions(
         resolution=args.resolution,
-        sigma=sigmas[0] if sigmas is not None and len(sigmas) == 1 else None,
-        window=windows[0] if windows is not None and len(windows) == 1 else None,
-        sigmas=tuple(sigmas) if sigmas is not None and len(sigmas) > 1 else None,
-        windows=tuple(windows) if windows is not None and len(windows) > 1 else None,
+        sigma=None if args.sigma is None else tuple(args.sigma),
+        window=None if args.window is None else tuple(args.window),
         multiscale=bool(getattr(args, "multiscale", False)),
         support=getattr(args, "support", "plane"),
         patches=getattr(args, "patches", None),

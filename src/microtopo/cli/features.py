@@ -114,6 +114,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from .._atomic import atomic_file, check_inputs_kept, check_output_file
     from ..errors import InputError
     from ..features import (
         CLOUD_REPRESENTATION,
@@ -124,7 +125,6 @@ def run(args: argparse.Namespace) -> int:
         read_representation,
         representation,
     )
-    from ..io._atomic import atomic_file, check_inputs_kept, check_output_file
 
     out = Path(args.output)
     if out.suffix != ".npz":

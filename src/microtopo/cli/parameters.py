@@ -51,8 +51,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
+    from .._atomic import check_output_file
     from ..io import read_surface
-    from ..io._atomic import check_output_file
     from ..metrology import parameter_report, write_parameter_report
     from ..topography import extract
 

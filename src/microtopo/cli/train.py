@@ -102,7 +102,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..io._atomic import check_output_file
+    from .._atomic import check_output_file
     from ..learn import train
 
     out = check_output_file(args.output, overwrite=args.overwrite)

@@ -74,7 +74,7 @@ from ._dataset import (
 from ._figures import FIGURE_KINDS
 from ._natural import NATURAL_CODES
 from ._params import ScanParams
-from ._synthetic import synthetic_scan
+from ._synthetic import kernels_cached, synthetic_scan
 
 __all__ = [
     "DEFAULT_SPACING",
@@ -86,6 +86,7 @@ __all__ = [
     "PLY_PROPERTIES",
     "ScanParams",
     "SurfaceSpec",
+    "kernels_cached",
     "synthetic_dataset",
     "synthetic_scan",
     "write_synthetic_dataset",

@@ -293,9 +293,9 @@ def write_synthetic_dataset(
     >>> info["n_points"]
     20000
     """
+    from .._atomic import atomic_output_dir
     from .._progress import Progress
     from ..io import write_ply
-    from ..io._atomic import atomic_output_dir
 
     specs = synthetic_dataset(
         n_surfaces=n_surfaces,

@@ -389,6 +389,14 @@ def _nn_spacing(u: NDArray[np.float64], v: NDArray[np.float64], density: float) 
     return float(np.median(dist[:, 1]))
 
 
+def kernels_cached() -> bool:
+    """Whether the generator's kernels are in the on-disk cache (else the first scan
+    compiles them)."""
+    from .._jit import is_cached
+
+    return is_cached(_kernels.render_strokes)
+
+
 def synthetic_scan(
     *,
     seed: int = 0,

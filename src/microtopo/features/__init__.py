@@ -38,7 +38,7 @@ Examples
 ((16, 20), True)
 """
 
-from ._areal import AREAL_PARAMETERS, Areal
+from ._areal import AREAL_PARAMETERS, Areal, height_parameters
 from ._base import Feature
 from ._cloud import (
     CLOUD_REPRESENTATION,
@@ -108,6 +108,7 @@ __all__ = [
     "cloud_representation",
     "depth_gradient",
     "grey_level",
+    "height_parameters",
     "parse_features",
     "read_representation",
     "representation",

@@ -11,12 +11,27 @@ from ..errors import InputError
 from . import _kernels
 from ._base import ChannelBlocks, Feature
 
-__all__ = ["AREAL_PARAMETERS", "Areal"]
+__all__ = ["AREAL_PARAMETERS", "Areal", "height_parameters"]
 
 #: The height parameters, in output order.
 AREAL_PARAMETERS = ("Sa", "Sq", "Ssk", "Sku", "Sp", "Sv", "Sz")
 #: Representations whose values are depths (positive downward).
 DEPTH_LIKE = ("topography", "depth")
+
+
+def height_parameters(z: NDArray[np.floating]) -> dict[str, float]:
+    """The ISO 25178-2 height parameters (:data:`AREAL_PARAMETERS`) of the finite values
+    of a whole surface ``z`` (heights upward), as the block feature computes them.
+
+    Examples
+    --------
+    >>> round(height_parameters(np.array([[1.0, -1.0], [1.0, -1.0]]))["Sq"], 6)
+    1.0
+    """
+    out = np.empty(len(AREAL_PARAMETERS), dtype=np.float64)
+    values = np.ascontiguousarray(z, dtype=np.float64)
+    _kernels.height_parameters(values, 0, 0, values.shape[0], values.shape[1], 1.0, out)
+    return dict(zip(AREAL_PARAMETERS, out.tolist(), strict=True))
 
 
 @dataclass(frozen=True)

@@ -422,7 +422,7 @@ def _check_table_memory(n_blocks: int, n_columns: int) -> None:
 
 
 def _default_block(units: str | None) -> float:
-    from ..io._common import normalise_unit
+    from .._units import normalise_unit
 
     key = normalise_unit(units or "")
     if key is None:

@@ -4,20 +4,18 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
-from ..types import PLANE_METHODS, Plane, PointCloud, as_cloud
+from ..types import PLANE_METHODS, Plane, PlaneMethod, PointCloud, as_cloud
 from . import _kernels
 
 log = logging.getLogger("microtopo")
 
 __all__ = ["fit_plane", "resolve_up"]
 
-PlaneMethod = Literal["lstsq", "robust", "horizontal"]
 
 #: Smallest accepted |cos| between the plane normal and ``up`` (about 87 degrees).
 MIN_UP_COSINE = 0.05

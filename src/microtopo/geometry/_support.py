@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
-from ..types import Plane, PointCloud, as_cloud
+from ..types import SUPPORTS, Plane, PointCloud, as_cloud
 
 __all__ = [
     "SUPPORTS",
@@ -46,7 +46,6 @@ __all__ = [
 ]
 
 #: Names accepted by ``support=`` (``extract``, ``multiscale``, ``--support``).
-SUPPORTS: tuple[str, ...] = ("plane", "cylinder", "quadric")
 
 #: The frame of a cloud expressed in support coordinates: x = u, y = v, z = h.
 UNROLLED_FRAME = Plane(

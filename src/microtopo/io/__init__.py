@@ -35,7 +35,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from ._atomic import atomic_file, atomic_output_dir, check_output_dir
+from .._atomic import atomic_file, atomic_output_dir, check_output_dir
 from ._registry import (
     PointFormat,
     format_for_path,

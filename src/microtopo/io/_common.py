@@ -1,6 +1,6 @@
 """Helpers shared by the point-cloud readers and writers.
 
-* :func:`check_readable` turns a missing, directory or unreadable input into a
+* :func:`microtopo._atomic.check_readable` turns a missing, directory or unreadable input into a
   :class:`~microtopo.errors.MicrotopoIOError` before a reader touches it.
 * :func:`assign_roles` / :func:`build_cloud` map named columns (PLY properties, text header
   names, ``.npz`` keys) to the :class:`~microtopo.types.PointCloud` attributes, so every
@@ -12,7 +12,6 @@
 from __future__ import annotations
 
 import logging
-import os
 import re
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -22,7 +21,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import FileFormatError, InputError, MicrotopoIOError
+from .._units import normalise_unit
+from ..errors import FileFormatError, InputError
 from ..types import PointCloud
 
 log = logging.getLogger(__name__)
@@ -38,52 +38,7 @@ RGB_NAME_SETS = (
 NORMAL_NAME_SETS = (("nx", "ny", "nz"), ("normal_x", "normal_y", "normal_z"))
 LABEL_NAMES = ("label", "class", "classification", "scalar_label")
 
-_UNIT_ALIASES = {
-    "nm": "nm",
-    "nanometer": "nm",
-    "nanometers": "nm",
-    "nanometre": "nm",
-    "nanometres": "nm",
-    "um": "um",
-    "µm": "um",
-    "μm": "um",
-    "micron": "um",
-    "microns": "um",
-    "micrometer": "um",
-    "micrometers": "um",
-    "micrometre": "um",
-    "micrometres": "um",
-    "mm": "mm",
-    "millimeter": "mm",
-    "millimeters": "mm",
-    "millimetre": "mm",
-    "millimetres": "mm",
-    "cm": "cm",
-    "centimeter": "cm",
-    "centimeters": "cm",
-    "centimetre": "cm",
-    "centimetres": "cm",
-    "dm": "dm",
-    "m": "m",
-    "meter": "m",
-    "meters": "m",
-    "metre": "m",
-    "metres": "m",
-    "km": "km",
-    "in": "in",
-    "inch": "in",
-    "inches": "in",
-    "ft": "ft",
-    "foot": "ft",
-    "feet": "ft",
-    "us-ft": "us-ft",
-}
 _UNIT_RE = re.compile(r"^\s*(?:length[ _])?units?\s*[:=]?\s*([^\s,;]+)\s*$", re.IGNORECASE)
-
-
-def normalise_unit(text: str) -> str | None:
-    """Canonical spelling (``"mm"``, ``"um"``, ``"m"``...) of a unit name, or None if unknown."""
-    return _UNIT_ALIASES.get(text.strip().strip("\"'[]()").lower())
 
 
 def units_from_comments(comments: Iterable[str]) -> str | None:
@@ -103,35 +58,6 @@ def units_from_comments(comments: Iterable[str]) -> str | None:
             if unit is not None:
                 return unit
     return None
-
-
-def check_readable(path: str | os.PathLike[str]) -> Path:
-    """Return ``path`` as a Path, or raise MicrotopoIOError if it cannot be read as a file."""
-    p = Path(path)
-    try:
-        if p.is_symlink() and not p.exists():
-            raise MicrotopoIOError(
-                f"input {p} is a link that leads nowhere (to a missing file, or a loop of "
-                "links); check the path"
-            )
-        if not p.exists():
-            raise MicrotopoIOError(f"input file {p} does not exist; check the path")
-        if p.is_dir():
-            raise MicrotopoIOError(
-                f"input {p} is a folder, not a file; give the path of a point-cloud file"
-            )
-        if not p.is_file():  # a FIFO, a device, a socket: reading it could block forever
-            raise MicrotopoIOError(
-                f"input {p} is not a regular file (a pipe, device or socket); write the data "
-                "to a file first and give its path"
-            )
-        if not os.access(p, os.R_OK):
-            raise MicrotopoIOError(f"input file {p} is not readable; check its permissions")
-    except OSError as exc:
-        if isinstance(exc, MicrotopoIOError):
-            raise
-        raise MicrotopoIOError(f"cannot access input file {p}: {exc}") from exc
-    return p
 
 
 #: Bytes of memory a whole read needs per byte of file, by format: binary records become

@@ -28,10 +28,10 @@ from typing import Any, cast
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .._atomic import check_readable, io_error
 from ..errors import FileFormatError, InputError, MicrotopoError, ResourceError
 from ..types import HeightMap, PointCloud
-from ._atomic import io_error
-from ._common import LabelColumn, check_read_memory, check_readable
+from ._common import LabelColumn, check_read_memory
 
 __all__ = [
     "PointFormat",

@@ -16,9 +16,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._atomic import check_readable
 from ..errors import FileFormatError, MicrotopoError, MissingDependencyError
 from ..types import PointCloud
-from ._common import LabelColumn, check_readable
+from ._common import LabelColumn
 
 __all__ = ["read_e57"]
 

@@ -24,9 +24,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._atomic import check_readable
+from .._units import normalise_unit
 from ..errors import FileFormatError, InputError, MissingDependencyError
 from ..types import HeightMap
-from ._common import check_readable, normalise_unit
 from .numpy_formats import load_npy, load_npz
 
 __all__ = [

@@ -28,15 +28,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._atomic import atomic_file, check_readable
 from .._version import __version__
 from ..errors import FileFormatError, InputError, MicrotopoError, ResourceError
 from ..types import PointCloud, as_cloud
-from ._atomic import atomic_file
 from ._common import (
     LabelColumn,
     assign_roles,
     build_cloud,
-    check_readable,
     rgb_mode_of,
     writer_columns,
 )

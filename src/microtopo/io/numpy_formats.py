@@ -26,15 +26,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._atomic import atomic_file, check_readable
 from ..errors import FileFormatError, InputError, MicrotopoIOError
 from ..types import PointCloud, as_cloud
-from ._atomic import atomic_file
 from ._common import (
     LabelColumn,
     Roles,
     assign_roles,
     build_cloud,
-    check_readable,
     writer_columns,
 )
 

@@ -19,13 +19,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._atomic import check_readable
 from ..errors import FileFormatError, MicrotopoIOError
 from ..types import PointCloud
 from ._common import (
     LabelColumn,
     assign_roles,
     build_cloud,
-    check_readable,
     fan_triangulate,
     units_from_comments,
 )

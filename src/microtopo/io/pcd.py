@@ -27,9 +27,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._atomic import check_readable
 from ..errors import FileFormatError, MicrotopoIOError
 from ..types import PointCloud
-from ._common import LabelColumn, assign_roles, build_cloud, check_readable
+from ._common import LabelColumn, assign_roles, build_cloud
 
 __all__ = ["PcdField", "PcdHeader", "parse_pcd_header", "read_pcd"]
 

@@ -30,16 +30,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._atomic import atomic_file, check_readable
 from .._version import __version__
 from ..errors import FileFormatError, InputError, MicrotopoIOError
 from ..types import PointCloud, as_cloud
-from ._atomic import atomic_file
 from ._common import (
     LabelColumn,
     assign_roles,
     build_cloud,
     check_read_memory,
-    check_readable,
     format_text_rows,
     units_from_comments,
     writer_columns,

@@ -21,9 +21,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._atomic import check_readable
 from ..errors import FileFormatError, MicrotopoIOError
 from ..types import PointCloud
-from ._common import LabelColumn, check_readable
+from ._common import LabelColumn
 
 __all__ = ["read_stl"]
 

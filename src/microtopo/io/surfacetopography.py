@@ -19,9 +19,10 @@ from typing import Any
 
 import numpy as np
 
+from .._atomic import check_readable
+from .._units import normalise_unit
 from ..errors import FileFormatError, InputError, MissingDependencyError
 from ..types import HeightMap
-from ._common import check_readable, normalise_unit
 from .heightmap import resample_square
 
 __all__ = ["FORMATS", "read_instrument_file", "read_surfacetopography", "read_text_matrix"]

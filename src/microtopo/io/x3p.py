@@ -21,29 +21,18 @@ import datetime as dt
 import hashlib
 import os
 import zipfile
-from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
 from xml.sax.saxutils import escape
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from .._atomic import atomic_file
 from .._units import convert_length
 from ..errors import InputError
-from ._atomic import atomic_file
 
-if TYPE_CHECKING:
-    from ..topography import TopographyMaps
-    from ._writer import FileJobs
+__all__ = ["metres_per", "write_x3p"]
 
-__all__ = ["X3P_MAPS", "add_x3p", "metres_per", "write_x3p"]
-
-#: The X3P files of an extraction (``--x3p``): file -> (what, how it is made from the maps).
-X3P_MAPS = {
-    "topography.x3p": "the S-L surface: heights upward, -topography",
-    "height.x3p": "the levelled surface: heights upward, -depth",
-}
 _NAMESPACE = "http://www.opengps.eu/2008/ISO5436_2"
 _EPOCH = dt.datetime(1970, 1, 1, tzinfo=dt.UTC)
 _DATA_TYPES = {np.dtype(np.float32): "F", np.dtype(np.float64): "D"}
@@ -213,46 +202,3 @@ def _main_xml(
         "  <Record4><ChecksumFile>md5checksum.hex</ChecksumFile></Record4>\n"
         "</p:ISO5436_2>\n"
     )
-
-
-def add_x3p(jobs: FileJobs, maps: TopographyMaps) -> None:
-    """Schedule the X3P files of :data:`X3P_MAPS` for ``maps`` on ``jobs`` (refused before
-    anything is written when the maps' unit is unknown)."""
-    grid = maps.grid
-    x0, y0 = grid.centre_of(grid.rows - 1, 0)  # the bottom-left pixel
-    units = maps.units
-    metres_per(units)  # before any file is written
-    date = _source_date(maps.source)
-    surfaces: dict[str, Callable[[], NDArray[np.floating]]] = {
-        "topography.x3p": lambda: maps.sl_surface,
-        "height.x3p": lambda: np.negative(maps.depth),
-    }
-
-    def writer(name: str) -> Callable[[Path], object]:
-        def write(path: Path) -> Path:
-            return write_x3p(
-                path,
-                surfaces[name](),
-                pixel_size=maps.resolution,
-                units=units,
-                origin=(float(x0), float(y0)),
-                date=date,
-                comment=f"microtopo {name[:-4]}: {X3P_MAPS[name]}",
-                overwrite=True,
-            )
-
-        return write
-
-    for name in surfaces:
-        jobs.add(name, writer(name))
-
-
-def _source_date(source: Any) -> dt.datetime | None:
-    """The modification time of the source file (a deterministic date), if there is one."""
-    if not isinstance(source, str | os.PathLike):
-        return None
-    try:
-        stamp = Path(source).stat().st_mtime
-    except OSError:
-        return None
-    return dt.datetime.fromtimestamp(int(stamp), tz=dt.UTC)

@@ -23,9 +23,9 @@ from typing import IO, Any, cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._atomic import atomic_file, check_readable
 from ..errors import FileFormatError, InputError, MicrotopoIOError
 from ..types import PointCloud, as_cloud
-from ._atomic import atomic_file
 from ._common import (
     LabelColumn,
     Roles,
@@ -33,7 +33,6 @@ from ._common import (
     _rgb_from,
     assign_roles,
     build_cloud,
-    check_readable,
     clean_name,
     format_text_rows,
     rgb_mode_of,

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import os
 import time
 from collections.abc import Sequence
@@ -36,8 +35,7 @@ from ..types import PointCloud
 
 if TYPE_CHECKING:
     from ..features import CloudRepresentation, Representation
-    from ..pipeline import ExtractOptions
-    from ..topography import TopographyMaps
+    from ..topography import ExtractOptions, TopographyMaps
 
 log = logging.getLogger("microtopo")
 
@@ -124,7 +122,7 @@ def dataset_surfaces(path: str | os.PathLike[str]) -> list[Surface]:
                 f"data set {root}: {', '.join(missing)}, listed in dataset.json, "
                 f"{'is' if len(missing) == 1 else 'are'} missing"
             )
-        from ..io._common import check_readable
+        from .._atomic import check_readable
 
         for f in files:  # a folder, a FIFO (reading it would wait forever)...
             check_readable(f)
@@ -202,28 +200,31 @@ class ExtractionPlan:
     @property
     def resolution(self) -> float:
         """Pixel size, cloud units."""
-        return float(self.options.resolution)  # type: ignore[arg-type]
+        assert isinstance(self.options.resolution, float)
+        return self.options.resolution
 
     @property
     def sigma(self) -> float:
         """Gaussian standard deviation, cloud units."""
-        assert self.options.sigma is not None
-        return float(self.options.sigma)
+        assert self.options.sigmas is not None
+        return self.options.sigmas[0]
 
     def extract(self, cloud: PointCloud) -> TopographyMaps:
         """Extract ``cloud`` with these settings."""
-        from ..topography import extract
+        from ..topography import extract_with
 
-        return extract(cloud, **self.options.as_kwargs())
+        return extract_with(cloud, self.options)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready description."""
+        from ..topography import WINDOW_SIGMAS
+
         o = self.options
         return {
             "resolution": self.resolution,
             "resolution_source": self.resolution_source,
             "sigma": self.sigma,
-            "window_px": 6.0 * self.sigma / self.resolution,
+            "window_px": WINDOW_SIGMAS * self.sigma / self.resolution,
             "aggregate": o.aggregate,
             "plane_method": o.plane_method,
             "gaussian_method": o.gaussian_method,
@@ -242,29 +243,25 @@ def plan_extraction(
     Units must agree between surfaces (a surface without a unit takes the others').
     """
     from ..geometry import fit_plane
-    from ..pipeline import ExtractOptions
     from ..raster import estimate_spacing
-    from ..topography import DEFAULT_WINDOW_PX
+    from ..topography import WINDOW_SIGMAS, ExtractOptions, resolve, spacing_source
 
     opts = options or ExtractOptions()
     units: set[str] = set()
     spacings: dict[str, float] = {}
-    res = opts.resolution
-    need_estimate = res is None or isinstance(res, str)
-    how = res if isinstance(res, str) else "mean"
-    if how not in ("mean", "nn"):
-        raise InputError(f"resolution must be a length > 0, 'mean' or 'nn'; got {res!r}")
+    given = opts.resolution if isinstance(opts.resolution, float) else None
+    how = opts.resolution if isinstance(opts.resolution, str) else "mean"
     for s in surfaces:
-        if not need_estimate and units:
+        if given is not None and units:
             break
         t = time.perf_counter()
         cloud = s.read()
         if cloud.units:
             units.add(str(cloud.units))
-        if need_estimate:
+        if given is None:
             up = None if opts.up is None else np.asarray(opts.up, dtype=float)
-            plane = fit_plane(cloud, method=opts.plane_method, up=up)  # type: ignore[arg-type]
-            spacings[s.name] = float(estimate_spacing(cloud, plane=plane, method=how))  # type: ignore[arg-type]
+            plane = fit_plane(cloud, method=opts.plane_method, up=up)
+            spacings[s.name] = float(estimate_spacing(cloud, plane=plane, method=how))
             log.info("%s: spacing %.5g (%.1f s)", s.name, spacings[s.name], time.perf_counter() - t)
         del cloud
     if len(units) > 1:
@@ -273,29 +270,21 @@ def plan_extraction(
             "them to one unit first"
         )
     unit = next(iter(units)) if units else None
-    if need_estimate:
+    if given is None:
         resolution = float(np.median(list(spacings.values())))
-        what = "mean point spacing" if how == "mean" else "nearest-neighbour distance"
-        source = f"median of the surfaces' estimated {what}"
+        source = f"median of the surfaces' {spacing_source(how)}"
     else:
-        resolution = float(res)  # type: ignore[arg-type]
-        source = "given"
-        if not (math.isfinite(resolution) and resolution > 0):
-            raise InputError(f"resolution must be a finite length > 0, got {res!r}")
-    if opts.sigma is not None:
-        sigma = float(opts.sigma)
-    else:
-        window = DEFAULT_WINDOW_PX if opts.window is None else float(opts.window)
-        sigma = window / 6.0 * resolution
+        resolution, source = given, "given"
+    sigma = resolve(opts, resolution=resolution, resolution_source=source, units=unit).sigma
     log.info(
         "extraction for all surfaces: resolution %.5g (%s), sigma %.5g (W = %.3g px)",
         resolution,
         source,
         sigma,
-        6 * sigma / resolution,
+        WINDOW_SIGMAS * sigma / resolution,
     )
     return ExtractionPlan(
-        options=replace(opts, resolution=resolution, sigma=sigma, window=None),
+        options=replace(opts, resolution=resolution, sigma=sigma, window=None, cutoff=None),
         resolution_source=source,
         spacings=spacings,
         units=unit,

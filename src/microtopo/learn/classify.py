@@ -225,7 +225,7 @@ class Model:
         :func:`load_model`)."""
         import skops.io as sio
 
-        from ..io._atomic import atomic_file
+        from .._atomic import atomic_file
 
         payload = {
             "format": MODEL_FORMAT,
@@ -834,10 +834,10 @@ class Classification:
         ``metadata.json`` and, with ``cloud``, ``points.ply`` (every point with its
         ``probability`` and predicted ``label``; the input labels, if any, as
         ``label_input``)."""
+        from .._atomic import atomic_output_dir
         from ..io import write_points
-        from ..io._atomic import atomic_output_dir
-        from ..io.maps import grid_description, tiff_tags
         from ..io.tiff import write_tiff
+        from ..outputs.maps import grid_description, tiff_tags
         from ..viz import write_map_png, write_png
 
         desc = grid_description(self.maps)
@@ -1160,8 +1160,8 @@ def classify_to_folder(
     The output folder is checked before any work starts; see :meth:`Classification.save`
     for the files, and :func:`load_model` for ``trust``.
     """
+    from .._atomic import check_output_dir
     from ..io import read_points
-    from ..io._atomic import check_output_dir
 
     check_output_dir(outdir, overwrite=overwrite)
     bar = Progress(7, quiet=quiet)

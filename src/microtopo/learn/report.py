@@ -45,7 +45,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..io._atomic import atomic_output_dir
+from .._atomic import atomic_output_dir
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

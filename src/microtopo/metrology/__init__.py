@@ -10,7 +10,7 @@ computes its height, hybrid and spatial parameters. See ``docs/metrology.md``.
 
 from __future__ import annotations
 
-from ._iso import CUTOFF_DEFINITION, SIGMA_PER_CUTOFF, cutoff_from_sigma, sigma_from_cutoff
+from .._units import CUTOFF_DEFINITION, SIGMA_PER_CUTOFF, cutoff_from_sigma, sigma_from_cutoff
 from ._parameters import PARAMETERS, areal_parameters
 from ._report import parameter_report, write_parameter_report
 

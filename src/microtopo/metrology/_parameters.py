@@ -9,8 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
-from ..features import _kernels as _feature_kernels
-from ..features._areal import AREAL_PARAMETERS
+from ..features import height_parameters
 from . import _kernels
 
 __all__ = ["PARAMETERS", "areal_parameters"]
@@ -113,9 +112,7 @@ def areal_parameters(
     if n < 4:
         raise InputError(f"the surface has {n} measured pixels; the parameters need at least 4")
     out: dict[str, Any] = {}
-    heights = np.empty(len(AREAL_PARAMETERS), dtype=np.float64)
-    _feature_kernels.height_parameters(z, 0, 0, z.shape[0], z.shape[1], 1.0, heights)
-    out.update(zip(AREAL_PARAMETERS, heights.tolist(), strict=True))
+    out.update(height_parameters(z))
     sums = np.empty((z.shape[0], 6), dtype=np.float64)
     _kernels.gradient_sums(z, float(pixel_size), sums)
     gx, nx, gy, ny, area, cells = sums.sum(axis=0)

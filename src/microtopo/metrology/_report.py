@@ -52,7 +52,7 @@ def write_parameter_report(
     report: dict[str, Any], path: str | os.PathLike[str], *, overwrite: bool = False
 ) -> Path:
     """Write ``report`` as ``.json`` or ``.csv`` (by the suffix), atomically."""
-    from ..io._atomic import atomic_file
+    from .._atomic import atomic_file
 
     suffix = Path(path).suffix.lower()
     if suffix not in (".json", ".csv"):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any
 
 import numba
 import numpy as np
@@ -14,7 +14,19 @@ from numpy.typing import ArrayLike, NDArray
 from .._jit import in_bands
 from .._memory import available_memory, human_bytes
 from ..errors import InputError, ResourceError
-from ..types import LABEL_NONE, GridSpec, HeightMap, Plane, PointCloud, Raster, as_cloud
+from ..types import (
+    AGGREGATES,
+    LABEL_NONE,
+    MESH_MODES,
+    Aggregate,
+    GridSpec,
+    HeightMap,
+    MeshMode,
+    Plane,
+    PointCloud,
+    Raster,
+    as_cloud,
+)
 from . import _kernels
 from ._spacing import estimate_spacing
 
@@ -32,10 +44,6 @@ __all__ = [
     "rasterize",
 ]
 
-Aggregate = Literal["mean", "min", "max", "median", "count"]
-AGGREGATES: tuple[str, ...] = ("mean", "min", "max", "median", "count")
-MeshMode = Literal["faces", "vertices"]
-MESH_MODES: tuple[str, ...] = ("faces", "vertices")
 
 #: Bytes per pixel that a whole extraction needs (about 14 float64 maps and temporaries).
 BYTES_PER_PIXEL = 128

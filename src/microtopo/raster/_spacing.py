@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import logging
-from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import InputError
-from ..types import Plane, PointCloud, as_cloud
+from ..types import Plane, PointCloud, SpacingMethod, as_cloud
 from . import _kernels
 
 log = logging.getLogger("microtopo")
@@ -20,8 +19,6 @@ _BOXES = 12  # windows of the cloud in which the spacing is measured
 _POINTS_PER_BOX = 4000
 _POINTS_PER_CELL = 40  # sample points per cell of the density grid
 _DENSITY_SAMPLE = 100_000
-
-SpacingMethod = Literal["mean", "nn"]
 
 
 def estimate_spacing(

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from ._source import is_mesh_file, point_count
 from ._stream import DEFAULT_CHUNK_SIZE, DEFAULT_TILE_SIZE, ScaleOptions, extract_streaming
 from ._survey import Moments, Survey, plane_of
 from ._tiles import halo_pixels, kernel_radius
@@ -45,8 +46,10 @@ __all__ = [
     "extract_dask",
     "extract_streaming",
     "halo_pixels",
+    "is_mesh_file",
     "kernel_radius",
     "plane_of",
+    "point_count",
 ]
 
 

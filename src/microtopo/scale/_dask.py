@@ -33,6 +33,7 @@ from numpy.typing import ArrayLike
 from .._progress import Progress
 from ..errors import InputError, MissingDependencyError, ResourceError
 from ..raster._rasterize import point_pixels
+from ..topography import coverage_map, maps_from_raster
 from ..types import GridSpec, Plane, PointCloud
 from . import _tiles
 from ._store import Bands, RawGrid, aggregate_band, record_dtype, split_by_band
@@ -64,18 +65,6 @@ def _import_dask() -> tuple[Any, Any]:
             f"install them with: {INSTALL_HINT}"
         ) from None
     return dask, distributed
-
-
-def import_optional(name: str, hint: str) -> Any:
-    """Import an optional module, or raise MissingDependencyError with the install line."""
-    import importlib
-
-    try:
-        return importlib.import_module(name)
-    except ImportError as exc:
-        raise MissingDependencyError(
-            f"{name} is needed but not installed ({exc}); install it with: {hint}"
-        ) from None
 
 
 # -------------------------------------------------------------------- partition tasks
@@ -156,7 +145,7 @@ def _coverage_block(
 ) -> np.ndarray:
     assert block_id is not None
     rs, cs = _crop(block_id, layout, radius)
-    cov = _tiles.coverage_window(count, sigma_px, method)
+    cov = coverage_map(np.ascontiguousarray(count), sigma_px, method)
     r0 = sum(layout[0][: block_id[0]])
     c0 = sum(layout[1][: block_id[1]])
     sample = _tiles.coverage_sample(cov[rs, cs], count[rs, cs], r0, c0, cols, stride)
@@ -179,7 +168,14 @@ def _chain_block(
 ) -> np.ndarray:
     assert block_id is not None
     rs, cs = _crop(block_id, layout, halo)
-    maps = _tiles.chain(depth, count, sigma_px, threshold, floor, method)
+    maps, _ = maps_from_raster(
+        np.ascontiguousarray(depth, dtype=np.float64),
+        np.ascontiguousarray(count),
+        sigma_px,
+        method,
+        floor,
+        threshold=threshold,
+    )
     return np.stack([maps[name][rs, cs] for name in _tiles.CHAIN_MAPS])
 
 
@@ -515,7 +511,7 @@ def extract_dask(
             f"cores (at most {MAX_WORKERS_PER_CORE * cores} here, {MAX_WORKERS_PER_CORE} per "
             "core): give fewer, or a --scheduler address for a cluster of several machines"
         )
-    from ..io._atomic import check_output_dir
+    from .._atomic import check_output_dir
 
     check_output_dir(outdir, overwrite=overwrite)
     _, distributed = _import_dask()

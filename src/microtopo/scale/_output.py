@@ -35,7 +35,7 @@ from ..types import GridSpec, Plane
 from ._store import DerivedGrid, RawGrid
 
 if TYPE_CHECKING:
-    from ..io.maps import OutputOptions
+    from ..outputs.maps import OutputOptions
 
 log = logging.getLogger("microtopo")
 
@@ -47,7 +47,7 @@ NPZ_MAX_PIXELS = 25_000_000
 
 def _zarr(path: Path, raws: Mapping[str, RawGrid], tile: int, attrs: Mapping[str, Any]) -> None:
     """Every grid as a chunked array of a Zarr group, written a tile row at a time."""
-    from ._dask import import_optional
+    from .._optional import import_optional
 
     zarr = import_optional("zarr", "pip install 'microtopo[scale]'  (or: pip install zarr)")
     group = zarr.open_group(str(path), mode="w")
@@ -81,12 +81,18 @@ def write_outputs(
     """Write TIFFs, PNGs, (maps.npz, maps.zarr) and metadata.json into ``tmp``; returns the
     metadata."""
     from .._memory import available_memory, human_bytes
-    from ..io.maps import NODATA, TERRAIN_MAPS, TIFF_MAPS, OutputOptions, map_description, tiff_tags
     from ..io.numpy_formats import write_arrays
     from ..io.tiff import write_tiff
+    from ..outputs.maps import (
+        NODATA,
+        TERRAIN_MAPS,
+        TIFF_MAPS,
+        OutputOptions,
+        map_description,
+        tiff_tags,
+    )
     from ..topography import MAP_NAMES
-    from ..viz import write_hillshade_png, write_map_png, write_png
-    from ..viz._render import preview_step
+    from ..viz import preview_step, write_hillshade_png, write_map_png, write_png
 
     outputs = OutputOptions() if outputs is None else outputs
     geo, tags = tiff_tags(plane, grid, crs)
@@ -184,10 +190,10 @@ def write_outputs(
 
 def _terrain_grids(depth: Any, resolution: float, outputs: OutputOptions) -> dict[str, Any]:
     """``height`` and ``hillshade`` as :class:`DerivedGrid` of the depth grid, where asked
-    (:func:`~microtopo.io.maps.terrain_layer`)."""
+    (:func:`~microtopo.outputs.maps.terrain_layer`)."""
     from functools import partial
 
-    from ..io.maps import TERRAIN_HALO, terrain_layer
+    from ..outputs.maps import TERRAIN_HALO, terrain_layer
 
     dtypes = {"height": np.float32, "hillshade": np.uint8}
     return {
@@ -204,7 +210,7 @@ def _fill_grids(sources: dict[str, Any], radius: int, resolution: float) -> dict
     them), a band of rows at a time with ``radius`` rows of context: the same values as
     :func:`~microtopo.topography.fill_depth` of the whole maps. Returns the ``fill`` entry
     of ``metadata.json``."""
-    from ..io.maps import fill_metadata
+    from ..outputs.maps import fill_metadata
     from ..topography import fill_depth
 
     depth, smoothed, topo = sources["depth"], sources["smoothed"], sources["topography"]

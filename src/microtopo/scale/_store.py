@@ -281,7 +281,7 @@ def scratch_folder(parent: Path) -> Path:
     those of killed jobs (their process no longer runs) are removed first."""
     import tempfile
 
-    from ..io._atomic import io_error, remove_stale, temp_prefix
+    from .._atomic import io_error, remove_stale, temp_prefix
 
     remove_stale(parent, SCRATCH_STEM)
     try:

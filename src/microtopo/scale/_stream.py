@@ -30,16 +30,26 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .._atomic import io_error
 from .._progress import Progress
 from ..errors import InputError, MicrotopoError
-from ..io._atomic import io_error
-from ..io.maps import OutputOptions
+from ..outputs.maps import OutputOptions
 from ..raster._rasterize import grid_for, point_pixels
+from ..topography import (
+    ExtractOptions,
+    Parameters,
+    coverage_map,
+    maps_from_raster,
+    maps_metadata,
+    method_for,
+    resolve,
+    spacing_source,
+)
 from ..types import GridSpec, Plane, PointCloud, crs_of
 from . import _tiles
 from ._output import NPZ_MAX_PIXELS, write_outputs
@@ -74,25 +84,16 @@ _BYTES_PER_PIXEL = 24
 
 
 @dataclass(frozen=True)
-class ScaleOptions:
-    """Options of an out-of-core extraction (those of :func:`microtopo.extract` + scale).
+class ScaleOptions(ExtractOptions):
+    """Options of an out-of-core extraction: those of every extraction
+    (:class:`~microtopo.topography.ExtractOptions`, checked when made) and the scale's.
 
-    ``gaussian_method`` as for :func:`microtopo.extract` (``"auto"``, the default, is the
-    in-memory default: recursive from 3 pixels up), resolved once sigma is known; tiles
-    take a halo of the filter's reach (:func:`~microtopo.scale.halo_pixels`).
+    ``gaussian_method`` ``"auto"``, the default, is the in-memory default (recursive from
+    3 pixels up), resolved once sigma is known; tiles take a halo of the filter's reach
+    (:func:`~microtopo.scale.halo_pixels`).
     """
 
-    resolution: float | str | None = None
-    sigma: float | None = None
-    window: float | None = None
-    aggregate: str = "mean"
-    up: tuple[float, float, float] | None = None
     plane: Plane | None = None
-    plane_method: str = "lstsq"
-    gaussian_method: str = "auto"
-    log_floor: float | None = None
-    min_coverage: float = 0.5
-    mesh_mode: str | None = None
     chunk_size: int = DEFAULT_CHUNK_SIZE
     tile_size: int = DEFAULT_TILE_SIZE
     band_budget: int = DEFAULT_BAND_BUDGET
@@ -105,13 +106,6 @@ class ScaleOptions:
 
     def validated(self) -> ScaleOptions:
         """Check the options that the out-of-core path cannot honour, with the fix."""
-        from ..raster import AGGREGATES
-
-        if self.gaussian_method not in ("auto", "recursive", "exact"):
-            raise InputError(
-                "gaussian_method must be 'auto', 'recursive' or 'exact', got "
-                f"{self.gaussian_method!r}"
-            )
         if self.plane_method not in ("lstsq", "horizontal"):
             raise InputError(
                 f"plane_method={self.plane_method!r} needs many passes over every point; the "
@@ -119,17 +113,16 @@ class ScaleOptions:
                 "combinable moments. Fit a robust plane on a subsample and pass it as "
                 "plane=..., or use lstsq"
             )
-        if self.aggregate not in AGGREGATES:
-            raise InputError(
-                f"aggregate must be one of {', '.join(AGGREGATES)}; got {self.aggregate!r}"
-            )
         if self.mesh_mode == "faces":
             raise InputError(
                 "mesh_mode='faces' rasterizes whole triangles, which the out-of-core path does "
                 "not do (it streams points); use mesh_mode='vertices' or the in-memory path"
             )
-        if not 0.0 <= self.min_coverage <= 1.0:
-            raise InputError(f"min_coverage must be within [0, 1], got {self.min_coverage}")
+        if self.in_memory_only:
+            raise InputError(
+                "curved supports, patches and several scales need the in-memory extraction; "
+                "they are not available out of core"
+            )
         if isinstance(self.chunk_size, bool) or int(self.chunk_size) < MIN_CHUNK_SIZE:
             raise InputError(
                 f"chunk_size must be a whole number >= {MIN_CHUNK_SIZE} points, got "
@@ -139,19 +132,10 @@ class ScaleOptions:
             )
         _tiles.check_tile_size(self.tile_size)
         if self.zarr:
-            from ._dask import import_optional
+            from .._optional import import_optional
 
             import_optional("zarr", "pip install 'microtopo[scale]'  (or: pip install zarr)")
         return self
-
-    def method_for(self, sigma_px: float) -> str:
-        """The Gaussian these options stand for at ``sigma_px`` (``"auto"`` resolved as the
-        in-memory extraction resolves it: :func:`~microtopo.topography.auto_method`)."""
-        from ..topography import auto_method
-
-        if self.gaussian_method == "auto":
-            return auto_method(sigma_px)
-        return self.gaussian_method
 
 
 @dataclass
@@ -338,7 +322,7 @@ def maps_stream(
             tile = _tiles.Tile(r0, r1, c0, min(grid.cols, c0 + size))
             win = _tiles.window_of(tile, radius, grid.rows, grid.cols)
             cnt = count[:, win.c0 : win.c1]
-            cov = _tiles.coverage_window(cnt, sigma_px, method)
+            cov = coverage_map(np.ascontiguousarray(cnt), sigma_px, method)
             sl = (slice(tile.r0 - w0, tile.r1 - w0), slice(tile.c0 - win.c0, tile.c1 - win.c0))
             samples.append(
                 _tiles.coverage_sample(cov[sl], cnt[sl], tile.r0, tile.c0, grid.cols, stride)
@@ -360,13 +344,13 @@ def maps_stream(
         for c0 in range(0, grid.cols, size):
             tile = _tiles.Tile(r0, r1, c0, min(grid.cols, c0 + size))
             win = _tiles.window_of(tile, halo, grid.rows, grid.cols)
-            maps = _tiles.chain(
-                depth[:, win.c0 : win.c1],
-                count[:, win.c0 : win.c1],
+            maps, _ = maps_from_raster(
+                np.ascontiguousarray(depth[:, win.c0 : win.c1]),
+                np.ascontiguousarray(count[:, win.c0 : win.c1]),
                 sigma_px,
-                threshold,
-                floor,
                 method,
+                floor,
+                threshold=threshold,
             )
             sl = (slice(tile.r0 - w0, tile.r1 - w0), slice(tile.c0 - win.c0, tile.c1 - win.c0))
             for name in _tiles.CHAIN_MAPS:
@@ -382,40 +366,15 @@ def maps_stream(
 # ------------------------------------------------------------------------------ the job
 
 
-def resolve_scale(options: ScaleOptions, survey: Survey, plane: Plane) -> tuple[float, str, float]:
-    """Resolution, its source and sigma in pixels, validated as :func:`extract` does."""
-    from ..topography._maps import SPACING_SOURCES, _sigma_px
-
-    resolution = options.resolution
-    source = "given"
-    if resolution is None or isinstance(resolution, str):
-        how = resolution or "mean"
-        if how not in ("mean", "nn"):
-            raise InputError(f"resolution must be a length > 0, 'mean' or 'nn'; got {resolution!r}")
-        resolution = resolution_of(survey, plane, how)
-        source = SPACING_SOURCES[how] + ", from the pass-1 sample"
-        log.info("resolution: %.6g (%s)", resolution, source)
-    resolution = float(resolution)
-    if not (math.isfinite(resolution) and resolution > 0):
-        raise InputError(f"resolution must be a finite length > 0, got {resolution}")
-    sigma_px = _sigma_px(options.sigma, options.window, resolution)
-    if sigma_px < 0.5:
-        raise InputError(
-            f"sigma is {sigma_px:.3g} pixels, less than half a pixel: smoothing would do "
-            "nothing and the topography would be zero; use a larger sigma or a finer resolution"
-        )
-    return resolution, source, sigma_px
-
-
-def log_floor_of(options: ScaleOptions, resolution: float) -> float:
-    from ..topography._maps import LOG_FLOOR_FRACTION
-
-    floor = (
-        LOG_FLOOR_FRACTION * resolution if options.log_floor is None else float(options.log_floor)
-    )
-    if not (math.isfinite(floor) and floor > 0):
-        raise InputError(f"log_floor must be a finite number > 0, got {options.log_floor}")
-    return floor
+def resolution_rule(options: ScaleOptions, survey: Survey, plane: Plane) -> tuple[float, str]:
+    """The resolution (given, or estimated from the pass-1 sample) and how it was chosen."""
+    if isinstance(options.resolution, float):
+        return options.resolution, "given"
+    how = options.resolution or "mean"
+    resolution = resolution_of(survey, plane, how)
+    source = spacing_source(how) + ", from the pass-1 sample"
+    log.info("resolution: %.6g (%s)", resolution, source)
+    return float(resolution), source
 
 
 def base_metadata(
@@ -423,71 +382,56 @@ def base_metadata(
     survey: Survey,
     plane: Plane,
     grid: GridSpec,
-    resolution: float,
-    resolution_source: str,
-    sigma_px: float,
-    floor: float,
+    params: Parameters,
     threshold: float,
     mode: str,
 ) -> dict[str, Any]:
     """``metadata.json`` with the keys of the in-memory extraction, plus ``scale``."""
-    from ..topography._maps import LOG_FLOOR_FRACTION, WINDOW_SIGMAS
-
     options = job.options
     first = survey.first
-    units = job.units or survey.units
-    method = options.gaussian_method
-    radius = _tiles.kernel_radius(sigma_px, method)
-    meta: dict[str, Any] = {
-        "input": str(survey.meta.get("source", job.path)),
-        "n_points": survey.n_points,
-        "units": units or "unknown",
-        "plane": plane.to_dict(),
-        "resolution": resolution,
-        "resolution_source": resolution_source,
-        "sigma": sigma_px * resolution,
-        "sigma_px": sigma_px,
-        "window_px": WINDOW_SIGMAS * sigma_px,
-        "window_definition": "W = 6 sigma (support +-3 sigma)",
-        "gaussian_method": method,
-        "grid": grid.to_dict(),
-        "aggregate": options.aggregate,
-        "log_floor": floor,
-        "log_floor_definition": (
-            "valleys = ln(max(valleys_smoothed, log_floor)); log_floor defaults to "
-            f"{LOG_FLOOR_FRACTION:g} x resolution: relief below a thousandth of a pixel "
-            "is not resolved by the scan"
-        ),
-        "min_coverage": options.min_coverage,
-        "sign": "depth = -(height above the plane); topography > 0 is a valley",
-        "pixels_with_data": int(job.info.get("pixels_with_data", 0)),
-        "pixels_total": grid.size,
-        "has_rgb": first is not None and first.rgb is not None,
-        "has_labels": first is not None and first.labels is not None,
-        "timings": dict(job.timings),
-        "mesh_mode": "vertices",
-        "support": {"kind": "plane"},
-        "scale": {
-            "mode": mode,
-            "chunk_size": int(options.chunk_size),
-            "tile_size": int(options.tile_size),
-            "kernel": (
-                "exact Gaussian truncated at 4 sigma (scipy.ndimage.gaussian_filter)"
-                if method == "exact"
-                else "recursive (Deriche) Gaussian, as in memory; a tile's window reaches "
-                f"{_tiles.RECURSIVE_REACH_SIGMAS:g} sigma, beyond which its weights hold "
-                "2e-8 of their sum"
-            ),
-            "kernel_radius_px": radius,
-            "halo_px": 2 * radius,
-            "halo_definition": "2 x kernel reach: D -> D^ -> T -> Tv -> G*Tv chains two filters",
-            "coverage_threshold": threshold,
-            "coverage_sample_stride": _tiles.coverage_stride(grid.size),
-            "row_bands": job.info.get("bands"),
-            "bucket_bytes": job.info.get("bucket_bytes"),
-            "points_output": "not produced by out-of-core extractions",
-        },
-    }
+    method = params.method
+    radius = _tiles.kernel_radius(params.sigma_px, method)
+    meta = maps_metadata(
+        params,
+        source=survey.meta.get("source", job.path),
+        n_points=survey.n_points,
+        units=job.units or survey.units,
+        plane=plane,
+        grid=grid,
+        aggregate=options.aggregate,
+        pixels_with_data=int(job.info.get("pixels_with_data", 0)),
+        has_rgb=first is not None and first.rgb is not None,
+        has_labels=first is not None and first.labels is not None,
+    )
+    meta.update(
+        {
+            "timings": dict(job.timings),
+            "mesh_mode": "vertices",
+            "support": {"kind": "plane"},
+            "scale": {
+                "mode": mode,
+                "chunk_size": int(options.chunk_size),
+                "tile_size": int(options.tile_size),
+                "kernel": (
+                    "exact Gaussian truncated at 4 sigma (scipy.ndimage.gaussian_filter)"
+                    if method == "exact"
+                    else "recursive (Deriche) Gaussian, as in memory; a tile's window reaches "
+                    f"{_tiles.RECURSIVE_REACH_SIGMAS:g} sigma, beyond which its weights hold "
+                    "2e-8 of their sum"
+                ),
+                "kernel_radius_px": radius,
+                "halo_px": 2 * radius,
+                "halo_definition": (
+                    "2 x kernel reach: D -> D^ -> T -> Tv -> G*Tv chains two filters"
+                ),
+                "coverage_threshold": threshold,
+                "coverage_sample_stride": _tiles.coverage_stride(grid.size),
+                "row_bands": job.info.get("bands"),
+                "bucket_bytes": job.info.get("bucket_bytes"),
+                "points_output": "not produced by out-of-core extractions",
+            },
+        }
+    )
     return meta
 
 
@@ -587,8 +531,7 @@ def run_job(
     up: ArrayLike | None,
 ) -> Path:
     """The stages of an out-of-core extraction, with ``backend`` running the heavy ones."""
-    from ..io._atomic import atomic_output_dir, check_output_dir
-    from ..io._common import check_readable
+    from .._atomic import atomic_output_dir, check_output_dir, check_readable
     from ._source import is_mesh_file, point_count
 
     out = check_output_dir(outdir, overwrite=overwrite)
@@ -612,18 +555,21 @@ def run_job(
         else plane_of(survey, up=up_vec, method=options.plane_method)
     )
     job.timings["pass1_survey"] = time.perf_counter() - t0
-    resolution, res_source, sigma_px = resolve_scale(options, survey, plane)
-    job.options = options = replace(options, gaussian_method=options.method_for(sigma_px))
+    resolution, res_source = resolution_rule(options, survey, plane)
+    params = resolve(
+        options,
+        resolution=resolution,
+        resolution_source=res_source,
+        units=job.units or survey.units,
+    )
+    sigma_px = params.sigma_px
+    job.options = options = replace(options, gaussian_method=cast(Any, params.method))
     t = time.perf_counter()
     bounds = backend.bounds(job, plane)
     grid = grid_for(bounds, resolution, in_memory=False)
     job.timings["pass2_bounds"] = time.perf_counter() - t
-    if sigma_px > 2 * max(grid.rows, grid.cols):
-        raise InputError(
-            f"sigma is {sigma_px:.4g} pixels but the map is only {grid.rows} x {grid.cols} "
-            "pixels; the smoothed surface would be a plane: use a sigma below the size of the scan"
-        )
-    floor = log_floor_of(options, resolution)
+    params.check_grid(grid.rows, grid.cols)
+    floor = params.log_floor
     log.info(
         "grid %d x %d (%.1f M pixels), sigma %.4g px, halo %d px, %s",
         grid.rows,
@@ -645,18 +591,7 @@ def run_job(
         threshold = backend.maps(job, raws, grid, sigma_px, floor, scratch)
         job.timings["maps"] = time.perf_counter() - t
         t = time.perf_counter()
-        meta = base_metadata(
-            job,
-            survey,
-            plane,
-            grid,
-            resolution,
-            res_source,
-            sigma_px,
-            floor,
-            threshold,
-            backend.mode,
-        )
+        meta = base_metadata(job, survey, plane, grid, params, threshold, backend.mode)
         meta["scale"].update(backend_info(backend))
         if extra_metadata:
             meta.update(extra_metadata)
@@ -703,7 +638,7 @@ def stream_memory(
     band, and a row of tiles with its halo (rows of depth and count, the float32 output
     rows, one tile's window through the chain)."""
     tile = min(int(options.tile_size), grid.rows)
-    halo = _tiles.halo_pixels(sigma_px, options.method_for(sigma_px))
+    halo = _tiles.halo_pixels(sigma_px, method_for(options.gaussian_method, sigma_px))
     rows = min(grid.rows, tile + 2 * halo)
     side = min(grid.cols, int(options.tile_size)) + 2 * halo
     tile_row = (

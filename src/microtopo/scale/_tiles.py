@@ -31,16 +31,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .._jit import in_bands
 from ..errors import InputError
-from ..topography import _kernels as tk
-from ..topography._gaussian import exact_radius, filter_into
-from ..topography._maps import DERIVED_MAPS, MAP_DTYPE, enhance_maps
+from ..topography import DERIVED_MAPS, MAP_DTYPE, coverage_threshold, exact_radius
 
 __all__ = [
     "CHAIN_MAPS",
     "Tile",
-    "chain",
     "coverage_sample",
     "coverage_stride",
     "halo_pixels",
@@ -78,7 +74,7 @@ def halo_pixels(sigma_px: float, method: str = "exact") -> int:
 
 def coverage_stride(size: int) -> int:
     """Stride (in flat pixel index) of the coverage sample, as :func:`microtopo.extract`."""
-    from ..topography._maps import COVERAGE_SAMPLE
+    from ..topography import COVERAGE_SAMPLE
 
     return max(1, int(size) // COVERAGE_SAMPLE)
 
@@ -115,15 +111,6 @@ def check_tile_size(tile_size: int) -> int:
     return int(tile_size)
 
 
-def coverage_window(
-    count: NDArray[np.integer], sigma_px: float, method: str
-) -> NDArray[np.float32]:
-    """G*M on a window of the count map (float32, as ``extract`` stores it)."""
-    cov = np.empty(count.shape, dtype=MAP_DTYPE)
-    filter_into(np.ascontiguousarray(count), sigma_px, method, cov, None, tk.INDICATOR)
-    return cov
-
-
 def coverage_sample(
     coverage: NDArray[np.float32],
     count: NDArray[np.integer],
@@ -145,46 +132,9 @@ def coverage_sample(
 def threshold_of(
     samples: list[NDArray[np.float32]] | NDArray[np.float32], min_coverage: float
 ) -> float:
-    """``min_coverage`` x the median of the coverage sample (0 without data)."""
+    """The coverage threshold of the whole grid from the samples of its tiles."""
     arr = np.concatenate(samples) if isinstance(samples, list) else np.asarray(samples)
-    if arr.size == 0:
-        return 0.0
-    return min_coverage * float(np.median(arr.astype(MAP_DTYPE, copy=False)))
-
-
-def chain(
-    depth: NDArray[np.float64],
-    count: NDArray[np.integer],
-    sigma_px: float,
-    threshold: float,
-    floor: float,
-    method: str,
-) -> dict[str, NDArray[np.float32]]:
-    """The maps of :func:`microtopo.extract` on a window, with its kernels and dtypes and
-    the Gaussian ``method`` (``"exact"`` or ``"recursive"``).
-
-    Valid (equal to the whole-map result) on the window less a margin of
-    :func:`halo_pixels` on each side that is not the grid's border.
-    """
-    depth = np.ascontiguousarray(depth, dtype=np.float64)
-    shape = depth.shape
-
-    def buffer() -> NDArray[np.float32]:
-        return np.empty(shape, dtype=MAP_DTYPE)
-
-    count = np.ascontiguousarray(count)
-    names = ("valleys_smoothed", "peaks_smoothed", "valleys", "peaks")
-    out = {name: buffer() for name in names}
-    coverage, smoothed, topography = buffer(), buffer(), buffer()
-    # as in extract: G * (D M) in valleys_smoothed, the scratch in valleys, until computed
-    filter_into(count, sigma_px, method, coverage, out["valleys"], tk.INDICATOR)
-    filter_into(depth, sigma_px, method, out["valleys_smoothed"], out["valleys"])
-    num = out["valleys_smoothed"]
-    in_bands(tk.topography, shape[0], depth, coverage, num, threshold, smoothed, topography)
-    enhance_maps(
-        topography, coverage, smoothed, sigma_px, method, floor, tuple(out[n] for n in names)
-    )
-    return {"smoothed": smoothed, "topography": topography, "coverage": coverage, **out}
+    return coverage_threshold(arr, min_coverage)
 
 
 def window_of(tile: Tile, halo: int, rows: int, cols: int) -> Tile:

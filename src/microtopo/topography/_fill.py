@@ -88,7 +88,7 @@ def fill_depth(
 ) -> tuple[NDArray[np.floating], NDArray[np.float32], int]:
     """The depth map with its scattered gaps filled (:func:`fill_gaps`), the topography
     with the same pixels filled (``T = D - D^`` there, as
-    :func:`~microtopo.topography.detrend` makes it; the others unchanged; ``smoothed`` and
+    :func:`~microtopo.topography.finish_maps` makes it; the others unchanged; ``smoothed`` and
     ``topography`` may be (scales, rows, cols) stacks) and the number of pixels filled.
     Inputs are not modified.
 

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import math
-from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._jit import in_bands
 from ..errors import InputError
+from ..types import GAUSSIAN_METHODS, GaussianMethod
 from . import _kernels
 
 __all__ = [
@@ -21,7 +21,6 @@ __all__ = [
     "masked_gaussian",
 ]
 
-GaussianMethod = Literal["auto", "recursive", "exact"]
 
 #: Below this sigma (pixels) ``"auto"`` uses the exact filter: its kernel is short anyway,
 #: and the recursive approximation loses accuracy on so few samples.
@@ -87,8 +86,9 @@ def exact_weights(sigma: float) -> NDArray[np.float64]:
 def _resolve(sigma: float, method: str) -> str:
     if not (math.isfinite(sigma) and sigma > 0):
         raise InputError(f"sigma must be a finite number of pixels > 0, got {sigma}")
-    if method not in ("auto", "recursive", "exact"):
-        raise InputError(f"method must be 'auto', 'recursive' or 'exact', got {method!r}")
+    if method not in GAUSSIAN_METHODS:
+        choices = ", ".join(map(repr, GAUSSIAN_METHODS))
+        raise InputError(f"method must be one of {choices}; got {method!r}")
     return auto_method(sigma) if method == "auto" else method
 
 

@@ -7,7 +7,7 @@ import math
 import os
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
@@ -17,37 +17,31 @@ from numpy.typing import ArrayLike, NDArray
 from .._jit import in_bands
 from .._version import __version__
 from ..errors import InputError
-from ..geometry._support import Support, is_curved
-from ..types import GridSpec, HeightMap, Plane, PointCloud, Raster, as_cloud, crs_of
+from ..geometry import Support, is_curved
+from ..types import GaussianMethod, GridSpec, HeightMap, Plane, PointCloud, Raster, as_cloud, crs_of
 from . import _kernels
-from ._gaussian import GaussianMethod, auto_method, filter_into
+from ._gaussian import filter_into
+from ._options import (
+    DEFAULT_WINDOW_PX,
+    MIN_COVERAGE,
+    WINDOW_SIGMAS,
+    ExtractOptions,
+    Parameters,
+    resolve,
+    spacing_source,
+)
 
 if TYPE_CHECKING:
-    from ..io.maps import OutputOptions
+    from ..outputs.maps import OutputOptions
 
 log = logging.getLogger("microtopo")
 
-__all__ = ["DEFAULT_WINDOW_PX", "MAP_NAMES", "TopographyMaps", "extract"]
+__all__ = ["DEFAULT_WINDOW_PX", "MAP_NAMES", "TopographyMaps", "extract", "maps_from_raster"]
 
-#: The paper's Gaussian support W in pixels (62 px, about 4 mm on its scans).
-DEFAULT_WINDOW_PX = 62.0
-#: Support of the Gaussian in sigmas: W = 6 sigma (+-3 sigma), so sigma = W / 6.
-WINDOW_SIGMAS = 6.0
-#: Default log floor as a fraction of the pixel size (see ``extract``).
-LOG_FLOOR_FRACTION = 1e-3
-#: Empty pixels get smoothed values where the coverage is at least this fraction of the
-#: typical (median) coverage of the pixels with data.
-MIN_COVERAGE = 0.5
 #: The median coverage is taken over every ``size // COVERAGE_SAMPLE``-th pixel (flat index)
 #: that has data: a fixed sample of the grid, which tiled and streamed extractions
 #: (:mod:`microtopo.scale`) collect tile by tile and so reproduce exactly.
 COVERAGE_SAMPLE = 200_000
-
-#: How the resolution was chosen, as recorded in ``metadata.json``.
-SPACING_SOURCES = {
-    "mean": "estimated mean point spacing (1/sqrt(density))",
-    "nn": "estimated median nearest-neighbour distance",
-}
 
 #: Storage type of the derived maps (computation is in float64).
 MAP_DTYPE = np.float32
@@ -215,14 +209,9 @@ class TopographyMaps(RasterView):
         """
         import json
 
-        try:
-            import xarray as xr
-        except ImportError:
-            from ..errors import MissingDependencyError
+        from .._optional import import_optional
 
-            raise MissingDependencyError(
-                "TopographyMaps.to_xarray needs xarray: pip install xarray"
-            ) from None
+        xr = import_optional("xarray", "pip install xarray", needed_by="TopographyMaps.to_xarray")
         grid = self.grid
         rows, cols = self.depth.shape
         # pixel corners -> (x, y): the plane frame, or the CRS for a north-up grid
@@ -279,7 +268,7 @@ class TopographyMaps(RasterView):
     @property
     def cutoff(self) -> float:
         """The ISO 16610-61 cutoff wavelength lambda_c of this Gaussian (``sigma / 0.18739``)."""
-        from ..metrology import cutoff_from_sigma
+        from .._units import cutoff_from_sigma
 
         return cutoff_from_sigma(self.sigma)
 
@@ -345,47 +334,35 @@ class TopographyMaps(RasterView):
         pix = self.raster.pixel_of_point
         return {n: np.asarray(self.map(n)).ravel()[pix] for n in names}
 
+    @property
+    def params(self) -> Parameters:
+        """The resolved parameters (:func:`~microtopo.topography.resolve`) of these maps."""
+        return Parameters(
+            resolution=self.resolution,
+            resolution_source=self.resolution_source,
+            sigmas_px=(self.sigma_px,),
+            methods=(self.gaussian_method,),
+            log_floor=self.log_floor,
+            min_coverage=self.min_coverage,
+        )
+
     def metadata(self) -> dict[str, Any]:
         """The ``metadata.json`` content (see the output contract in ``DESIGN.md``)."""
-        from ..metrology._iso import CUTOFF_DEFINITION
-
         valid = self.count > 0
         extra: dict[str, Any] = {} if self.height_map is None else {"height_map": self.height_map}
         return {
-            "microtopo_version": __version__,
-            "input": self.source,
-            "n_points": self.n_points,
-            "units": self.units or "unknown",
-            "plane": self.plane.to_dict(),
-            "resolution": self.resolution,
-            "resolution_source": self.resolution_source,
-            "sigma": self.sigma,
-            "sigma_px": self.sigma_px,
-            "window_px": self.window_px,
-            "window_definition": "W = 6 sigma (support +-3 sigma)",
-            "cutoff": self.cutoff,
-            "cutoff_definition": CUTOFF_DEFINITION,
-            "iso_names": {
-                "S-L surface": "-topography: heights upward (ISO 25178 convention), the "
-                "scale-limited surface after the L-filter",
-                "form": "smoothed (D^, as depth): the L-filter's output, a Gaussian of this "
-                "sigma (normalised convolution over the pixels with data)",
-            },
-            "gaussian_method": self.gaussian_method,
-            "grid": self.grid.to_dict(),
-            "aggregate": self.raster.aggregate,
-            "log_floor": self.log_floor,
-            "log_floor_definition": (
-                "valleys = ln(max(valleys_smoothed, log_floor)); log_floor defaults to "
-                f"{LOG_FLOOR_FRACTION:g} x resolution: relief below a thousandth of a pixel "
-                "is not resolved by the scan"
+            **maps_metadata(
+                self.params,
+                source=self.source,
+                n_points=self.n_points,
+                units=self.units,
+                plane=self.plane,
+                grid=self.grid,
+                aggregate=self.raster.aggregate,
+                pixels_with_data=int(valid.sum()),
+                has_rgb=self.raster.rgb is not None,
+                has_labels=self.raster.labels is not None,
             ),
-            "min_coverage": self.min_coverage,
-            "sign": "depth = -(height above the plane); topography > 0 is a valley",
-            "pixels_with_data": int(valid.sum()),
-            "pixels_total": int(valid.size),
-            "has_rgb": self.raster.rgb is not None,
-            "has_labels": self.raster.labels is not None,
             **support_metadata(self.raster),
             **extra,
             "timings": dict(self.timings),
@@ -402,7 +379,7 @@ class TopographyMaps(RasterView):
         quiet: bool = True,
     ) -> Path:
         """Write the maps per the output contract (see :func:`microtopo.io.write_maps`)."""
-        from ..io.maps import write_maps
+        from ..outputs.maps import write_maps
 
         return write_maps(
             self,
@@ -413,6 +390,52 @@ class TopographyMaps(RasterView):
             outputs=outputs,
             quiet=quiet,
         )
+
+
+def kernels_cached() -> bool:
+    """Whether the map chain's kernels are in the on-disk cache (else the first
+    extraction compiles them)."""
+    from .._jit import is_cached
+
+    return is_cached(_kernels.enhance)
+
+
+def maps_metadata(
+    params: Parameters,
+    *,
+    source: Any,
+    n_points: int,
+    units: str | None,
+    plane: Plane,
+    grid: GridSpec,
+    aggregate: str,
+    pixels_with_data: int,
+    has_rgb: bool,
+    has_labels: bool,
+) -> dict[str, Any]:
+    """The ``metadata.json`` entries every extraction writes (in memory, streamed, Dask),
+    in this order; each path adds its own (support, timings, ``scale``...)."""
+    return {
+        "microtopo_version": __version__,
+        "input": None if source is None else str(source),
+        "n_points": int(n_points),
+        "units": units or "unknown",
+        "plane": plane.to_dict(),
+        **params.metadata(),
+        "iso_names": {
+            "S-L surface": "-topography: heights upward (ISO 25178 convention), the "
+            "scale-limited surface after the L-filter",
+            "form": "smoothed (D^, as depth): the L-filter's output, a Gaussian of this "
+            "sigma (normalised convolution over the pixels with data)",
+        },
+        "grid": grid.to_dict(),
+        "aggregate": aggregate,
+        "sign": "depth = -(height above the plane); topography > 0 is a valley",
+        "pixels_with_data": int(pixels_with_data),
+        "pixels_total": int(grid.size),
+        "has_rgb": bool(has_rgb),
+        "has_labels": bool(has_labels),
+    }
 
 
 def support_metadata(raster: Raster) -> dict[str, Any]:
@@ -448,74 +471,102 @@ def support_metadata(raster: Raster) -> dict[str, Any]:
     }
 
 
-def _sigma_px(sigma: float | None, window: float | None, resolution: float) -> float:
-    if sigma is not None and window is not None:
-        raise InputError("give sigma (cloud units) or window (pixels), not both")
-    if window is not None:
-        if not (math.isfinite(window) and window > 0):
-            raise InputError(f"window must be a finite number of pixels > 0, got {window}")
-        return float(window) / WINDOW_SIGMAS
-    if sigma is None:
-        return DEFAULT_WINDOW_PX / WINDOW_SIGMAS
-    if not (math.isfinite(sigma) and sigma > 0):
-        raise InputError(f"sigma must be a finite length > 0 (cloud units), got {sigma}")
-    return float(sigma) / resolution
-
-
-def detrend(
+def maps_from_raster(
     depth: NDArray[np.floating],
     count: NDArray[np.integer],
-    coverage: NDArray[np.floating],
-    num: NDArray[np.floating],
-    min_coverage: float,
-    smoothed: NDArray[np.floating],
-    topography: NDArray[np.floating],
-) -> float:
-    """D^ = num / coverage and T = D - D^ into ``smoothed`` and ``topography``.
-
-    ``coverage`` is G*M and ``num`` G*(D M) at one sigma; empty pixels keep D^ where the
-    coverage is at least ``min_coverage`` times its median over the pixels with data
-    (sampled every ``size // COVERAGE_SAMPLE`` pixels). Returns that threshold.
-    """
-    stride = max(1, coverage.size // COVERAGE_SAMPLE)
-    cov_sample = coverage.ravel()[::stride][count.ravel()[::stride] > 0]
-    threshold = min_coverage * float(np.median(cov_sample)) if cov_sample.size else 0.0
-    in_bands(
-        _kernels.topography, depth.shape[0], depth, coverage, num, threshold, smoothed, topography
-    )
-    return threshold
-
-
-def enhance_maps(
-    topography: NDArray[np.floating],
-    coverage: NDArray[np.floating],
-    smoothed: NDArray[np.floating],
     sigma_px: float,
     method: str,
     floor: float,
-    out: tuple[NDArray[np.floating], ...],
-) -> None:
-    """Smoothed and log valley and peak maps of T at one sigma (two filters).
+    *,
+    min_coverage: float = MIN_COVERAGE,
+    threshold: float | None = None,
+    out: dict[str, NDArray[np.float32]] | None = None,
+) -> tuple[dict[str, NDArray[np.float32]], float]:
+    """The derived maps (:data:`DERIVED_MAPS`) of a depth map and its point counts at one
+    sigma: the one map chain of every path (in memory, each scale of a multi-scale
+    extraction, each tile of a streamed or Dask extraction).
 
-    ``out`` = (valleys_smoothed, peaks_smoothed, valleys, peaks), float32. Each filter
-    writes into its smoothed map, using the log map as its scratch buffer, and the log is
-    taken in place: no temporary maps (fresh memory is slow to touch).
+    G*M and G*(D M) with the Gaussian ``method``, then :func:`finish_maps`. ``out`` holds
+    float32 buffers of the maps by name (allocated when None: fresh memory is slow to
+    touch, so a caller that has them passes them). ``threshold`` is the coverage below
+    which an empty pixel stays NaN; None computes it as ``extract`` does, from
+    ``min_coverage`` and the median coverage (a tile passes the whole grid's). Returns the
+    maps and the threshold.
     """
-    vs, ps, valleys, peaks = out
-    for part, sm, logmap in ((_kernels.POSITIVE, vs, valleys), (_kernels.NEGATIVE, ps, peaks)):
+    if out is None:
+        out = {name: np.empty(depth.shape, dtype=MAP_DTYPE) for name in DERIVED_MAPS}
+    # the valley maps serve as the temporaries until they are computed: G * (D M) goes
+    # into valleys_smoothed, the filters' scratch is valleys (see finish_maps)
+    coverage_map(count, sigma_px, method, out=out["coverage"], scratch=out["valleys"])
+    filter_into(depth, sigma_px, method, out["valleys_smoothed"], out["valleys"])  # NaN = 0
+    threshold = finish_maps(
+        depth, count, sigma_px, method, floor, out, min_coverage=min_coverage, threshold=threshold
+    )
+    return out, threshold
+
+
+def coverage_map(
+    count: NDArray[np.integer],
+    sigma_px: float,
+    method: str,
+    *,
+    out: NDArray[np.float32] | None = None,
+    scratch: NDArray[np.float32] | None = None,
+) -> NDArray[np.float32]:
+    """The coverage G*M of a count map (float32, as the maps are stored): the first filter
+    of :func:`maps_from_raster`, alone for the coverage sample of a tiled extraction."""
+    if out is None:
+        out = np.empty(count.shape, dtype=MAP_DTYPE)
+    filter_into(count, sigma_px, method, out, scratch, _kernels.INDICATOR)
+    return out
+
+
+def coverage_threshold(sample: NDArray[np.floating], min_coverage: float) -> float:
+    """``min_coverage`` x the median of a coverage sample (float32; 0 without data): the
+    coverage below which an empty pixel keeps no smoothed value."""
+    if sample.size == 0:
+        return 0.0
+    return min_coverage * float(np.median(sample.astype(MAP_DTYPE, copy=False)))
+
+
+def finish_maps(
+    depth: NDArray[np.floating],
+    count: NDArray[np.integer],
+    sigma_px: float,
+    method: str,
+    floor: float,
+    out: dict[str, NDArray[np.float32]],
+    *,
+    min_coverage: float = MIN_COVERAGE,
+    threshold: float | None = None,
+) -> float:
+    """The rest of the chain from G*M in ``out["coverage"]`` and G*(D M) in
+    ``out["valleys_smoothed"]``: D^ = G*(D M) / G*M and T = D - D^, then the smoothed and
+    log valley and peak maps of T (two more filters). Each filter writes into its smoothed
+    map and uses the log map as its scratch buffer; the log is taken in place. Returns the
+    coverage threshold (see :func:`maps_from_raster`).
+    """
+    coverage, smoothed, topography = out["coverage"], out["smoothed"], out["topography"]
+    if threshold is None:
+        stride = max(1, coverage.size // COVERAGE_SAMPLE)
+        sample = coverage.ravel()[::stride][count.ravel()[::stride] > 0]
+        threshold = coverage_threshold(sample, min_coverage)
+    rows = depth.shape[0]
+    num = out["valleys_smoothed"]
+    in_bands(_kernels.topography, rows, depth, coverage, num, threshold, smoothed, topography)
+    for part, side in ((_kernels.POSITIVE, "valleys"), (_kernels.NEGATIVE, "peaks")):
+        sm, logmap = out[f"{side}_smoothed"], out[side]
         filter_into(topography, sigma_px, method, sm, logmap, part)  # G * Tv, G * Tp
-        in_bands(_kernels.enhance, sm.shape[0], sm, coverage, smoothed, floor, sm, logmap)
+        in_bands(_kernels.enhance, rows, sm, coverage, smoothed, floor, sm, logmap)
+    return threshold
 
 
 def _extract_on_support(
     cloud: PointCloud,
     support: Any,
-    step: Callable[[str], None],
-    *,
-    up: ArrayLike | None,
+    options: ExtractOptions,
     plane: Plane | None,
-    plane_method: str,
-    **options: Any,
+    step: Callable[[str], None],
 ) -> TopographyMaps:
     """:func:`extract` on a curved support: the same stages on the unrolled cloud."""
     import dataclasses
@@ -524,10 +575,12 @@ def _extract_on_support(
 
     t0 = time.perf_counter()
     step(f"fitting the support surface ({support if isinstance(support, str) else 'given'})")
-    surface = resolve_support(cloud, support, up=up, plane=plane, plane_method=plane_method)
+    up = None if options.up is None else np.asarray(options.up)
+    surface = resolve_support(cloud, support, up=up, plane=plane, plane_method=options.plane_method)
     log.info("support: %s, rms %.4g", surface.kind, getattr(surface, "rms", math.nan))
     fit_s = time.perf_counter() - t0
-    maps = extract(unroll(cloud, surface), plane=UNROLLED_FRAME, **options)
+    flat = dataclasses.replace(options, support="plane", up=None)
+    maps = extract_with(unroll(cloud, surface), flat, plane=UNROLLED_FRAME, progress=step)
     timings = {"support": fit_s, **maps.timings}
     timings["total"] = time.perf_counter() - t0
     raster = dataclasses.replace(maps.raster, plane=surface.frame, support=surface)
@@ -630,18 +683,45 @@ def extract(
     >>> maps.topography.shape, round(maps.window_px, 1)
     ((100, 100), 60.0)
     """
+    options = ExtractOptions(
+        resolution=cast(Any, resolution),
+        sigma=sigma,
+        window=window,
+        cutoff=cutoff,
+        aggregate=cast(Any, aggregate),
+        up=None if up is None else cast(Any, tuple(np.asarray(up, dtype=float).ravel())),
+        plane_method=cast(Any, plane_method),
+        gaussian_method=gaussian_method,
+        log_floor=log_floor,
+        min_coverage=min_coverage,
+        mesh_mode=cast(Any, mesh_mode),
+        support=cast(Any, support) if isinstance(support, str) else "plane",
+    )
+    if isinstance(support, Plane):
+        plane = support
+    surface = support if support is not None and not isinstance(support, str | Plane) else None
+    return extract_with(cloud, options, plane=plane, surface=surface, progress=progress)
+
+
+def extract_with(
+    cloud: PointCloud | HeightMap | ArrayLike,
+    options: ExtractOptions,
+    *,
+    plane: Plane | None = None,
+    surface: Support | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> TopographyMaps:
+    """:func:`extract` with its options as an :class:`ExtractOptions` (the command line's
+    and ``train``'s way in); ``plane`` and ``surface`` (a fitted curved support) are the
+    objects no option names."""
     from ..geometry import fit_plane
     from ..raster import estimate_spacing, rasterize
 
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    if cutoff is not None:
-        from ..metrology import sigma_from_cutoff
-
-        if sigma is not None or window is not None:
-            raise InputError("give sigma (cloud units), window (pixels) or cutoff, not several")
-        sigma = sigma_from_cutoff(cutoff, getattr(cloud, "units", None))
+    step = progress or (lambda _stage: None)
     height_map: HeightMap | None = None
+    resolution = options.resolution
     if isinstance(cloud, HeightMap):
         height_map = cloud
         if resolution is not None and resolution != height_map.pixel_size:
@@ -649,11 +729,12 @@ def extract(
                 f"a height map's grid is its raster (pixel size {height_map.pixel_size:g}); "
                 f"resolution={resolution!r} would resample it: leave the resolution out"
             )
-        if is_curved(support):  # the measured pixels as points, unrolled like any cloud
+        if is_curved(surface or options.support):  # the measured pixels as points, unrolled
             resolution = height_map.pixel_size
             cloud, height_map = height_map.to_cloud(), None
+            options = replace(options, resolution=resolution)
     if height_map is not None:
-        if plane is not None or isinstance(support, Plane):
+        if plane is not None:
             raise InputError("a height map's support plane is its level plane; drop plane=")
         units, meta = height_map.units, height_map.meta
     else:
@@ -663,144 +744,82 @@ def extract(
             raise InputError("the point cloud is empty; check the input file")
         if len(points) < 3:
             raise InputError(f"extracting topography needs at least 3 points, got {len(points)}")
-    if not 0.0 <= min_coverage <= 1.0:
-        raise InputError(f"min_coverage must be within [0, 1], got {min_coverage}")
-    if gaussian_method not in ("auto", "recursive", "exact"):
-        raise InputError(
-            f"gaussian_method must be 'auto', 'recursive' or 'exact', got {gaussian_method!r}"
-        )
-    step = progress or (lambda _stage: None)
-    if isinstance(support, Plane):
-        plane = support
-    elif is_curved(support):
-        return _extract_on_support(
-            points,
-            support,
-            step,
-            up=up,
-            plane=plane,
-            plane_method=plane_method,
-            resolution=resolution,
-            sigma=sigma,
-            window=window,
-            aggregate=aggregate,
-            gaussian_method=gaussian_method,
-            log_floor=log_floor,
-            min_coverage=min_coverage,
-            progress=progress,
-            mesh_mode=mesh_mode,
-        )
+        if is_curved(surface or options.support):
+            return _extract_on_support(points, surface or options.support, options, plane, step)
     level: dict[str, Any] | None = None
+    pixels: int | None = None
     if height_map is not None:
         from ..raster import height_map_raster
 
         step("levelling the height map")
         raster, level = height_map_raster(height_map)
         plane, resolution = raster.plane, height_map.pixel_size
+        pixels = raster.grid.size
         timings["plane"] = time.perf_counter() - t0
         log.info("height map %d x %d, pixel %.6g", *raster.grid.shape, resolution)
     if plane is None:
         step("fitting the support plane")
-        plane = fit_plane(points, method=plane_method, up=up)  # type: ignore[arg-type]
+        up = None if options.up is None else np.asarray(options.up)
+        plane = fit_plane(points, method=options.plane_method, up=up)
         timings["plane"] = time.perf_counter() - t0
         log.info("support plane: normal %s, rms %.4g", np.round(plane.normal, 5), plane.rms)
     t = time.perf_counter()
-    resolution_source = "given" if height_map is None else "the height map's pixel size"
-    if resolution is None or isinstance(resolution, str):
+    source = "given" if height_map is None else "the height map's pixel size"
+    if not isinstance(resolution, float | int):
         how = resolution or "mean"
-        if how not in ("mean", "nn"):
-            raise InputError(f"resolution must be a length > 0, 'mean' or 'nn'; got {resolution!r}")
         step("estimating the point spacing")
-        resolution = estimate_spacing(points, plane=plane, method=how)  # type: ignore[arg-type]
+        resolution = estimate_spacing(points, plane=plane, method=how)
         timings["spacing"] = time.perf_counter() - t
-        resolution_source = SPACING_SOURCES[how]
-        log.info("resolution: %.6g (%s)", resolution, resolution_source)
-    if not (math.isfinite(resolution) and resolution > 0):
-        raise InputError(f"resolution must be a finite length > 0, got {resolution}")
-    sigma_px = _sigma_px(sigma, window, float(resolution))
-    if sigma_px < 0.5:
-        raise InputError(
-            f"sigma is {sigma_px:.3g} pixels, less than half a pixel: smoothing would do "
-            "nothing and the topography would be zero; use a larger sigma or a finer resolution"
-        )
+        source = spacing_source(how)
+        log.info("resolution: %.6g (%s)", resolution, source)
+    params = resolve(
+        options,
+        resolution=float(resolution),
+        resolution_source=source,
+        units=units,
+        height_map_pixels=pixels,
+    )
+    sigma_px, method = params.sigma_px, params.method
     t = time.perf_counter()
     if height_map is None:
         step("rasterizing")
         raster = rasterize(
             points,
             plane=plane,
-            resolution=resolution,
-            aggregate=aggregate,  # type: ignore[arg-type]
-            mesh_mode=mesh_mode,  # type: ignore[arg-type]
+            resolution=params.resolution,
+            aggregate=options.aggregate,
+            mesh_mode=options.mesh_mode,
         )
         timings["rasterize"] = time.perf_counter() - t
-    rows, cols = raster.grid.shape
-    if sigma_px > 2 * max(rows, cols):
-        raise InputError(
-            f"sigma is {sigma_px:.4g} pixels but the map is only {rows} x {cols} pixels; "
-            "the smoothed surface would be a plane: use a sigma below the size of the scan"
-        )
-    method: str = gaussian_method
-    if method == "auto":
-        pixels = None if height_map is None else rows * cols
-        method = auto_method(sigma_px, height_map_pixels=pixels)
+    params.check_grid(*raster.grid.shape)
     log.info(
         "grid %d x %d, sigma %.4g (%.3g px, W = %.3g px), %s Gaussian",
-        rows,
-        cols,
-        sigma_px * resolution,
+        *raster.grid.shape,
+        params.sigma,
         sigma_px,
         WINDOW_SIGMAS * sigma_px,
         method,
     )
-    floor = LOG_FLOOR_FRACTION * float(resolution) if log_floor is None else float(log_floor)
-    if not (math.isfinite(floor) and floor > 0):
-        raise InputError(f"log_floor must be a finite number > 0, got {log_floor}")
-
     t = time.perf_counter()
-    step("smoothing")
-    depth = raster.depth
-    shape = depth.shape
-
-    def buffer() -> NDArray[np.float32]:
-        return np.empty(shape, dtype=MAP_DTYPE)
-
-    # the filters compute in float64 and store float32 (the TIFFs' type): half the memory
-    coverage, smoothed, topography = buffer(), buffer(), buffer()
-    valleys_smoothed, peaks_smoothed, valleys, peaks = buffer(), buffer(), buffer(), buffer()
-    # the valley maps serve as the temporaries until they are computed: G * (D M) goes into
-    # valleys_smoothed, the filters' scratch is valleys (see enhance_maps)
-    filter_into(raster.count, sigma_px, method, coverage, valleys, _kernels.INDICATOR)  # G * M
-    filter_into(depth, sigma_px, method, valleys_smoothed, valleys)  # NaN counts as 0: G * (D M)
-    detrend(depth, raster.count, coverage, valleys_smoothed, min_coverage, smoothed, topography)
-    timings["smooth"] = time.perf_counter() - t
-    t = time.perf_counter()
-    step("enhancing valleys and peaks")
-    enhance_maps(
-        topography,
-        coverage,
-        smoothed,
+    step("smoothing and enhancing")
+    maps, _ = maps_from_raster(
+        raster.depth,
+        raster.count,
         sigma_px,
         method,
-        floor,
-        (valleys_smoothed, peaks_smoothed, valleys, peaks),
+        params.log_floor,
+        min_coverage=params.min_coverage,
     )
-    timings["enhance"] = time.perf_counter() - t
+    timings["maps"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
     return TopographyMaps(
         raster=raster,
-        smoothed=smoothed,
-        topography=topography,
-        valleys_smoothed=valleys_smoothed,
-        peaks_smoothed=peaks_smoothed,
-        valleys=valleys,
-        peaks=peaks,
-        coverage=coverage,
-        sigma=sigma_px * float(resolution),
-        log_floor=floor,
+        **maps,
+        sigma=params.sigma,
+        log_floor=params.log_floor,
         gaussian_method=method,
-        min_coverage=min_coverage,
-        resolution_source=resolution_source,
+        min_coverage=params.min_coverage,
+        resolution_source=params.resolution_source,
         units=units,
         source=meta.get("source"),
         timings=timings,

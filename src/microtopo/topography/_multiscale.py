@@ -34,40 +34,42 @@ import math
 import os
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError, ResourceError
-from ..types import GridSpec, Plane, PointCloud, Raster, as_cloud
-from ._gaussian import GaussianMethod, auto_method, filter_into
-from ._kernels import INDICATOR
+from ..types import GaussianMethod, GridSpec, Plane, PointCloud, Raster, as_cloud
+from ._gaussian import filter_into
 from ._maps import (
     DERIVED_MAPS,
-    LOG_FLOOR_FRACTION,
     MAP_DTYPE,
-    MIN_COVERAGE,
-    WINDOW_SIGMAS,
     RasterView,
     TopographyMaps,
-    detrend,
-    enhance_maps,
-    extract,
+    extract_with,
+    finish_maps,
+    maps_from_raster,
+)
+from ._options import (
+    DEFAULT_WINDOWS_PX,
+    MIN_COVERAGE,
+    WINDOW_SIGMAS,
+    ExtractOptions,
+    method_for,
+    resolve,
 )
 
 if TYPE_CHECKING:
     from ..geometry import Support
-    from ..io.maps import OutputOptions
+    from ..outputs.maps import OutputOptions
 
 log = logging.getLogger("microtopo")
 
 __all__ = ["DEFAULT_WINDOWS_PX", "SCALE_MAPS", "MultiScaleMaps", "multiscale"]
 
-#: Default scales: the paper's W = 62 px times 2^k, k = -2..1 (sigma = W / 6).
-DEFAULT_WINDOWS_PX: tuple[float, ...] = (15.5, 31.0, 62.0, 124.0)
 #: The maps that depend on the scale, stacked as (scales, rows, cols) float32.
 SCALE_MAPS: tuple[str, ...] = DERIVED_MAPS
 #: The cascade pads the grid by this many sigmas of the largest scale.
@@ -226,8 +228,8 @@ class MultiScaleMaps(RasterView):
         outputs: OutputOptions | None = None,
         quiet: bool = True,
     ) -> Path:
-        """Write the maps (see :func:`microtopo.io.multiscale.write_multiscale`)."""
-        from ..io.multiscale import write_multiscale
+        """Write the maps (see :func:`microtopo.outputs.multiscale.write_multiscale`)."""
+        from ..outputs.multiscale import write_multiscale
 
         return write_multiscale(
             self,
@@ -238,38 +240,6 @@ class MultiScaleMaps(RasterView):
             outputs=outputs,
             quiet=quiet,
         )
-
-
-def _scales_px(
-    sigmas: Sequence[float] | None, windows: Sequence[float] | None, resolution: float
-) -> list[float]:
-    """Sorted sigmas in pixels, validated."""
-    if sigmas is not None and windows is not None:
-        raise InputError("give sigmas (cloud units) or windows (pixels), not both")
-    if sigmas is None and windows is None:
-        windows = DEFAULT_WINDOWS_PX
-    values = [float(x) for x in np.atleast_1d(np.asarray(sigmas if windows is None else windows))]
-    what = "sigmas" if windows is None else "windows"
-    if not values:
-        raise InputError(f"{what} must hold at least one scale")
-    bad = [x for x in values if not (math.isfinite(x) and x > 0)]
-    if bad:
-        raise InputError(f"{what} must be finite numbers > 0, got {bad}")
-    if len(set(values)) != len(values):
-        raise InputError(f"{what} must be distinct, got {values}")
-    if windows is None:
-        return sorted(x / resolution for x in values)
-    return sorted(x / WINDOW_SIGMAS for x in values)
-
-
-def _method(sigma_px: float, gaussian_method: str) -> str:
-    if gaussian_method == "auto":
-        return auto_method(sigma_px)
-    if gaussian_method not in ("recursive", "exact"):
-        raise InputError(
-            f"gaussian_method must be 'auto', 'recursive' or 'exact', got {gaussian_method!r}"
-        )
-    return gaussian_method
 
 
 def multiscale(
@@ -327,111 +297,110 @@ min_coverage, progress, mesh_mode
     >>> ms.valleys.shape, [round(w, 1) for w in ms.windows_px]
     ((3, 100, 100), [15.0, 30.0, 60.0])
     """
+    options = ExtractOptions(
+        resolution=cast(Any, resolution),
+        sigma=None if sigmas is None else tuple(sigmas),
+        window=None if windows is None else tuple(windows),
+        aggregate=cast(Any, aggregate),
+        up=None if up is None else cast(Any, tuple(np.asarray(up, dtype=float).ravel())),
+        plane_method=cast(Any, plane_method),
+        gaussian_method=gaussian_method,
+        log_floor=log_floor,
+        min_coverage=min_coverage,
+        mesh_mode=cast(Any, mesh_mode),
+        support=cast(Any, support) if isinstance(support, str) else "plane",
+        multiscale=True,
+    )
+    if isinstance(support, Plane):
+        plane = support
+    surface = support if support is not None and not isinstance(support, str | Plane) else None
+    return multiscale_with(
+        source, options, cascade=cascade, plane=plane, surface=surface, progress=progress
+    )
+
+
+def multiscale_with(
+    source: PointCloud | ArrayLike | Raster | TopographyMaps,
+    options: ExtractOptions,
+    *,
+    cascade: bool = False,
+    plane: Plane | None = None,
+    surface: Support | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> MultiScaleMaps:
+    """:func:`multiscale` with its options as an :class:`ExtractOptions` (every scale of
+    ``options.sigma`` or ``options.window``; :data:`DEFAULT_WINDOWS_PX` when neither)."""
     t0 = time.perf_counter()
     timings: dict[str, float] = {}
     step = progress or (lambda _stage: None)
-    if not 0.0 <= min_coverage <= 1.0:
-        raise InputError(f"min_coverage must be within [0, 1], got {min_coverage}")
     first: TopographyMaps | None = None
     if isinstance(source, TopographyMaps):
         first, raster = source, source.raster
         resolution_source, units, src = source.resolution_source, source.units, source.source
         crs = source.crs
-        sig = _scales_px(sigmas, windows, raster.grid.resolution)
     elif isinstance(source, Raster):
         raster = source
         resolution_source, units, src = "given", None, None
         crs = None
-        sig = _scales_px(sigmas, windows, raster.grid.resolution)
     else:
-        cloud = as_cloud(source)
-        # the first scale is extract's own result; its raster serves every scale
-        smallest = min(_scales_px(sigmas, windows, 1.0))  # validates before the work
-        if sigmas is not None:
-            first_scale: dict[str, Any] = {"sigma": smallest}
+        # the first scale is extract's own result; its raster serves every scale (the
+        # smallest sigma in cloud units or pixels is the smallest at any resolution)
+        if options.sigmas is not None:
+            one: dict[str, Any] = {"sigma": min(options.sigmas)}
         else:
-            first_scale = {"window": smallest * WINDOW_SIGMAS}
-        first = extract(
-            cloud,
-            resolution=resolution,
-            aggregate=aggregate,
-            up=up,
+            one = {"window": min(options.windows or DEFAULT_WINDOWS_PX)}
+        first = extract_with(
+            as_cloud(source),
+            replace(options, multiscale=False, **one),
             plane=plane,
-            plane_method=plane_method,
-            support=support,
-            gaussian_method=gaussian_method,
-            log_floor=log_floor,
-            min_coverage=min_coverage,
+            surface=surface,
             progress=progress,
-            mesh_mode=mesh_mode,
-            **first_scale,
         )
         timings.update({k: v for k, v in first.timings.items() if k != "total"})
         raster = first.raster
         resolution_source, units, src = first.resolution_source, first.units, first.source
         crs = first.crs
-        sig = _scales_px(sigmas, windows, raster.grid.resolution)
-    res = raster.grid.resolution
+    params = resolve(
+        replace(options, multiscale=True),
+        resolution=raster.grid.resolution,
+        resolution_source=resolution_source,
+        units=units,
+    )
     rows, cols = raster.grid.shape
-    for s in sig:
-        if s < 0.5:
-            raise InputError(
-                f"sigma {s * res:.4g} is {s:.3g} pixels, less than half a pixel; use larger "
-                "sigmas or a finer resolution"
-            )
-        if s > 2 * max(rows, cols):
-            raise InputError(
-                f"sigma {s * res:.4g} is {s:.4g} pixels but the map is only {rows} x {cols} "
-                "pixels; use sigmas below the size of the scan"
-            )
-    floor = LOG_FLOOR_FRACTION * res if log_floor is None else float(log_floor)
-    if first is not None and log_floor is None:
-        floor = first.log_floor
-    if not (math.isfinite(floor) and floor > 0):
-        raise InputError(f"log_floor must be a finite number > 0, got {log_floor}")
+    params.check_grid(rows, cols)
+    sig, methods, floor = params.sigmas_px, params.methods, params.log_floor
     k_scales = len(sig)
     _check_memory(raster.grid, k_scales, cascade, sig[-1])
     stacks = {name: np.empty((k_scales, rows, cols), dtype=MAP_DTYPE) for name in SCALE_MAPS}
-    methods = [_method(s, gaussian_method) for s in sig]
     depth, count = raster.depth, raster.count
 
+    def scale_out(k: int) -> dict[str, NDArray[np.float32]]:
+        return {name: stacks[name][k] for name in SCALE_MAPS}
+
     def finish(k: int) -> None:
-        """D^, T, Ev, Ep of scale k from its coverage and its numerator G*(D M), which is
-        in valleys_smoothed until that is computed (as in extract)."""
-        detrend(
-            depth,
-            count,
-            stacks["coverage"][k],
-            stacks["valleys_smoothed"][k],
-            min_coverage,
-            stacks["smoothed"][k],
-            stacks["topography"][k],
-        )
-        out = tuple(
-            stacks[n][k] for n in ("valleys_smoothed", "peaks_smoothed", "valleys", "peaks")
-        )
-        enhance_maps(
-            stacks["topography"][k], stacks["coverage"][k], stacks["smoothed"][k], sig[k],
-            methods[k], floor, out,
+        """D^, T, Ev, Ep of scale k from its coverage and numerator (see finish_maps)."""
+        finish_maps(
+            depth, count, sig[k], methods[k], floor, scale_out(k),
+            min_coverage=params.min_coverage,
         )  # fmt: skip
 
     t = time.perf_counter()
-    reused = _scale_of(first, sig, methods, floor, min_coverage)
+    reused = _scale_of(first, sig, methods, floor, params.min_coverage)
     if first is not None and reused >= 0:
         for name in SCALE_MAPS:
             stacks[name][reused] = getattr(first, name)
     del first
     if cascade:
-        _cascade(raster, sig, gaussian_method, stacks, finish, reused, step)
+        _cascade(raster, sig, options.gaussian_method, stacks, finish, reused, step)
     else:
         for k in range(k_scales):
             if k == reused:
                 continue
             step(f"scale {k + 1} of {k_scales} (W = {WINDOW_SIGMAS * sig[k]:.3g} px)")
-            scratch = stacks["valleys"][k]  # written last (see enhance_maps)
-            filter_into(count, sig[k], methods[k], stacks["coverage"][k], scratch, INDICATOR)
-            filter_into(depth, sig[k], methods[k], stacks["valleys_smoothed"][k], scratch)
-            finish(k)
+            maps_from_raster(
+                depth, count, sig[k], methods[k], floor,
+                min_coverage=params.min_coverage, out=scale_out(k),
+            )  # fmt: skip
     timings["scales"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
     log.info(
@@ -440,12 +409,13 @@ min_coverage, progress, mesh_mode
         ", ".join(f"{WINDOW_SIGMAS * s:.3g}" for s in sig),
         "cascade" if cascade else "direct",
     )
+    res = params.resolution
     return MultiScaleMaps(
         raster=raster,
         sigmas=tuple(s * res for s in sig),
         log_floor=floor,
-        gaussian_methods=tuple(methods),
-        min_coverage=min_coverage,
+        gaussian_methods=methods,
+        min_coverage=params.min_coverage,
         cascade=cascade,
         resolution_source=resolution_source,
         units=units,
@@ -458,8 +428,8 @@ min_coverage, progress, mesh_mode
 
 def _scale_of(
     maps: TopographyMaps | None,
-    sig: list[float],
-    methods: list[str],
+    sig: Sequence[float],
+    methods: Sequence[str],
     floor: float,
     min_coverage: float,
 ) -> int:
@@ -496,7 +466,7 @@ def _check_memory(grid: GridSpec, k_scales: int, cascade: bool, sigma_max_px: fl
 
 def _cascade(
     raster: Raster,
-    sig: list[float],
+    sig: Sequence[float],
     gaussian_method: str,
     stacks: dict[str, NDArray[np.float32]],
     finish: Callable[[int], None],
@@ -515,7 +485,7 @@ def _cascade(
     previous = 0.0
     for k, s in enumerate(sig):
         step_sigma = math.sqrt(s * s - previous * previous)
-        method = _method(step_sigma, gaussian_method)
+        method = method_for(gaussian_method, step_sigma)
         for arr in (weight, numer):
             filter_into(arr, step_sigma, method, tmp, scratch)
             arr[...] = tmp

@@ -22,20 +22,21 @@ import logging
 import os
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
 from ..types import LABEL_NONE, GridSpec, PointCloud, Raster, as_cloud, crs_of
-from ._maps import DERIVED_MAPS, MAP_DTYPE, MIN_COVERAGE, SPACING_SOURCES, TopographyMaps, extract
+from ._maps import DERIVED_MAPS, MAP_DTYPE, TopographyMaps, extract_with
+from ._options import MIN_COVERAGE, ExtractOptions, spacing_source
 
 if TYPE_CHECKING:
     from ..geometry import PatchMosaic, Support
-    from ..io.maps import OutputOptions
+    from ..outputs.maps import OutputOptions
 
 log = logging.getLogger("microtopo")
 
@@ -123,7 +124,7 @@ class PatchMaps:
     ) -> Path:
         """Write the mosaic per the output contract, plus ``patch_id.tif`` and, per point,
         the ``patch`` field (see :func:`microtopo.io.write_maps`)."""
-        from ..io.maps import write_maps
+        from ..outputs.maps import write_maps
 
         if cloud is not None:
             cloud = PointCloud(
@@ -214,6 +215,44 @@ min_coverage, progress, mesh_mode
     -------
     PatchMaps
     """
+    options = ExtractOptions(
+        resolution=cast(Any, resolution),
+        sigma=sigma,
+        window=window,
+        aggregate=cast(Any, aggregate),
+        up=None if up is None else cast(Any, tuple(np.asarray(up, dtype=float).ravel())),
+        plane_method=cast(Any, plane_method),
+        gaussian_method=cast(Any, gaussian_method),
+        log_floor=log_floor,
+        min_coverage=min_coverage,
+        mesh_mode=cast(Any, mesh_mode),
+        support=cast(Any, support or "plane"),
+    )
+    return patches_with(
+        cloud,
+        options,
+        patches=patches,
+        max_rms=max_rms,
+        max_normal_spread_deg=max_normal_spread_deg,
+        min_points=min_points,
+        progress=progress,
+        gap=gap,
+    )
+
+
+def patches_with(
+    cloud: PointCloud | ArrayLike,
+    options: ExtractOptions,
+    *,
+    patches: str | Sequence[ArrayLike] = "auto",
+    max_rms: float | None = None,
+    max_normal_spread_deg: float | None = None,
+    min_points: int | None = None,
+    progress: Callable[[str], None] | None = None,
+    gap: int = 4,
+) -> PatchMaps:
+    """:func:`extract_patches` with the extraction's options as an :class:`ExtractOptions`
+    (``options.support`` is every patch's support, ``options.up`` orients the patches)."""
     from ..geometry import (
         DEFAULT_MAX_NORMAL_SPREAD_DEG,
         DEFAULT_MIN_POINTS,
@@ -253,41 +292,26 @@ min_coverage, progress, mesh_mode
         parts = _partition(patches, n)
         split = {"method": "given"}
     log.info("%d patches", len(parts))
+    up = None if options.up is None else np.asarray(options.up)
     normals = orient_patches(cloud, parts, up=up)
     clouds = [sub_cloud(cloud, idx) for idx in parts]
     resolution_source = "given"
-    if resolution is None or isinstance(resolution, str):
-        how = resolution or "mean"
-        if how not in SPACING_SOURCES:
-            raise InputError(f"resolution must be a length > 0, 'mean' or 'nn'; got {resolution!r}")
+    if not isinstance(options.resolution, float):
+        how = options.resolution or "mean"
         step("estimating the point spacing")
         estimates = [
-            estimate_spacing(c, plane=fit_plane(c, up=nrm), method=how)  # type: ignore[arg-type]
+            estimate_spacing(c, plane=fit_plane(c, up=nrm), method=how)
             for c, nrm in zip(clouds, normals, strict=True)
         ]
-        resolution = float(np.median(estimates))
-        resolution_source = f"median over the patches of the {SPACING_SOURCES[how]}"
-    res = float(resolution)
+        options = replace(options, resolution=float(np.median(estimates)))
+        resolution_source = f"median over the patches of the {spacing_source(how)}"
+    assert isinstance(options.resolution, float)
+    res = options.resolution
     maps: list[TopographyMaps] = []
     for p, (sub, nrm) in enumerate(zip(clouds, normals, strict=True)):
         step(f"patch {p + 1} of {len(parts)}")
         try:
-            maps.append(
-                extract(
-                    sub,
-                    resolution=res,
-                    sigma=sigma,
-                    window=window,
-                    aggregate=aggregate,
-                    up=nrm,
-                    plane_method=plane_method,
-                    support=support,
-                    gaussian_method=gaussian_method,  # type: ignore[arg-type]
-                    log_floor=log_floor,
-                    min_coverage=min_coverage,
-                    mesh_mode=mesh_mode,
-                )
-            )
+            maps.append(extract_with(sub, replace(options, up=cast(Any, tuple(map(float, nrm))))))
         except InputError as exc:
             raise InputError(f"patch {p} ({len(sub)} points): {exc}") from None
     (rows, cols), offsets = mosaic_layout([m.grid.shape for m in maps], gap=gap)
@@ -320,7 +344,7 @@ min_coverage, progress, mesh_mode
         sigma=first.sigma,
         log_floor=first.log_floor,
         gaussian_method=first.gaussian_method,
-        min_coverage=min_coverage,
+        min_coverage=options.min_coverage,
         resolution_source=resolution_source,
         units=cloud.units,
         source=cloud.meta.get("source"),

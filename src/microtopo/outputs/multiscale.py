@@ -1,7 +1,7 @@
 """Write a :class:`~microtopo.topography.MultiScaleMaps` (multi-band outputs).
 
 ``OUTDIR/`` receives the names of the single-scale output contract (see
-:mod:`microtopo.io.maps`), with the scale-dependent maps as multi-band TIFFs:
+:mod:`microtopo.outputs.maps`), with the scale-dependent maps as multi-band TIFFs:
 
 - ``smoothed.tif topography.tif valleys.tif peaks.tif coverage.tif``: float32, one band per
   scale (band k, 1-based as GDAL counts, is ``sigma[k-1]`` of ``metadata.json``), NaN = no
@@ -34,9 +34,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ._atomic import atomic_output_dir
+from .._atomic import atomic_output_dir
+from ..io.numpy_formats import write_arrays
 from ._writer import FileJobs
-from .numpy_formats import write_arrays
 
 if TYPE_CHECKING:
     from ..topography import MultiScaleMaps
@@ -67,7 +67,7 @@ def write_multiscale(
 
     ``figure`` adds ``overview.png`` (:func:`microtopo.viz.multiscale_figure`: the
     appearance and the valleys at every scale); ``outputs`` and ``quiet`` as for
-    :func:`~microtopo.io.maps.write_maps`.
+    :func:`~microtopo.outputs.maps.write_maps`.
 
     Examples
     --------
@@ -125,7 +125,7 @@ def write_multiscale(
             arrays.update(more)
             jobs.add("maps.npz", lambda p: write_arrays(p, arrays, compress=False))
         if cloud is not None:
-            from . import write_points
+            from ..io import write_points
 
             fields = {
                 f"{n}_s{k}": vals[:, k]

@@ -27,8 +27,8 @@ import tempfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
-from .._signals import signals_deferred
-from ..errors import MicrotopoError, MicrotopoIOError
+from ._signals import signals_deferred
+from .errors import MicrotopoError, MicrotopoIOError
 
 log = logging.getLogger("microtopo")
 
@@ -381,3 +381,32 @@ def atomic_file(path: str | os.PathLike[str], *, overwrite: bool = False) -> Ite
         if isinstance(exc, OSError) and not isinstance(exc, MicrotopoError):
             raise io_error("write", out, exc) from exc
         raise
+
+
+def check_readable(path: str | os.PathLike[str]) -> Path:
+    """Return ``path`` as a Path, or raise MicrotopoIOError if it cannot be read as a file."""
+    p = Path(path)
+    try:
+        if p.is_symlink() and not p.exists():
+            raise MicrotopoIOError(
+                f"input {p} is a link that leads nowhere (to a missing file, or a loop of "
+                "links); check the path"
+            )
+        if not p.exists():
+            raise MicrotopoIOError(f"input file {p} does not exist; check the path")
+        if p.is_dir():
+            raise MicrotopoIOError(
+                f"input {p} is a folder, not a file; give the path of a point-cloud file"
+            )
+        if not p.is_file():  # a FIFO, a device, a socket: reading it could block forever
+            raise MicrotopoIOError(
+                f"input {p} is not a regular file (a pipe, device or socket); write the data "
+                "to a file first and give its path"
+            )
+        if not os.access(p, os.R_OK):
+            raise MicrotopoIOError(f"input file {p} is not readable; check its permissions")
+    except OSError as exc:
+        if isinstance(exc, MicrotopoIOError):
+            raise
+        raise MicrotopoIOError(f"cannot access input file {p}: {exc}") from exc
+    return p

@@ -36,7 +36,7 @@
   each.
 
 :class:`OutputOptions` chooses the maps (``--outputs``), the codec, the preview size and
-``maps.npz``; the files are written on all cores (:class:`~microtopo.io._writer.FileJobs`).
+``maps.npz``; the files are written on all cores (:class:`~microtopo.outputs._writer.FileJobs`).
 Everything is written into a temporary folder that replaces ``OUTDIR`` only when complete.
 """
 
@@ -55,12 +55,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._atomic import atomic_output_dir
 from ..errors import InputError
-from ..viz._render import PREVIEW_MAX_SIDE, preview_step
-from ._atomic import atomic_output_dir
+from ..io.numpy_formats import write_arrays
+from ..io.tiff import DEFAULT_COMPRESSION, TILE, check_compression, write_tiff
+from ..viz import PREVIEW_MAX_SIDE, preview_step
 from ._writer import FileJobs
-from .numpy_formats import write_arrays
-from .tiff import DEFAULT_COMPRESSION, TILE, check_compression, write_tiff
 
 if TYPE_CHECKING:
     from ..topography import TopographyMaps
@@ -301,11 +301,11 @@ def write_maps(
             arrays.update(more)
             jobs.add("maps.npz", lambda p: write_arrays(p, arrays, compress=False))
         if outputs.x3p:
-            from .x3p import add_x3p
+            from ._x3p import add_x3p
 
             add_x3p(jobs, maps)
         if cloud is not None:
-            from . import write_points
+            from ..io import write_points
 
             fields = with_quality(maps.at_points(), "topography", points_format)
             jobs.add(f"points.{points_format}", lambda p: write_points(p, cloud, fields=fields))
@@ -370,7 +370,7 @@ def tiff_tags(
     of an output carries: GeoTIFF tags for a CRS and a near-level plane
     (:func:`~microtopo.io.geotiff.georeferencing`), else the pixel size and corner in the
     map's own frame (:func:`~microtopo.io.geotiff.frame_tags`)."""
-    from .geotiff import frame_tags, georeferencing
+    from ..io.geotiff import frame_tags, georeferencing
 
     if crs is None:
         return None, frame_tags(grid)
@@ -384,7 +384,7 @@ def georeference(maps: Any) -> tuple[dict[str, Any] | None, list[Any]]:
     """:func:`tiff_tags` of the maps (a single- or multi-scale result) in the CRS of their
     input: on a curved support no GeoTIFF tags (its grid is not a plane of the CRS), the
     ``georeferencing`` entry and one warning saying so."""
-    from .geotiff import frame_tags
+    from ..io.geotiff import frame_tags
 
     crs = maps.crs
     support = maps.raster.support
