@@ -59,7 +59,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._jit import in_bands
 from ..errors import InputError
-from ..topography._gaussian import EXACT_TRUNCATE
+from ..topography import EXACT_TRUNCATE
 from . import _kernels
 from .representations import GREY_WEIGHTS
 
@@ -203,7 +203,7 @@ def _local_shape(
 
 def _filter_stack(stack: NDArray[np.float32], sigma_px: float) -> NDArray[np.float32]:
     """Every map of ``stack`` (n, rows, cols) smoothed by the truncated Gaussian."""
-    from ..topography._gaussian import filter_into
+    from ..topography import filter_into
 
     out = np.empty_like(stack)
     scratch = np.empty(stack.shape[1:], dtype=np.float32)
@@ -272,7 +272,7 @@ def iter_pixel_features(
         buffer serves every band (fresh pages for the features of a 12 M-pixel map cost
         seconds): copy it to keep it past the next band.
     """
-    from ..topography._gaussian import filter_into
+    from ..topography import filter_into
 
     sc = check_scales(scales)
     res = float(maps.resolution)

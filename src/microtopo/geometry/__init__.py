@@ -17,7 +17,15 @@ from ._patches import (
     split_patches,
     sub_cloud,
 )
-from ._plane import fit_plane, resolve_up
+from ._plane import (
+    COHERENT_NORMALS,
+    centroid_covariance,
+    check_degenerate,
+    fit_plane,
+    horizontal_plane,
+    plane_frame,
+    resolve_up,
+)
 from ._quadric import Quadric, distortion_bound, fit_quadric
 from ._support import (
     SUPPORTS,
@@ -30,6 +38,7 @@ from ._support import (
 )
 
 __all__ = [
+    "COHERENT_NORMALS",
     "DEFAULT_MAX_NORMAL_SPREAD_DEG",
     "DEFAULT_MIN_POINTS",
     "MOSAIC_FRAME",
@@ -39,14 +48,18 @@ __all__ = [
     "PatchMosaic",
     "Quadric",
     "Support",
+    "centroid_covariance",
+    "check_degenerate",
     "distortion_bound",
     "fit_cylinder",
     "fit_plane",
     "fit_quadric",
+    "horizontal_plane",
     "is_curved",
     "mosaic_layout",
     "orient_patches",
     "patch_planes",
+    "plane_frame",
     "resolve_support",
     "resolve_up",
     "split_patches",

@@ -38,7 +38,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
 from ..types import GridSpec, Plane, PointCloud, as_cloud
-from ._plane import MIN_UP_COSINE, _check_degenerate, resolve_up
+from ._plane import MIN_UP_COSINE, check_degenerate, resolve_up
 from ._support import Support
 
 __all__ = [
@@ -181,7 +181,7 @@ def split_patches(
         pts = xyz[idx]
         centre, evals, evecs = _principal(pts)
         if depth == 0:
-            _check_degenerate(evals, centre, n)  # identical or collinear: say so first
+            check_degenerate(evals, centre, n)  # identical or collinear: say so first
         split = len(idx) >= 2 * min_points and depth < MAX_DEPTH
         if split:
             too_rough = max_rms is not None and math.sqrt(max(evals[0], 0.0)) > max_rms

@@ -82,7 +82,7 @@ class _EdgeOn(InputError):
     """The fitted plane is seen edge-on from ``up``."""
 
 
-def _frame(
+def plane_frame(
     centre: NDArray[np.float64], cov: NDArray[np.float64], up: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Eigen-decomposition of ``cov`` oriented per the conventions: (evals, e1, e2, normal)."""
@@ -200,7 +200,7 @@ def horizontal_plane(
     return Plane(centre, x, y, z, method="horizontal", n_points=n)
 
 
-def _check_degenerate(evals: NDArray[np.floating], centre: NDArray[np.float64], n: int) -> None:
+def check_degenerate(evals: NDArray[np.floating], centre: NDArray[np.float64], n: int) -> None:
     span = float(np.sqrt(max(evals[2], 0.0)))
     far = float(np.abs(centre).max())
     if span <= 1e-12 * (1.0 + far):
@@ -274,7 +274,7 @@ def fit_plane(
     xyz = cloud.xyz
     centre, cov = centroid_covariance(xyz)
     evals = np.linalg.eigvalsh(cov)
-    _check_degenerate(evals, centre, n)
+    check_degenerate(evals, centre, n)
     if method == "horizontal":
         plane = horizontal_plane(centre, cov, up_vec, n)
         _, _, rms, _ = _moments(xyz, centre, plane.normal, 0.0)
@@ -287,7 +287,7 @@ def fit_plane(
         # second pass over the residuals about the centroid (see _moments)
         _, _, rms, n_used = _moments(xyz, centre, np.linalg.eigh(cov)[1][:, 0], 0.0)
     try:
-        evals, e1, e2, normal = _frame(centre, cov, up_vec)
+        evals, e1, e2, normal = plane_frame(centre, cov, up_vec)
     except _EdgeOn:
         if method == "robust" or not _robust_is_level(xyz, up_vec):
             raise

@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
-from ..types import SUPPORTS, Plane, PointCloud, as_cloud
+from ..types import SUPPORTS, Plane, PlaneMethod, PointCloud, as_cloud
 
 __all__ = [
     "SUPPORTS",
@@ -91,7 +91,7 @@ def resolve_support(
     *,
     up: ArrayLike | None = None,
     plane: Plane | None = None,
-    plane_method: str = "lstsq",
+    plane_method: PlaneMethod = "lstsq",
 ) -> Support:
     """The support surface of ``cloud``: given, or fitted by name.
 
@@ -127,7 +127,7 @@ def resolve_support(
             raise InputError("a cylinder support is fitted from the points; do not pass a plane")
         return fit_cylinder(cloud, up=up)
     if plane is None:
-        plane = fit_plane(cloud, method=plane_method, up=up)  # type: ignore[arg-type]
+        plane = fit_plane(cloud, method=plane_method, up=up)
     return plane if name == "plane" else fit_quadric(cloud, plane=plane)
 
 

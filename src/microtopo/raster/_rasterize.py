@@ -95,6 +95,15 @@ def grid_for(
     return GridSpec(u0=u0, v0=v0, resolution=float(resolution), rows=rows, cols=cols)
 
 
+def uv_bounds(xyz: ArrayLike, plane: Plane) -> tuple[float, float, float, float]:
+    """``(umin, umax, vmin, vmax)`` of points in the plane frame (as ``rasterize``)."""
+    pts = np.ascontiguousarray(xyz, dtype=np.float64)
+    if pts.shape[0] == 0:
+        return (math.inf, -math.inf, math.inf, -math.inf)
+    b = _kernels.bounds_uv(pts, plane.origin, plane.e1, plane.e2)
+    return (float(b[0]), float(b[1]), float(b[2]), float(b[3]))
+
+
 def point_pixels(
     xyz: NDArray[np.float64], plane: Plane, grid: GridSpec
 ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
@@ -228,20 +237,20 @@ def rasterize(
         log.info("resolution: %.6g (estimated point spacing)", resolution)
     resolution = float(resolution)
     xyz = cloud.xyz
-    bounds = _kernels.bounds_uv(xyz, plane.origin, plane.e1, plane.e2)
+    bounds = uv_bounds(xyz, plane)
     grid = grid_for(bounds, resolution)
     pix, depth_pts = point_pixels(xyz, plane, grid)
     if mode == "faces":
         del depth_pts
         return _rasterize_faces(cloud, plane, grid, pix, aggregate)
-    depth, count = _aggregate(pix, depth_pts, grid.size, aggregate)
+    depth, count = aggregate_pixels(pix, depth_pts, grid.size, aggregate)
     del depth_pts
     rgb: np.ndarray | None = None
     if cloud.rgb is not None:
         rgb = mean_rgb(pix, cloud.rgb, count).reshape(grid.rows, grid.cols, 3)
     labels = None
     if cloud.labels is not None:
-        labels = _majority(pix, cloud.labels, grid.size).reshape(grid.shape)
+        labels = majority_labels(pix, cloud.labels, grid.size).reshape(grid.shape)
     return Raster(
         grid=grid,
         plane=plane,
@@ -475,7 +484,7 @@ def _barycentric(tu: np.ndarray, tv: np.ndarray, pu: np.ndarray, pv: np.ndarray)
     return w / w.sum(axis=1, keepdims=True)
 
 
-def _aggregate(
+def aggregate_pixels(
     pix: np.ndarray, values: np.ndarray, size: int, aggregate: str
 ) -> tuple[np.ndarray, np.ndarray]:
     count = np.zeros(size, dtype=np.int32)
@@ -506,7 +515,7 @@ def mean_rgb(pix: np.ndarray, rgb: np.ndarray, count: np.ndarray) -> np.ndarray:
 _SMALL_LABELS = 16
 
 
-def _majority(pix: np.ndarray, labels: np.ndarray, size: int) -> np.ndarray:
+def majority_labels(pix: np.ndarray, labels: np.ndarray, size: int) -> np.ndarray:
     out = np.full(size, LABEL_NONE, dtype=np.int16)
     top = int(labels.max()) if labels.size else -1
     if top < 0:

@@ -80,13 +80,13 @@ def estimate_spacing(
         rng = np.random.default_rng(seed)
         sub = cloud.xyz if n <= _DENSITY_SAMPLE else cloud.xyz[rng.integers(0, n, _DENSITY_SAMPLE)]
         u, v, _ = plane.project(sub)
-        spacing = _mean_spacing(u, v, n)
+        spacing = mean_spacing(u, v, n)
         if spacing is not None:
             return spacing
         log.debug("too few points for a density estimate; using the nearest-neighbour spacing")
     if n <= sample:
         u, v, _ = plane.project(cloud.xyz)
-        d = _nn_distances(np.c_[u, v], None)
+        d = nn_distances(np.c_[u, v], None)
     else:
         d = _windowed_distances(cloud, plane, seed)
     d = d[d > 0]
@@ -98,7 +98,7 @@ def estimate_spacing(
     return float(np.median(d))
 
 
-def _mean_spacing(u: np.ndarray, v: np.ndarray, n_total: int) -> float | None:
+def mean_spacing(u: np.ndarray, v: np.ndarray, n_total: int) -> float | None:
     """``1 / sqrt(median density)`` over the interior cells of a coarse grid, or None."""
     bins = int(np.clip(np.sqrt(len(u) / _POINTS_PER_CELL), 3, 1024))
     hist, ue, ve = np.histogram2d(u, v, bins=bins)
@@ -116,7 +116,7 @@ def _mean_spacing(u: np.ndarray, v: np.ndarray, n_total: int) -> float | None:
     return float(1.0 / np.sqrt(density))
 
 
-def _nn_distances(uv: np.ndarray, box: tuple[float, float, float, float] | None) -> np.ndarray:
+def nn_distances(uv: np.ndarray, box: tuple[float, float, float, float] | None) -> np.ndarray:
     if len(uv) < 2:
         return np.empty(0)
     from scipy.spatial import cKDTree  # 0.45 s to import: only where it is used
@@ -173,5 +173,5 @@ def _windowed_distances(cloud: PointCloud, plane: Plane, seed: int) -> np.ndarra
             ve[0] + j * cell_v,
             ve[0] + (j + 1) * cell_v,
         )
-        out.append(_nn_distances(np.c_[bu[inside], bv[inside]], box))
+        out.append(nn_distances(np.c_[bu[inside], bv[inside]], box))
     return np.concatenate(out) if out else np.empty(0)

@@ -32,7 +32,7 @@ from numpy.typing import ArrayLike
 
 from .._progress import Progress
 from ..errors import InputError, MissingDependencyError, ResourceError
-from ..raster._rasterize import point_pixels
+from ..raster import point_pixels
 from ..topography import coverage_map, maps_from_raster
 from ..types import GridSpec, Plane, PointCloud
 from . import _tiles

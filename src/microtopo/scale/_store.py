@@ -255,11 +255,11 @@ def aggregate_band(
 ) -> dict[str, NDArray[Any]]:
     """Depth, count (and rgb, labels) of one band from its records, exactly as
     :func:`microtopo.rasterize` aggregates (same kernels, same order of the points)."""
-    from ..raster._rasterize import _aggregate, _majority, mean_rgb
+    from ..raster import aggregate_pixels, majority_labels, mean_rgb
 
     size = nrows * cols
     pix = records["pix"].astype(np.int64)
-    depth, count = _aggregate(pix, np.ascontiguousarray(records["depth"]), size, aggregate)
+    depth, count = aggregate_pixels(pix, np.ascontiguousarray(records["depth"]), size, aggregate)
     out: dict[str, NDArray[Any]] = {
         "depth": depth.reshape(nrows, cols),
         "count": count.reshape(nrows, cols),
@@ -270,7 +270,7 @@ def aggregate_band(
     if "label" in names:
         labels = np.ascontiguousarray(records["label"])
         if labels.size:
-            out["labels"] = _majority(pix, labels, size).reshape(nrows, cols)
+            out["labels"] = majority_labels(pix, labels, size).reshape(nrows, cols)
         else:
             out["labels"] = np.full((nrows, cols), LABEL_NONE, dtype=np.int16)
     return out

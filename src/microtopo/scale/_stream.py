@@ -39,7 +39,7 @@ from .._atomic import io_error
 from .._progress import Progress
 from ..errors import InputError, MicrotopoError
 from ..outputs.maps import OutputOptions
-from ..raster._rasterize import grid_for, point_pixels
+from ..raster import grid_for, point_pixels
 from ..topography import (
     ExtractOptions,
     Parameters,

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
+from ..raster import uv_bounds
 from ..types import Plane, PointCloud
 
 __all__ = [
@@ -75,7 +76,7 @@ class Moments:
     def of(cls, xyz: ArrayLike) -> Moments:
         """Moments of one chunk, computed as :func:`microtopo.fit_plane` does (one pass
         about the mean of a strided sample of the chunk)."""
-        from ..geometry._plane import centroid_covariance
+        from ..geometry import centroid_covariance
 
         pts = np.ascontiguousarray(xyz, dtype=np.float64)
         n = int(pts.shape[0])
@@ -233,7 +234,7 @@ def _smallest(keys: NDArray[np.float64], k: int) -> NDArray[np.intp]:
 
 def _up_of(survey: Survey, up: ArrayLike | None) -> NDArray[np.float64]:
     """The ``up`` vector, decided as :func:`~microtopo.geometry.resolve_up` decides it."""
-    from ..geometry._plane import COHERENT_NORMALS
+    from ..geometry import COHERENT_NORMALS
 
     if up is not None:
         vec = np.asarray(up, dtype=float)
@@ -262,17 +263,17 @@ def _up_of(survey: Survey, up: ArrayLike | None) -> NDArray[np.float64]:
 def plane_of(survey: Survey, *, up: ArrayLike | None = None, method: str = "lstsq") -> Plane:
     """The least-squares (or ``method="horizontal"``) support plane of the surveyed points
     (as ``fit_plane``)."""
-    from ..geometry._plane import _check_degenerate, _frame, horizontal_plane
+    from ..geometry import check_degenerate, horizontal_plane, plane_frame
 
     m = survey.moments
     if m.n < 3:
         raise InputError(f"a support plane needs at least 3 points, got {m.n}")
     up_vec = _up_of(survey, up)
-    _check_degenerate(np.linalg.eigvalsh(m.cov), m.mean, m.n)
+    check_degenerate(np.linalg.eigvalsh(m.cov), m.mean, m.n)
     if method == "horizontal":
         plane = horizontal_plane(m.mean, m.cov, up_vec, m.n)
         return replace(plane, rms=float(np.sqrt(max(m.cov[2, 2], 0.0))))
-    evals, e1, e2, normal = _frame(m.mean, m.cov, up_vec)
+    evals, e1, e2, normal = plane_frame(m.mean, m.cov, up_vec)
     rms = float(np.sqrt(max(evals[0], 0.0)))
     return Plane(m.mean, e1, e2, normal, rms=rms, method="lstsq", n_points=m.n)
 
@@ -283,7 +284,7 @@ def resolution_of(survey: Survey, plane: Plane, method: str = "mean") -> float:
     With an index sample (a point count known before reading) this is exactly the value
     :func:`~microtopo.estimate_spacing` gives for the whole cloud.
     """
-    from ..raster._spacing import _mean_spacing, _nn_distances
+    from ..raster import mean_spacing, nn_distances
 
     if method != "mean":
         raise InputError(
@@ -295,11 +296,11 @@ def resolution_of(survey: Survey, plane: Plane, method: str = "mean") -> float:
     if n < 2:
         raise InputError(f"the spacing needs at least 2 points, got {n}")
     u, v, _ = plane.project(survey.sample)
-    spacing = _mean_spacing(u, v, n)
+    spacing = mean_spacing(u, v, n)
     if spacing is not None:
         return spacing
     if n <= _NN_WHOLE and len(survey.sample) == n:
-        d = _nn_distances(np.c_[u, v], None)
+        d = nn_distances(np.c_[u, v], None)
         d = d[d > 0]
         if d.size:
             return float(np.median(d))
@@ -307,17 +308,6 @@ def resolution_of(survey: Survey, plane: Plane, method: str = "mean") -> float:
         "cannot estimate the point spacing from the sample (too few cells inside the data); "
         "give the resolution explicitly"
     )
-
-
-def uv_bounds(xyz: ArrayLike, plane: Plane) -> Bounds:
-    """``(umin, umax, vmin, vmax)`` of points in the plane frame (as ``rasterize``)."""
-    from ..raster import _kernels
-
-    pts = np.ascontiguousarray(xyz, dtype=np.float64)
-    if pts.shape[0] == 0:
-        return (math.inf, -math.inf, math.inf, -math.inf)
-    b = _kernels.bounds_uv(pts, plane.origin, plane.e1, plane.e2)
-    return (float(b[0]), float(b[1]), float(b[2]), float(b[3]))
 
 
 def merge_bounds(a: Bounds, b: Bounds) -> Bounds:

@@ -1,7 +1,14 @@
 """Topography: mask-aware Gaussian smoothing, topography and enhanced topography maps."""
 
 from ._fill import fill_depth, fill_gaps
-from ._gaussian import auto_method, exact_radius, gaussian, masked_gaussian
+from ._gaussian import (
+    EXACT_TRUNCATE,
+    auto_method,
+    exact_radius,
+    filter_into,
+    gaussian,
+    masked_gaussian,
+)
 from ._maps import (
     COVERAGE_SAMPLE,
     DERIVED_MAPS,
@@ -35,6 +42,7 @@ __all__ = [
     "DEFAULT_WINDOWS_PX",
     "DEFAULT_WINDOW_PX",
     "DERIVED_MAPS",
+    "EXACT_TRUNCATE",
     "MAP_DTYPE",
     "MAP_NAMES",
     "SCALE_MAPS",
@@ -53,6 +61,7 @@ __all__ = [
     "extract_with",
     "fill_depth",
     "fill_gaps",
+    "filter_into",
     "finish_maps",
     "gaussian",
     "kernels_cached",

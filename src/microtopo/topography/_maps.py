@@ -18,7 +18,20 @@ from .._jit import in_bands
 from .._version import __version__
 from ..errors import InputError
 from ..geometry import Support, is_curved
-from ..types import GaussianMethod, GridSpec, HeightMap, Plane, PointCloud, Raster, as_cloud, crs_of
+from ..types import (
+    Aggregate,
+    GaussianMethod,
+    GridSpec,
+    HeightMap,
+    MeshMode,
+    Plane,
+    PlaneMethod,
+    PointCloud,
+    Raster,
+    SpacingMethod,
+    as_cloud,
+    crs_of,
+)
 from . import _kernels
 from ._gaussian import filter_into
 from ._options import (
@@ -29,6 +42,7 @@ from ._options import (
     Parameters,
     resolve,
     spacing_source,
+    split_support,
 )
 
 if TYPE_CHECKING:
@@ -590,19 +604,19 @@ def _extract_on_support(
 def extract(
     cloud: PointCloud | HeightMap | ArrayLike,
     *,
-    resolution: float | str | None = None,
+    resolution: float | SpacingMethod | None = None,
     sigma: float | None = None,
     window: float | None = None,
     cutoff: float | str | None = None,
-    aggregate: str = "mean",
+    aggregate: Aggregate = "mean",
     up: ArrayLike | None = None,
     plane: Plane | None = None,
-    plane_method: str = "lstsq",
+    plane_method: PlaneMethod = "lstsq",
     gaussian_method: GaussianMethod = "auto",
     log_floor: float | None = None,
     min_coverage: float = MIN_COVERAGE,
     progress: Callable[[str], None] | None = None,
-    mesh_mode: str | None = None,
+    mesh_mode: MeshMode | None = None,
     support: str | Support | None = None,
 ) -> TopographyMaps:
     """Extract the topography maps and enhanced topography maps of a point cloud.
@@ -683,23 +697,22 @@ def extract(
     >>> maps.topography.shape, round(maps.window_px, 1)
     ((100, 100), 60.0)
     """
+    kind, given_plane, surface = split_support(support)
     options = ExtractOptions(
-        resolution=cast(Any, resolution),
+        resolution=resolution,
         sigma=sigma,
         window=window,
         cutoff=cutoff,
-        aggregate=cast(Any, aggregate),
-        up=None if up is None else cast(Any, tuple(np.asarray(up, dtype=float).ravel())),
-        plane_method=cast(Any, plane_method),
+        aggregate=aggregate,
+        up=cast(Any, up),
+        plane_method=plane_method,
         gaussian_method=gaussian_method,
         log_floor=log_floor,
         min_coverage=min_coverage,
-        mesh_mode=cast(Any, mesh_mode),
-        support=cast(Any, support) if isinstance(support, str) else "plane",
+        mesh_mode=mesh_mode,
+        support=kind,
     )
-    if isinstance(support, Plane):
-        plane = support
-    surface = support if support is not None and not isinstance(support, str | Plane) else None
+    plane = given_plane or plane
     return extract_with(cloud, options, plane=plane, surface=surface, progress=progress)
 
 

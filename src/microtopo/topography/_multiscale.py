@@ -42,7 +42,18 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError, ResourceError
-from ..types import GaussianMethod, GridSpec, Plane, PointCloud, Raster, as_cloud
+from ..types import (
+    Aggregate,
+    GaussianMethod,
+    GridSpec,
+    MeshMode,
+    Plane,
+    PlaneMethod,
+    PointCloud,
+    Raster,
+    SpacingMethod,
+    as_cloud,
+)
 from ._gaussian import filter_into
 from ._maps import (
     DERIVED_MAPS,
@@ -60,6 +71,7 @@ from ._options import (
     ExtractOptions,
     method_for,
     resolve,
+    split_support,
 )
 
 if TYPE_CHECKING:
@@ -248,17 +260,17 @@ def multiscale(
     sigmas: Sequence[float] | None = None,
     windows: Sequence[float] | None = None,
     cascade: bool = False,
-    resolution: float | str | None = None,
-    aggregate: str = "mean",
+    resolution: float | SpacingMethod | None = None,
+    aggregate: Aggregate = "mean",
     up: ArrayLike | None = None,
     plane: Plane | None = None,
-    plane_method: str = "lstsq",
+    plane_method: PlaneMethod = "lstsq",
     support: str | Support | None = None,
     gaussian_method: GaussianMethod = "auto",
     log_floor: float | None = None,
     min_coverage: float = MIN_COVERAGE,
     progress: Callable[[str], None] | None = None,
-    mesh_mode: str | None = None,
+    mesh_mode: MeshMode | None = None,
 ) -> MultiScaleMaps:
     """Topography and enhanced topography maps at several Gaussian scales.
 
@@ -297,25 +309,28 @@ min_coverage, progress, mesh_mode
     >>> ms.valleys.shape, [round(w, 1) for w in ms.windows_px]
     ((3, 100, 100), [15.0, 30.0, 60.0])
     """
+    kind, given_plane, surface = split_support(support)
     options = ExtractOptions(
-        resolution=cast(Any, resolution),
+        resolution=resolution,
         sigma=None if sigmas is None else tuple(sigmas),
         window=None if windows is None else tuple(windows),
-        aggregate=cast(Any, aggregate),
-        up=None if up is None else cast(Any, tuple(np.asarray(up, dtype=float).ravel())),
-        plane_method=cast(Any, plane_method),
+        aggregate=aggregate,
+        up=cast(Any, up),
+        plane_method=plane_method,
         gaussian_method=gaussian_method,
         log_floor=log_floor,
         min_coverage=min_coverage,
-        mesh_mode=cast(Any, mesh_mode),
-        support=cast(Any, support) if isinstance(support, str) else "plane",
+        mesh_mode=mesh_mode,
+        support=kind,
         multiscale=True,
     )
-    if isinstance(support, Plane):
-        plane = support
-    surface = support if support is not None and not isinstance(support, str | Plane) else None
     return multiscale_with(
-        source, options, cascade=cascade, plane=plane, surface=surface, progress=progress
+        source,
+        options,
+        cascade=cascade,
+        plane=given_plane or plane,
+        surface=surface,
+        progress=progress,
     )
 
 

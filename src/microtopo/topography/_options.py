@@ -25,6 +25,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from typing import Any, Literal, cast
 
+import numpy as np
+
 from .._units import sigma_from_cutoff
 from ..errors import InputError
 from ..types import (
@@ -179,8 +181,8 @@ class ExtractOptions:
             math.isfinite(self.log_floor) and self.log_floor > 0
         ):
             raise InputError(f"log_floor must be a finite number > 0, got {self.log_floor}")
-        if self.up is not None:
-            set_(self, "up", tuple(float(x) for x in self.up))
+        if self.up is not None:  # any 3-vector (a list, an array)
+            set_(self, "up", tuple(float(x) for x in np.ravel(np.asarray(self.up, dtype=float))))
 
     @property
     def sigmas(self) -> tuple[float, ...] | None:
@@ -279,6 +281,18 @@ def method_for(
     if gaussian_method == "auto":
         return auto_method(sigma_px, height_map_pixels=height_map_pixels)
     return gaussian_method
+
+
+def split_support(support: Any) -> tuple[SupportKind, Any, Any]:
+    """A ``support`` argument (a kind, a :class:`~microtopo.Plane`, a fitted surface or
+    None) as (the option's kind, the plane given, the surface given)."""
+    from ..types import Plane
+
+    if isinstance(support, Plane):
+        return "plane", support, None
+    if support is None or isinstance(support, str):
+        return cast(SupportKind, support or "plane"), None, None
+    return "plane", None, support
 
 
 def spacing_source(method: SpacingMethod) -> str:

@@ -30,7 +30,20 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
-from ..types import LABEL_NONE, GridSpec, PointCloud, Raster, as_cloud, crs_of
+from ..types import (
+    LABEL_NONE,
+    Aggregate,
+    GaussianMethod,
+    GridSpec,
+    MeshMode,
+    PlaneMethod,
+    PointCloud,
+    Raster,
+    SpacingMethod,
+    SupportKind,
+    as_cloud,
+    crs_of,
+)
 from ._maps import DERIVED_MAPS, MAP_DTYPE, TopographyMaps, extract_with
 from ._options import MIN_COVERAGE, ExtractOptions, spacing_source
 
@@ -178,17 +191,17 @@ def extract_patches(
     max_normal_spread_deg: float | None = None,
     min_points: int | None = None,
     support: str | Support | None = "plane",
-    resolution: float | str | None = None,
+    resolution: float | SpacingMethod | None = None,
     sigma: float | None = None,
     window: float | None = None,
-    aggregate: str = "mean",
+    aggregate: Aggregate = "mean",
     up: ArrayLike | None = None,
-    plane_method: str = "lstsq",
-    gaussian_method: str = "auto",
+    plane_method: PlaneMethod = "lstsq",
+    gaussian_method: GaussianMethod = "auto",
     log_floor: float | None = None,
     min_coverage: float = MIN_COVERAGE,
     progress: Callable[[str], None] | None = None,
-    mesh_mode: str | None = None,
+    mesh_mode: MeshMode | None = None,
     gap: int = 4,
 ) -> PatchMaps:
     """Topography maps of a curved surface, patch by patch, mosaicked.
@@ -216,17 +229,17 @@ min_coverage, progress, mesh_mode
     PatchMaps
     """
     options = ExtractOptions(
-        resolution=cast(Any, resolution),
+        resolution=resolution,
         sigma=sigma,
         window=window,
-        aggregate=cast(Any, aggregate),
-        up=None if up is None else cast(Any, tuple(np.asarray(up, dtype=float).ravel())),
-        plane_method=cast(Any, plane_method),
-        gaussian_method=cast(Any, gaussian_method),
+        aggregate=aggregate,
+        up=cast(Any, up),
+        plane_method=plane_method,
+        gaussian_method=gaussian_method,
         log_floor=log_floor,
         min_coverage=min_coverage,
-        mesh_mode=cast(Any, mesh_mode),
-        support=cast(Any, support or "plane"),
+        mesh_mode=mesh_mode,
+        support=cast(SupportKind, support or "plane"),
     )
     return patches_with(
         cloud,
