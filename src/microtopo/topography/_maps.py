@@ -392,7 +392,7 @@ class TopographyMaps(RasterView):
         outputs: OutputOptions | None = None,
         quiet: bool = True,
     ) -> Path:
-        """Write the maps per the output contract (see :func:`microtopo.io.write_maps`)."""
+        """Write the maps per the output contract (see :func:`microtopo.outputs.write_maps`)."""
         from ..outputs.maps import write_maps
 
         return write_maps(

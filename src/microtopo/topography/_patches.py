@@ -136,7 +136,7 @@ class PatchMaps:
         quiet: bool = True,
     ) -> Path:
         """Write the mosaic per the output contract, plus ``patch_id.tif`` and, per point,
-        the ``patch`` field (see :func:`microtopo.io.write_maps`)."""
+        the ``patch`` field (see :func:`microtopo.outputs.write_maps`)."""
         from ..outputs.maps import write_maps
 
         if cloud is not None:
