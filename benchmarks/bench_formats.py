@@ -45,7 +45,7 @@ Reader = Callable[[Path], Arrays]
 def _have(name: str) -> Any:
     try:
         return importlib.import_module(name)
-    except Exception:  # noqa: BLE001 - a missing or broken optional library is skipped
+    except Exception:  # a missing or broken optional library is skipped
         return None
 
 
@@ -59,7 +59,7 @@ def _cloud(n: int, seed: int = 0) -> dict[str, np.ndarray]:
     normals = rng.standard_normal((n, 3)).astype(np.float32)
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     return {
-        "xyz": np.round(np.c_[xy, z], 4),  # mm at 0.1 um: exact in LAS at scale 1e-4
+        "xyz": np.asarray(np.round(np.c_[xy, z], 4)),  # mm at 0.1 um: exact in LAS at scale 1e-4
         "rgb": rng.integers(0, 256, (n, 3)).astype(np.uint8),
         "normals": normals,
         "labels": rng.integers(0, 5, n).astype(np.int32),
@@ -89,9 +89,11 @@ def _write_pcd(path: Path, d: dict[str, np.ndarray], kind: str) -> Path:
         f"COUNT {' '.join(['1'] * 8)}\nWIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\n"
         f"POINTS {n}\nDATA {kind}\n"
     ).encode()
-    dtype = np.dtype([(nm, "<f4" if t == "F" else "<u4") for nm, t in zip(names, types)])
+    dtype = np.dtype(
+        [(nm, "<f4" if t == "F" else "<u4") for nm, t in zip(names, types, strict=True)]
+    )
     rec = np.empty(n, dtype)
-    for nm, col in zip(names, cols):
+    for nm, col in zip(names, cols, strict=True):
         rec[nm] = col
     with open(path, "wb") as f:
         f.write(head)
@@ -169,7 +171,8 @@ def _plyfile(path: Path) -> Arrays:
     if "label" in names:
         out["labels"] = np.asarray(v["label"])
     if "face" in ply:
-        faces = np.stack(ply["face"].data["vertex_indices"]).astype(np.int64)
+        lists = ply["face"].data["vertex_indices"]
+        faces = (np.stack(lists) if lists.dtype == object else lists).astype(np.int64)
         out["corners"] = out["xyz"][faces]
     return out
 
@@ -177,7 +180,7 @@ def _plyfile(path: Path) -> Arrays:
 def _trimesh(path: Path) -> Arrays:
     import trimesh
 
-    got = trimesh.load(str(path), process=False)
+    got: Any = trimesh.load(str(path), process=False)
     if isinstance(got, trimesh.Scene):  # what trimesh gives for a file it found nothing in
         got = got.to_geometry() if got.geometry else trimesh.PointCloud(np.zeros((0, 3)))
     out: Arrays = {"xyz": np.asarray(got.vertices, dtype=np.float64)}
@@ -287,7 +290,10 @@ def build_cases(tmp: Path, args: argparse.Namespace) -> list[tuple[str, Path, Re
     small_cloud = PointCloud(small["xyz"], rgb=small["rgb"], labels=small["labels"])
     xyz, faces = _mesh(args.triangles)
     mesh = PointCloud(xyz, faces=faces)
-    meta = {"format": "las", "las": {"point_format": 7, "version": "1.4", "scales": [1e-4] * 3, "offsets": [0.0] * 3}}
+    meta = {
+        "format": "las",
+        "las": {"point_format": 7, "version": "1.4", "scales": [1e-4] * 3, "offsets": [0.0] * 3},
+    }
     las_cloud = PointCloud(d["xyz"], rgb=d["rgb"], labels=d["labels"] % 32, meta=meta)
     lazy: dict[str, Callable[[], Path]] = {
         "ply binary points": lambda: write_ply(tmp / "points.ply", cloud),
@@ -316,7 +322,7 @@ def build_cases(tmp: Path, args: argparse.Namespace) -> list[tuple[str, Path, Re
         "stl": ["trimesh", "meshio", "open3d"],
         "xyz": ["numpy.loadtxt", "pandas.read_csv"],
     }
-    cases = []
+    cases: list[tuple[str, Path, Reader, list[str]]] = []
     for name, make in lazy.items():
         if args.only and not any(word in name for word in args.only.split(",")):
             continue
@@ -384,7 +390,7 @@ def run_speed(args: argparse.Namespace) -> None:
                     continue
                 try:
                     t_lib, theirs = _best(fn, path, args.repeat)
-                except Exception as exc:  # noqa: BLE001 - a library that fails is a finding
+                except Exception as exc:  # a library that fails is a finding
                     print(f"{'':24} {'':7} {lib:22} failed: {type(exc).__name__}: {exc!s:.60}")
                     continue
                 print(
@@ -445,7 +451,9 @@ def _hostile_files(tmp: Path) -> dict[str, tuple[Path, list[str]]]:
 
     good = _write_pcd(tmp / "good.pcd", d, "binary").read_bytes()
     p = tmp / "count.pcd"
-    p.write_bytes(good.replace(b"WIDTH 2000", b"WIDTH 900000000").replace(b"POINTS 2000", b"POINTS 900000000"))
+    p.write_bytes(
+        good.replace(b"WIDTH 2000", b"WIDTH 900000000").replace(b"POINTS 2000", b"POINTS 900000000")
+    )
     out["pcd: header says 9e8 points, file has 2000"] = (p, ["pypcd4"])
 
     if _have("lzf") is not None:
@@ -470,14 +478,8 @@ def _hostile_files(tmp: Path) -> dict[str, tuple[Path, list[str]]]:
 
 def _child(lib: str, path: str) -> None:
     """Read ``path`` with ``lib`` under a 1 GiB address-space allowance; print one JSON."""
-    if lib == "microtopo":
-        from microtopo.io import read_points
-
-        def fn(p: Path) -> Arrays:
-            return _mt(read_points(p))
-    else:
-        importlib.import_module(LIBS[lib][0])
-        fn = LIBS[lib][1]
+    importlib.import_module("microtopo.io" if lib == "microtopo" else LIBS[lib][0])
+    fn = _microtopo if lib == "microtopo" else LIBS[lib][1]
     with open("/proc/self/status") as f:
         vm = next(int(ln.split()[1]) * 1024 for ln in f if ln.startswith("VmSize:"))
     resource.setrlimit(resource.RLIMIT_AS, (vm + 2**30, resource.RLIM_INFINITY))
@@ -489,7 +491,7 @@ def _child(lib: str, path: str) -> None:
         )
     except MemoryError:
         what = "MemoryError: tried to allocate more than 1 GiB"
-    except Exception as exc:  # noqa: BLE001 - what the reader raised is the result
+    except Exception as exc:  # what the reader raised is the result
         what = f"refused: {type(exc).__name__}: {' '.join(str(exc).split())[:70]}"
     print(json.dumps({"what": what, "s": time.perf_counter() - t0}))
 
