@@ -14,7 +14,7 @@ from microtopo.errors import FileFormatError, InputError
 from microtopo.io import read_points, write_points
 from microtopo.io.obj import read_obj
 from microtopo.io.ply import read_ply, write_ply
-from microtopo.io.stl import read_stl
+from microtopo.io.stl import _merge, read_stl
 
 FORMATS = ["ascii", "binary_little_endian", "binary_big_endian"]
 
@@ -243,6 +243,19 @@ def test_stl_vertices_are_merged_deterministically(tmp_path: Path, kind: str) ->
     # the triangle order does not change the vertices
     path.write_bytes(_binary_stl(SQUARE[::-1]))
     assert np.array_equal(read_stl(path).xyz, mesh.xyz)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_stl_merge_equals_numpy_unique_on_rows(seed: int) -> None:
+    """The lexsort merge gives what numpy.unique(axis=0) gives (which it replaced)."""
+    rng = np.random.default_rng(seed)
+    corners = rng.integers(-3, 4, (3000, 3)).astype(np.float32) * np.float32(0.5)
+    corners[::7] = rng.standard_normal((len(corners[::7]), 3)).astype(np.float32)
+    xyz, inverse = _merge(corners)
+    expected, expected_inverse = np.unique(corners, axis=0, return_inverse=True)
+    np.testing.assert_array_equal(xyz, expected)
+    np.testing.assert_array_equal(inverse, expected_inverse.ravel())
+    assert _merge(corners[:0])[0].shape == (0, 3)
 
 
 def test_stl_negative_zero_merges(tmp_path: Path) -> None:
