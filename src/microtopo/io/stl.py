@@ -3,8 +3,9 @@
 STL stores every triangle with its own three corners, so a mesh's shared vertices are
 repeated. The reader merges identical corners (bit-identical float32 coordinates, -0.0
 and 0.0 counted the same) with one lexsort of the rows (what :func:`numpy.unique` on
-the rows gives, 6 times faster), which orders the vertices lexicographically: the result is deterministic and independent of the triangle
-order. Facet normals and the attribute bytes are ignored.
+the rows gives, 6 times faster), which orders the vertices lexicographically: the result
+is deterministic and independent of the triangle order. Facet normals and the attribute
+bytes are ignored.
 
 Binary or ascii is decided from the content, not from the leading ``solid`` (many binary
 writers start their 80-byte header with it): a file whose size is exactly
