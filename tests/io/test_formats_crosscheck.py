@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from tests.conftest import REAL_DATA
 
 from microtopo import PointCloud
 from microtopo.io import read_points, write_las
@@ -115,6 +116,65 @@ def test_ply_mesh_written_by_trimesh(tmp_path: Path, encoding: str) -> None:
     lib = trimesh.load(str(path), process=False)
     np.testing.assert_array_equal(cloud.xyz, lib.vertices)
     np.testing.assert_array_equal(cloud.faces, lib.faces)
+
+
+REAL_PLY = [
+    "classic-scans-3dhop/gargo.ply",
+    "classic-scans-3dhop/laurana.ply",
+    "lithic-usewear-confocal/lithic_tool_cf_confocal_mesh.ply",
+    "lithic-usewear-confocal/lithic_tool_model_laser_mesh.ply",
+    "lithic-usewear-confocal/lithic_tool_roi.ply",
+    "montbego-rockart-3dhop/7_1_8_original_textured_uv.ply",
+    "montbego-rockart-3dhop/7_1_8_sphere.ply",
+]
+
+
+def _real(name: str) -> Path:
+    path = REAL_DATA / name
+    if not path.is_file():
+        pytest.skip(f"real data file {path} is not available")
+    return path
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("name", REAL_PLY)
+def test_real_ply_equals_plyfile(name: str) -> None:
+    """Scans and meshes written by other tools (VCGLIB/MeshLab, scanners' software)."""
+    plyfile = _lib("plyfile")
+    path = _real(name)
+    cloud = read_points(path)
+    lib = plyfile.PlyData.read(str(path))
+    v = lib["vertex"].data
+    np.testing.assert_array_equal(cloud.xyz, np.c_[v["x"], v["y"], v["z"]].astype(np.float64))
+    names = v.dtype.names
+    if "red" in names:
+        assert cloud.rgb is not None
+        np.testing.assert_array_equal(cloud.rgb, np.c_[v["red"], v["green"], v["blue"]])
+    if "nx" in names:
+        assert cloud.normals is not None
+        np.testing.assert_array_equal(cloud.normals, np.c_[v["nx"], v["ny"], v["nz"]])
+    assert cloud.meta["comments"] == list(lib.comments)
+    if "face" in lib:
+        lists = lib["face"].data["vertex_indices"]
+        assert {len(f) for f in lists} == {3}  # these meshes are triangles
+        np.testing.assert_array_equal(cloud.faces, np.stack(lists).astype(np.int64))
+        if "texcoord" in lib["face"].data.dtype.names:
+            assert cloud.texcoords is not None
+            np.testing.assert_array_equal(cloud.texcoords, np.stack(lib["face"].data["texcoord"]))
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("name", ["autzen_trim.laz", "simple.las", "vegetation_1_3.las"])
+def test_real_las_header_equals_laspy(name: str) -> None:
+    laspy = _lib("laspy")
+    path = _real(f"lidar-laspy-testdata/{name}")
+    ours = read_las_header(path)
+    with laspy.open(path) as f:
+        lib = f.header
+    assert (ours["version"], ours["point_format"]) == (str(lib.version), lib.point_format.id)
+    assert ours["point_count"] == lib.point_count and ours["n_vlrs"] == len(lib.vlrs)
+    for key in ("scales", "offsets", "mins", "maxs"):
+        np.testing.assert_array_equal(ours[key], getattr(lib, key), err_msg=key)
 
 
 # ----------------------------------------------------------------------------- PCD
