@@ -182,10 +182,14 @@ def test_real_las_header_equals_laspy(name: str) -> None:
 
 @pytest.mark.parametrize("encoding", ["ASCII", "BINARY", "BINARY_COMPRESSED"])
 def test_pcd_written_by_pypcd4(tmp_path: Path, encoding: str) -> None:
-    """pypcd4 compresses with liblzf (python-neo-lzf): microtopo's LZF kernel decodes it."""
+    """pypcd4 compresses with liblzf (python-neo-lzf): microtopo's LZF kernel decodes it.
+    Colours packed in a float in binary data, in an unsigned int in ascii (pypcd4 writes
+    floats as "%.10f", which turns the packed float, a subnormal, into 0)."""
     pypcd4 = _lib("pypcd4")
     d = _scan(3000)
     rgb = pypcd4.PointCloud.encode_rgb(d["rgb"])
+    rgb_type = np.uint32 if encoding == "ASCII" else np.float32
+    rgb = rgb.view(rgb_type)
     data = [
         *d["xyz"].T,
         rgb,
@@ -194,7 +198,7 @@ def test_pcd_written_by_pypcd4(tmp_path: Path, encoding: str) -> None:
         d["labels"].astype(np.uint32),
     ]
     names = ("x", "y", "z", "rgb", "normal_x", "normal_y", "normal_z", "intensity", "label")
-    types = [np.float32] * 8 + [np.uint32]
+    types = [np.float32] * 3 + [rgb_type] + [np.float32] * 4 + [np.uint32]
     pc = pypcd4.PointCloud.from_points(data, names, types)
     path = tmp_path / "lib.pcd"
     pc.save(path, encoding=getattr(pypcd4.Encoding, encoding))
@@ -204,6 +208,7 @@ def test_pcd_written_by_pypcd4(tmp_path: Path, encoding: str) -> None:
     np.testing.assert_array_equal(cloud.xyz, np.c_[lib["x"], lib["y"], lib["z"]].astype(np.float64))
     assert cloud.rgb is not None and cloud.normals is not None and cloud.labels is not None
     np.testing.assert_array_equal(cloud.rgb, pypcd4.PointCloud.decode_rgb(lib["rgb"]))
+    np.testing.assert_array_equal(cloud.rgb, d["rgb"])
     np.testing.assert_array_equal(
         cloud.normals, np.c_[lib["normal_x"], lib["normal_y"], lib["normal_z"]]
     )
