@@ -21,3 +21,18 @@ def process_cluster() -> Iterator[Any]:
     with distributed.Client(cluster) as client:
         yield client
     cluster.close()
+
+
+@pytest.fixture(scope="module", autouse=True)
+def compiled_kernels() -> None:
+    """Compile (or load) the extraction's kernels before a module's cases run: the hang
+    guard of each case (``no_hang``) must time the case, not a first compile, which on a
+    loaded machine with an empty numba cache takes longer than the guard allows."""
+    import numpy as np
+
+    import microtopo
+
+    g = np.mgrid[0:40, 0:40].reshape(2, -1).T * 0.1
+    xyz = np.c_[g, 0.01 * np.sin(7 * g[:, 0])]
+    for method in ("recursive", "exact"):
+        microtopo.extract(xyz, resolution=0.1, sigma=0.4, gaussian_method=method)
