@@ -14,6 +14,7 @@ input, or a folder holding one, is refused before any work.
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import logging
 import sys
@@ -42,6 +43,13 @@ SUBCOMMANDS = (
 EXIT_OK = 0
 EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
+
+#: The cyclic garbage collector's thresholds for a command (Python's default: 700, 10,
+#: 10). Importing numba and loading its cached kernels makes hundreds of thousands of
+#: long-lived objects, which the default thresholds traverse again and again: ~300
+#: collections, 0.3-0.6 s of an ``extract`` (measured, ``benchmarks/results.md``); with
+#: these, 2 collections (the maps are freed by reference counting either way).
+GC_THRESHOLDS = (100_000, 50, 1000)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -133,6 +141,15 @@ def _files_read(path: str) -> tuple[list[str], str | None]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
+    thresholds = gc.get_threshold()
+    gc.set_threshold(*GC_THRESHOLDS)
+    try:
+        return _main(argv)
+    finally:  # a caller's own interpreter (tests, notebooks) keeps its settings
+        gc.set_threshold(*thresholds)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     from .._signals import exit_status, interrupts_raise
 
     argv = list(sys.argv[1:] if argv is None else argv)

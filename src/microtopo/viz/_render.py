@@ -284,18 +284,63 @@ def write_png(
     palette: NDArray[np.uint8] | None = None,
 ) -> None:
     """Write an RGB(A) uint8 image, or palette indices with their RGBA ``palette`` (from
-    :func:`render_indexed`), as PNG: zlib level 1 (a few per cent larger than the default
-    level and 3-4x faster), deterministic bytes (no time stamp)."""
-    from PIL import Image
+    :func:`render_indexed`), as PNG: deterministic bytes (no time stamp), rows unfiltered,
+    compressed by libdeflate at level 1 (``imagecodecs``; it releases the GIL).
 
-    arr = np.ascontiguousarray(image)
+    Written here rather than by Pillow: Pillow's zlib level 1 and its adaptive row
+    filters cost 3.5x (palette) to 3x (RGB) the time for files of the same size
+    (measured on the 12.3 M-point scan's previews, ``benchmarks/results.md``).
+
+    Examples
+    --------
+    >>> import io
+    >>> import numpy as np
+    >>> from PIL import Image
+    >>> buf = io.BytesIO()
+    >>> write_png(buf, np.array([[0, 255], [10, 20]], dtype=np.uint8).reshape(2, 2, 1)
+    ...           .repeat(3, axis=2))
+    >>> Image.open(buf).getpixel((1, 0))
+    (255, 255, 255)
+    """
+    import struct
+    import zlib
+
+    from imagecodecs import deflate_encode
+
+    arr = np.ascontiguousarray(image, dtype=np.uint8)
+    channels = 1 if palette is not None else arr.shape[-1]
+    if arr.ndim != (2 if palette is not None else 3) or channels not in (1, 3, 4):
+        raise InputError(
+            f"a PNG takes (M, N) palette indices or an (M, N, 3|4) image, got {arr.shape}"
+        )
+    rows, cols = arr.shape[:2]
+    body = np.empty((rows, cols * channels + 1), dtype=np.uint8)
+    body[:, 0] = 0  # filter type "none" on every row
+    body[:, 1:] = arr.reshape(rows, cols * channels)
+
+    def chunk(tag: bytes, data: bytes) -> bytes:
+        crc = zlib.crc32(data, zlib.crc32(tag))
+        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", crc)
+
+    colour_type = {1: 3, 3: 2, 4: 6}[channels]
+    parts = [
+        b"\x89PNG\r\n\x1a\n",
+        chunk(b"IHDR", struct.pack(">IIBBBBB", cols, rows, 8, colour_type, 0, 0, 0)),
+    ]
     if palette is not None:
-        img = Image.fromarray(arr, mode="P")
-        img.putpalette(np.ascontiguousarray(palette).reshape(-1).tobytes(), rawmode="RGBA")
-        img.save(path, format="PNG", compress_level=1)
+        pal = np.ascontiguousarray(palette, dtype=np.uint8).reshape(-1, 4)
+        parts.append(chunk(b"PLTE", pal[:, :3].tobytes()))
+        translucent = np.flatnonzero(pal[:, 3] != 255)
+        if translucent.size:  # alpha of the entries up to the last that is not opaque
+            parts.append(chunk(b"tRNS", pal[: translucent[-1] + 1, 3].tobytes()))
+    parts.append(chunk(b"IDAT", bytes(deflate_encode(body, level=1))))
+    parts.append(chunk(b"IEND", b""))
+    data = b"".join(parts)
+    if hasattr(path, "write"):
+        path.write(data)  # type: ignore[union-attr]
         return
-    mode = "RGBA" if arr.shape[-1] == 4 else "RGB"
-    Image.fromarray(arr, mode=mode).save(path, format="PNG", compress_level=1)
+    with open(path, "wb") as fh:  # type: ignore[arg-type]
+        fh.write(data)
 
 
 def write_map_png(
