@@ -10,8 +10,10 @@ Times, each as a subprocess (a fresh interpreter, as from a shell):
   install, when every kernel the job uses is compiled);
 - ``microtopo --help`` and ``microtopo --version``.
 
-Each is run ``--repeat`` times (best reported, all listed); peak RSS is the child's own
-(``wait4``). The stage times come from the run's ``metadata.json``.
+Each is run ``--repeat`` times (best reported, all listed); peak RSS and CPU time (user +
+system, all threads) are the child's own (``wait4``): on a shared machine the CPU time of
+a job is a steadier figure than its wall time. The stage times come from the run's
+``metadata.json``.
 
     python benchmarks/bench_cli.py [--points 12300000] [--repeat 3] [--scan PATH] [--skip-cold]
 
@@ -47,8 +49,8 @@ print(json.dumps({"import": t1 - t0, "read": t2 - t1, "extract": t3 - t2,
 """
 
 
-def run(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, float, str]:
-    """(wall seconds, peak RSS in GB, stdout) of one child process."""
+def run(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, float, str, float]:
+    """(wall seconds, peak RSS in GB, stdout, CPU seconds) of one child process."""
     with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
         t0 = time.perf_counter()
         proc = subprocess.Popen(cmd, stdout=out, stderr=err, env=env, text=True)
@@ -59,20 +61,25 @@ def run(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, float
         err.seek(0)
         if proc.returncode != 0:
             raise SystemExit(f"{' '.join(cmd)} failed ({proc.returncode}):\n{err.read()[-2000:]}")
-        return wall, usage.ru_maxrss / 2**20, out.read()
+        cpu = usage.ru_utime + usage.ru_stime
+        return wall, usage.ru_maxrss / 2**20, out.read(), cpu
 
 
 def timed(
     label: str, cmd: list[str], repeat: int, env: dict[str, str] | None = None, before=None
 ) -> tuple[float, float, str]:
-    walls, rss, out = [], 0.0, ""
+    walls, cpus, rss, out = [], [], 0.0, ""
     for _ in range(repeat):
         if before is not None:
             before()
-        wall, rss, out = run(cmd, env)
+        wall, rss, out, cpu = run(cmd, env)
         walls.append(wall)
+        cpus.append(cpu)
     runs = ", ".join(f"{w:.2f}" for w in walls)
-    print(f"{label:<44} best {min(walls):7.2f} s   (runs {runs})")
+    print(
+        f"{label:<44} best {min(walls):7.2f} s   (runs {runs}; CPU best {min(cpus):.2f} s; "
+        f"load {os.getloadavg()[0]:.1f})"
+    )
     return min(walls), rss, out
 
 

@@ -112,37 +112,43 @@ def accumulate_extreme(pix, values, out, count, use_max):
 
 
 @jit()
-def mean_rgb(pix, rgb, count, out):
-    """Per-pixel mean colour (rounded, 0 where no point fell) into ``out`` (size, 3) uint8.
+def mean_rgb(pix, rgb, count, total, out, lo, hi):
+    """Per-pixel mean colour (rounded, 0 where no point fell) into ``out`` (size, 3) uint8,
+    for the band of pixels ``lo <= p < hi`` (each thread of
+    :func:`microtopo._jit.in_bands` reads every point and sums only its own pixels).
 
-    Sums in uint32 (exact up to 16 M points per pixel), then one pass over the pixels:
+    Sums in ``total`` (size, 3) uint32, zeros (exact up to 16 M points per pixel; numpy's
+    memory, which comes in huge pages, is faster to touch the first time than the
+    kernel's own), then one pass over the pixels:
     the numpy version of this (uint64 sums, boolean indexing, a float division) cost 1.4 s
     on a 12 M-pixel grid, this 0.15 s.
     """
-    total = np.zeros((out.shape[0], 3), dtype=np.uint32)
     for i in range(pix.shape[0]):
         p = pix[i]
-        total[p, 0] += rgb[i, 0]
-        total[p, 1] += rgb[i, 1]
-        total[p, 2] += rgb[i, 2]
-    for p in range(out.shape[0]):
+        if lo <= p < hi:
+            total[p, 0] += rgb[i, 0]
+            total[p, 1] += rgb[i, 1]
+            total[p, 2] += rgb[i, 2]
+    for p in range(lo, hi):
         n = count[p]
         for c in range(3):
             out[p, c] = np.uint8(np.rint(total[p, c] / n)) if n > 0 else 0
 
 
 @jit()
-def majority_small(pix, labels, n_classes, out):
+def majority_small(pix, labels, votes, out, lo, hi):
     """Per-pixel majority of labels ``0 <= label < n_classes`` (negative: unlabelled), the
-    smallest class winning ties; ``out`` pre-filled with the no-label value."""
-    votes = np.zeros((out.shape[0], n_classes), dtype=np.int32)
+    smallest class winning ties, for the band of pixels ``lo <= p < hi`` (as
+    :func:`mean_rgb`); ``votes`` (size, n_classes) int32 zeros, ``out`` pre-filled with
+    the no-label value."""
     for i in range(pix.shape[0]):
         k = labels[i]
-        if k >= 0:
-            votes[pix[i], k] += 1
-    for p in range(out.shape[0]):
+        p = pix[i]
+        if k >= 0 and lo <= p < hi:
+            votes[p, k] += 1
+    for p in range(lo, hi):
         best = 0
-        for k in range(n_classes):
+        for k in range(votes.shape[1]):
             if votes[p, k] > best:
                 best = votes[p, k]
                 out[p] = k

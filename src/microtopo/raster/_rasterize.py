@@ -490,7 +490,9 @@ def _aggregate(
 def mean_rgb(pix: np.ndarray, rgb: np.ndarray, count: np.ndarray) -> np.ndarray:
     """The mean colour (size, 3) uint8 of the points of every pixel (0 without points)."""
     out = np.empty((count.size, 3), dtype=np.uint8)
-    _kernels.mean_rgb(pix, np.ascontiguousarray(rgb, dtype=np.uint8), count, out)
+    rgb8 = np.ascontiguousarray(rgb, dtype=np.uint8)
+    total = np.zeros((count.size, 3), dtype=np.uint32)
+    in_bands(_kernels.mean_rgb, count.size, pix, rgb8, count.reshape(-1), total, out)
     return out
 
 
@@ -506,7 +508,10 @@ def _majority(pix: np.ndarray, labels: np.ndarray, size: int) -> np.ndarray:
     if top > np.iinfo(np.int16).max:
         raise InputError(f"labels must be below 32768, got {top}")
     if top < _SMALL_LABELS:  # the usual case (0/1): one pass, 0.05 s on 12 M points
-        _kernels.majority_small(pix, np.ascontiguousarray(labels, dtype=np.int64), top + 1, out)
+        # int32 (a cloud's own type: no copy); unlabelled values all count as -1
+        small = labels if labels.dtype == np.int32 else np.maximum(labels, -1).astype(np.int32)
+        votes = np.zeros((size, top + 1), dtype=np.int32)
+        in_bands(_kernels.majority_small, size, pix, np.ascontiguousarray(small), votes, out)
         return out
     classes = np.unique(labels[labels >= 0])
     best = np.zeros(size, dtype=np.int64)

@@ -157,8 +157,6 @@ def render_indexed(
     >>> index.tolist(), palette[0].tolist(), palette[255].tolist()
     ([[1, 255, 0]], [0, 0, 0, 0], [255, 255, 255, 255])
     """
-    import matplotlib
-
     arr = np.asarray(values)
     if not np.issubdtype(arr.dtype, np.floating):
         arr = arr.astype(np.float64)
@@ -170,8 +168,32 @@ def render_indexed(
         index = scaled.astype(np.uint8)  # NaN casts to garbage, set to 0 below
     index[~np.isfinite(arr)] = 0
     palette = np.zeros((256, 4), dtype=np.uint8)
-    palette[1:] = matplotlib.colormaps[cmap](np.linspace(0.0, 1.0, _LEVELS), bytes=True)
+    palette[1:] = colour_levels(cmap)
     return index, palette
+
+
+def colour_levels(cmap: str) -> NDArray[np.uint8]:
+    """The 255 RGBA levels (uint8) of the colour map ``cmap``, sampled evenly as
+    matplotlib's ``colormaps[cmap](linspace(0, 1, 255), bytes=True)``.
+
+    The colour maps of :data:`STYLES` are stored (``_palettes``, the same bytes, tested):
+    a command writing previews then does not import matplotlib (0.2-0.4 s of its start).
+
+    Examples
+    --------
+    >>> colour_levels("gray")[[0, -1]].tolist()
+    [[0, 0, 0, 255], [255, 255, 255, 255]]
+    """
+    from ._palettes import RGB_HEX
+
+    stored = RGB_HEX.get(cmap)
+    if stored is None:
+        import matplotlib
+
+        return np.asarray(matplotlib.colormaps[cmap](np.linspace(0.0, 1.0, _LEVELS), bytes=True))
+    levels = np.full((_LEVELS, 4), 255, dtype=np.uint8)
+    levels[:, :3] = np.frombuffer(bytes.fromhex("".join(stored)), dtype=np.uint8).reshape(-1, 3)
+    return levels
 
 
 def render_map(name: str, values: NDArray[Any]) -> NDArray[np.uint8]:
