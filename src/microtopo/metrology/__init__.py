@@ -10,9 +10,23 @@ computes its height, hybrid and spatial parameters. See ``docs/metrology.md``.
 
 from __future__ import annotations
 
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from ._iso import CUTOFF_DEFINITION, SIGMA_PER_CUTOFF, cutoff_from_sigma, sigma_from_cutoff
-from ._parameters import PARAMETERS, areal_parameters
-from ._report import parameter_report, write_parameter_report
+
+#: Imported on first use: the parameters need ``microtopo.features`` (0.1-0.4 s to import),
+#: which an extraction that only records its cutoff (``_iso``) does not.
+_LAZY = {
+    "PARAMETERS": "._parameters",
+    "areal_parameters": "._parameters",
+    "parameter_report": "._report",
+    "write_parameter_report": "._report",
+}
+
+if TYPE_CHECKING:
+    from ._parameters import PARAMETERS, areal_parameters
+    from ._report import parameter_report, write_parameter_report
 
 __all__ = [
     "CUTOFF_DEFINITION",
@@ -24,3 +38,13 @@ __all__ = [
     "sigma_from_cutoff",
     "write_parameter_report",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name], __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
