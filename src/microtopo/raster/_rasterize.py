@@ -509,9 +509,11 @@ def _majority(pix: np.ndarray, labels: np.ndarray, size: int) -> np.ndarray:
         raise InputError(f"labels must be below 32768, got {top}")
     if top < _SMALL_LABELS:  # the usual case (0/1): one pass, 0.05 s on 12 M points
         # int32 (a cloud's own type: no copy); unlabelled values all count as -1
-        small = labels if labels.dtype == np.int32 else np.maximum(labels, -1).astype(np.int32)
-        votes = np.zeros((size, top + 1), dtype=np.int32)
-        in_bands(_kernels.majority_small, size, pix, np.ascontiguousarray(small), votes, out)
+        small: np.ndarray = labels
+        if labels.dtype != np.int32:
+            small = np.maximum(labels, -1).astype(np.int32)
+        tally = np.zeros((size, top + 1), dtype=np.int32)
+        in_bands(_kernels.majority_small, size, pix, np.ascontiguousarray(small), tally, out)
         return out
     classes = np.unique(labels[labels >= 0])
     best = np.zeros(size, dtype=np.int64)

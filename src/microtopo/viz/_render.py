@@ -355,14 +355,15 @@ def write_png(
         translucent = np.flatnonzero(pal[:, 3] != 255)
         if translucent.size:  # alpha of the entries up to the last that is not opaque
             parts.append(chunk(b"tRNS", pal[: translucent[-1] + 1, 3].tobytes()))
-    parts.append(chunk(b"IDAT", bytes(deflate_encode(body, level=1))))
+    idat = deflate_encode(body, level=1)  # type: ignore[arg-type]  # (any buffer)
+    parts.append(chunk(b"IDAT", bytes(idat)))
     parts.append(chunk(b"IEND", b""))
     data = b"".join(parts)
-    if hasattr(path, "write"):
-        path.write(data)  # type: ignore[union-attr]
-        return
-    with open(path, "wb") as fh:  # type: ignore[arg-type]
-        fh.write(data)
+    if isinstance(path, str | os.PathLike):
+        with open(path, "wb") as fh:
+            fh.write(data)
+    else:
+        path.write(data)
 
 
 def write_map_png(
