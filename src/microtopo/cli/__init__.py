@@ -27,6 +27,7 @@ from typing import NoReturn
 from .._progress import BarAwareHandler
 from .._version import __version__
 from ..errors import MicrotopoError
+from ._common import WARM_UP_THREAD
 
 SUBCOMMANDS = (
     "classify",
@@ -93,6 +94,7 @@ def _setup_logging(args: argparse.Namespace) -> None:
     logger.handlers.clear()
     handler = BarAwareHandler(sys.stderr)
     handler.setFormatter(logging.Formatter("%(message)s"))
+    handler.addFilter(lambda record: record.threadName != WARM_UP_THREAD)
     logger.addHandler(handler)
     logger.setLevel(level)
     logger.propagate = False
@@ -140,17 +142,16 @@ def _files_read(path: str) -> tuple[list[str], str | None]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status."""
-    thresholds = gc.get_threshold()
-    gc.set_threshold(*GC_THRESHOLDS)
-    try:
-        return _main(argv)
-    finally:  # a caller's own interpreter (tests, notebooks) keeps its settings
-        gc.set_threshold(*thresholds)
+    """Run the command line; returns the exit status.
 
-
-def _main(argv: Sequence[str] | None) -> int:
+    Run as the command (``argv`` None: the process's own arguments), it first raises the
+    garbage collector's thresholds (:data:`GC_THRESHOLDS`) for the rest of the process; a
+    caller passing ``argv`` (tests, notebooks) keeps its own.
+    """
     from .._signals import exit_status, interrupts_raise
+
+    if argv is None:
+        gc.set_threshold(*GC_THRESHOLDS)
 
     argv = list(sys.argv[1:] if argv is None else argv)
     command = _command_of(argv)

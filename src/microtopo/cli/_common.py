@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import threading
 
 
 def add_verbosity(parser: argparse.ArgumentParser) -> None:
@@ -56,3 +57,48 @@ def resolution_value(text: str) -> float | str:
         raise argparse.ArgumentTypeError(
             f"expected a length > 0, 'mean' or 'nn', got {text!r}"
         ) from None
+
+
+#: The name of the thread :func:`warm_extraction` loads kernels in (the command line does
+#: not show that thread's log records).
+WARM_UP_THREAD = "microtopo-warm-up"
+
+
+def warm_extraction() -> threading.Thread | None:
+    """Load the kernels of an in-memory extraction and of its writing on a daemon thread
+    while the command reads or makes its input: a tiny extraction of a coloured, labelled
+    cloud, and the hillshade of its depth. Returns the thread (None: not started).
+
+    Loading a command's cached kernels takes 0.5-0.8 s, much of it in LLVM with the GIL
+    released, and reading the input is mostly I/O and copies that release it too, so the
+    two overlap. Not done before the first compile (the kernels not cached): compiling
+    kernels the job may not need would then delay the ones it does. An error is dropped
+    (the job meets it itself).
+    """
+    from .._jit import is_cached
+    from ..topography import _kernels
+
+    if not is_cached(_kernels.enhance):
+        return None
+
+    def task() -> None:
+        import numpy as np
+
+        from .. import PointCloud, extract
+        from ..viz import hillshade
+
+        rng = np.random.default_rng(0)
+        n = 48
+        g = np.mgrid[0:n, 0:n].reshape(2, -1).T.astype(np.float64)
+        xyz = np.c_[g, 0.05 * rng.standard_normal(len(g))]
+        rgb = rng.integers(0, 256, (len(g), 3), dtype=np.uint8)
+        labels = (g[:, 0] > n / 2).astype(np.int32)
+        try:
+            maps = extract(PointCloud(xyz, rgb=rgb, labels=labels))
+            hillshade(maps.depth, maps.resolution, z_factor=-1.0, as_bytes=True)
+        except Exception:  # a warm-up only: the job reports its own errors
+            return
+
+    thread = threading.Thread(target=task, name=WARM_UP_THREAD, daemon=True)
+    thread.start()
+    return thread

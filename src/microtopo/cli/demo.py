@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from ._common import add_verbosity, positive_int
+from ._common import add_verbosity, positive_int, warm_extraction
 from .extract import add_extract_options, options_from, output_options_from
 
 DEFAULT_DIR = "microtopo-demo"
@@ -65,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
     overwrite = args.overwrite or _is_previous_demo(out)
     check_output_dir(out, overwrite=overwrite)  # before generating the scan
     announce_first_compile(datasets_kernels.render_strokes, quiet=args.quiet)
+    warm_extraction()  # the extraction's kernels load while the scan is made
     cloud = synthetic_scan(seed=args.seed, n_points=args.n_points)
     path = extract_to_folder(
         cloud,

@@ -5,7 +5,14 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
-from ._common import add_verbosity, positive_float, positive_int, resolution_value, vector3
+from ._common import (
+    add_verbosity,
+    positive_float,
+    positive_int,
+    resolution_value,
+    vector3,
+    warm_extraction,
+)
 from ._surface import add_cutoff_option, add_height_map_options
 
 if TYPE_CHECKING:
@@ -290,6 +297,8 @@ def add_scale_options(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..pipeline import extract_to_folder
 
+    if not (args.chunk_size or args.tile_size or args.workers or args.scheduler):
+        warm_extraction()  # the in-memory kernels load while the input is read
     out = extract_to_folder(
         args.input,
         args.output,
