@@ -14,10 +14,9 @@ from microtopo.cli._common import WARM_UP_THREAD, warm_extraction
 
 def test_warm_up_loads_the_kernels_quietly(capsys) -> None:
     thread = warm_extraction()
-    if thread is not None:  # None only when the kernels are not compiled yet
-        assert thread.name == WARM_UP_THREAD and thread.daemon
-        thread.join(120)
-        assert not thread.is_alive()
+    assert thread.name == WARM_UP_THREAD and thread.daemon
+    thread.join(120)
+    assert not thread.is_alive()
     captured = capsys.readouterr()
     assert captured.out == "" and captured.err == ""
 

@@ -64,29 +64,28 @@ def resolution_value(text: str) -> float | str:
 WARM_UP_THREAD = "microtopo-warm-up"
 
 
-def warm_extraction() -> threading.Thread | None:
+def warm_extraction() -> threading.Thread:
     """Load the kernels of an in-memory extraction and of its writing on a daemon thread
     while the command reads or makes its input: a tiny extraction of a coloured, labelled
-    cloud, and the hillshade of its depth. Returns the thread (None: not started).
+    cloud, and the hillshade of its depth. Returns the thread.
 
     Loading a command's cached kernels takes 0.5-0.8 s, much of it in LLVM with the GIL
     released, and reading the input is mostly I/O and copies that release it too, so the
     two overlap. Not done before the first compile (the kernels not cached): compiling
     kernels the job may not need would then delay the ones it does. An error is dropped
-    (the job meets it itself).
+    (the job meets it itself). The modules are imported here, before the thread starts:
+    two threads importing modules that import each other can see them half-initialised.
     """
+    import numpy as np
+
+    from .. import PointCloud, extract
     from .._jit import is_cached
     from ..topography import _kernels
-
-    if not is_cached(_kernels.enhance):
-        return None
+    from ..viz import hillshade
 
     def task() -> None:
-        import numpy as np
-
-        from .. import PointCloud, extract
-        from ..viz import hillshade
-
+        if not is_cached(_kernels.enhance):
+            return
         rng = np.random.default_rng(0)
         n = 48
         g = np.mgrid[0:n, 0:n].reshape(2, -1).T.astype(np.float64)
