@@ -14,6 +14,7 @@ input, or a folder holding one, is refused before any work.
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import logging
 import sys
@@ -26,6 +27,7 @@ from typing import NoReturn
 from .._progress import BarAwareHandler
 from .._version import __version__
 from ..errors import MicrotopoError
+from ._common import WARM_UP_THREAD
 
 SUBCOMMANDS = (
     "classify",
@@ -42,6 +44,13 @@ SUBCOMMANDS = (
 EXIT_OK = 0
 EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
+
+#: The cyclic garbage collector's thresholds for a command (Python's default: 700, 10,
+#: 10). Importing numba and loading its cached kernels makes hundreds of thousands of
+#: long-lived objects, which the default thresholds traverse again and again: ~300
+#: collections, 0.3-0.6 s of an ``extract`` (measured, ``benchmarks/results.md``); with
+#: these, 2 collections (the maps are freed by reference counting either way).
+GC_THRESHOLDS = (100_000, 50, 1000)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -85,6 +94,7 @@ def _setup_logging(args: argparse.Namespace) -> None:
     logger.handlers.clear()
     handler = BarAwareHandler(sys.stderr)
     handler.setFormatter(logging.Formatter("%(message)s"))
+    handler.addFilter(lambda record: record.threadName != WARM_UP_THREAD)
     logger.addHandler(handler)
     logger.setLevel(level)
     logger.propagate = False
@@ -132,8 +142,16 @@ def _files_read(path: str) -> tuple[list[str], str | None]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status."""
+    """Run the command line; returns the exit status.
+
+    Run as the command (``argv`` None: the process's own arguments), it first raises the
+    garbage collector's thresholds (:data:`GC_THRESHOLDS`) for the rest of the process; a
+    caller passing ``argv`` (tests, notebooks) keeps its own.
+    """
     from .._signals import exit_status, interrupts_raise
+
+    if argv is None:
+        gc.set_threshold(*GC_THRESHOLDS)
 
     argv = list(sys.argv[1:] if argv is None else argv)
     command = _command_of(argv)

@@ -157,8 +157,6 @@ def render_indexed(
     >>> index.tolist(), palette[0].tolist(), palette[255].tolist()
     ([[1, 255, 0]], [0, 0, 0, 0], [255, 255, 255, 255])
     """
-    import matplotlib
-
     arr = np.asarray(values)
     if not np.issubdtype(arr.dtype, np.floating):
         arr = arr.astype(np.float64)
@@ -170,8 +168,32 @@ def render_indexed(
         index = scaled.astype(np.uint8)  # NaN casts to garbage, set to 0 below
     index[~np.isfinite(arr)] = 0
     palette = np.zeros((256, 4), dtype=np.uint8)
-    palette[1:] = matplotlib.colormaps[cmap](np.linspace(0.0, 1.0, _LEVELS), bytes=True)
+    palette[1:] = colour_levels(cmap)
     return index, palette
+
+
+def colour_levels(cmap: str) -> NDArray[np.uint8]:
+    """The 255 RGBA levels (uint8) of the colour map ``cmap``, sampled evenly as
+    matplotlib's ``colormaps[cmap](linspace(0, 1, 255), bytes=True)``.
+
+    The colour maps of :data:`STYLES` are stored (``_palettes``, the same bytes, tested):
+    a command writing previews then does not import matplotlib (0.2-0.4 s of its start).
+
+    Examples
+    --------
+    >>> colour_levels("gray")[[0, -1]].tolist()
+    [[0, 0, 0, 255], [255, 255, 255, 255]]
+    """
+    from ._palettes import RGB_HEX
+
+    stored = RGB_HEX.get(cmap)
+    if stored is None:
+        import matplotlib
+
+        return np.asarray(matplotlib.colormaps[cmap](np.linspace(0.0, 1.0, _LEVELS), bytes=True))
+    levels = np.full((_LEVELS, 4), 255, dtype=np.uint8)
+    levels[:, :3] = np.frombuffer(bytes.fromhex("".join(stored)), dtype=np.uint8).reshape(-1, 3)
+    return levels
 
 
 def render_map(name: str, values: NDArray[Any]) -> NDArray[np.uint8]:
@@ -284,18 +306,64 @@ def write_png(
     palette: NDArray[np.uint8] | None = None,
 ) -> None:
     """Write an RGB(A) uint8 image, or palette indices with their RGBA ``palette`` (from
-    :func:`render_indexed`), as PNG: zlib level 1 (a few per cent larger than the default
-    level and 3-4x faster), deterministic bytes (no time stamp)."""
-    from PIL import Image
+    :func:`render_indexed`), as PNG: deterministic bytes (no time stamp), rows unfiltered,
+    compressed by libdeflate at level 1 (``imagecodecs``; it releases the GIL).
 
-    arr = np.ascontiguousarray(image)
+    Written here rather than by Pillow: Pillow's zlib level 1 and its adaptive row
+    filters cost 3.5x (palette) to 3x (RGB) the time for files of the same size
+    (measured on the 12.3 M-point scan's previews, ``benchmarks/results.md``).
+
+    Examples
+    --------
+    >>> import io
+    >>> import numpy as np
+    >>> from PIL import Image
+    >>> buf = io.BytesIO()
+    >>> write_png(buf, np.array([[0, 255], [10, 20]], dtype=np.uint8).reshape(2, 2, 1)
+    ...           .repeat(3, axis=2))
+    >>> Image.open(buf).getpixel((1, 0))
+    (255, 255, 255)
+    """
+    import struct
+    import zlib
+
+    from imagecodecs import deflate_encode
+
+    arr = np.ascontiguousarray(image, dtype=np.uint8)
+    channels = 1 if palette is not None else arr.shape[-1]
+    if arr.ndim != (2 if palette is not None else 3) or channels not in (1, 3, 4):
+        raise InputError(
+            f"a PNG takes (M, N) palette indices or an (M, N, 3|4) image, got {arr.shape}"
+        )
+    rows, cols = arr.shape[:2]
+    body = np.empty((rows, cols * channels + 1), dtype=np.uint8)
+    body[:, 0] = 0  # filter type "none" on every row
+    body[:, 1:] = arr.reshape(rows, cols * channels)
+
+    def chunk(tag: bytes, data: bytes) -> bytes:
+        crc = zlib.crc32(data, zlib.crc32(tag))
+        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", crc)
+
+    colour_type = {1: 3, 3: 2, 4: 6}[channels]
+    parts = [
+        b"\x89PNG\r\n\x1a\n",
+        chunk(b"IHDR", struct.pack(">IIBBBBB", cols, rows, 8, colour_type, 0, 0, 0)),
+    ]
     if palette is not None:
-        img = Image.fromarray(arr, mode="P")
-        img.putpalette(np.ascontiguousarray(palette).reshape(-1).tobytes(), rawmode="RGBA")
-        img.save(path, format="PNG", compress_level=1)
-        return
-    mode = "RGBA" if arr.shape[-1] == 4 else "RGB"
-    Image.fromarray(arr, mode=mode).save(path, format="PNG", compress_level=1)
+        pal = np.ascontiguousarray(palette, dtype=np.uint8).reshape(-1, 4)
+        parts.append(chunk(b"PLTE", pal[:, :3].tobytes()))
+        translucent = np.flatnonzero(pal[:, 3] != 255)
+        if translucent.size:  # alpha of the entries up to the last that is not opaque
+            parts.append(chunk(b"tRNS", pal[: translucent[-1] + 1, 3].tobytes()))
+    idat = deflate_encode(body, level=1)  # type: ignore[arg-type]  # (any buffer)
+    parts.append(chunk(b"IDAT", bytes(idat)))
+    parts.append(chunk(b"IEND", b""))
+    data = b"".join(parts)
+    if isinstance(path, str | os.PathLike):
+        with open(path, "wb") as fh:
+            fh.write(data)
+    else:
+        path.write(data)
 
 
 def write_map_png(
