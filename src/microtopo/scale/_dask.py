@@ -287,7 +287,7 @@ class DaskBackend:
             items = [merge(*items[i : i + split]) for i in range(0, len(items), split)]
         return items[0]
 
-    def survey(self, job: Job) -> Survey:
+    def survey(self, job: Job, scratch: Path) -> Survey:
         parts = self._partitions(job)
         task = self.dask.delayed(_survey_task, pure=True)
         surveys = [task(c, s, job.n_expected, k) for k, (s, c) in enumerate(parts)]

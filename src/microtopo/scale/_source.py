@@ -12,15 +12,25 @@ same range (colours converted to 8 bits the way the first chunk says).
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar, cast
 
 import numpy as np
 
 from ..errors import MicrotopoError
 from ..types import PointCloud
 
-__all__ = ["is_mesh_file", "point_count", "random_access", "read_range"]
+__all__ = [
+    "is_mesh_file",
+    "point_count",
+    "prefetched",
+    "random_access",
+    "read_range",
+    "spills",
+]
+
+T = TypeVar("T")
 
 
 def _format_name(path: Path, format: str | None) -> str:
@@ -98,6 +108,20 @@ def is_binary_ply(path: str | os.PathLike[str], format: str | None = None) -> bo
     return _format_name(p, format) == "ply" and random_access(p, format)
 
 
+def spills(path: str | os.PathLike[str], format: str | None = None) -> bool:
+    """Whether streaming keeps the decoded points of pass 1 for the later passes: every
+    input but binary PLY and uncompressed LAS (read at disk speed as they are)."""
+    p = Path(path)
+    name = _format_name(p, format)
+    if name == "ply":
+        return not random_access(p, format)
+    if name in ("las", "laz"):
+        from ..io.las import read_las_header
+
+        return bool(read_las_header(p)["compressed"])
+    return True
+
+
 def first_rgb_mode(path: str | os.PathLike[str], chunk_size: int, format: str | None) -> str | None:
     """How the first chunk of ``chunk_size`` points converts colours (None: no colours)."""
     from ..io._common import rgb_mode_of
@@ -123,12 +147,26 @@ def _ply_range(p: Path, start: int, stop: int, rgb_mode: str | None) -> PointClo
     start, stop = max(0, start), min(stop, vertex.count)
     # plain reads, not a memory map: mapped pages of a file read through would count as
     # resident memory of the process until the map is closed
-    with open(p, "rb") as f:
+    # (and readinto, which releases the GIL while it reads: a prefetching thread overlaps)
+    part = np.empty(max(0, stop - start), dtype=dtype)
+    with open(p, "rb", buffering=0) as f:
         f.seek(offset + start * dtype.itemsize)
-        part = np.fromfile(f, dtype=dtype, count=max(0, stop - start))
-    columns = [np.ascontiguousarray(part[n]) for n in names]
-    del part
-    return _build(build_cloud, names, columns, roles, template, units, rgb_mode)
+        got = read_into(f, memoryview(cast(Any, part)).cast("B"))
+    part = part[: got // dtype.itemsize]
+    # the columns are views of the records: the cloud copies what it keeps
+    return _build(build_cloud, names, [part[n] for n in names], roles, template, units, rgb_mode)
+
+
+def read_into(f: Any, buffer: memoryview) -> int:
+    """Fill ``buffer`` from the unbuffered file ``f`` (a read returns at most 2 GiB);
+    returns the bytes read (fewer at the end of the file)."""
+    got = 0
+    while got < len(buffer):
+        k = f.readinto(buffer[got:])
+        if not k:
+            break
+        got += k
+    return got
 
 
 def _las_range(p: Path, start: int, stop: int, rgb_mode: str | None) -> PointCloud:
@@ -168,3 +206,54 @@ def _build(
         return PointCloud(np.zeros((0, 3)), meta={"_raw_rgb": raw})
     mode = rgb_mode if roles.rgb is not None else None
     return build_cloud(names, columns, roles, meta=meta, units=units, rgb_mode=mode)
+
+
+def prefetched(items: Iterator[T]) -> Iterator[T]:
+    """``items``, each produced by a thread while the caller works on the one before.
+
+    Reading (file reads, decompression, the readers' column copies) releases the GIL, so
+    the next chunk is read while the kernels run on this one: one chunk more in memory.
+    The producing thread runs every step of ``items`` (generators holding a file open are
+    fine) and stops when the caller does; its exceptions are raised in the caller.
+    """
+    import queue
+    import threading
+
+    q: queue.Queue[tuple[int, Any]] = queue.Queue(maxsize=1)
+    stop = threading.Event()
+
+    def put(item: tuple[int, Any]) -> bool:
+        while not stop.is_set():
+            try:
+                q.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def produce() -> None:
+        try:
+            for item in items:
+                if not put((0, item)):
+                    return
+            put((1, None))
+        except BaseException as exc:  # handed to the caller
+            put((2, exc))
+        finally:
+            close = getattr(items, "close", None)
+            if close is not None:
+                close()
+
+    thread = threading.Thread(target=produce, name="microtopo-read", daemon=True)
+    thread.start()
+    try:
+        while True:
+            kind, value = q.get()
+            if kind == 1:
+                return
+            if kind == 2:
+                raise value
+            yield value
+    finally:
+        stop.set()
+        thread.join()

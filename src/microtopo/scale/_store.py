@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Iterator, Sequence
+from functools import cached_property
 from pathlib import Path
 from typing import Any, cast
 
@@ -176,8 +177,11 @@ class Bands:
         starts.append(grid.rows)
         return cls(starts)
 
-    def band_of_rows(self, rows: NDArray[np.int64]) -> NDArray[np.intp]:
-        return np.searchsorted(self.starts, rows, side="right") - 1
+    @cached_property
+    def band_of_row(self) -> NDArray[np.int32]:
+        """The band of every grid row."""
+        rows = np.arange(int(self.starts[-1]))
+        return (np.searchsorted(self.starts, rows, side="right") - 1).astype(np.int32)
 
 
 def record_dtype(*, rgb: bool, labels: bool) -> np.dtype[Any]:
@@ -199,29 +203,34 @@ def split_by_band(
     bands: Bands,
     dtype: np.dtype[Any],
 ) -> Iterator[tuple[int, NDArray[Any]]]:
-    """The records of one chunk grouped by band, input order kept within each band."""
-    rows = pix // grid.cols
-    band = bands.band_of_rows(rows).astype(np.uint16 if bands.count < 2**16 else np.int64)
-    order = np.argsort(band, kind="stable")
-    sorted_band = band[order]
-    edges = np.searchsorted(sorted_band, np.arange(bands.count + 1))
+    """The records of one chunk grouped by band, input order kept within each band: views
+    of one record array, band after band (a counting sort, :func:`_kernels.band_order`)."""
+    from . import _kernels
+
+    n = pix.shape[0]
+    order = np.empty(n, dtype=np.int64)
+    local = np.empty(n, dtype=np.int32)
+    edges = np.empty(bands.count + 1, dtype=np.int64)
+    _kernels.band_order(
+        pix, grid.cols, bands.band_of_row, bands.starts[:-1] * grid.cols, order, local, edges
+    )
+    rec = np.empty(n, dtype=dtype)
+    rec["pix"] = local
+    del local
+    rec["depth"] = depth[order]
+    if rgb is not None:
+        rec["rgb"] = rgb[order]
+    if labels is not None:
+        rec["label"] = labels[order]
+    del order
     for b in range(bands.count):
         lo, hi = int(edges[b]), int(edges[b + 1])
-        if lo == hi:
-            continue
-        sel = order[lo:hi]
-        rec = np.empty(hi - lo, dtype=dtype)
-        rec["pix"] = pix[sel] - bands.starts[b] * grid.cols
-        rec["depth"] = depth[sel]
-        if rgb is not None:
-            rec["rgb"] = rgb[sel]
-        if labels is not None:
-            rec["label"] = labels[sel]
-        yield b, rec
+        if lo < hi:
+            yield b, rec[lo:hi]
 
 
 class BucketWriter:
-    """Appends point records to one file per band."""
+    """Appends point records to one file per band (kept open while a pass writes them)."""
 
     def __init__(self, folder: Path, bands: Bands, dtype: np.dtype[Any]) -> None:
         self.folder = Path(folder)
@@ -229,18 +238,31 @@ class BucketWriter:
         self.bands = bands
         self.dtype = dtype
         self.counts = np.zeros(bands.count, dtype=np.int64)
-        for b in range(bands.count):
-            self.path(b).write_bytes(b"")
+        self._files: dict[int, Any] = {}
+        for band in range(bands.count):
+            self.path(band).write_bytes(b"")
 
     def path(self, band: int) -> Path:
         return self.folder / f"band{band:05d}.bin"
 
     def append(self, band: int, records: NDArray[Any]) -> None:
-        with open(self.path(band), "ab") as f:
-            f.write(memoryview(cast(Any, np.ascontiguousarray(records))).cast("B"))
+        f = self._files.get(band)
+        if f is None:
+            if len(self._files) >= MAX_OPEN_BANDS:  # close the band opened first
+                self._files.pop(next(iter(self._files))).close()
+            buffering = max(64 << 10, min(BUCKET_BUFFER, BUCKET_BUFFERS // self.bands.count))
+            f = self._files[band] = open(self.path(band), "ab", buffering=buffering)
+        f.write(memoryview(cast(Any, np.ascontiguousarray(records))).cast("B"))
         self.counts[band] += len(records)
 
+    def close(self) -> None:
+        """Flush and close the band files (before they are read)."""
+        files, self._files = self._files, {}
+        for f in files.values():
+            f.close()
+
     def read(self, band: int) -> NDArray[Any]:
+        self.close()
         return np.fromfile(self.path(band), dtype=self.dtype)
 
     def remove(self, band: int) -> None:
@@ -248,6 +270,14 @@ class BucketWriter:
 
     def bytes_written(self) -> int:
         return int(self.counts.sum()) * self.dtype.itemsize
+
+
+#: Write buffer of one band file: appends reach the disk in blocks of up to this size...
+BUCKET_BUFFER = 4 << 20
+#: ... within this total for all bands.
+BUCKET_BUFFERS = 128 << 20
+#: Band files open at a time.
+MAX_OPEN_BANDS = 256
 
 
 def aggregate_band(
@@ -293,3 +323,72 @@ def scratch_folder(parent: Path) -> Path:
 def disk_free(path: Path) -> int:
     st = os.statvfs(path)
     return int(st.f_bavail * st.f_frsize)
+
+
+class Spill:
+    """The points of pass 1 kept in a raw file for the later passes, so that an input that
+    is slow to decode (LAZ, text) is decoded once: ``xyz`` (float64), ``rgb`` and ``label``
+    as the reader gave them (rgb already 8-bit, labels int32)."""
+
+    def __init__(self, path: Path, *, rgb: bool, labels: bool) -> None:
+        fields: list[tuple[str, Any, tuple[int]] | tuple[str, Any]] = [("xyz", "<f8", (3,))]
+        if rgb:
+            fields.append(("rgb", "u1", (3,)))
+        if labels:
+            fields.append(("label", "<i4"))
+        self.path = Path(path)
+        self.dtype = np.dtype(fields)
+        self.n = 0
+        self.units: str | None = None
+        self._file: Any = open(self.path, "wb", buffering=BUCKET_BUFFER)
+
+    def append(self, chunk: Any) -> None:
+        """Write a chunk (a :class:`~microtopo.PointCloud`); refuses to fill the disk."""
+        from .._memory import human_bytes
+        from ..errors import ResourceError
+
+        rec = np.empty(len(chunk), dtype=self.dtype)
+        rec["xyz"] = chunk.xyz
+        names = self.dtype.names or ()
+        if "rgb" in names:
+            rec["rgb"] = chunk.rgb
+        if "label" in names:
+            rec["label"] = chunk.labels
+        have = disk_free(self.path.parent)
+        if rec.nbytes + SPILL_MARGIN > have:
+            raise ResourceError(
+                f"the out-of-core extraction keeps the decoded points in {self.path.parent} "
+                f"({human_bytes(self.n * self.dtype.itemsize)} so far) and the disk is nearly "
+                f"full ({human_bytes(have)} free); free space there or pass scratch_dir=... on "
+                "another disk"
+            )
+        self._file.write(memoryview(cast(Any, rec)).cast("B"))
+        self.n += len(rec)
+        self.units = chunk.units
+
+    def finish(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    def chunks(self, size: int) -> Iterator[Any]:
+        """The points again, ``size`` at a time, as clouds of xyz (rgb, labels)."""
+        from ..types import PointCloud
+        from ._source import read_into
+
+        self.finish()
+        with open(self.path, "rb", buffering=0) as f:
+            for start in range(0, self.n, size):
+                rec = np.empty(min(size, self.n - start), dtype=self.dtype)
+                read_into(f, memoryview(cast(Any, rec)).cast("B"))
+                names = rec.dtype.names or ()
+                yield PointCloud(
+                    rec["xyz"],
+                    rgb=rec["rgb"] if "rgb" in names else None,
+                    labels=rec["label"] if "label" in names else None,
+                    units=self.units,
+                )
+
+
+#: Free bytes a spill leaves on its disk (for the buckets and grids that follow).
+SPILL_MARGIN = 256 << 20

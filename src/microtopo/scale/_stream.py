@@ -47,6 +47,7 @@ from ._store import (
     Bands,
     BucketWriter,
     RawGrid,
+    Spill,
     aggregate_band,
     disk_free,
     record_dtype,
@@ -166,19 +167,25 @@ class Job:
     n_expected: int | None = None
     timings: dict[str, float] = field(default_factory=dict)
     info: dict[str, Any] = field(default_factory=dict)
+    #: The decoded points of pass 1, read by the later passes (see :meth:`chunks`).
+    spill: Spill | None = None
 
     def chunks(self) -> Iterator[PointCloud]:
+        """The points, ``chunk_size`` at a time, read a chunk ahead by a thread: binary PLY
+        by ranges, after pass 1 from the spill where there is one, else the format's reader."""
         from ..io import iter_points
-        from ._source import first_rgb_mode, is_binary_ply, read_range
+        from ._source import first_rgb_mode, is_binary_ply, prefetched, read_range
 
         size = int(self.options.chunk_size)
+        if self.spill is not None and self.spill.n:
+            return prefetched(self.spill.chunks(size))
         if self.n_expected is not None and is_binary_ply(self.path, self.input_format):
             mode = first_rgb_mode(self.path, size, self.input_format)
-            return (
+            return prefetched(
                 read_range(self.path, s, s + size, format=self.input_format, rgb_mode=mode)
                 for s in range(0, self.n_expected, size)
             )
-        return iter_points(self.path, chunk_size=size, format=self.input_format)
+        return prefetched(iter_points(self.path, chunk_size=size, format=self.input_format))
 
     @property
     def n_chunks(self) -> int:
@@ -206,16 +213,30 @@ class Job:
 # ------------------------------------------------------------------------------ passes
 
 
-def survey_stream(job: Job) -> Survey:
-    """Pass 1 over the chunks."""
+def survey_stream(job: Job, scratch: Path | None = None) -> Survey:
+    """Pass 1 over the chunks; with ``scratch``, the points are also kept there for the
+    later passes (:class:`Spill`) when the input is slow to decode."""
+    from ._source import spills
+
     step = job.bar("pass 1/3: plane moments and sample, chunk")
     survey = Survey()
     start = 0
+    keep = scratch is not None and spills(job.path, job.input_format)
+    spill: Spill | None = None
     for k, chunk in enumerate(job.chunks()):
         survey = survey.merge(Survey.of(chunk, start=start, n_expected=job.n_expected, order=k))
+        if keep and scratch is not None:
+            if spill is None:
+                spill = Spill(
+                    scratch / "points.raw", rgb=chunk.rgb is not None, labels=chunk.labels is not None
+                )
+            spill.append(chunk)
         start += len(chunk)
         step(k + 1)
     step(0)
+    if spill is not None:
+        spill.finish()
+        job.spill = spill
     if job.n_expected is not None and start != job.n_expected:
         raise InputError(
             f"{job.path} declares {job.n_expected} points but {start} were read; the file is "
@@ -292,9 +313,13 @@ def rasterize_stream(
         pix, depth = point_pixels(np.ascontiguousarray(chunk.xyz, dtype=np.float64), plane, grid)
         for b, rec in split_by_band(pix, depth, chunk.rgb, chunk.labels, grid, bands, dtype):
             writer.append(b, rec)
-        del pix, depth
+        del pix, depth, chunk
         step(k + 1)
+    writer.close()
     step(0)
+    if job.spill is not None:  # the points are all in the band files now
+        job.spill.path.unlink(missing_ok=True)
+        job.spill = None
     job.info["bands"] = bands.count
     job.info["bucket_bytes"] = writer.bytes_written()
     raws = new_grids(scratch, grid, has_rgb, has_labels)
@@ -547,8 +572,17 @@ class StreamBackend:
 
     mode = "streaming"
 
-    def survey(self, job: Job) -> Survey:
-        return survey_stream(job)
+    def __init__(self) -> None:
+        self._info: dict[str, Any] = {}
+
+    def info(self) -> dict[str, Any]:
+        return dict(self._info)
+
+    def survey(self, job: Job, scratch: Path) -> Survey:
+        survey = survey_stream(job, scratch)
+        if job.spill is not None:
+            self._info["spill_bytes"] = job.spill.n * job.spill.dtype.itemsize
+        return survey
 
     def bounds(self, job: Job, plane: Plane) -> tuple[float, float, float, float]:
         return bounds_stream(job, plane)
@@ -587,7 +621,7 @@ def run_job(
     up: ArrayLike | None,
 ) -> Path:
     """The stages of an out-of-core extraction, with ``backend`` running the heavy ones."""
-    from ..io._atomic import atomic_output_dir, check_output_dir
+    from ..io._atomic import check_output_dir
     from ..io._common import check_readable
     from ._source import is_mesh_file, point_count
 
@@ -601,8 +635,31 @@ def run_job(
             "its vertices as points, or extract it in memory"
         )
     job = Job(p, options, input_format, units, quiet, n_expected=point_count(p, input_format))
+    parent = Path(options.scratch_dir) if options.scratch_dir else out.absolute().parent
+    scratch = scratch_folder(parent)
+    try:
+        _stages(job, out, scratch, backend, overwrite, extra_metadata, up)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+        backend.close()
+    return out
+
+
+def _stages(
+    job: Job,
+    out: Path,
+    scratch: Path,
+    backend: Any,
+    overwrite: bool,
+    extra_metadata: dict[str, Any] | None,
+    up: ArrayLike | None,
+) -> None:
+    """The passes of :func:`run_job` (``scratch`` is removed by the caller)."""
+    from ..io._atomic import atomic_output_dir
+
+    options = job.options
     t0 = time.perf_counter()
-    survey = backend.survey(job)
+    survey = backend.survey(job, scratch)
     if survey.n_points < 3:
         raise InputError(f"extracting topography needs at least 3 points, got {survey.n_points}")
     up_vec = up if up is not None else options.up
@@ -633,10 +690,8 @@ def run_job(
         _tiles.halo_pixels(sigma_px, options.gaussian_method),
         backend.mode,
     )
-    parent = Path(options.scratch_dir) if options.scratch_dir else out.absolute().parent
     job.options = options = fit_memory(options, grid, sigma_px, survey.n_points)
-    check_scratch_space(parent, survey, grid)
-    scratch = scratch_folder(parent)
+    check_scratch_space(scratch, survey, grid)
     try:
         t = time.perf_counter()
         raws = backend.rasterize(job, survey, plane, grid, scratch)
@@ -681,10 +736,6 @@ def run_job(
         if isinstance(exc, MicrotopoError):
             raise
         raise io_error("write the scratch files in", scratch, exc) from exc
-    finally:
-        shutil.rmtree(scratch, ignore_errors=True)
-        backend.close()
-    return out
 
 
 #: Bytes per point of a chunk in memory: the reader's columns, the cloud, the pixel,
