@@ -341,8 +341,9 @@ def test_dask_equals_in_memory(
     assert meta["scale"]["mode"] == "dask" and meta["scale"]["dask_workers"] == 2
 
 
-def test_dask_median_and_scattered_text_chunks(client, tmp_path: Path) -> None:
-    """Text input (no random access): chunks read by the client and scattered."""
+def test_dask_median_and_spilled_text_chunks(client, tmp_path: Path) -> None:
+    """Text input (no random access): read once by the client into the spill, whose
+    ranges the workers read."""
     from microtopo.scale import extract_dask
 
     cloud = scan(5000, seed=5)

@@ -1,31 +1,40 @@
 """The out-of-core stages on Dask (``pip install 'microtopo[scale]'``).
 
+Every task holds what a streaming step holds (a chunk of points, a band, a tile row with
+its halo), never a whole grid; the points and the grids go through files in the job's
+scratch folder, which every worker must see at the same path (on one machine, any disk;
+on a cluster, shared storage: ``scratch_dir``), and the client never gathers more than
+summaries.
+
 - **Partitions** are ranges of ``chunk_size`` points. Workers read their own ranges where
-  the format allows it (binary PLY, LAS/LAZ); otherwise the client streams the chunks and
-  scatters them.
-- **Pass 1 / 2** (plane moments and sample, bounds) are per-partition summaries reduced
-  by a tree of merges (:class:`~microtopo.scale.Survey`, :func:`merge_bounds`).
-- **Pass 3** shuffles: each partition splits its records (pixel, depth[, rgb, label]) by
-  row band of the grid; one task per band concatenates its pieces in partition order and
-  aggregates them (every aggregate, median included, as in memory). The bands form the
-  depth and count arrays, rechunked to tiles and kept on the workers.
-- **Maps**: the coverage sample is a ``map_blocks`` over the count array overlapped by the
-  kernel radius; the chain (D^, T, Tv/Tp, the enhanced maps) is a ``map_blocks`` over the
-  arrays overlapped by twice the radius (``dask.array.overlap``, i.e. ``map_overlap``
-  with the halo computed from the filter's support, no padding at the grid's border).
-- The client gathers one tile row at a time and writes the tiled TIFFs as in streaming.
+  the format allows it (binary PLY, LAS/LAZ); otherwise the client reads the file once
+  (pass 1, streamed) into the raw spill on the scratch, whose ranges the workers read.
+- **Pass 1 / 2** (plane moments and sample, bounds): one summary per partition, merged by
+  the client in input order (:class:`~microtopo.scale.Survey`, :func:`merge_bounds`).
+- **Pass 3** shuffles **through disk**: each partition task writes its records (pixel,
+  depth[, rgb, label]) sorted by row band to one file and returns where each band starts
+  in it; one task per band then reads its slice of every partition file, in partition
+  order, aggregates it (every aggregate, median included, as in memory) and writes its
+  rows of depth and count (rgb, labels) as its own files (:class:`BandedGrid`).
+- **Maps**: one task per tile row computes the coverage sample (halo r) from the count
+  files, then, once the client has the threshold, one task per tile row computes the
+  chain (halo 2r) and writes its rows of every map as its own files: the functions of
+  streaming (:func:`coverage_rows`, :func:`chain_rows`) run on the workers.
+- The client writes the tiled TIFFs from those files as streaming does.
 
 No cluster code of our own: ``scheduler`` is the address of an existing
-``dask.distributed`` scheduler, ``workers`` starts a ``LocalCluster`` for the job.
+``dask.distributed`` scheduler, ``workers`` starts a ``LocalCluster`` for the job (worker
+processes whose numba kernels use ``threads_per_worker`` threads each).
 """
 
 from __future__ import annotations
 
 import logging
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -35,14 +44,16 @@ from ..errors import InputError, MissingDependencyError, ResourceError
 from ..raster._rasterize import point_pixels
 from ..types import GridSpec, Plane, PointCloud
 from . import _tiles
-from ._store import Bands, RawGrid, aggregate_band, record_dtype, split_by_band
+from ._store import BandedGrid, Bands, RawGrid, aggregate_band, record_dtype, split_by_band
 from ._stream import (
     Job,
     ScaleOptions,
-    new_grids,
+    chain_rows,
+    coverage_rows,
     plan_bands,
     run_job,
     store_band,
+    survey_stream,
 )
 from ._survey import Survey, merge_bounds, uv_bounds
 
@@ -56,7 +67,6 @@ INSTALL_HINT = "pip install 'microtopo[scale]'  (or: pip install 'dask[distribut
 def _import_dask() -> tuple[Any, Any]:
     try:
         import dask
-        import dask.array
         import distributed
     except ImportError as exc:
         raise MissingDependencyError(
@@ -81,106 +91,102 @@ def import_optional(name: str, hint: str) -> Any:
 # -------------------------------------------------------------------- partition tasks
 
 
-def _partition(
-    path: str, start: int, stop: int, fmt: str | None, rgb_mode: str | None
-) -> PointCloud:
-    from ._source import read_range
+@dataclass(frozen=True)
+class Source:
+    """Where the workers read partitions: the input file by range, or the client's spill."""
 
-    return read_range(path, start, stop, format=fmt, rgb_mode=rgb_mode)
+    path: str
+    format: str | None = None
+    rgb_mode: str | None = None
+    spill_dtype: Any = None
+    units: str | None = None
+
+    def read(self, start: int, stop: int) -> PointCloud:
+        if self.spill_dtype is None:
+            from ._source import read_range
+
+            return read_range(self.path, start, stop, format=self.format, rgb_mode=self.rgb_mode)
+        from ._store import read_spill
+
+        return read_spill(Path(self.path), np.dtype(self.spill_dtype), start, stop, self.units)
 
 
-def _survey_task(cloud: PointCloud, start: int, n_expected: int | None, order: int) -> Survey:
-    return Survey.of(cloud, start=start, n_expected=n_expected, order=order)
+def _survey_task(source: Source, start: int, stop: int, n_expected: int, order: int) -> Survey:
+    return Survey.of(source.read(start, stop), start=start, n_expected=n_expected, order=order)
 
 
-def _merge(*items: Any) -> Any:
-    out = items[0]
-    for item in items[1:]:
-        out = out.merge(item) if isinstance(out, Survey) else merge_bounds(out, item)
-    return out
-
-
-def _bounds_task(cloud: PointCloud, plane: Plane) -> tuple[float, float, float, float]:
-    return uv_bounds(cloud.xyz, plane)
+def _bounds_task(source: Source, start: int, stop: int, plane: Plane) -> tuple[float, ...]:
+    return uv_bounds(source.read(start, stop).xyz, plane)
 
 
 def _bucket_task(
-    cloud: PointCloud, plane: Plane, grid: GridSpec, starts: Sequence[int], dtype: np.dtype[Any]
-) -> dict[int, np.ndarray]:
+    source: Source,
+    start: int,
+    stop: int,
+    plane: Plane,
+    grid: GridSpec,
+    starts: Sequence[int],
+    dtype: np.dtype[Any],
+    path: str,
+) -> np.ndarray:
+    """Write the partition's records, band after band, to ``path``; returns the record
+    index where each band starts (and the total)."""
+    cloud = source.read(start, stop)
     bands = Bands(list(starts))
     pix, depth = point_pixels(np.ascontiguousarray(cloud.xyz, dtype=np.float64), plane, grid)
-    return dict(split_by_band(pix, depth, cloud.rgb, cloud.labels, grid, bands, dtype))
+    edges = np.zeros(bands.count + 1, dtype=np.int64)
+    with open(path, "wb") as f:
+        for b, rec in split_by_band(pix, depth, cloud.rgb, cloud.labels, grid, bands, dtype):
+            f.write(memoryview(cast(Any, rec)).cast("B"))
+            edges[b + 1] = len(rec)
+    return np.cumsum(edges)
 
 
 def _band_task(
     band: int,
-    nrows: int,
-    cols: int,
+    r0: int,
+    r1: int,
     aggregate: str,
     dtype: np.dtype[Any],
-    *pieces: dict[int, np.ndarray],
-) -> dict[str, np.ndarray]:
-    parts = [p[band] for p in pieces if band in p]
-    records = np.concatenate(parts) if parts else np.empty(0, dtype=dtype)
-    return aggregate_band(records, nrows, cols, aggregate)
+    pieces: Sequence[tuple[str, int, int]],
+    raws: dict[str, RawGrid],
+) -> int:
+    """Aggregate band ``band`` from its ``(file, first, stop)`` record ranges (in partition
+    order) and write its rows of every raw grid; returns its pixels with data."""
+    from ._source import read_into
+
+    total = sum(stop - first for _, first, stop in pieces)
+    records = np.empty(total, dtype=dtype)
+    at = 0
+    for path, first, stop in pieces:
+        with open(path, "rb", buffering=0) as f:
+            f.seek(first * dtype.itemsize)
+            read_into(f, memoryview(cast(Any, records[at : at + stop - first])).cast("B"))
+        at += stop - first
+    band_maps = aggregate_band(records, r1 - r0, raws["depth"].cols, aggregate)
+    del records
+    return store_band(raws, r0, band_maps)
 
 
-def _take(result: dict[str, np.ndarray], name: str) -> np.ndarray:
-    return result[name]
+def _coverage_task(
+    count: RawGrid, r0: int, r1: int, sigma_px: float, method: str, size: int
+) -> list[np.ndarray]:
+    return coverage_rows(count, r0, r1, sigma_px, method, size)
 
 
-# ------------------------------------------------------------------------- map blocks
-
-
-def _crop(
-    block_id: tuple[int, ...], layout: tuple[tuple[int, ...], ...], halo: int
-) -> tuple[slice, slice]:
-    """Where the block itself lies inside its overlapped block (no halo at the border)."""
-    sl = []
-    for i, sizes in zip(block_id[-2:], layout, strict=True):
-        before = min(halo, sum(sizes[:i]))
-        sl.append(slice(before, before + sizes[i]))
-    return sl[0], sl[1]
-
-
-def _coverage_block(
-    count: np.ndarray,
-    *,
+def _chain_task(
+    raws: dict[str, RawGrid],
+    r0: int,
+    r1: int,
     sigma_px: float,
-    method: str,
-    radius: int,
-    layout: tuple[tuple[int, ...], ...],
-    cols: int,
-    stride: int,
-    block_id: tuple[int, int] | None = None,
-) -> np.ndarray:
-    assert block_id is not None
-    rs, cs = _crop(block_id, layout, radius)
-    cov = _tiles.coverage_window(count, sigma_px, method)
-    r0 = sum(layout[0][: block_id[0]])
-    c0 = sum(layout[1][: block_id[1]])
-    sample = _tiles.coverage_sample(cov[rs, cs], count[rs, cs], r0, c0, cols, stride)
-    out = np.empty((1, 1), dtype=object)
-    out[0, 0] = sample
-    return out
-
-
-def _chain_block(
-    depth: np.ndarray,
-    count: np.ndarray,
-    *,
-    sigma_px: float,
-    method: str,
-    halo: int,
     threshold: float,
     floor: float,
-    layout: tuple[tuple[int, ...], ...],
-    block_id: tuple[int, int, int] | None = None,
-) -> np.ndarray:
-    assert block_id is not None
-    rs, cs = _crop(block_id, layout, halo)
-    maps = _tiles.chain(depth, count, sigma_px, threshold, floor, method)
-    return np.stack([maps[name][rs, cs] for name in _tiles.CHAIN_MAPS])
+    method: str,
+    size: int,
+) -> None:
+    out = chain_rows(raws["depth"], raws["count"], r0, r1, sigma_px, threshold, floor, method, size)
+    for name in _tiles.CHAIN_MAPS:
+        raws[name].write(r0, out[name])
 
 
 # ------------------------------------------------------------------------------ backend
@@ -220,18 +226,20 @@ class DaskBackend:
             n = workers if workers is not None else max(1, (os.cpu_count() or 1))
             if n < 1:
                 raise InputError(f"workers must be >= 1, got {n}")
+            threads = threads_per_worker or 1
+            extra = {"env": {"NUMBA_NUM_THREADS": str(threads)}} if processes else {}
             cluster = distributed.LocalCluster(
                 n_workers=n,
-                threads_per_worker=threads_per_worker or 1,
+                threads_per_worker=threads,
                 processes=processes,
                 memory_limit=memory_limit,
                 dashboard_address=":0",
+                **extra,
             )
             self.client = distributed.Client(cluster)
             self._own += [self.client, cluster]
         self._info: dict[str, Any] = {}
-        self._scattered: list[Any] = []
-        self._arrays: dict[str, Any] = {}
+        self._source: Source | None = None
 
     def info(self) -> dict[str, Any]:
         workers = self.client.scheduler_info().get("workers", {})
@@ -249,124 +257,108 @@ class DaskBackend:
                 log.debug("closing %r failed", obj, exc_info=True)
         self._own = []
 
-    def _get(self, collection: Any) -> Any:
-        """Compute on this backend's client (not whichever client is current)."""
-        return self.client.compute(collection).result()
+    def _run(
+        self, func: Callable[..., Any], calls: Iterable[Sequence[Any]], label: str, quiet: bool
+    ) -> list[Any]:
+        """``func(*args)`` for each of ``calls`` on the workers; the results in call order."""
+        from distributed import as_completed
 
-    # -- partitions
+        futures = [self.client.submit(func, *args, pure=False) for args in calls]
+        index = {f.key: i for i, f in enumerate(futures)}
+        results: list[Any] = [None] * len(futures)
+        progress = Progress(len(futures), quiet=quiet)
+        for k, (future, result) in enumerate(as_completed(futures, with_results=True)):
+            results[index[future.key]] = result
+            progress.step(f"{label} {k + 1}/{len(futures)}")
+            future.release()
+        progress.done()
+        return results
 
-    def _partitions(self, job: Job) -> list[tuple[int, Any]]:
-        """``(start, future_or_delayed cloud)`` per partition, in input order."""
+    def _ranges(self, job: Job) -> list[tuple[int, int]]:
+        n = job.spill.n if job.spill is not None else job.n_expected
+        size = int(job.options.chunk_size)
+        return [(s, min(s + size, int(n or 0))) for s in range(0, int(n or 0), size)]
+
+    def survey(self, job: Job, scratch: Path) -> Survey:
         from ._source import first_rgb_mode, random_access
 
         size = int(job.options.chunk_size)
-        if job.n_expected is not None and random_access(job.path, job.input_format):
-            mode = first_rgb_mode(job.path, size, job.input_format)
-            delayed = self.dask.delayed(_partition, pure=True)
-            return [
-                (
-                    s,
-                    delayed(
-                        str(job.path), s, min(s + size, job.n_expected), job.input_format, mode
-                    ),
-                )
-                for s in range(0, job.n_expected, size)
-            ]
-        parts = []
-        start = 0
-        for chunk in job.chunks():
-            parts.append((start, self.client.scatter(chunk, hash=False)))
-            start += len(chunk)
-        # the persisted arrays depend on the scattered chunks: keep them until the job ends
-        self._scattered = parts
-        return parts
-
-    def _tree(self, items: list[Any], split: int = 8) -> Any:
-        merge = self.dask.delayed(_merge, pure=True)
-        while len(items) > 1:
-            items = [merge(*items[i : i + split]) for i in range(0, len(items), split)]
-        return items[0]
-
-    def survey(self, job: Job, scratch: Path) -> Survey:
-        parts = self._partitions(job)
-        task = self.dask.delayed(_survey_task, pure=True)
-        surveys = [task(c, s, job.n_expected, k) for k, (s, c) in enumerate(parts)]
-        if not job.quiet:
-            log.info("pass 1/3 on dask: %d partitions", len(parts))
-        result = self.client.compute(self._tree(surveys)).result()
-        if job.n_expected is not None and result.n_points != job.n_expected:
+        if job.n_expected is None or not random_access(job.path, job.input_format):
+            survey = survey_stream(job, scratch)  # read once here, into the spill
+            spill = job.spill
+            if spill is None:  # nothing read: no point to work on
+                return survey
+            self._source = Source(str(spill.path), spill_dtype=spill.dtype, units=spill.units)
+            return survey
+        mode = first_rgb_mode(job.path, size, job.input_format)
+        self._source = Source(str(job.path), job.input_format, mode)
+        calls = [
+            (self._source, a, b, job.n_expected, k) for k, (a, b) in enumerate(self._ranges(job))
+        ]
+        surveys = self._run(_survey_task, calls, "pass 1/3 on dask, partition", job.quiet)
+        survey = Survey()
+        for item in surveys:
+            survey = survey.merge(item)
+        if survey.n_points != job.n_expected:
             raise InputError(
-                f"{job.path} declares {job.n_expected} points but {result.n_points} were read"
+                f"{job.path} declares {job.n_expected} points but {survey.n_points} were read"
             )
-        return result
+        return survey
 
     def bounds(self, job: Job, plane: Plane) -> tuple[float, float, float, float]:
-        parts = self._partitions(job)
-        task = self.dask.delayed(_bounds_task, pure=True)
-        if not job.quiet:
-            log.info("pass 2/3 on dask: %d partitions", len(parts))
-        return tuple(self.client.compute(self._tree([task(c, plane) for _, c in parts])).result())
+        calls = [(self._source, a, b, plane) for a, b in self._ranges(job)]
+        bounds = (np.inf, -np.inf, np.inf, -np.inf)
+        for item in self._run(_bounds_task, calls, "pass 2/3 on dask, partition", job.quiet):
+            bounds = merge_bounds(bounds, item)
+        return bounds
 
     def rasterize(
         self, job: Job, survey: Survey, plane: Plane, grid: GridSpec, scratch: Path
     ) -> dict[str, RawGrid]:
-        import dask.array as da
+        from ..types import LABEL_NONE
 
         first = survey.first
         has_rgb = first is not None and first.rgb is not None
         has_labels = first is not None and first.labels is not None
         bands = plan_bands(survey, plane, grid, job.options)
         dtype = record_dtype(rgb=has_rgb, labels=has_labels)
-        parts = self._partitions(job)
-        bucket = self.dask.delayed(_bucket_task, pure=True)
+        folder = scratch / "buckets"
+        folder.mkdir()
         starts = [int(s) for s in bands.starts]
-        pieces = [bucket(c, plane, grid, starts, dtype) for _, c in parts]
-        band = self.dask.delayed(_band_task, pure=True)
-        take = self.dask.delayed(_take, pure=True)
-        results = [
-            band(b, r1 - r0, grid.cols, job.options.aggregate, dtype, *pieces)
-            for b, r0, r1 in bands
+        ranges = self._ranges(job)
+        paths = [str(folder / f"part{k:06d}.bin") for k in range(len(ranges))]
+        calls = [
+            (self._source, a, b, plane, grid, starts, dtype, path)
+            for (a, b), path in zip(ranges, paths, strict=True)
         ]
-        if not job.quiet:
-            log.info(
-                "pass 3/3 on dask: %d partitions shuffled into %d row bands",
-                len(parts),
-                bands.count,
+        edges = self._run(_bucket_task, calls, "pass 3/3 on dask: bucketing, partition", job.quiet)
+        if job.spill is not None:  # the points are all in the partition files now
+            job.spill.path.unlink(missing_ok=True)
+            job.spill = None
+        raws: dict[str, RawGrid] = {
+            "depth": BandedGrid(scratch / "depth.f64", starts, grid.cols, np.float64),
+            "count": BandedGrid(scratch / "count.i32", starts, grid.cols, np.int32),
+        }
+        if has_rgb:
+            raws["rgb"] = BandedGrid(scratch / "rgb.u8", starts, grid.cols, np.uint8, channels=3)
+        if has_labels:
+            raws["labels"] = BandedGrid(
+                scratch / "labels.i16", starts, grid.cols, np.int16, fill=LABEL_NONE
             )
-        size = int(job.options.tile_size)
-        arrays: dict[str, Any] = {}
-        for name, dt in (("depth", np.float64), ("count", np.int32)):
-            blocks = [
-                da.from_delayed(take(res, name), shape=(r1 - r0, grid.cols), dtype=dt)
-                for res, (_, r0, r1) in zip(results, bands, strict=True)
-            ]
-            arrays[name] = da.concatenate(blocks, axis=0).rechunk((size, size))
-        extras = [n for n, on in (("rgb", has_rgb), ("labels", has_labels)) if on]
-        names = list(arrays)
-        self._arrays = dict(
-            zip(names, self.client.persist([arrays[n] for n in names]), strict=True)
-        )
-        # the raw grids for the TIFFs of depth and count (and rgb, labels), band by band
-        raws = new_grids(scratch, grid, has_rgb, has_labels)
-        with_data = 0
-        progress = Progress(bands.count, quiet=job.quiet)
-        futures = self.client.compute(results) if extras else None
+        band_calls = []
         for b, r0, r1 in bands:
-            progress.step(f"gathering band {b + 1}/{bands.count}")
-            if futures is not None:
-                got = futures[b].result()
-                futures[b] = None
-            else:
-                got = {
-                    "depth": self._get(self._arrays["depth"][r0:r1]),
-                    "count": self._get(self._arrays["count"][r0:r1]),
-                }
-            with_data += store_band(raws, r0, got)
-            del got
-        progress.done()
+            pieces = [
+                (path, int(e[b]), int(e[b + 1]))
+                for path, e in zip(paths, edges, strict=True)
+                if e[b + 1] > e[b]
+            ]
+            band_calls.append((b, r0, r1, job.options.aggregate, dtype, pieces, raws))
+        with_data = self._run(_band_task, band_calls, "aggregating band", job.quiet)
+        for path in paths:
+            Path(path).unlink(missing_ok=True)
         job.info["bands"] = bands.count
         job.info["bucket_bytes"] = int(survey.n_points) * dtype.itemsize
-        job.info["pixels_with_data"] = with_data
+        job.info["pixels_with_data"] = int(sum(with_data))
         return raws
 
     def maps(
@@ -378,90 +370,21 @@ class DaskBackend:
         floor: float,
         scratch: Path,
     ) -> float:
-        import dask.array as da
-        from dask.array.overlap import ensure_minimum_chunksize
-
-        def fit(arr: Any, size: int) -> Any:
-            # blocks at least as large as the overlap (dask's overlap needs it; a tile
-            # smaller than the halo is merged with its neighbour)
-            return arr.rechunk(tuple(ensure_minimum_chunksize(size, c) for c in arr.chunks))
-
+        size = int(job.options.tile_size)
         method = job.options.gaussian_method
-        radius = _tiles.kernel_radius(sigma_px, method)
-        halo = 2 * radius
-        stride = _tiles.coverage_stride(grid.size)
-        count = fit(self._arrays["count"], radius)
-        chunks = count.chunks
-        cov_in = da.overlap.overlap(count, depth={0: radius, 1: radius}, boundary="none")
-        samples = da.map_blocks(
-            _coverage_block,
-            cov_in,
-            sigma_px=sigma_px,
-            method=method,
-            radius=radius,
-            layout=chunks,
-            chunks=tuple((1,) * len(c) for c in chunks),
-            cols=grid.cols,
-            stride=stride,
-            dtype=object,
-            meta=np.empty((0, 0), dtype=object),
+        rows = [(r0, min(grid.rows, r0 + size)) for r0 in range(0, grid.rows, size)]
+        cover = [(raws["count"], r0, r1, sigma_px, method, size) for r0, r1 in rows]
+        samples = self._run(_coverage_task, cover, "coverage on dask, tile row", job.quiet)
+        threshold = _tiles.threshold_of(
+            [s for row in samples for s in row], job.options.min_coverage
         )
-        if not job.quiet:
-            log.info("coverage sample on dask: %d tiles", samples.size)
-        gathered = self._get(samples)
-        threshold = _tiles.threshold_of(list(gathered.ravel()), job.options.min_coverage)
-        depth, count = fit(self._arrays["depth"], halo), fit(self._arrays["count"], halo)
-        chunks = depth.chunks
-        d_in = da.overlap.overlap(depth, depth={0: halo, 1: halo}, boundary="none")
-        c_in = da.overlap.overlap(count, depth={0: halo, 1: halo}, boundary="none")
-        stack = da.map_blocks(
-            _chain_block,
-            d_in,
-            c_in,
-            sigma_px=sigma_px,
-            method=method,
-            halo=halo,
-            threshold=threshold,
-            floor=floor,
-            layout=chunks,
-            chunks=((len(_tiles.CHAIN_MAPS),), *chunks),
-            new_axis=0,
-            dtype=np.float32,
-            meta=np.empty((0, 0, 0), dtype=np.float32),
-        )
+        del samples
+        starts = [r0 for r0, _ in rows] + [grid.rows]
         for name in _tiles.CHAIN_MAPS:
-            raws[name] = RawGrid(scratch / f"{name}.f32", grid.rows, grid.cols, np.float32)
-        row_starts = np.cumsum((0, *chunks[0]))
-        n_rows = len(chunks[0])
-        window = max(2, 2 * len(self.client.scheduler_info().get("workers", {})))
-        progress = Progress(n_rows, quiet=job.quiet)
-        pending: dict[int, Any] = {}
-        for i in range(n_rows):
-            pending[i] = self.client.compute(stack[:, row_starts[i] : row_starts[i + 1]])
-            if i + 1 < window and i + 1 < n_rows:
-                continue
-            self._drain(pending, raws, row_starts, progress, keep=window - 1)
-        self._drain(pending, raws, row_starts, progress, keep=0)
-        progress.done()
-        self._arrays = {}
-        self._scattered = []
+            raws[name] = BandedGrid(scratch / f"{name}.f32", starts, grid.cols, np.float32)
+        calls = [(raws, r0, r1, sigma_px, threshold, floor, method, size) for r0, r1 in rows]
+        self._run(_chain_task, calls, "maps on dask, tile row", job.quiet)
         return threshold
-
-    @staticmethod
-    def _drain(
-        pending: dict[int, Any],
-        raws: dict[str, RawGrid],
-        row_starts: np.ndarray,
-        progress: Progress,
-        keep: int,
-    ) -> None:
-        while len(pending) > keep:
-            i = min(pending)
-            block = pending.pop(i).result()
-            progress.step(f"maps on dask, tile row {i + 1}")
-            for k, name in enumerate(_tiles.CHAIN_MAPS):
-                raws[name].write(int(row_starts[i]), block[k])
-            del block
 
 
 #: Seconds to wait for a ``--scheduler`` to answer (distributed's default is 30).

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Iterator, Sequence
-from functools import cached_property
 from pathlib import Path
 from typing import Any, cast
 
@@ -89,6 +88,63 @@ class RawGrid:
 
     def remove(self) -> None:
         self.path.unlink(missing_ok=True)
+
+
+class BandedGrid(RawGrid):
+    """A grid stored as one raw file per band of rows (``starts[k] <= row < starts[k + 1]``),
+    each written whole by one :meth:`write` (of rows ``starts[k]:starts[k + 1]``): Dask tasks
+    on several machines then never write the same file. Read like a :class:`RawGrid`; a
+    band not written yet reads as ``fill``."""
+
+    def __init__(
+        self,
+        path: Path,
+        starts: Sequence[int],
+        cols: int,
+        dtype: Any,
+        channels: int = 1,
+        fill: Any = 0,
+    ) -> None:
+        self.path = Path(path)
+        self.starts = [int(s) for s in starts]
+        self.rows, self.cols, self.channels = self.starts[-1], int(cols), int(channels)
+        self.dtype = np.dtype(dtype)
+        self.row_bytes = self.cols * self.channels * self.dtype.itemsize
+        self.fill = fill
+
+    def part(self, k: int) -> Path:
+        return self.path.with_name(f"{self.path.name}.{k:05d}")
+
+    def write(self, r0: int, values: NDArray[Any]) -> None:
+        """Write band ``k`` whole: ``r0 = starts[k]`` and ``starts[k + 1] - r0`` rows."""
+        k = self.starts.index(int(r0))
+        arr = np.ascontiguousarray(values, dtype=self.dtype)
+        if arr.shape != self._shape(self.starts[k + 1] - r0):
+            raise ValueError(f"band {k} of {self.path.name} has other rows than {arr.shape}")
+        tmp = self.part(k).with_name(self.part(k).name + ".partial")
+        with open(tmp, "wb") as f:
+            f.write(memoryview(cast(Any, arr)).cast("B"))
+        os.replace(tmp, self.part(k))
+
+    def read(self, r0: int, r1: int) -> NDArray[Any]:
+        r0, r1 = max(0, r0), min(self.rows, r1)
+        out = np.empty(self._shape(max(0, r1 - r0)), dtype=self.dtype)
+        for k in range(len(self.starts) - 1):
+            a, b = max(r0, self.starts[k]), min(r1, self.starts[k + 1])
+            if a >= b:
+                continue
+            rows = out[a - r0 : b - r0]
+            try:
+                with open(self.part(k), "rb") as f:
+                    f.seek((a - self.starts[k]) * self.row_bytes)
+                    f.readinto(memoryview(cast(Any, rows)).cast("B"))
+            except FileNotFoundError:
+                rows[...] = self.fill
+        return out
+
+    def remove(self) -> None:
+        for k in range(len(self.starts) - 1):
+            self.part(k).unlink(missing_ok=True)
 
 
 class DerivedGrid:
@@ -177,12 +233,6 @@ class Bands:
         starts.append(grid.rows)
         return cls(starts)
 
-    @cached_property
-    def band_of_row(self) -> NDArray[np.int32]:
-        """The band of every grid row."""
-        rows = np.arange(int(self.starts[-1]))
-        return (np.searchsorted(self.starts, rows, side="right") - 1).astype(np.int32)
-
 
 def record_dtype(*, rgb: bool, labels: bool) -> np.dtype[Any]:
     """The packed record of a bucketed point: pixel within its band, depth, rgb, label."""
@@ -211,9 +261,7 @@ def split_by_band(
     order = np.empty(n, dtype=np.int64)
     local = np.empty(n, dtype=np.int32)
     edges = np.empty(bands.count + 1, dtype=np.int64)
-    _kernels.band_order(
-        pix, grid.cols, bands.band_of_row, bands.starts[:-1] * grid.cols, order, local, edges
-    )
+    _kernels.band_order(pix, bands.starts * grid.cols, order, local, edges)
     rec = np.empty(n, dtype=dtype)
     rec["pix"] = local
     del local
@@ -251,7 +299,7 @@ class BucketWriter:
             if len(self._files) >= MAX_OPEN_BANDS:  # close the band opened first
                 self._files.pop(next(iter(self._files))).close()
             buffering = max(64 << 10, min(BUCKET_BUFFER, BUCKET_BUFFERS // self.bands.count))
-            f = self._files[band] = open(self.path(band), "ab", buffering=buffering)
+            f = self._files[band] = open(self.path(band), "ab", buffering=buffering)  # noqa: SIM115
         f.write(memoryview(cast(Any, np.ascontiguousarray(records))).cast("B"))
         self.counts[band] += len(records)
 
@@ -340,7 +388,7 @@ class Spill:
         self.dtype = np.dtype(fields)
         self.n = 0
         self.units: str | None = None
-        self._file: Any = open(self.path, "wb", buffering=BUCKET_BUFFER)
+        self._file: Any = open(self.path, "wb", buffering=BUCKET_BUFFER)  # noqa: SIM115
 
     def append(self, chunk: Any) -> None:
         """Write a chunk (a :class:`~microtopo.PointCloud`); refuses to fill the disk."""
@@ -373,22 +421,29 @@ class Spill:
 
     def chunks(self, size: int) -> Iterator[Any]:
         """The points again, ``size`` at a time, as clouds of xyz (rgb, labels)."""
-        from ..types import PointCloud
-        from ._source import read_into
-
         self.finish()
-        with open(self.path, "rb", buffering=0) as f:
-            for start in range(0, self.n, size):
-                rec = np.empty(min(size, self.n - start), dtype=self.dtype)
-                read_into(f, memoryview(cast(Any, rec)).cast("B"))
-                names = rec.dtype.names or ()
-                yield PointCloud(
-                    rec["xyz"],
-                    rgb=rec["rgb"] if "rgb" in names else None,
-                    labels=rec["label"] if "label" in names else None,
-                    units=self.units,
-                )
+        for start in range(0, self.n, size):
+            yield read_spill(self.path, self.dtype, start, start + size, self.units)
 
 
 #: Free bytes a spill leaves on its disk (for the buckets and grids that follow).
 SPILL_MARGIN = 256 << 20
+
+
+def read_spill(path: Path, dtype: np.dtype[Any], start: int, stop: int, units: str | None) -> Any:
+    """Points ``start:stop`` of a spill file (a partition read by a Dask worker)."""
+    from ..types import PointCloud
+    from ._source import read_into
+
+    total = path.stat().st_size // dtype.itemsize
+    rec = np.empty(max(0, min(stop, total) - start), dtype=dtype)
+    with open(path, "rb", buffering=0) as f:
+        f.seek(start * dtype.itemsize)
+        read_into(f, memoryview(cast(Any, rec)).cast("B"))
+    names = rec.dtype.names or ()
+    return PointCloud(
+        rec["xyz"],
+        rgb=rec["rgb"] if "rgb" in names else None,
+        labels=rec["label"] if "label" in names else None,
+        units=units,
+    )

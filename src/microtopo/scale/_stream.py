@@ -228,7 +228,9 @@ def survey_stream(job: Job, scratch: Path | None = None) -> Survey:
         if keep and scratch is not None:
             if spill is None:
                 spill = Spill(
-                    scratch / "points.raw", rgb=chunk.rgb is not None, labels=chunk.labels is not None
+                    scratch / "points.raw",
+                    rgb=chunk.rgb is not None,
+                    labels=chunk.labels is not None,
                 )
             spill.append(chunk)
         start += len(chunk)
@@ -336,6 +338,58 @@ def rasterize_stream(
     return raws
 
 
+def coverage_rows(
+    count: Any, r0: int, r1: int, sigma_px: float, method: str, size: int
+) -> list[np.ndarray]:
+    """The coverage sample of the tiles of rows ``r0:r1`` (one tile row) of the ``count``
+    grid, read with a halo of the kernel radius."""
+    rows, cols = count.rows, count.cols
+    radius = _tiles.kernel_radius(sigma_px, method)
+    stride = _tiles.coverage_stride(rows * cols)
+    w0, w1 = max(0, r0 - radius), min(rows, r1 + radius)
+    window = count.read(w0, w1)
+    samples = []
+    for c0 in range(0, cols, size):
+        tile = _tiles.Tile(r0, r1, c0, min(cols, c0 + size))
+        win = _tiles.window_of(tile, radius, rows, cols)
+        cnt = window[:, win.c0 : win.c1]
+        cov = _tiles.coverage_window(cnt, sigma_px, method)
+        sl = (slice(tile.r0 - w0, tile.r1 - w0), slice(tile.c0 - win.c0, tile.c1 - win.c0))
+        samples.append(_tiles.coverage_sample(cov[sl], cnt[sl], tile.r0, tile.c0, cols, stride))
+    return samples
+
+
+def chain_rows(
+    depth: Any,
+    count: Any,
+    r0: int,
+    r1: int,
+    sigma_px: float,
+    threshold: float,
+    floor: float,
+    method: str,
+    size: int,
+) -> dict[str, np.ndarray]:
+    """The maps (``_tiles.CHAIN_MAPS``) of rows ``r0:r1`` (one tile row), each tile computed
+    on its window of the ``depth`` and ``count`` grids with a halo of twice the radius."""
+    rows, cols = depth.rows, depth.cols
+    halo = 2 * _tiles.kernel_radius(sigma_px, method)
+    w0, w1 = max(0, r0 - halo), min(rows, r1 + halo)
+    d, c = depth.read(w0, w1), count.read(w0, w1)
+    out = {n: np.empty((r1 - r0, cols), dtype=np.float32) for n in _tiles.CHAIN_MAPS}
+    for c0 in range(0, cols, size):
+        tile = _tiles.Tile(r0, r1, c0, min(cols, c0 + size))
+        win = _tiles.window_of(tile, halo, rows, cols)
+        maps = _tiles.chain(
+            d[:, win.c0 : win.c1], c[:, win.c0 : win.c1], sigma_px, threshold, floor, method
+        )
+        sl = (slice(tile.r0 - w0, tile.r1 - w0), slice(tile.c0 - win.c0, tile.c1 - win.c0))
+        for name in _tiles.CHAIN_MAPS:
+            out[name][:, tile.c0 : tile.c1] = maps[name][sl]
+        del maps
+    return out
+
+
 def maps_stream(
     job: Job,
     raws: dict[str, RawGrid],
@@ -348,27 +402,13 @@ def maps_stream(
     coverage threshold. The maps go to raw float32 grids added to ``raws``."""
     size = int(job.options.tile_size)
     method = job.options.gaussian_method
-    radius = _tiles.kernel_radius(sigma_px, method)
-    halo = 2 * radius
-    stride = _tiles.coverage_stride(grid.size)
     samples: list[np.ndarray] = []
     rows_t = math.ceil(grid.rows / size)
     progress = Progress(rows_t, quiet=job.quiet)
     for i, r0 in enumerate(range(0, grid.rows, size)):
         progress.step(f"coverage, tile row {i + 1}/{rows_t}")
         r1 = min(grid.rows, r0 + size)
-        w0, w1 = max(0, r0 - radius), min(grid.rows, r1 + radius)
-        count = raws["count"].read(w0, w1)
-        for c0 in range(0, grid.cols, size):
-            tile = _tiles.Tile(r0, r1, c0, min(grid.cols, c0 + size))
-            win = _tiles.window_of(tile, radius, grid.rows, grid.cols)
-            cnt = count[:, win.c0 : win.c1]
-            cov = _tiles.coverage_window(cnt, sigma_px, method)
-            sl = (slice(tile.r0 - w0, tile.r1 - w0), slice(tile.c0 - win.c0, tile.c1 - win.c0))
-            samples.append(
-                _tiles.coverage_sample(cov[sl], cnt[sl], tile.r0, tile.c0, grid.cols, stride)
-            )
-        del count
+        samples += coverage_rows(raws["count"], r0, r1, sigma_px, method, size)
     progress.done()
     threshold = _tiles.threshold_of(samples, job.options.min_coverage)
     del samples
@@ -378,28 +418,12 @@ def maps_stream(
     for i, r0 in enumerate(range(0, grid.rows, size)):
         progress.step(f"maps, tile row {i + 1}/{rows_t}")
         r1 = min(grid.rows, r0 + size)
-        w0, w1 = max(0, r0 - halo), min(grid.rows, r1 + halo)
-        depth = raws["depth"].read(w0, w1)
-        count = raws["count"].read(w0, w1)
-        out = {n: np.empty((r1 - r0, grid.cols), dtype=np.float32) for n in _tiles.CHAIN_MAPS}
-        for c0 in range(0, grid.cols, size):
-            tile = _tiles.Tile(r0, r1, c0, min(grid.cols, c0 + size))
-            win = _tiles.window_of(tile, halo, grid.rows, grid.cols)
-            maps = _tiles.chain(
-                depth[:, win.c0 : win.c1],
-                count[:, win.c0 : win.c1],
-                sigma_px,
-                threshold,
-                floor,
-                method,
-            )
-            sl = (slice(tile.r0 - w0, tile.r1 - w0), slice(tile.c0 - win.c0, tile.c1 - win.c0))
-            for name in _tiles.CHAIN_MAPS:
-                out[name][:, tile.c0 : tile.c1] = maps[name][sl]
-            del maps
+        out = chain_rows(
+            raws["depth"], raws["count"], r0, r1, sigma_px, threshold, floor, method, size
+        )
         for name in _tiles.CHAIN_MAPS:
             raws[name].write(r0, out[name])
-        del depth, count, out
+        del out
     progress.done()
     return threshold
 
