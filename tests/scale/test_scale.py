@@ -419,3 +419,39 @@ def test_cli_scheduler_address(
     assert main([*argv, "--scheduler", address, "--chunk-size", "6000"]) == 0
     assert_same_maps(out, in_memory["default"])  # the default filter, as in memory
     assert json.loads((out / "metadata.json").read_text())["scale"]["mode"] == "dask"
+
+
+def test_compressed_input_is_decoded_once(tmp_path: Path) -> None:
+    """LAZ is decoded by pass 1 only: passes 2 and 3 read its points from the spill."""
+    from microtopo.scale._source import spills
+
+    cloud = scan(6000, seed=4, rgb=True, labels=True)
+    path = write_points(tmp_path / "c.laz", cloud)
+    assert spills(path) and not spills(write_points(tmp_path / "c.las", cloud))
+    options = ExtractOptions(window=WINDOW, gaussian_method="exact")
+    ref = extract_to_folder(path, tmp_path / "ref", options, quiet=True)
+    out = extract_streaming(
+        path,
+        tmp_path / "out",
+        ScaleOptions(window=WINDOW, chunk_size=1700, tile_size=32, gaussian_method="exact"),
+    )
+    assert_same_maps(out, ref, names=(*MAPS, "labels"))
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["scale"]["spill_bytes"] == meta["n_points"] * (24 + 3 + 4)
+    assert not list(tmp_path.glob(".microtopo-scratch-*"))
+
+
+def test_dask_worker_processes_equal_streaming(ply: Path, tmp_path: Path) -> None:
+    """A LocalCluster of separate processes: the shuffle and the grids go through the
+    scratch folder, and the maps are the streamed ones, number for number."""
+    pytest.importorskip("distributed", reason="needs dask.distributed")
+    from microtopo.scale import extract_dask
+
+    options = ScaleOptions(window=WINDOW, chunk_size=4000, tile_size=32)
+    ref = extract_streaming(ply, tmp_path / "stream", options)
+    out = extract_dask(ply, tmp_path / "dask", options, workers=2)
+    ratios = assert_same_maps(out, ref, names=(*MAPS, "height", "hillshade"))
+    assert max(ratios.values()) == 0.0
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["scale"]["dask_workers"] == 2 and meta["scale"]["row_bands"] >= 1
+    assert not list(tmp_path.glob(".microtopo-scratch-*"))

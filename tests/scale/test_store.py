@@ -1,0 +1,85 @@
+"""Scratch storage of the out-of-core paths (``scale/_store.py``): band sorting, banded
+grids, the spill."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import microtopo
+from microtopo.scale._store import (
+    BandedGrid,
+    Bands,
+    Spill,
+    read_spill,
+    record_dtype,
+    split_by_band,
+)
+from microtopo.types import GridSpec
+
+
+def test_split_by_band_is_a_stable_sort_by_band() -> None:
+    rng = np.random.default_rng(0)
+    grid = GridSpec(0.0, 0.0, 1.0, 50, 7)
+    bands = Bands([0, 3, 4, 20, 50])
+    # scan order with jumps back and forth, as a chunk of a real scan
+    pix = np.concatenate([np.sort(rng.integers(0, grid.size, 500)), rng.integers(0, 350, 80)])
+    depth = rng.normal(size=pix.size)
+    rgb = rng.integers(0, 256, (pix.size, 3)).astype(np.uint8)
+    labels = rng.integers(-1, 3, pix.size).astype(np.int32)
+    dtype = record_dtype(rgb=True, labels=True)
+    got = dict(split_by_band(pix, depth, rgb, labels, grid, bands, dtype))
+    band = np.searchsorted(bands.starts, pix // grid.cols, side="right") - 1
+    for b in range(bands.count):
+        sel = np.flatnonzero(band == b)  # input order
+        if sel.size == 0:
+            assert b not in got
+            continue
+        rec = got[b]
+        np.testing.assert_array_equal(rec["pix"], pix[sel] - bands.starts[b] * grid.cols)
+        np.testing.assert_array_equal(rec["depth"], depth[sel])
+        np.testing.assert_array_equal(rec["rgb"], rgb[sel])
+        np.testing.assert_array_equal(rec["label"], labels[sel])
+
+
+def test_banded_grid_reads_across_bands_and_fills_what_is_missing(tmp_path: Path) -> None:
+    values = np.arange(10 * 4 * 3, dtype=np.uint8).reshape(10, 4, 3)
+    grid = BandedGrid(tmp_path / "rgb.u8", [0, 3, 7, 10], 4, np.uint8, channels=3, fill=9)
+    grid.write(0, values[0:3])
+    grid.write(7, values[7:10])
+    got = grid.read(2, 9)
+    np.testing.assert_array_equal(got[[0, 5, 6]], values[[2, 7, 8]])
+    assert (got[1:5] == 9).all()  # band 1 not written
+    grid.write(3, values[3:7])
+    np.testing.assert_array_equal(grid.read(0, 10), values)
+    np.testing.assert_array_equal(grid.read_strided(3), values[::3, ::3])
+    with pytest.raises(ValueError, match="other rows"):
+        grid.write(3, values[3:6])
+    grid.remove()
+    assert not list(tmp_path.iterdir())
+
+
+def test_spill_gives_the_chunks_back(tmp_path: Path) -> None:
+    rng = np.random.default_rng(1)
+    clouds = [
+        microtopo.PointCloud(
+            rng.normal(size=(n, 3)),
+            rgb=rng.integers(0, 256, (n, 3)).astype(np.uint8),
+            labels=rng.integers(0, 2, n),
+            units="mm",
+        )
+        for n in (5, 7, 3)
+    ]
+    spill = Spill(tmp_path / "points.raw", rgb=True, labels=True)
+    for cloud in clouds:
+        spill.append(cloud)
+    back = list(spill.chunks(4))
+    assert [len(c) for c in back] == [4, 4, 4, 3]
+    for name in ("xyz", "rgb", "labels"):
+        want = np.concatenate([getattr(c, name) for c in clouds])
+        np.testing.assert_array_equal(np.concatenate([getattr(c, name) for c in back]), want)
+    assert back[0].units == "mm"
+    part = read_spill(spill.path, spill.dtype, 13, 99, "mm")  # clipped at the end
+    np.testing.assert_array_equal(part.xyz, clouds[2].xyz[-2:])
