@@ -1,19 +1,29 @@
 """Benchmark: out-of-core extraction (streaming and Dask) of a large scan on disk.
 
 Generates scan-like point files (a tilted, bent, jittered grid with micro-relief, written in
-scan order, coordinates far from the origin) as binary PLY and LAZ, then extracts them in
-child processes and prints, per run, the wall time, points per second and the peak resident
-memory of the process (and, for Dask, of its worker processes):
+scan order, coordinates far from the origin, streamed block by block and seeded) as binary
+PLY, LAS and LAZ, then extracts them in child processes and prints, per run, the wall time,
+points per second (of the whole job, and of the passes over the points alone), the peak
+resident memory of the process (and, for Dask, of its largest worker process), and the disk
+used (input, scratch, outputs):
 
-- streaming on the large PLY (target: peak RSS <= 2 GB whatever the number of points);
-- streaming on the LAZ;
-- in memory (``gaussian_method="exact"``, the filter the out-of-core paths use) and
-  streaming on the largest size that fits in memory, with the max |difference| / range of
-  every map between the two (target <= 1e-6);
-- Dask ``LocalCluster`` with 1 and 2 worker processes on the large PLY.
+- streaming on the large PLY (target: >= 2 M points/s, peak RSS <= 2 GB whatever the number
+  of points), on a LAS of the same points and on the LAZ (target >= 1 M points/s);
+- in memory and streaming (the same default filter) on the largest size that fits in
+  memory, with the max |difference| / range of every map between the two (target <= 1e-6);
+- Dask ``LocalCluster`` with 1 and 2 worker processes on the large PLY (target: every
+  worker <= 2 GB, 2 workers >= 1.6x faster than 1, the maps equal to streaming's).
 
     python benchmarks/bench_scale.py [--points 200000000] [--laz-points 20000000]
-        [--inmem-points 30000000] [--dask 1 2] [--workdir /tmp/microtopo-bench-scale]
+        [--las-points 0] [--inmem-points 30000000] [--dask 1 2]
+        [--workdir /tmp/microtopo-bench-scale]
+
+The billion-point demonstration (not run by default; about 22 GiB of PLY, 12 GiB of
+buckets and the grid's scratch, so check the free disk first; ``--resolution`` and
+``--outputs`` choose the grid and the maps written):
+
+    python benchmarks/bench_scale.py --points 1e9 --skip laz inmem dask --clean \
+        --resolution 0.1 --outputs topography,valleys,peaks
 
 Files are generated once per size and kept in ``--workdir`` (``--clean`` removes them). Each
 measurement runs in a fresh child process, so the peak RSS is that of the extraction alone.
@@ -49,8 +59,8 @@ def surface_rows(n_points: int, rows_per_block: int, seed: int = 0):
     width = side * SPACING
     for j0 in range(0, side, rows_per_block):
         j = np.arange(j0, min(side, j0 + rows_per_block), dtype=np.float64)
-        ii, jj = np.meshgrid(np.arange(side, dtype=np.float64), j)
-        ii, jj = ii.ravel(), jj.ravel()
+        gi, gj = np.meshgrid(np.arange(side, dtype=np.float64), j)
+        ii, jj = gi.ravel(), gj.ravel()
         take = min(ii.size, n_points - done)
         if take <= 0:
             return
@@ -60,7 +70,7 @@ def surface_rows(n_points: int, rows_per_block: int, seed: int = 0):
         z = 0.02 * ((x - width / 2) ** 2) / width + 0.3 * np.sin(x / 7.0) * np.cos(y / 9.0)
         z += 0.05 * np.sin(2 * np.pi * x / 1.5) * np.exp(-(((y % 40.0) - 20.0) ** 2) / 8.0)
         z += 0.01 * rng.standard_normal(take)
-        xyz = np.empty((take, 3))
+        xyz: np.ndarray = np.empty((take, 3))
         for k in range(3):
             xyz[:, k] = rot[k, 0] * x + rot[k, 1] * y + rot[k, 2] * z + 1.0e5 * (k + 1)
         done += take
@@ -81,14 +91,16 @@ def make_ply(path: Path, n_points: int) -> None:
     os.replace(tmp, path)
 
 
-def make_laz(path: Path, n_points: int) -> None:
+def make_las(path: Path, n_points: int) -> None:
+    """LAS (``.las``) or LAZ (``.laz``), point format 6, 0.1 um scale."""
     import laspy
 
     header = laspy.LasHeader(point_format=6, version="1.4")
     header.scales = np.array([1e-4, 1e-4, 1e-4])
     header.offsets = np.array([1.0e5, 2.0e5, 3.0e5])
-    tmp = path.with_suffix(".partial.laz")
-    with laspy.open(tmp, mode="w", header=header, do_compress=True) as writer:
+    tmp = path.with_suffix(".partial" + path.suffix)
+    compress = path.suffix == ".laz"
+    with laspy.open(tmp, mode="w", header=header, do_compress=compress) as writer:
         for xyz in surface_rows(n_points, max(1, 2_000_000 // (math.isqrt(n_points) + 1))):
             rec = laspy.ScaleAwarePointRecord.zeros(len(xyz), header=header)
             rec.x, rec.y, rec.z = xyz[:, 0], xyz[:, 1], xyz[:, 2]
@@ -99,7 +111,7 @@ def make_laz(path: Path, n_points: int) -> None:
 def ensure(path: Path, n_points: int, kind: str) -> Path:
     if not path.exists():
         t = time.perf_counter()
-        (make_ply if kind == "ply" else make_laz)(path, n_points)
+        (make_ply if kind == "ply" else make_las)(path, n_points)
         print(
             f"generated {path.name}: {n_points / 1e6:.0f} M points, "
             f"{path.stat().st_size / 2**30:.2f} GiB, {time.perf_counter() - t:.0f} s",
@@ -119,7 +131,17 @@ def child(args: argparse.Namespace) -> None:
     out = Path(args.out)
     shutil.rmtree(out, ignore_errors=True)
     t = time.perf_counter()
-    options = ScaleOptions(chunk_size=args.chunk_size, tile_size=args.tile_size)
+    from microtopo.io.maps import OutputOptions
+
+    outputs = (
+        OutputOptions(maps=tuple(args.outputs.split(","))) if args.outputs else OutputOptions()
+    )
+    options = ScaleOptions(
+        chunk_size=args.chunk_size,
+        tile_size=args.tile_size,
+        resolution=args.resolution,
+        outputs=outputs,
+    )
     if args.child == "stream":
         extract_streaming(args.input, out, options, quiet=True)
     elif args.child == "dask":
@@ -127,9 +149,10 @@ def child(args: argparse.Namespace) -> None:
     else:
         from microtopo.pipeline import ExtractOptions, extract_to_folder
 
-        extract_to_folder(args.input, out, ExtractOptions(gaussian_method="exact"), quiet=True)
+        extract_to_folder(args.input, out, ExtractOptions(), quiet=True)
     wall = time.perf_counter() - t
     meta = json.loads((out / "metadata.json").read_text())
+    out_bytes = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
     self_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     kids_rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
     print(
@@ -141,10 +164,22 @@ def child(args: argparse.Namespace) -> None:
                 "peak_rss": self_rss,
                 "peak_rss_workers": kids_rss,
                 "timings": meta.get("timings", {}),
+                "input_bytes": Path(args.input).stat().st_size,
+                "scratch_bytes": scratch_bytes(meta),
+                "output_bytes": out_bytes,
                 "version": microtopo.__version__,
             }
         )
     )
+
+
+def scratch_bytes(meta: dict) -> int:
+    """The most scratch the job held at a time: the buckets (with the spill, until pass 3
+    ends) plus the raw grids (depth, count, the maps)."""
+    scale = meta.get("scale", {})
+    pixels = meta["grid"]["rows"] * meta["grid"]["cols"] if "rows" in meta["grid"] else 0
+    grids = pixels * (8 + 4 + 4 * 5)
+    return int(scale.get("bucket_bytes", 0) + scale.get("spill_bytes", 0) + grids)
 
 
 def run_child(mode: str, src: Path, out: Path, args: argparse.Namespace, **extra: object) -> dict:
@@ -162,6 +197,10 @@ def run_child(mode: str, src: Path, out: Path, args: argparse.Namespace, **extra
         "--tile-size",
         str(args.tile_size),
     ]
+    if args.resolution is not None:
+        cmd += ["--resolution", str(args.resolution)]
+    if args.outputs:
+        cmd += ["--outputs", args.outputs]
     for k, v in extra.items():
         cmd += [f"--{k.replace('_', '-')}", str(v)]
     res = subprocess.run(cmd, capture_output=True, text=True, check=False)
@@ -172,13 +211,22 @@ def run_child(mode: str, src: Path, out: Path, args: argparse.Namespace, **extra
 
 def report(label: str, r: dict) -> None:
     rate = r["n_points"] / r["wall_s"]
+    passes = sum(
+        r["timings"].get(k, 0.0) for k in ("pass1_survey", "pass2_bounds", "pass3_rasterize")
+    )
     extra = ""
     if r.get("peak_rss_workers"):
-        extra = f", worker peak RSS {r['peak_rss_workers'] / 2**30:.2f} GiB"
+        extra = f", largest worker peak RSS {r['peak_rss_workers'] / 2**30:.2f} GiB"
     print(
         f"{label:<34} {r['n_points'] / 1e6:7.1f} M pts  grid {r['grid'][0]} x {r['grid'][1]}  "
-        f"{r['wall_s']:7.1f} s  {rate / 1e6:6.2f} M pts/s  peak RSS "
+        f"{r['wall_s']:7.1f} s  {rate / 1e6:6.2f} M pts/s (passes over the points: "
+        f"{passes:.1f} s, {r['n_points'] / max(passes, 1e-9) / 1e6:.2f} M pts/s)  peak RSS "
         f"{r['peak_rss'] / 2**30:.2f} GiB{extra}",
+        flush=True,
+    )
+    print(
+        f"  disk: input {r['input_bytes'] / 2**30:.2f} GiB, scratch at most "
+        f"{r['scratch_bytes'] / 2**30:.2f} GiB, outputs {r['output_bytes'] / 2**30:.2f} GiB",
         flush=True,
     )
     stages = {k: round(v, 1) for k, v in r.get("timings", {}).items() if isinstance(v, float)}
@@ -207,14 +255,17 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--points", type=float, default=200e6)
     ap.add_argument("--laz-points", type=float, default=20e6)
+    ap.add_argument("--las-points", type=float, default=0, help="default: --points")
     ap.add_argument("--inmem-points", type=float, default=30e6)
     ap.add_argument("--dask", type=int, nargs="*", default=[1, 2])
     ap.add_argument("--dask-points", type=float, default=None, help="default: --points")
     ap.add_argument("--chunk-size", type=int, default=2_000_000)
     ap.add_argument("--tile-size", type=int, default=1024)
+    ap.add_argument("--resolution", type=float, default=None, help="default: the mean spacing")
+    ap.add_argument("--outputs", default=None, help="maps to write, e.g. topography,valleys")
     ap.add_argument("--workdir", default="/tmp/microtopo-bench-scale")
     ap.add_argument("--clean", action="store_true", help="remove the generated files at the end")
-    ap.add_argument("--skip", nargs="*", default=[], help="stream laz inmem dask")
+    ap.add_argument("--skip", nargs="*", default=[], help="stream las laz inmem dask")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     ap.add_argument("--input", help=argparse.SUPPRESS)
     ap.add_argument("--out", help=argparse.SUPPRESS)
@@ -230,6 +281,10 @@ def main() -> None:
     big = ensure(work / f"scan_{n // 10**6}M.ply", n, "ply")
     if "stream" not in args.skip:
         report("streaming, binary PLY", run_child("stream", big, work / "out_stream", args))
+    if "las" not in args.skip:
+        m = int(args.las_points or args.points)
+        las = ensure(work / f"scan_{m // 10**6}M.las", m, "las")
+        report("streaming, LAS", run_child("stream", las, work / "out_las", args))
     if "laz" not in args.skip:
         m = int(args.laz_points)
         laz = ensure(work / f"scan_{m // 10**6}M.laz", m, "laz")
@@ -238,7 +293,7 @@ def main() -> None:
         m = int(args.inmem_points)
         mid = ensure(work / f"scan_{m // 10**6}M.ply", m, "ply")
         mem = run_child("inmem", mid, work / "out_inmem", args)
-        report("in memory (exact Gaussian), PLY", mem)
+        report("in memory, PLY", mem)
         st = run_child("stream", mid, work / "out_stream_mid", args)
         report("streaming, same PLY", st)
         print(f"  streaming / in-memory time: {st['wall_s'] / mem['wall_s']:.2f}x", flush=True)
@@ -251,9 +306,26 @@ def main() -> None:
     if "dask" not in args.skip:
         dn = int(args.dask_points or args.points)
         src = ensure(work / f"scan_{dn // 10**6}M.ply", dn, "ply")
+        walls = {}
         for w in args.dask:
             r = run_child("dask", src, work / f"out_dask{w}", args, workers=w)
             report(f"dask LocalCluster, {w} worker(s)", r)
+            walls[w] = r["wall_s"]
+        if 1 in walls and len(walls) > 1:
+            print(
+                "  speed-up over 1 worker: "
+                + ", ".join(f"{w}: {walls[1] / t:.2f}x" for w, t in walls.items() if w != 1),
+                flush=True,
+            )
+        stream_out = work / "out_stream"
+        if stream_out.exists() and dn == n:
+            for w in args.dask:
+                diffs = compare(work / f"out_dask{w}", stream_out)
+                print(
+                    f"  max |dask {w} - streaming| / range: "
+                    + ", ".join(f"{k} {v:.1e}" for k, v in diffs.items()),
+                    flush=True,
+                )
     for out in work.glob("out_*"):
         shutil.rmtree(out, ignore_errors=True)
     if args.clean:

@@ -67,7 +67,7 @@ def test_spill_gives_the_chunks_back(tmp_path: Path) -> None:
         microtopo.PointCloud(
             rng.normal(size=(n, 3)),
             rgb=rng.integers(0, 256, (n, 3)).astype(np.uint8),
-            labels=rng.integers(0, 2, n),
+            labels=rng.integers(0, 2, n).astype(np.int32),
             units="mm",
         )
         for n in (5, 7, 3)

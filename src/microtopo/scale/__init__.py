@@ -4,12 +4,14 @@ The same stages as :func:`microtopo.extract`, reorganised so that no stage holds
 points or the whole grid:
 
 - :func:`extract_streaming` streams a file three times (plane moments and sample; extent;
-  points bucketed by row band of the grid), aggregates each band alone, then filters the
-  grid tile by tile with a halo of twice the Gaussian's reach and writes tiled TIFFs;
+  points bucketed by row band of the grid; a compressed or text file is decoded once, the
+  later passes read its points back from a raw spill), aggregates each band alone, then
+  filters the grid tile by tile with a halo of twice the Gaussian's reach and writes tiled TIFFs;
 - :func:`extract_dask` runs the same stages on Dask: point partitions reduced into the
-  plane moments and bounds, shuffled by row band and aggregated per band, filters with
-  ``map_overlap``, the coverage sample with ``map_blocks``; on a ``dask.distributed``
-  cluster given by its address, or a local one started for the job.
+  plane moments and bounds, shuffled by row band through files on the scratch folder and
+  aggregated per band, then the coverage and the maps one tile row per task, every task
+  writing its rows as its own files (no grid is held whole on a worker); on a
+  ``dask.distributed`` cluster given by its address, or a local one started for the job.
 
 Both equal the in-memory extraction with the same filter: exactly with
 ``gaussian_method="exact"``; with the default (``"auto"``: the recursive Gaussian from 3

@@ -102,12 +102,6 @@ def read_range(
     return _las_range(p, start, stop, rgb_mode)
 
 
-def is_binary_ply(path: str | os.PathLike[str], format: str | None = None) -> bool:
-    """Whether the file is a binary PLY with vertices (read by :func:`read_range`)."""
-    p = Path(path)
-    return _format_name(p, format) == "ply" and random_access(p, format)
-
-
 def spills(path: str | os.PathLike[str], format: str | None = None) -> bool:
     """Whether streaming keeps the decoded points of pass 1 for the later passes: every
     input but binary PLY and uncompressed LAS (read at disk speed as they are)."""

@@ -171,15 +171,16 @@ class Job:
     spill: Spill | None = None
 
     def chunks(self) -> Iterator[PointCloud]:
-        """The points, ``chunk_size`` at a time, read a chunk ahead by a thread: binary PLY
-        by ranges, after pass 1 from the spill where there is one, else the format's reader."""
+        """The points, ``chunk_size`` at a time, read a chunk ahead by a thread: after pass 1
+        from the spill where there is one, binary PLY and LAS/LAZ by ranges, else through
+        the format's reader."""
         from ..io import iter_points
-        from ._source import first_rgb_mode, is_binary_ply, prefetched, read_range
+        from ._source import first_rgb_mode, prefetched, random_access, read_range
 
         size = int(self.options.chunk_size)
         if self.spill is not None and self.spill.n:
             return prefetched(self.spill.chunks(size))
-        if self.n_expected is not None and is_binary_ply(self.path, self.input_format):
+        if self.n_expected is not None and random_access(self.path, self.input_format):
             mode = first_rgb_mode(self.path, size, self.input_format)
             return prefetched(
                 read_range(self.path, s, s + size, format=self.input_format, rgb_mode=mode)
