@@ -455,3 +455,16 @@ def test_dask_worker_processes_equal_streaming(ply: Path, tmp_path: Path) -> Non
     meta = json.loads((out / "metadata.json").read_text())
     assert meta["scale"]["dask_workers"] == 2 and meta["scale"]["row_bands"] >= 1
     assert not list(tmp_path.glob(".microtopo-scratch-*"))
+
+
+def test_the_spill_is_refused_before_the_disk_fills(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from microtopo.errors import ResourceError
+
+    (tmp_path / "in").mkdir()
+    path = write_points(tmp_path / "in" / "c.laz", scan(3000, seed=6))
+    monkeypatch.setattr("microtopo.scale._store.disk_free", lambda _path: 1000)
+    with pytest.raises(ResourceError, match="decoded points.*nearly full"):
+        extract_streaming(path, tmp_path / "out", ScaleOptions(window=WINDOW, chunk_size=1000))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in"]

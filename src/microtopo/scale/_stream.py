@@ -224,22 +224,21 @@ def survey_stream(job: Job, scratch: Path | None = None) -> Survey:
     start = 0
     keep = scratch is not None and spills(job.path, job.input_format)
     spill: Spill | None = None
-    for k, chunk in enumerate(job.chunks()):
-        survey = survey.merge(Survey.of(chunk, start=start, n_expected=job.n_expected, order=k))
-        if keep and scratch is not None:
-            if spill is None:
-                spill = Spill(
-                    scratch / "points.raw",
-                    rgb=chunk.rgb is not None,
-                    labels=chunk.labels is not None,
-                )
-            spill.append(chunk)
-        start += len(chunk)
-        step(k + 1)
+    try:
+        for k, chunk in enumerate(job.chunks()):
+            survey = survey.merge(Survey.of(chunk, start=start, n_expected=job.n_expected, order=k))
+            if keep and scratch is not None:
+                if spill is None:
+                    rgb, labels = chunk.rgb is not None, chunk.labels is not None
+                    spill = Spill(scratch / "points.raw", rgb=rgb, labels=labels)
+                spill.append(chunk)
+            start += len(chunk)
+            step(k + 1)
+    finally:
+        if spill is not None:
+            spill.finish()
     step(0)
-    if spill is not None:
-        spill.finish()
-        job.spill = spill
+    job.spill = spill
     if job.n_expected is not None and start != job.n_expected:
         raise InputError(
             f"{job.path} declares {job.n_expected} points but {start} were read; the file is "
@@ -312,13 +311,16 @@ def rasterize_stream(
     dtype = record_dtype(rgb=has_rgb, labels=has_labels)
     writer = BucketWriter(scratch / "buckets", bands, dtype)
     step = job.bar(f"pass 3/3: bucketing points into {bands.count} row bands, chunk")
-    for k, chunk in enumerate(job.chunks()):
-        pix, depth = point_pixels(np.ascontiguousarray(chunk.xyz, dtype=np.float64), plane, grid)
-        for b, rec in split_by_band(pix, depth, chunk.rgb, chunk.labels, grid, bands, dtype):
-            writer.append(b, rec)
-        del pix, depth, chunk
-        step(k + 1)
-    writer.close()
+    try:
+        for k, chunk in enumerate(job.chunks()):
+            xyz = np.ascontiguousarray(chunk.xyz, dtype=np.float64)
+            pix, depth = point_pixels(xyz, plane, grid)
+            for b, rec in split_by_band(pix, depth, chunk.rgb, chunk.labels, grid, bands, dtype):
+                writer.append(b, rec)
+            del pix, depth, chunk, xyz
+            step(k + 1)
+    finally:
+        writer.close()
     step(0)
     if job.spill is not None:  # the points are all in the band files now
         job.spill.path.unlink(missing_ok=True)
