@@ -1,10 +1,10 @@
-"""Point sources for the out-of-core paths: point counts, meshes, ranges read on workers.
+"""Point sources for the out-of-core paths: point counts, meshes, ranges, read-ahead.
 
-Streaming reads binary PLY by ranges (plain reads: a memory map of the whole file would
-count as resident memory as it is read through) and every other format through
-:func:`microtopo.io.iter_points`. Dask workers read their own partitions where the format
-allows random access (binary PLY, LAS and LAZ through laspy's seek); other formats are read
-by the client and handed to the workers.
+Streaming and Dask workers read binary PLY (plain reads into one buffer: a memory map of
+the whole file would count as resident memory as it is read through) and LAS/LAZ (laspy's
+seek) by ranges, every other format through :func:`microtopo.io.iter_points`; streaming
+reads each chunk ahead on a thread (:func:`prefetched`), and keeps the decoded points of
+an input that is slow to decode (:func:`spills`) for its later passes.
 A partition read by range equals the chunk :func:`~microtopo.io.iter_points` gives for the
 same range (colours converted to 8 bits the way the first chunk says).
 """
