@@ -45,6 +45,8 @@ from pathlib import Path
 import numpy as np
 
 SPACING = 0.05  # mm: a rock panel scanned at 0.05 mm
+#: Largest grid whose maps are compared (two float64 maps whole: 16 B per pixel).
+COMPARE_MAX_PIXELS = 50_000_000
 
 
 def surface_rows(n_points: int, rows_per_block: int, seed: int = 0):
@@ -318,7 +320,14 @@ def main() -> None:
                 flush=True,
             )
         stream_out = work / "out_stream"
-        if stream_out.exists() and dn == n:
+        grid = (
+            json.loads((stream_out / "metadata.json").read_text())["grid"]
+            if stream_out.exists()
+            else {}
+        )
+        if grid and dn == n and grid["rows"] * grid["cols"] > COMPARE_MAX_PIXELS:
+            print("  dask = streaming: not compared here (the maps are read whole; see the tests)")
+        elif stream_out.exists() and dn == n:
             for w in args.dask:
                 diffs = compare(work / f"out_dask{w}", stream_out)
                 print(
