@@ -39,7 +39,7 @@ def scan(n: int = 16_000, seed: int = 0, *, rgb: bool = False, labels: bool = Fa
         extra["rgb"] = rng.integers(0, 256, (len(xyz), 3)).astype(np.uint8)
     if labels:
         extra["labels"] = (rng.random(len(xyz)) < 0.2).astype(np.int32)
-    return microtopo.PointCloud(xyz, units="mm", **extra)
+    return microtopo.PointCloud(xyz, units="mm", **extra)  # type: ignore[arg-type]
 
 
 @pytest.fixture(scope="module")
@@ -250,7 +250,8 @@ def test_points_output_and_meshes_are_refused(ply: Path, tmp_path: Path) -> None
     with pytest.raises(InputError, match="--points"):
         extract_to_folder(ply, tmp_path / "o", points=True, chunk_size=1000)
     mesh = microtopo.PointCloud(
-        [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.1]], faces=[[0, 1, 2], [0, 2, 3]]
+        np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.1]]),
+        faces=np.array([[0, 1, 2], [0, 2, 3]]),
     )
     path = write_points(tmp_path / "m.ply", mesh)
     with pytest.raises(InputError, match="mesh"):
@@ -295,7 +296,7 @@ def test_dask_missing_gives_install_hint(monkeypatch: pytest.MonkeyPatch) -> Non
 
     real = builtins.__import__
 
-    def fake(name: str, *args, **kwargs):  # type: ignore[no-untyped-def]
+    def fake(name: str, *args, **kwargs):
         if name.split(".")[0] in ("dask", "distributed"):
             raise ImportError(f"No module named {name!r}")
         return real(name, *args, **kwargs)
@@ -385,7 +386,8 @@ def test_partitions_read_by_range_equal_the_chunks(tmp_path: Path, suffix: str) 
     rng = np.random.default_rng(0)
     xyz = np.c_[rng.uniform(0, 10, (3000, 2)), rng.uniform(0, 0.1, 3000)]
     rgb = rng.integers(0, 65535, (3000, 3)).astype(np.uint16)
-    cloud = microtopo.PointCloud(xyz, rgb=rgb, labels=(rng.random(3000) < 0.3).astype(int))
+    labels = (rng.random(3000) < 0.3).astype(np.int32)
+    cloud = microtopo.PointCloud(xyz, rgb=rgb, labels=labels)  # type: ignore[arg-type]
     path = write_points(tmp_path / f"c.{suffix}", cloud)
     assert random_access(path)
     mode = first_rgb_mode(path, 700, None)
@@ -465,6 +467,6 @@ def test_the_spill_is_refused_before_the_disk_fills(
     (tmp_path / "in").mkdir()
     path = write_points(tmp_path / "in" / "c.laz", scan(3000, seed=6))
     monkeypatch.setattr("microtopo.scale._store.disk_free", lambda _path: 1000)
-    with pytest.raises(ResourceError, match="decoded points.*nearly full"):
+    with pytest.raises(ResourceError, match=r"decoded points.*nearly full"):
         extract_streaming(path, tmp_path / "out", ScaleOptions(window=WINDOW, chunk_size=1000))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in"]
