@@ -40,7 +40,7 @@ def scan(n: int = 16_000, seed: int = 0, *, rgb: bool = False, labels: bool = Fa
         extra["rgb"] = rng.integers(0, 256, (len(xyz), 3)).astype(np.uint8)
     if labels:
         extra["labels"] = (rng.random(len(xyz)) < 0.2).astype(np.int32)
-    return microtopo.PointCloud(xyz, units="mm", **extra)
+    return microtopo.PointCloud(xyz, units="mm", **extra)  # type: ignore[arg-type]
 
 
 @pytest.fixture(scope="module")
@@ -252,7 +252,8 @@ def test_points_output_and_meshes_are_refused(ply: Path, tmp_path: Path) -> None
     with pytest.raises(InputError, match="--points"):
         extract_to_folder(ply, tmp_path / "o", points=True, chunk_size=1000)
     mesh = microtopo.PointCloud(
-        [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.1]], faces=[[0, 1, 2], [0, 2, 3]]
+        np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.1]]),
+        faces=np.array([[0, 1, 2], [0, 2, 3]]),
     )
     path = write_points(tmp_path / "m.ply", mesh)
     with pytest.raises(InputError, match="mesh"):
@@ -297,7 +298,7 @@ def test_dask_missing_gives_install_hint(monkeypatch: pytest.MonkeyPatch) -> Non
 
     real = builtins.__import__
 
-    def fake(name: str, *args, **kwargs):  # type: ignore[no-untyped-def]
+    def fake(name: str, *args, **kwargs):
         if name.split(".")[0] in ("dask", "distributed"):
             raise ImportError(f"No module named {name!r}")
         return real(name, *args, **kwargs)
@@ -343,8 +344,9 @@ def test_dask_equals_in_memory(
     assert meta["scale"]["mode"] == "dask" and meta["scale"]["dask_workers"] == 2
 
 
-def test_dask_median_and_scattered_text_chunks(client, tmp_path: Path) -> None:
-    """Text input (no random access): chunks read by the client and scattered."""
+def test_dask_median_and_spilled_text_chunks(client, tmp_path: Path) -> None:
+    """Text input (no random access): read once by the client into the spill, whose
+    ranges the workers read."""
     from microtopo.scale import extract_dask
 
     cloud = scan(5000, seed=5)
@@ -386,7 +388,8 @@ def test_partitions_read_by_range_equal_the_chunks(tmp_path: Path, suffix: str) 
     rng = np.random.default_rng(0)
     xyz = np.c_[rng.uniform(0, 10, (3000, 2)), rng.uniform(0, 0.1, 3000)]
     rgb = rng.integers(0, 65535, (3000, 3)).astype(np.uint16)
-    cloud = microtopo.PointCloud(xyz, rgb=rgb, labels=(rng.random(3000) < 0.3).astype(int))
+    labels = (rng.random(3000) < 0.3).astype(np.int32)
+    cloud = microtopo.PointCloud(xyz, rgb=rgb, labels=labels)  # type: ignore[arg-type]
     path = write_points(tmp_path / f"c.{suffix}", cloud)
     assert random_access(path)
     mode = first_rgb_mode(path, 700, None)
@@ -420,3 +423,52 @@ def test_cli_scheduler_address(
     assert main([*argv, "--scheduler", address, "--chunk-size", "6000"]) == 0
     assert_same_maps(out, in_memory["default"])  # the default filter, as in memory
     assert json.loads((out / "metadata.json").read_text())["scale"]["mode"] == "dask"
+
+
+def test_compressed_input_is_decoded_once(tmp_path: Path) -> None:
+    """LAZ is decoded by pass 1 only: passes 2 and 3 read its points from the spill."""
+    from microtopo.scale._source import spills
+
+    cloud = scan(6000, seed=4, rgb=True, labels=True)
+    path = write_points(tmp_path / "c.laz", cloud)
+    assert spills(path) and not spills(write_points(tmp_path / "c.las", cloud))
+    options = ExtractOptions(window=WINDOW, gaussian_method="exact")
+    ref = extract_to_folder(path, tmp_path / "ref", options, quiet=True)
+    out = extract_streaming(
+        path,
+        tmp_path / "out",
+        ScaleOptions(window=WINDOW, chunk_size=1700, tile_size=32, gaussian_method="exact"),
+    )
+    assert_same_maps(out, ref, names=(*MAPS, "labels"))
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["scale"]["spill_bytes"] == meta["n_points"] * (24 + 3 + 4)
+    assert not list(tmp_path.glob(".microtopo-scratch-*"))
+
+
+def test_dask_worker_processes_equal_streaming(ply: Path, tmp_path: Path) -> None:
+    """A LocalCluster of separate processes: the shuffle and the grids go through the
+    scratch folder, and the maps are the streamed ones, number for number."""
+    pytest.importorskip("distributed", reason="needs dask.distributed")
+    from microtopo.scale import extract_dask
+
+    options = ScaleOptions(window=WINDOW, chunk_size=4000, tile_size=32)
+    ref = extract_streaming(ply, tmp_path / "stream", options)
+    out = extract_dask(ply, tmp_path / "dask", options, workers=2)
+    ratios = assert_same_maps(out, ref, names=(*MAPS, "height", "hillshade"))
+    assert max(ratios.values()) == 0.0
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["scale"]["dask_workers"] == 2 and meta["scale"]["row_bands"] >= 1
+    assert not list(tmp_path.glob(".microtopo-scratch-*"))
+
+
+def test_the_spill_is_refused_before_the_disk_fills(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from microtopo.errors import ResourceError
+
+    (tmp_path / "in").mkdir()
+    path = write_points(tmp_path / "in" / "c.laz", scan(3000, seed=6))
+    monkeypatch.setattr("microtopo.scale._store.disk_free", lambda _path: 1000)
+    with pytest.raises(ResourceError, match=r"decoded points.*nearly full"):
+        extract_streaming(path, tmp_path / "out", ScaleOptions(window=WINDOW, chunk_size=1000))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in"]

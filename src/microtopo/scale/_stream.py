@@ -57,6 +57,7 @@ from ._store import (
     Bands,
     BucketWriter,
     RawGrid,
+    Spill,
     aggregate_band,
     disk_free,
     record_dtype,
@@ -150,19 +151,26 @@ class Job:
     n_expected: int | None = None
     timings: dict[str, float] = field(default_factory=dict)
     info: dict[str, Any] = field(default_factory=dict)
+    #: The decoded points of pass 1, read by the later passes (see :meth:`chunks`).
+    spill: Spill | None = None
 
     def chunks(self) -> Iterator[PointCloud]:
+        """The points, ``chunk_size`` at a time, read a chunk ahead by a thread: after pass 1
+        from the spill where there is one, binary PLY and LAS/LAZ by ranges, else through
+        the format's reader."""
         from ..io import iter_points
-        from ._source import first_rgb_mode, is_binary_ply, read_range
+        from ._source import first_rgb_mode, prefetched, random_access, read_range
 
         size = int(self.options.chunk_size)
-        if self.n_expected is not None and is_binary_ply(self.path, self.input_format):
+        if self.spill is not None and self.spill.n:
+            return prefetched(self.spill.chunks(size))
+        if self.n_expected is not None and random_access(self.path, self.input_format):
             mode = first_rgb_mode(self.path, size, self.input_format)
-            return (
+            return prefetched(
                 read_range(self.path, s, s + size, format=self.input_format, rgb_mode=mode)
                 for s in range(0, self.n_expected, size)
             )
-        return iter_points(self.path, chunk_size=size, format=self.input_format)
+        return prefetched(iter_points(self.path, chunk_size=size, format=self.input_format))
 
     @property
     def n_chunks(self) -> int:
@@ -190,16 +198,31 @@ class Job:
 # ------------------------------------------------------------------------------ passes
 
 
-def survey_stream(job: Job) -> Survey:
-    """Pass 1 over the chunks."""
+def survey_stream(job: Job, scratch: Path | None = None) -> Survey:
+    """Pass 1 over the chunks; with ``scratch``, the points are also kept there for the
+    later passes (:class:`Spill`) when the input is slow to decode."""
+    from ._source import spills
+
     step = job.bar("pass 1/3: plane moments and sample, chunk")
     survey = Survey()
     start = 0
-    for k, chunk in enumerate(job.chunks()):
-        survey = survey.merge(Survey.of(chunk, start=start, n_expected=job.n_expected, order=k))
-        start += len(chunk)
-        step(k + 1)
+    keep = scratch is not None and spills(job.path, job.input_format)
+    spill: Spill | None = None
+    try:
+        for k, chunk in enumerate(job.chunks()):
+            survey = survey.merge(Survey.of(chunk, start=start, n_expected=job.n_expected, order=k))
+            if keep and scratch is not None:
+                if spill is None:
+                    rgb, labels = chunk.rgb is not None, chunk.labels is not None
+                    spill = Spill(scratch / "points.raw", rgb=rgb, labels=labels)
+                spill.append(chunk)
+            start += len(chunk)
+            step(k + 1)
+    finally:
+        if spill is not None:
+            spill.finish()
     step(0)
+    job.spill = spill
     if job.n_expected is not None and start != job.n_expected:
         raise InputError(
             f"{job.path} declares {job.n_expected} points but {start} were read; the file is "
@@ -272,13 +295,20 @@ def rasterize_stream(
     dtype = record_dtype(rgb=has_rgb, labels=has_labels)
     writer = BucketWriter(scratch / "buckets", bands, dtype)
     step = job.bar(f"pass 3/3: bucketing points into {bands.count} row bands, chunk")
-    for k, chunk in enumerate(job.chunks()):
-        pix, depth = point_pixels(np.ascontiguousarray(chunk.xyz, dtype=np.float64), plane, grid)
-        for b, rec in split_by_band(pix, depth, chunk.rgb, chunk.labels, grid, bands, dtype):
-            writer.append(b, rec)
-        del pix, depth
-        step(k + 1)
+    try:
+        for k, chunk in enumerate(job.chunks()):
+            xyz = np.ascontiguousarray(chunk.xyz, dtype=np.float64)
+            pix, depth = point_pixels(xyz, plane, grid)
+            for b, rec in split_by_band(pix, depth, chunk.rgb, chunk.labels, grid, bands, dtype):
+                writer.append(b, rec)
+            del pix, depth, chunk, xyz
+            step(k + 1)
+    finally:
+        writer.close()
     step(0)
+    if job.spill is not None:  # the points are all in the band files now
+        job.spill.path.unlink(missing_ok=True)
+        job.spill = None
     job.info["bands"] = bands.count
     job.info["bucket_bytes"] = writer.bytes_written()
     raws = new_grids(scratch, grid, has_rgb, has_labels)
@@ -295,6 +325,63 @@ def rasterize_stream(
     return raws
 
 
+def coverage_rows(
+    count: Any, r0: int, r1: int, sigma_px: float, method: str, size: int
+) -> list[np.ndarray]:
+    """The coverage sample of the tiles of rows ``r0:r1`` (one tile row) of the ``count``
+    grid, read with a halo of the kernel radius."""
+    rows, cols = count.rows, count.cols
+    radius = _tiles.kernel_radius(sigma_px, method)
+    stride = _tiles.coverage_stride(rows * cols)
+    w0, w1 = max(0, r0 - radius), min(rows, r1 + radius)
+    window = count.read(w0, w1)
+    samples = []
+    for c0 in range(0, cols, size):
+        tile = _tiles.Tile(r0, r1, c0, min(cols, c0 + size))
+        win = _tiles.window_of(tile, radius, rows, cols)
+        cnt = window[:, win.c0 : win.c1]
+        cov = coverage_map(np.ascontiguousarray(cnt), sigma_px, method)
+        sl = (slice(tile.r0 - w0, tile.r1 - w0), slice(tile.c0 - win.c0, tile.c1 - win.c0))
+        samples.append(_tiles.coverage_sample(cov[sl], cnt[sl], tile.r0, tile.c0, cols, stride))
+    return samples
+
+
+def chain_rows(
+    depth: Any,
+    count: Any,
+    r0: int,
+    r1: int,
+    sigma_px: float,
+    threshold: float,
+    floor: float,
+    method: str,
+    size: int,
+) -> dict[str, np.ndarray]:
+    """The maps (``_tiles.CHAIN_MAPS``) of rows ``r0:r1`` (one tile row), each tile computed
+    on its window of the ``depth`` and ``count`` grids with a halo of twice the radius."""
+    rows, cols = depth.rows, depth.cols
+    halo = 2 * _tiles.kernel_radius(sigma_px, method)
+    w0, w1 = max(0, r0 - halo), min(rows, r1 + halo)
+    d, c = depth.read(w0, w1), count.read(w0, w1)
+    out = {n: np.empty((r1 - r0, cols), dtype=np.float32) for n in _tiles.CHAIN_MAPS}
+    for c0 in range(0, cols, size):
+        tile = _tiles.Tile(r0, r1, c0, min(cols, c0 + size))
+        win = _tiles.window_of(tile, halo, rows, cols)
+        maps, _ = maps_from_raster(
+            np.ascontiguousarray(d[:, win.c0 : win.c1], dtype=np.float64),
+            np.ascontiguousarray(c[:, win.c0 : win.c1]),
+            sigma_px,
+            method,
+            floor,
+            threshold=threshold,
+        )
+        sl = (slice(tile.r0 - w0, tile.r1 - w0), slice(tile.c0 - win.c0, tile.c1 - win.c0))
+        for name in _tiles.CHAIN_MAPS:
+            out[name][:, tile.c0 : tile.c1] = maps[name][sl]
+        del maps
+    return out
+
+
 def maps_stream(
     job: Job,
     raws: dict[str, RawGrid],
@@ -307,27 +394,13 @@ def maps_stream(
     coverage threshold. The maps go to raw float32 grids added to ``raws``."""
     size = int(job.options.tile_size)
     method = job.options.gaussian_method
-    radius = _tiles.kernel_radius(sigma_px, method)
-    halo = 2 * radius
-    stride = _tiles.coverage_stride(grid.size)
     samples: list[np.ndarray] = []
     rows_t = math.ceil(grid.rows / size)
     progress = Progress(rows_t, quiet=job.quiet)
     for i, r0 in enumerate(range(0, grid.rows, size)):
         progress.step(f"coverage, tile row {i + 1}/{rows_t}")
         r1 = min(grid.rows, r0 + size)
-        w0, w1 = max(0, r0 - radius), min(grid.rows, r1 + radius)
-        count = raws["count"].read(w0, w1)
-        for c0 in range(0, grid.cols, size):
-            tile = _tiles.Tile(r0, r1, c0, min(grid.cols, c0 + size))
-            win = _tiles.window_of(tile, radius, grid.rows, grid.cols)
-            cnt = count[:, win.c0 : win.c1]
-            cov = coverage_map(np.ascontiguousarray(cnt), sigma_px, method)
-            sl = (slice(tile.r0 - w0, tile.r1 - w0), slice(tile.c0 - win.c0, tile.c1 - win.c0))
-            samples.append(
-                _tiles.coverage_sample(cov[sl], cnt[sl], tile.r0, tile.c0, grid.cols, stride)
-            )
-        del count
+        samples += coverage_rows(raws["count"], r0, r1, sigma_px, method, size)
     progress.done()
     threshold = _tiles.threshold_of(samples, job.options.min_coverage)
     del samples
@@ -337,28 +410,12 @@ def maps_stream(
     for i, r0 in enumerate(range(0, grid.rows, size)):
         progress.step(f"maps, tile row {i + 1}/{rows_t}")
         r1 = min(grid.rows, r0 + size)
-        w0, w1 = max(0, r0 - halo), min(grid.rows, r1 + halo)
-        depth = raws["depth"].read(w0, w1)
-        count = raws["count"].read(w0, w1)
-        out = {n: np.empty((r1 - r0, grid.cols), dtype=np.float32) for n in _tiles.CHAIN_MAPS}
-        for c0 in range(0, grid.cols, size):
-            tile = _tiles.Tile(r0, r1, c0, min(grid.cols, c0 + size))
-            win = _tiles.window_of(tile, halo, grid.rows, grid.cols)
-            maps, _ = maps_from_raster(
-                np.ascontiguousarray(depth[:, win.c0 : win.c1]),
-                np.ascontiguousarray(count[:, win.c0 : win.c1]),
-                sigma_px,
-                method,
-                floor,
-                threshold=threshold,
-            )
-            sl = (slice(tile.r0 - w0, tile.r1 - w0), slice(tile.c0 - win.c0, tile.c1 - win.c0))
-            for name in _tiles.CHAIN_MAPS:
-                out[name][:, tile.c0 : tile.c1] = maps[name][sl]
-            del maps
+        out = chain_rows(
+            raws["depth"], raws["count"], r0, r1, sigma_px, threshold, floor, method, size
+        )
         for name in _tiles.CHAIN_MAPS:
             raws[name].write(r0, out[name])
-        del depth, count, out
+        del out
     progress.done()
     return threshold
 
@@ -491,8 +548,17 @@ class StreamBackend:
 
     mode = "streaming"
 
-    def survey(self, job: Job) -> Survey:
-        return survey_stream(job)
+    def __init__(self) -> None:
+        self._info: dict[str, Any] = {}
+
+    def info(self) -> dict[str, Any]:
+        return dict(self._info)
+
+    def survey(self, job: Job, scratch: Path) -> Survey:
+        survey = survey_stream(job, scratch)
+        if job.spill is not None:
+            self._info["spill_bytes"] = job.spill.n * job.spill.dtype.itemsize
+        return survey
 
     def bounds(self, job: Job, plane: Plane) -> tuple[float, float, float, float]:
         return bounds_stream(job, plane)
@@ -531,7 +597,7 @@ def run_job(
     up: ArrayLike | None,
 ) -> Path:
     """The stages of an out-of-core extraction, with ``backend`` running the heavy ones."""
-    from .._atomic import atomic_output_dir, check_output_dir, check_readable
+    from .._atomic import check_output_dir, check_readable
     from ._source import is_mesh_file, point_count
 
     out = check_output_dir(outdir, overwrite=overwrite)
@@ -544,8 +610,31 @@ def run_job(
             "its vertices as points, or extract it in memory"
         )
     job = Job(p, options, input_format, units, quiet, n_expected=point_count(p, input_format))
+    parent = Path(options.scratch_dir) if options.scratch_dir else out.absolute().parent
+    scratch = scratch_folder(parent)
+    try:
+        _stages(job, out, scratch, backend, overwrite, extra_metadata, up)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+        backend.close()
+    return out
+
+
+def _stages(
+    job: Job,
+    out: Path,
+    scratch: Path,
+    backend: Any,
+    overwrite: bool,
+    extra_metadata: dict[str, Any] | None,
+    up: ArrayLike | None,
+) -> None:
+    """The passes of :func:`run_job` (``scratch`` is removed by the caller)."""
+    from .._atomic import atomic_output_dir
+
+    options = job.options
     t0 = time.perf_counter()
-    survey = backend.survey(job)
+    survey = backend.survey(job, scratch)
     if survey.n_points < 3:
         raise InputError(f"extracting topography needs at least 3 points, got {survey.n_points}")
     up_vec = up if up is not None else options.up
@@ -579,10 +668,8 @@ def run_job(
         _tiles.halo_pixels(sigma_px, options.gaussian_method),
         backend.mode,
     )
-    parent = Path(options.scratch_dir) if options.scratch_dir else out.absolute().parent
     job.options = options = fit_memory(options, grid, sigma_px, survey.n_points)
-    check_scratch_space(parent, survey, grid)
-    scratch = scratch_folder(parent)
+    check_scratch_space(scratch, survey, grid)
     try:
         t = time.perf_counter()
         raws = backend.rasterize(job, survey, plane, grid, scratch)
@@ -616,10 +703,6 @@ def run_job(
         if isinstance(exc, MicrotopoError):
             raise
         raise io_error("write the scratch files in", scratch, exc) from exc
-    finally:
-        shutil.rmtree(scratch, ignore_errors=True)
-        backend.close()
-    return out
 
 
 #: Bytes per point of a chunk in memory: the reader's columns, the cloud, the pixel,
