@@ -1,12 +1,9 @@
-"""Point sources for the out-of-core paths: point counts, meshes, ranges, read-ahead.
+"""Point sources for the out-of-core paths: ranges, read-ahead, the spill.
 
-Streaming and Dask workers read binary PLY (plain reads into one buffer: a memory map of
-the whole file would count as resident memory as it is read through) and LAS/LAZ (laspy's
-seek) by ranges, every other format through :func:`microtopo.io.iter_points`; streaming
-reads each chunk ahead on a thread (:func:`prefetched`), and keeps the decoded points of
-an input that is slow to decode (:func:`spills`) for its later passes.
-A partition read by range equals the chunk :func:`~microtopo.io.iter_points` gives for the
-same range (colours converted to 8 bits the way the first chunk says).
+Streaming and Dask workers read binary PLY and LAS/LAZ by ranges
+(:mod:`microtopo.io.ranges`), every other format through :func:`microtopo.io.iter_points`;
+streaming reads each chunk ahead on a thread (:func:`prefetched`), and keeps the decoded
+points of an input that is slow to decode (:func:`spills`) for its later passes.
 """
 
 from __future__ import annotations
@@ -14,18 +11,24 @@ from __future__ import annotations
 import os
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, TypeVar, cast
+from typing import Any, TypeVar
 
-import numpy as np
-
-from ..errors import MicrotopoError
-from ..types import PointCloud
+from ..io.ranges import (
+    first_rgb_mode,
+    is_mesh_file,
+    point_count,
+    random_access,
+    read_into,
+    read_range,
+)
 
 __all__ = [
+    "first_rgb_mode",
     "is_mesh_file",
     "point_count",
     "prefetched",
     "random_access",
+    "read_into",
     "read_range",
     "spills",
 ]
@@ -40,68 +43,6 @@ def _format_name(path: Path, format: str | None) -> str:
     return fmt.name
 
 
-def point_count(path: str | os.PathLike[str], format: str | None = None) -> int | None:
-    """Points in the file as its header declares them (PLY, LAS/LAZ), else None."""
-    p = Path(path)
-    name = _format_name(p, format)
-    try:
-        if name == "ply":
-            from ..io.ply import read_ply_header
-
-            vertex = read_ply_header(p).element("vertex")
-            return None if vertex is None else int(vertex.count)
-        if name in ("las", "laz"):
-            from ..io.las import read_las_header
-
-            return int(read_las_header(p)["point_count"])
-    except MicrotopoError:
-        raise
-    return None
-
-
-def is_mesh_file(path: str | os.PathLike[str], format: str | None = None) -> bool:
-    """Whether the file holds triangles (rasterized by faces in memory)."""
-    p = Path(path)
-    name = _format_name(p, format)
-    if name in ("obj", "stl"):
-        return True
-    if name == "ply":
-        from ..io.ply import read_ply_header
-
-        face = read_ply_header(p).element("face")
-        return face is not None and face.count > 0
-    return False
-
-
-def random_access(path: str | os.PathLike[str], format: str | None = None) -> bool:
-    """Whether :func:`read_range` can read any range of this file cheaply."""
-    p = Path(path)
-    name = _format_name(p, format)
-    if name == "ply":
-        from ..io.ply import read_ply_header
-
-        header = read_ply_header(p)
-        vertex = header.element("vertex")
-        return header.format != "ascii" and vertex is not None and vertex.count > 0
-    return name in ("las", "laz")
-
-
-def read_range(
-    path: str | os.PathLike[str],
-    start: int,
-    stop: int,
-    *,
-    format: str | None = None,
-    rgb_mode: str | None = None,
-) -> PointCloud:
-    """Points ``start:stop`` of a binary PLY or LAS/LAZ file (see the module docstring)."""
-    p = Path(path)
-    name = _format_name(p, format)
-    if name == "ply":
-        return _ply_range(p, start, stop, rgb_mode)
-    return _las_range(p, start, stop, rgb_mode)
-
-
 def spills(path: str | os.PathLike[str], format: str | None = None) -> bool:
     """Whether streaming keeps the decoded points of pass 1 for the later passes: every
     input but binary PLY and uncompressed LAS (read at disk speed as they are)."""
@@ -114,92 +55,6 @@ def spills(path: str | os.PathLike[str], format: str | None = None) -> bool:
 
         return bool(read_las_header(p)["compressed"])
     return True
-
-
-def first_rgb_mode(path: str | os.PathLike[str], chunk_size: int, format: str | None) -> str | None:
-    """How the first chunk of ``chunk_size`` points converts colours (None: no colours)."""
-    from ..io._common import rgb_mode_of
-
-    cloud = read_range(path, 0, chunk_size, format=format, rgb_mode="__raw__")
-    raw = cloud.meta.get("_raw_rgb")
-    return None if raw is None else str(rgb_mode_of(raw))
-
-
-def _ply_range(p: Path, start: int, stop: int, rgb_mode: str | None) -> PointCloud:
-    from ..io._common import assign_roles, build_cloud, units_from_comments
-    from ..io.ply import _binary_vertex_layout, _header_meta, read_ply_header
-
-    source = str(p)
-    header = read_ply_header(p)
-    vertex = header.element("vertex")
-    assert vertex is not None
-    template = _header_meta(p, header, vertex)
-    names = [q.name for q in vertex.properties if not q.is_list]
-    roles = assign_roles(names, label_column=None, what="PLY vertex element", source=source)
-    units = units_from_comments([*header.comments, *header.obj_info])
-    offset, dtype = _binary_vertex_layout(p, header, vertex, source)
-    start, stop = max(0, start), min(stop, vertex.count)
-    # plain reads, not a memory map: mapped pages of a file read through would count as
-    # resident memory of the process until the map is closed
-    # (and readinto, which releases the GIL while it reads: a prefetching thread overlaps)
-    part = np.empty(max(0, stop - start), dtype=dtype)
-    with open(p, "rb", buffering=0) as f:
-        f.seek(offset + start * dtype.itemsize)
-        got = read_into(f, memoryview(cast(Any, part)).cast("B"))
-    part = part[: got // dtype.itemsize]
-    # the columns are views of the records: the cloud copies what it keeps
-    return _build(build_cloud, names, [part[n] for n in names], roles, template, units, rgb_mode)
-
-
-def read_into(f: Any, buffer: memoryview) -> int:
-    """Fill ``buffer`` from the unbuffered file ``f`` (a read returns at most 2 GiB);
-    returns the bytes read (fewer at the end of the file)."""
-    got = 0
-    while got < len(buffer):
-        k = f.readinto(buffer[got:])
-        if not k:
-            break
-        got += k
-    return got
-
-
-def _las_range(p: Path, start: int, stop: int, rgb_mode: str | None) -> PointCloud:
-    from ..io._common import assign_roles, build_cloud
-    from ..io.las import _columns, _las_meta, _laspy, _wrap, read_las_header
-
-    laspy = _laspy()
-    source = str(p)
-    checked = read_las_header(p)
-    try:
-        with laspy.open(p) as reader:
-            header = reader.header
-            meta = _las_meta(source, header, checked)
-            units = meta.get("crs", {}).get("units")
-            reader.seek(start)
-            points = reader.read_points(max(0, min(stop, checked["point_count"]) - start))
-            names, cols = _columns(points, header)
-    except (MemoryError, OSError, MicrotopoError):
-        raise
-    except Exception as exc:  # laspy/lazrs errors
-        raise _wrap(source, exc) from None
-    roles = assign_roles(names, label_column=None, what="LAS point format", source=source)
-    return _build(build_cloud, names, cols, roles, meta, units, rgb_mode)
-
-
-def _build(
-    build_cloud: Any,
-    names: list[str],
-    columns: list[Any],
-    roles: Any,
-    meta: dict[str, Any],
-    units: str | None,
-    rgb_mode: str | None,
-) -> PointCloud:
-    if rgb_mode == "__raw__":
-        raw = None if roles.rgb is None else np.stack([columns[i] for i in roles.rgb], axis=1)
-        return PointCloud(np.zeros((0, 3)), meta={"_raw_rgb": raw})
-    mode = rgb_mode if roles.rgb is not None else None
-    return build_cloud(names, columns, roles, meta=meta, units=units, rgb_mode=mode)
 
 
 def prefetched(items: Iterator[T]) -> Iterator[T]:
