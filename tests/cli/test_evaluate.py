@@ -85,3 +85,31 @@ def test_bad_arguments_exit_2_with_one_line(dataset, tmp_path, capsys, extra, me
 def test_missing_dataset(tmp_path, capsys) -> None:
     assert main(["evaluate", str(tmp_path / "none"), "-o", str(tmp_path / "r")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_the_dense_method_is_scored_next_to_the_block_methods(dataset, tmp_path, capsys) -> None:
+    out = tmp_path / "dense"
+    argv = ["evaluate", str(dataset), "-o", str(out), "--methods", "etm:ghs", "dense", *FAST,
+            "--folds", "2", "--scales", "0.2,0.8", "--pixels", "400", "-q"]  # fmt: skip
+    assert main(argv) == 0
+    rows = read_results(out)
+    dense = [r for r in rows if r["method"] == "dense"]
+    blocks = [r for r in rows if r["method"] == "etm:ghs"]
+    assert [r["fold"] for r in dense] == ["0", "1", "test"]
+    assert [r["n_test"] for r in dense] == [r["n_test"] for r in blocks]  # the same blocks
+    assert all(0.5 < float(r["pixel_roc_auc"]) <= 1.0 for r in dense)
+    info = json.loads((out / "evaluation.json").read_text())
+    assert info["dense"]["pixels"] == 400 and info["dense"]["scales"] == [0.2, 0.8]
+    summary = (out / "summary.md").read_text()
+    assert "| `dense` |" in summary and "Dense method: pixels 400" in summary
+    with open(out / "significance.csv", newline="") as f:
+        sig = list(csv.DictReader(f))
+    assert {r["metric"] for r in sig} == {"f1", "pixel_f1"}
+
+
+def test_dense_options_without_the_dense_method_are_refused(dataset, tmp_path, capsys) -> None:
+    argv = ["evaluate", str(dataset), "-o", str(tmp_path / "r"), "--methods", "etm:ghs",
+            "--pixels", "400", "-q"]  # fmt: skip
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "--pixels belong(s) to the method dense" in err and err.count("\n") == 1

@@ -112,7 +112,8 @@ def test_block_pixel_scores_weigh_blocks_by_their_labelled_pixels() -> None:
     table = BlockTable(
         labels=np.array([1, 0]), groups=np.zeros(2, np.int64), centres=np.zeros((2, 2)),
         sides=np.ones(2), block_px=np.array([4, 4]), origins_px=np.zeros((2, 2), np.int64),
-        purity=np.array([0.75, 0.75]), valid_fraction=np.ones(2), X={}, feature_names={},
+        purity=np.array([0.75, 0.75]), valid_fraction=np.full(2, 0.5),
+        n_labelled=np.array([16, 16]), X={}, feature_names={},
     )  # fmt: skip
     s = block_pixel_scores(table, np.array([0, 1]), np.array([0.9, 0.2]), positive=1)
     # 16 engraved pixels: 12 predicted (block 0), 4 missed; 4 false positives in block 0

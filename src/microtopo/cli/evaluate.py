@@ -87,6 +87,40 @@ def classifier_params(args: argparse.Namespace, *, hgb: bool = False) -> dict[st
     return params
 
 
+def scales_value(text: str) -> str | list[float]:
+    """``--scales``: ``auto`` or comma-separated lengths > 0."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    return [positive_float(t) for t in text.split(",")]
+
+
+def add_dense_options(parser: argparse.ArgumentParser, title: str) -> None:
+    """``--scales``, ``--pixels``, ``--no-colour`` of the dense model (``train``, and the
+    method ``dense`` of ``evaluate``)."""
+    from ..learn.dense import DEFAULT_PIXELS
+
+    dense = parser.add_argument_group(title)
+    dense.add_argument(
+        "--scales",
+        type=scales_value,
+        default="auto",
+        metavar="S1,S2,...",
+        help="Gaussian sigmas of the filter bank in the clouds' unit, or 'auto' (default): "
+        "a set chosen by cross-validation grouped by surface",
+    )
+    dense.add_argument(
+        "--pixels",
+        type=positive_int,
+        metavar="N",
+        help=f"labelled pixels sampled per class and surface (default: {DEFAULT_PIXELS})",
+    )
+    dense.add_argument(
+        "--no-colour",
+        action="store_true",
+        help="do not use the colours (default: use them when the scans have them)",
+    )
+
+
 def add_descriptor_options(parser: argparse.ArgumentParser) -> None:
     """Radii and pooling of the dense 3D descriptors (representation ``3d``)."""
     group = parser.add_argument_group("dense 3D descriptors (3d:pfh, 3d:fpfh, 3d:shot, 3d:3dsc)")
@@ -202,7 +236,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         metavar="M",
         help="methods REP:FEATURE[,REP:FEATURE...] (parts concatenated), 'paper' for the "
         "paper's grid, '3d' for the dense 3D descriptors (3d:pfh 3d:fpfh 3d:shot 3d:3dsc, "
-        "on the same blocks); e.g. --methods paper 3d etm:ghs+sf,topography:areal",
+        "on the same blocks), 'dense' for the dense per-pixel model (train's default, on "
+        "the same blocks and folds); e.g. --methods paper 3d dense etm:ghs+sf,topography:areal",
     )
     grid.add_argument(
         "--representations",
@@ -258,12 +293,33 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         metavar="N",
         help="parallel fits (processes; -1: every core; default: 1)",
     )
-    add_classifier_options(parser)
+    add_classifier_options(parser, note=" (the block methods; the dense method uses hgb)")
     add_extraction_options(parser)
+    add_dense_options(parser, "dense method (--methods dense)")
     add_descriptor_options(parser)
     parser.add_argument("--overwrite", action="store_true", help="replace an existing REPORT")
     add_verbosity(parser)
     parser.set_defaults(func=run)
+
+
+def dense_args(args: argparse.Namespace) -> dict[str, Any] | None:
+    """The options of the method ``dense`` (None when it is not evaluated; then a dense
+    option given is refused)."""
+    given = {
+        "scales": None if args.scales == "auto" else args.scales,
+        "pixels": args.pixels,
+        "colour": False if args.no_colour else None,
+    }
+    if not any(str(m).strip().lower() == "dense" for m in args.methods or ()):
+        named = [f"--{k.replace('colour', 'no-colour')}" for k, v in given.items() if v is not None]
+        if named:
+            from ..errors import InputError
+
+            raise InputError(
+                f"{', '.join(named)} belong(s) to the method dense; add --methods dense"
+            )
+        return None
+    return {k: v for k, v in given.items() if v is not None}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -290,6 +346,7 @@ def run(args: argparse.Namespace) -> int:
         tile=args.tile,
         buffer=args.buffer,
         extract_options=extract_options(args),
+        dense=dense_args(args),
         seed=args.seed,
         n_jobs=args.jobs,
         quiet=args.quiet,

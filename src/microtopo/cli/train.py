@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import add_verbosity, positive_float, positive_int
+from ._common import add_verbosity
 from .evaluate import (
     add_classifier_options,
+    add_dense_options,
     add_extraction_options,
     classifier_params,
     extract_options,
@@ -14,13 +15,6 @@ from .evaluate import (
 
 #: The line of ``microtopo --help``.
 HELP = "fit an engraving classifier on a labelled data set"
-
-
-def scales_value(text: str) -> str | list[float]:
-    """``--scales``: ``auto`` or comma-separated lengths > 0."""
-    if text.strip().lower() == "auto":
-        return "auto"
-    return [positive_float(t) for t in text.split(",")]
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -50,26 +44,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default="dense",
         help="dense (default): per-pixel classification; blocks: the paper's block model",
     )
-    dense = parser.add_argument_group("dense model")
-    dense.add_argument(
-        "--scales",
-        type=scales_value,
-        default="auto",
-        metavar="S1,S2,...",
-        help="Gaussian sigmas of the filter bank in the clouds' unit, or 'auto' (default): "
-        "a set chosen by cross-validation grouped by surface",
-    )
-    dense.add_argument(
-        "--pixels",
-        type=positive_int,
-        metavar="N",
-        help="labelled pixels sampled per class and surface (default: 6000)",
-    )
-    dense.add_argument(
-        "--no-colour",
-        action="store_true",
-        help="do not use the colours (default: use them when the scans have them)",
-    )
+    add_dense_options(parser, "dense model")
     parser.add_argument(
         "--representation",
         default="etm",

@@ -58,6 +58,8 @@ PROPOSED_REPRESENTATION = "etm"
 DENSE3D_FEATURES = ("pfh", "fpfh", "shot", "3dsc")
 #: The representation of the dense 3D descriptors.
 DENSE3D_REPRESENTATION = "3d"
+#: The word for the dense (per-pixel) model in a method list.
+DENSE = "dense"
 
 
 def _norm_feature(text: str) -> str:
@@ -110,9 +112,11 @@ class Method:
 
     @classmethod
     def parse(cls, text: str) -> Method:
-        """Parse ``REP:FEATURE[,REP:FEATURE...]``."""
+        """Parse ``REP:FEATURE[,REP:FEATURE...]``, or the word ``dense`` (:attr:`is_dense`)."""
         if not isinstance(text, str) or not text.strip():
             raise InputError(f"a method is REPRESENTATION:FEATURE (e.g. etm:ghs+sf), got {text!r}")
+        if text.strip().lower() == DENSE:
+            return cls(())
         parts: list[tuple[str, str]] = []
         for chunk in text.split(","):
             if ":" not in chunk:
@@ -130,12 +134,20 @@ class Method:
 
     @property
     def name(self) -> str:
-        """``rep:feature[,rep:feature]``."""
-        return ",".join(f"{r}:{f}" for r, f in self.parts)
+        """``rep:feature[,rep:feature]`` (``dense`` for the dense model)."""
+        return ",".join(f"{r}:{f}" for r, f in self.parts) if self.parts else DENSE
+
+    @property
+    def is_dense(self) -> bool:
+        """The dense model (:mod:`microtopo.learn.dense`): no block features, a probability
+        per pixel from its own filter bank; scored on the same blocks and folds."""
+        return not self.parts
 
     @property
     def representation(self) -> str:
         """The representation(s), joined by ``+`` (the group of the box plot)."""
+        if self.is_dense:
+            return DENSE
         reps: list[str] = []
         for r, _ in self.parts:
             if r not in reps:
@@ -144,8 +156,8 @@ class Method:
 
     @property
     def feature(self) -> str:
-        """The feature(s) of the parts, joined by ``,``."""
-        return ",".join(f for _, f in self.parts)
+        """The feature(s) of the parts, joined by ``,`` (``pixels`` for the dense model)."""
+        return ",".join(f for _, f in self.parts) if self.parts else "pixels"
 
     @property
     def atoms(self) -> tuple[tuple[str, str], ...]:
@@ -329,6 +341,8 @@ class BlockTable:
     origins_px : ndarray of shape (n, 2), int64
         Top-left pixel (row, col) of every block on its surface's grid.
     purity, valid_fraction : ndarray of shape (n,)
+    n_labelled : ndarray of shape (n,), int64
+        Labelled pixels (label >= 0) of every block.
     X : dict of str to ndarray of shape (n, d)
         The feature matrix of every method, by method name.
     feature_names : dict of str to tuple of str
@@ -348,6 +362,7 @@ class BlockTable:
     origins_px: NDArray[np.int64]
     purity: NDArray[np.float64]
     valid_fraction: NDArray[np.float64]
+    n_labelled: NDArray[np.int64]
     X: dict[str, NDArray[np.float64]]
     feature_names: dict[str, tuple[str, ...]]
     block: float = math.nan
@@ -393,6 +408,24 @@ def _assemble(
     return np.ascontiguousarray(np.concatenate(cols, axis=1)), names
 
 
+def labelled_counts(
+    labels: NDArray[np.integer] | None, origins: NDArray[np.int64], sides: NDArray[np.int64]
+) -> NDArray[np.int64]:
+    """Labelled pixels (label >= 0) of every block (top-left ``origins``, ``sides`` px),
+    from an integral image; zeros without labels.
+
+    >>> lab = np.array([[0, 1, -1], [1, -1, -1], [0, 0, 0]])
+    >>> labelled_counts(lab, np.array([[0, 0], [1, 1]]), np.array([2, 2])).tolist()
+    [3, 2]
+    """
+    if labels is None:
+        return np.zeros(len(origins), dtype=np.int64)
+    s = np.zeros((labels.shape[0] + 1, labels.shape[1] + 1), dtype=np.int64)
+    np.cumsum(np.cumsum(np.asarray(labels) >= 0, axis=0), axis=1, out=s[1:, 1:])
+    r, c = origins[:, 0], origins[:, 1]
+    return s[r + sides, c + sides] - s[r, c + sides] - s[r + sides, c] + s[r, c]
+
+
 def build_block_table(
     methods: Sequence[Method],
     surfaces: Sequence[tuple[int, Mapping[str, Representation | CloudRepresentation]]],
@@ -415,6 +448,9 @@ def build_block_table(
     """
     from ..features import REPRESENTATIONS, block_features
 
+    methods = [m for m in methods if not m.is_dense]
+    if not methods:
+        raise InputError("a block table needs a block method (REP:FEATURE)")
     atom_list: list[tuple[str, str]] = []
     for m in methods:
         for a in m.atoms:
@@ -423,8 +459,12 @@ def build_block_table(
     per_method: dict[str, list[NDArray[np.float64]]] = {m.name: [] for m in methods}
     names: dict[str, tuple[str, ...]] = {}
     meta: dict[str, list[NDArray[Any]]] = {
-        k: [] for k in ("labels", "groups", "centres", "sides", "px", "origins", "purity", "valid")
-    }
+        k: []
+        for k in (
+            "labels", "groups", "centres", "sides", "px", "origins", "purity", "valid",
+            "n_labelled",
+        )
+    }  # fmt: skip
     dropped = 0
     nominal = math.nan
     for group, reps in surfaces:
@@ -466,6 +506,9 @@ def build_block_table(
         meta["origins"].append(first.origins_px[r0])
         meta["purity"].append(first.purity[r0])
         meta["valid"].append(first.valid_fraction[r0])
+        meta["n_labelled"].append(
+            labelled_counts(reps[atom_list[0][0]].labels, first.origins_px[r0], first.block_px[r0])
+        )
         for m in methods:
             X, nm = _assemble(m, atoms, rows, REPRESENTATIONS)
             per_method[m.name].append(X)
@@ -487,6 +530,7 @@ def build_block_table(
         origins_px=np.concatenate(meta["origins"]).astype(np.int64)[keep],
         purity=np.concatenate(meta["purity"])[keep],
         valid_fraction=np.concatenate(meta["valid"])[keep],
+        n_labelled=np.concatenate(meta["n_labelled"]).astype(np.int64)[keep],
         X={k: np.ascontiguousarray(np.concatenate(v)[keep]) for k, v in per_method.items()},
         feature_names=names,
         block=float(nominal),

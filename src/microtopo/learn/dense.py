@@ -271,14 +271,19 @@ def surface_sample(
     colour: bool,
     pixels: int,
     rng: np.random.Generator,
+    within: NDArray[np.bool_] | None = None,
 ) -> PixelSample:
-    """Features of ``pixels`` labelled pixels per class of one extraction."""
+    """Features of ``pixels`` labelled pixels per class of one extraction (of the pixels
+    where ``within``, if given)."""
     from ..features.pixels import pixel_features
 
     labels = maps.raster.labels
     if labels is None:
         raise InputError(f"surface {name} has no labels on its grid")
-    idx = sample_pixels(labels, np.isfinite(maps.smoothed), pixels, rng)
+    valid = np.isfinite(maps.smoothed)
+    if within is not None:
+        valid &= within
+    idx = sample_pixels(labels, valid, pixels, rng)
     X = pixel_features(maps, scales=scales, colour=colour, pixels=idx)
     rows, cols = labels.shape
     r, c = np.divmod(idx, cols)
@@ -522,16 +527,19 @@ def dense_probability(
     return out.reshape(rows, cols)
 
 
+#: A first-stage probability map of a training sample's surface: ``stage_map(i, stage,
+#: scales)`` for sample ``i`` (the context stage's training, see :func:`fit_dense`).
+StageMap = Callable[[int, DenseEstimator, Sequence[float]], NDArray[np.float32]]
+
+
 def _context_training(
-    chosen: Sequence[Surface],
-    plan: ExtractionPlan,
     samples: Sequence[PixelSample],
     X: NDArray[np.float32],
     y: NDArray[np.int64],
     cols: NDArray[np.int64],
     *,
     scales: Sequence[float],
-    colour: bool,
+    stage_map: StageMap,
     classifier_params: dict[str, Any],
     seed: int,
     step: Callable[[str], None],
@@ -552,12 +560,98 @@ def _context_training(
         fitted = dense_classifier(seed=seed, **classifier_params).fit(X[np.ix_(tr, cols)], y[tr])
         stage = DenseEstimator(fitted)
         for i in np.flatnonzero(fold_of == f).tolist():
-            step(f"context of {chosen[i].name}")
-            maps = plan.extract(chosen[i].read())
-            p = dense_probability(maps, stage, scales=scales, colour=colour)
+            step(f"context of {samples[i].name}")
+            p = stage_map(i, stage, scales)
             out[start[i] : start[i + 1]] = context_features(p, samples[i].pixels)
-            del maps, p
+            del p
     return out
+
+
+def scale_union(scales: str | Sequence[float], resolution: float) -> tuple[list[float], bool]:
+    """The sigmas (pixels) whose features the training samples hold, and whether the set
+    is chosen among :data:`SCALE_CANDIDATES_PX` (``scales="auto"``) or given (cloud units).
+
+    >>> scale_union("auto", 0.1)
+    ([1.0, 2.0, 4.0, 8.0, 16.0, 32.0], True)
+    >>> scale_union([0.2, 0.8], 0.1)
+    ([2.0, 8.0], False)
+    """
+    from ..features.pixels import check_scales
+
+    if isinstance(scales, str):
+        if scales.strip().lower() != "auto":
+            raise InputError(f"scales must be 'auto' or lengths (cloud units), got {scales!r}")
+        return sorted({float(s) for c in SCALE_CANDIDATES_PX for s in c}), True
+    return [s / resolution for s in check_scales(scales)], False
+
+
+def fit_dense(
+    samples: Sequence[PixelSample],
+    *,
+    union_px: Sequence[float],
+    auto: bool,
+    resolution: float,
+    colour: bool,
+    positive: int,
+    classifier_params: dict[str, Any],
+    stage_map: StageMap,
+    context: bool = True,
+    seed: int,
+    rng: np.random.Generator,
+    step: Callable[[str], None],
+) -> tuple[DenseEstimator, dict[str, Any], dict[str, Any]]:
+    """Steps 3-5 of the dense model (see the module) on the sampled pixels of the training
+    surfaces (features at ``union_px``): the scale choice when ``auto``, the first stage,
+    and with two or more samples and ``context`` the context stage, whose training maps
+    ``stage_map`` gives. Returns the estimator, the scale and threshold parameters and
+    the fit's summary (``rng`` draws the balanced pixels)."""
+    selection: dict[str, Any] | None = None
+    threshold = 0.5
+    if auto:
+        selection = choose_scales(
+            samples, SCALE_CANDIDATES_PX, union_px, colour=colour, positive=positive,
+            seed=seed, classifier_params=classifier_params, progress=step,
+        )  # fmt: skip
+        chosen_px = list(SCALE_CANDIDATES_PX[selection["chosen"]])
+        threshold = float(selection["threshold"])
+        log.info(
+            "scales chosen by grouped cross-validation: %s px (average precision %s)",
+            chosen_px,
+            [round(s["average_precision"], 4) for s in selection["scores"]],
+        )
+    else:
+        chosen_px = list(union_px)
+    index = {float(s): k for k, s in enumerate(union_px)}
+    X = np.concatenate([s.X for s in samples])
+    picked = [index[float(s)] for s in chosen_px]
+    cols = np.asarray(_columns(X.shape[1], picked, colour, len(union_px)))
+    y = (np.concatenate([s.y for s in samples]) == positive).astype(np.int64)
+    rows = balanced_rows(y, rng)
+    step(f"fitting the dense model on {rows.size} pixels")
+    t = time.perf_counter()
+    clf = dense_classifier(seed=seed, **classifier_params).fit(X[np.ix_(rows, cols)], y[rows])
+    fit_s = time.perf_counter() - t
+    scales_units = [s * resolution for s in chosen_px]
+    stage2 = None
+    if context and len(samples) >= 2:
+        ctx = _context_training(
+            samples, X, y, cols, scales=scales_units, stage_map=stage_map,
+            classifier_params=classifier_params, seed=seed, step=step,
+        )  # fmt: skip
+        step(f"fitting the context stage on {rows.size} pixels")
+        stage2 = dense_classifier(seed=seed, **CONTEXT_CLASSIFIER_PARAMS).fit(ctx[rows], y[rows])
+        threshold = 0.5
+    params = {
+        "scales": scales_units,
+        "scales_px": chosen_px,
+        "scales_source": "auto" if auto else "given",
+        "scale_selection": selection,
+        "context": stage2 is not None,
+        "context_scales_px": list(CONTEXT_SCALES_PX) if stage2 is not None else None,
+        "threshold": threshold,
+    }
+    summary = {"n_pixels": int(rows.size), "n_estimators": int(clf.n_iter_), "fit_s": fit_s}
+    return DenseEstimator(clf, stage2), params, summary
 
 
 def train_dense(
@@ -574,20 +668,13 @@ def train_dense(
 ) -> tuple[DenseEstimator, dict[str, Any], dict[str, Any]]:
     """Fit the dense model (see the module); returns the fitted classifier, the model's
     parameters and the training summary."""
-    from ..features.pixels import FEATURES_VERSION, check_scales, pixel_feature_names
+    from ..features.pixels import FEATURES_VERSION, pixel_feature_names
     from .metrics import minority_label
 
     t0 = time.perf_counter()
     res = plan.resolution
-    auto = isinstance(scales, str)
-    if auto and str(scales).strip().lower() != "auto":
-        raise InputError(f"scales must be 'auto' or lengths (cloud units), got {scales!r}")
-    if auto:
-        union_px = sorted({float(s) for c in SCALE_CANDIDATES_PX for s in c})
-        union = [s * res for s in union_px]
-    else:
-        union = list(check_scales(scales))
-        union_px = [s / res for s in union]
+    union_px, auto = scale_union(scales, res)
+    union = [s * res for s in union_px]
     rng = np.random.default_rng(seed)
     samples: list[PixelSample] = []
     n_points = 0
@@ -624,65 +711,33 @@ def train_dense(
             "engraved and other pixels are needed"
         )
     positive = minority_label(y_all)
-    selection: dict[str, Any] | None = None
-    threshold = 0.5
-    if auto:
-        selection = choose_scales(
-            samples, SCALE_CANDIDATES_PX, union_px, colour=bool(use_colour),
-            positive=positive, seed=seed, classifier_params=classifier_params, progress=step,
-        )  # fmt: skip
-        chosen_px = list(SCALE_CANDIDATES_PX[selection["chosen"]])
-        threshold = float(selection["threshold"])
-        log.info(
-            "scales chosen by grouped cross-validation: %s px (average precision %s)",
-            chosen_px,
-            [round(s["average_precision"], 4) for s in selection["scores"]],
-        )
-    else:
-        chosen_px = union_px
-    index = {float(s): k for k, s in enumerate(union_px)}
-    X = np.concatenate([s.X for s in samples])
-    picked = [index[float(s)] for s in chosen_px]
-    cols = np.asarray(_columns(X.shape[1], picked, bool(use_colour), len(union_px)))
-    y = (y_all == positive).astype(np.int64)
-    rows = balanced_rows(y, rng)
-    step(f"fitting the dense model on {rows.size} pixels")
-    t = time.perf_counter()
-    clf = dense_classifier(seed=seed, **classifier_params).fit(X[np.ix_(rows, cols)], y[rows])
-    fit_s = time.perf_counter() - t
-    scales_units = [s * res for s in chosen_px]
-    stage2 = None
-    if context and len(samples) >= 2:
-        ctx = _context_training(
-            chosen, plan, samples, X, y, cols, scales=scales_units, colour=bool(use_colour),
-            classifier_params=classifier_params, seed=seed, step=step,
-        )  # fmt: skip
-        step(f"fitting the context stage on {rows.size} pixels")
-        stage2 = dense_classifier(seed=seed, **CONTEXT_CLASSIFIER_PARAMS).fit(ctx[rows], y[rows])
-        threshold = 0.5
+
+    def stage_map(i: int, stage: DenseEstimator, sc: Sequence[float]) -> NDArray[np.float32]:
+        maps = plan.extract(chosen[i].read())
+        return dense_probability(maps, stage, scales=sc, colour=bool(use_colour))
+
+    estimator, fitted, summary = fit_dense(
+        samples, union_px=union_px, auto=auto, resolution=res, colour=bool(use_colour),
+        positive=positive, classifier_params=classifier_params, stage_map=stage_map,
+        context=context, seed=seed, rng=rng, step=step,
+    )  # fmt: skip
     params = {
         "kind": "dense",
-        "scales": scales_units,
-        "scales_px": chosen_px,
-        "scales_source": "auto" if auto else "given",
-        "scale_selection": selection,
+        **fitted,
         "colour": bool(use_colour),
-        "context": stage2 is not None,
-        "context_scales_px": list(CONTEXT_SCALES_PX) if stage2 is not None else None,
-        "feature_names": pixel_feature_names(len(chosen_px), bool(use_colour)),
+        "feature_names": pixel_feature_names(len(fitted["scales_px"]), bool(use_colour)),
         "features_version": FEATURES_VERSION,
         "classes": [int(c) for c in np.unique(y_all)],
         "positive": int(positive),
-        "threshold": threshold,
         "pixels_per_class": int(pixels),
         "representations": ["color"] if use_colour else [],
     }
     training = {
         "n_points": n_points,
-        "n_pixels": int(rows.size),
+        "n_pixels": summary["n_pixels"],
         "class_counts": {str(c): int(np.sum(y_all == c)) for c in np.unique(y_all)},
-        "n_estimators": int(clf.n_iter_),
-        "fit_s": fit_s,
+        "n_estimators": summary["n_estimators"],
+        "fit_s": summary["fit_s"],
         "total_s": time.perf_counter() - t0,
     }
-    return DenseEstimator(clf, stage2), params, training
+    return estimator, params, training

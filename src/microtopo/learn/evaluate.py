@@ -23,10 +23,20 @@
    the test surfaces' blocks.
 5. **Significance**: the best method by mean cross-validated f1 against every other, with
    Fisher's randomisation test and Student's paired t-test on the fold f1 scores
-   (:mod:`microtopo.learn.stats`), alpha = 0.05.
+   (:mod:`microtopo.learn.stats`), alpha = 0.05; the same at pixel resolution, the best
+   method by mean pixel f1 against every other on the fold pixel f1 scores.
 
-``n_jobs`` fits the (method, fold) pairs in parallel processes (joblib); the features are
-computed in the main process (they are a small part of the time).
+The **dense model** (the method ``dense``, ``train``'s default model) takes part on the
+same blocks and folds (:mod:`microtopo.learn._dense_eval`): each split's model is fitted
+on sampled pixels of the split's training blocks, as ``train`` fits it, and scored on
+every labelled pixel of the test blocks (pixel scores) and by the majority of its pixels'
+classes per test block (block scores), so that its scores pair with the block methods'.
+With ``dense`` alone the blocks are those of ``depth:ghs`` (any block method describes the
+same blocks of a scan; only their layout is used).
+
+``n_jobs`` fits the (block method, fold) pairs in parallel processes (joblib); the
+features and the dense method are computed in the main process (the dense method's
+features and trees run on numba's threads).
 """
 
 from __future__ import annotations
@@ -55,6 +65,7 @@ from ._data import (
 )
 from ._methods import (
     BASELINE_FEATURES,
+    DENSE,
     BlockTable,
     FeatureTimer,
     Method,
@@ -91,6 +102,8 @@ DEFAULT_FOLDS = 10
 DEFAULT_TEST = -1
 #: The method the paper proposes.
 PAPER_PROPOSAL = "etm:ghs+sf"
+#: The blocks of an evaluation of the dense method alone (their layout, not their features).
+LAYOUT_METHOD = "depth:ghs"
 
 
 def _fit_and_score(
@@ -131,16 +144,17 @@ def block_pixel_scores(
 ) -> dict[str, float]:
     """Pixel-level scores of block probabilities painted on their blocks' pixels.
 
-    The evaluation's blocks do not overlap (stride = block), so every labelled pixel of a
-    test block takes its block's probability; a block stands for its engraved pixels
-    (weight ``purity`` or ``1 - purity`` of its labelled pixels, about ``valid_fraction``
-    x side^2) as positives and for the others as negatives: the scores are those of the
-    painted map against the labels at pixel resolution, in :data:`PIXEL_SCORE_KEYS`
-    (threshold 0.5, the classifier's own decision).
+    Every labelled pixel of a test block takes its block's probability (the evaluation's
+    blocks do not overlap by default; with a stride below the block, a pixel counts once
+    per block that holds it); a block stands for its engraved pixels (``purity`` or
+    ``1 - purity`` of its ``n_labelled`` pixels) as positives and for the others as
+    negatives: the scores are those of the painted map against the labels at pixel
+    resolution, in :data:`PIXEL_SCORE_KEYS` (threshold 0.5, the classifier's own
+    decision) -- on the pixels where the dense method is scored.
     """
     y = table.labels[rows]
     share = np.where(y == positive, table.purity[rows], 1.0 - table.purity[rows])
-    n_px = table.valid_fraction[rows] * table.block_px[rows].astype(np.float64) ** 2
+    n_px = table.n_labelled[rows].astype(np.float64)
     truth = np.r_[np.full(rows.size, positive), np.full(rows.size, 1 - positive)]
     s = probability_scores(
         truth,
@@ -222,8 +236,13 @@ class Evaluation:
     @property
     def best(self) -> Method:
         """The method of highest mean cross-validated f1 (ties: the first evaluated)."""
-        means = [float(np.mean(self.fold_scores(m))) for m in self.methods]
-        return self.methods[int(np.argmax(means))]
+        return self.best_by("f1")
+
+    def best_by(self, metric: str) -> Method:
+        """The method of highest mean cross-validated ``metric`` (ties: the first
+        evaluated; NaN folds left out)."""
+        means = [float(np.nanmean(self.fold_scores(m, metric))) for m in self.methods]
+        return self.methods[int(np.nanargmax(means))]
 
     def summary(self) -> list[dict[str, Any]]:
         """Per method: mean and sd over the folds of every score, test scores, estimators."""
@@ -243,6 +262,8 @@ class Evaluation:
                     if m.is_baseline
                     else "dense 3D"
                     if m.is_dense3d
+                    else "dense"
+                    if m.is_dense
                     else ""
                 ),
             }
@@ -272,8 +293,9 @@ class Evaluation:
     def significance(
         self, reference: str | Method | None = None, *, metric: str = "f1"
     ) -> list[dict[str, Any]]:
-        """Both tests of ``reference`` (default: :attr:`best`) against every other method."""
-        ref = self.best if reference is None else self._method(reference)
+        """Both tests of ``reference`` (default: the best by ``metric``,
+        :meth:`best_by`) against every other method, on the fold ``metric`` scores."""
+        ref = self.best_by(metric) if reference is None else self._method(reference)
         a = self.fold_scores(ref, metric)
         seed = int(self.config.get("seed", 0))
         out = []
@@ -386,6 +408,7 @@ def evaluate(
     tile: float | None = None,
     buffer: float = 0.0,
     extract_options: Any = None,
+    dense: Mapping[str, Any] | None = None,
     seed: int = 0,
     n_jobs: int = 1,
     quiet: bool = True,
@@ -402,7 +425,8 @@ def evaluate(
         ``REP:FEATURE[,REP:FEATURE]`` methods; ``"paper"`` stands for the paper's grid
         (the default: colour, depth, DGM, ETM x LBP, SIFT, HOG, GLCM; ETM x GHS, SF,
         GHS+SF), ``"3d"`` for the dense 3D descriptors (``3d:pfh``, ``3d:fpfh``,
-        ``3d:shot``, ``3d:3dsc``) on the same blocks.
+        ``3d:shot``, ``3d:3dsc``) on the same blocks, ``"dense"`` for the dense
+        (per-pixel) model on the same blocks and folds.
     representations, features : list of str, optional
         Restrict the grid (see :func:`~microtopo.learn.resolve_methods`).
     n_folds : int
@@ -422,6 +446,11 @@ def evaluate(
         Spatial tiles and buffer of the folds (see :func:`~microtopo.learn.spatial_folds`).
     extract_options : microtopo.pipeline.ExtractOptions, optional
         Resolution, sigma or window, aggregation, up vector, plane method.
+    dense : dict, optional
+        Options of the dense method (``scales``, ``pixels``, ``colour``,
+        ``classifier_params``, ``context``; default: ``train``'s, see
+        :data:`microtopo.learn._dense_eval.DENSE_OPTIONS`). ``classifier`` and
+        ``classifier_params`` are the block methods'.
     seed : int
         Seeds the folds and the classifiers.
     n_jobs : int
@@ -464,6 +493,15 @@ def evaluate(
     if not train_s:
         raise InputError("every surface is a test surface; leave at least one for training")
     chosen = resolve_methods(methods, representations=representations, features=features)
+    block_methods = [m for m in chosen if not m.is_dense]
+    dense_mi = [mi for mi, m in enumerate(chosen) if m.is_dense]
+    if dense_mi:
+        from ._dense_eval import DenseEvaluation, dense_options
+
+        dense_opts = dense_options(dense)
+    elif dense:
+        raise InputError(f"dense options are given but the method {DENSE!r} is not evaluated")
+    table_methods = block_methods or [Method.parse(LAYOUT_METHOD)]
     if isinstance(n_folds, bool) or not isinstance(n_folds, int) or n_folds < 2:
         raise InputError(f"n_folds must be an integer >= 2, got {n_folds!r}")
     if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs == 0 or n_jobs < -1:
@@ -473,7 +511,7 @@ def evaluate(
     feature_set = make_features(feature_params)
     reps_needed: list[str] = []
     atoms: list[tuple[str, str]] = []
-    for m in chosen:
+    for m in table_methods:
         for a in m.atoms:
             if a not in atoms:
                 atoms.append(a)
@@ -481,6 +519,7 @@ def evaluate(
                 reps_needed.append(a[0])
     n_splits = n_folds + 1
     total = 1 + len(surfaces) + len(surfaces) * len(atoms) + len(chosen) * n_splits + 1
+    total += len(train_s) if dense_mi else 0
     bar = Progress(total, quiet=quiet or progress is not None)
     step = progress or bar.step
     log.info(
@@ -498,6 +537,7 @@ def evaluate(
     timings["plan"] = time.perf_counter() - t
 
     per_surface: list[tuple[int, dict[str, Any]]] = []
+    kept_maps: dict[int, Any] = {}
     surface_info: list[dict[str, Any]] = []
     for s in surfaces:
         step(f"extracting {s.name}")
@@ -518,6 +558,8 @@ def evaluate(
                 "grid": maps.grid.to_dict(),
             }
         )
+        if dense_mi:
+            kept_maps[s.index] = maps
         del maps
         per_surface.append((s.index, reps))
         timings["extract"][s.name] = time.perf_counter() - t
@@ -532,7 +574,7 @@ def evaluate(
     timings["value_ranges"] = time.perf_counter() - t
     timer = FeatureTimer()
     table = build_block_table(
-        chosen,
+        table_methods,
         per_surface,
         block=block,
         stride=stride,
@@ -582,6 +624,8 @@ def evaluate(
     order = _task_order(len(chosen), n_splits)
     y = table.labels
 
+    block_order = [(mi, k) for mi, k in order if mi not in dense_mi]
+
     def task_args(mi: int, k: int) -> tuple[Any, ...]:
         tr, te = splits[k]
         return (table.X[chosen[mi].name], y, tr, te, classifier, params, seed, positive)
@@ -593,18 +637,40 @@ def evaluate(
         return f"{chosen[mi].name} {'test' if k == n_folds else f'fold {k + 1}'}"
 
     if n_jobs == 1:
-        for mi, k in order:
+        for mi, k in block_order:
             step(f"fitting {label(mi, k)}")
             results[(mi, k)] = _fit_and_score(*task_args(mi, k))
-    else:
+    elif block_order:
         from joblib import Parallel, delayed
 
         jobs = Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
-            delayed(_indexed)(mi, k, *task_args(mi, k)) for mi, k in order
+            delayed(_indexed)(mi, k, *task_args(mi, k)) for mi, k in block_order
         )
         for mi, k, res in jobs:
             step(f"fitted {label(mi, k)}")
             results[(mi, k)] = res
+    dense_config: dict[str, Any] | None = None
+    if dense_mi:
+        t = time.perf_counter()
+        names = {s.index: s.name for s in surfaces}
+        dense_eval = DenseEvaluation(
+            table, kept_maps, names, dense_opts, positive, seed, plan.resolution
+        )
+        dense_eval.sample(sorted(train_ids), step)
+        for k in range(n_splits):
+            step(f"fitting {label(dense_mi[0], k)}")
+            res = dense_eval.fit_and_score(*splits[k], step=lambda _label: None)
+            for mi in dense_mi:
+                results[(mi, k)] = res
+        timings["dense"] = time.perf_counter() - t
+        dense_config = {
+            **{k: v for k, v in dense_opts.items() if k != "colour"},
+            "colour": dense_eval.colour,
+            "scales_px_per_split": [
+                results[(dense_mi[0], k)]["scales_px"] for k in range(n_splits)
+            ],
+        }
+        del dense_eval, kept_maps
     timings["fit_total"] = time.perf_counter() - t_fit
 
     rows: list[dict[str, Any]] = []
@@ -612,7 +678,8 @@ def evaluate(
         for k in range(n_splits):
             res = dict(results[(mi, k)])
             te = splits[k][1]
-            prob = res.pop("probability")
+            if not m.is_dense:
+                res.update(block_pixel_scores(table, te, res.pop("probability"), positive))
             rows.append(
                 {
                     "method": m.name,
@@ -622,7 +689,6 @@ def evaluate(
                     "fold": "test" if k == n_folds else k,
                     "n_test": int(te.size),
                     **res,
-                    **block_pixel_scores(table, te, prob, positive),
                 }
             )
         timings["fit"][m.name] = float(sum(results[(mi, k)]["fit_s"] for k in range(n_splits)))
@@ -651,6 +717,7 @@ def evaluate(
         "classifier_description": classifier_description(
             make_classifier(classifier, seed=seed, **params)
         ),
+        "dense": dense_config,
         "block": None if block is None else float(block),
         "stride": None if stride is None else float(stride),
         "block_px": sorted({round(s / plan.resolution) for s in table.sides.tolist()}),

@@ -87,6 +87,7 @@ _COLOURS = {
     "etm_peaks": "#a6761d",
     "topography": "#66a61e",
     "3d": "#666666",
+    "dense": "#2166ac",
 }
 
 
@@ -209,6 +210,10 @@ def _summary_md(
     ext = c["extraction"]
     unit = ext.get("units") or "units"
     folds = c["folds"]
+    dense = c.get("dense") or {}
+    per_split = "; ".join(
+        ",".join(f"{v:g}" for v in sp) for sp in dense.get("scales_px_per_split", [])
+    )
     lines = [
         "# microtopo evaluation",
         "",
@@ -221,7 +226,18 @@ def _summary_md(
         f"- Extraction: resolution {ext['resolution']:.5g} {unit} ({ext['resolution_source']}), "
         f"sigma {ext['sigma']:.4g} {unit} (W = {ext['window_px']:.3g} px).",
         f"- Classifier: `{c['classifier_description']['class']}` "
-        f"{json.dumps(c['classifier_description']['params'], sort_keys=True)}.",
+        f"{json.dumps(c['classifier_description']['params'], sort_keys=True)}"
+        + (" (block methods)." if dense else "."),
+        *(
+            [
+                f"- Dense method: pixels {dense.get('pixels')} per class and training "
+                f"surface, scales {dense.get('scales')} (px per split: {per_split}), colour "
+                f"{dense.get('colour')}, context stage {dense.get('context')}; "
+                "fitted on the pixels of each split's training blocks."
+            ]
+            if dense
+            else []
+        ),
         f"- Cross-validation: {folds['n_folds']} spatial folds over {folds['n_tiles']} tiles of "
         f"{folds['tile']:.4g} {unit}, buffer {folds['buffer']:.4g} {unit} (training blocks "
         f"dropped per fold: {min(folds['n_dropped_by_buffer'])}-"
@@ -254,9 +270,9 @@ def _summary_md(
         )
     lines += [
         "",
-        "At pixel resolution (each block's probability painted on its labelled pixels, "
-        "against the pixel labels; engraved class; mean ± sd over the folds, then the test "
-        "surfaces):",
+        "At pixel resolution (each block's probability painted on its labelled pixels, the "
+        "dense method's own probability of every such pixel, against the pixel labels; "
+        "engraved class; mean ± sd over the folds, then the test surfaces):",
         "",
         "| method | pixel ROC AUC | pixel AP | pixel f1 | pixel IoU | test AUC | test f1 |",
         "|---|---|---|---|---|---|---|",
@@ -333,7 +349,8 @@ def _summary_md(
     if pixel_sig:
         lines += [
             "",
-            f"The same tests on the fold pixel f1 (`{ev.best.name}` against every other):",
+            f"The same tests on the fold pixel f1 (`{ev.best_by('pixel_f1').name}`, the best "
+            "by mean pixel f1, against every other):",
             "",
             "| other | pixel f1 | difference | randomisation p | t-test p |",
             "|---|---|---|---|---|",
