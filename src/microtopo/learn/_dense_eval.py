@@ -143,8 +143,7 @@ class DenseEvaluation:
         for g, s, rows in self.pool:
             keep = np.isin(rows, train)
             if keep.any():
-                samples.append(PixelSample(s.name, s.X[keep], s.y[keep], s.quadrant[keep],
-                                           s.pixels[keep]))  # fmt: skip
+                samples.append(s.subset(keep))
                 owners.append(g)
         y = np.concatenate([s.y for s in samples]) if samples else np.empty(0, np.int64)
         if np.unique(y).size < 2:

@@ -890,26 +890,30 @@ class Classification:
             )
         return Path(outdir)
 
-    def overlay(self) -> NDArray[np.uint8]:
+    def overlay(self, max_side: int | None = None) -> NDArray[np.uint8]:
         """RGBA image: the shaded relief in grey (empty pixels filled with the smoothed
-        depth), engraved pixels tinted red, more strongly the higher their probability."""
-        from ..viz import hillshade
+        depth), engraved pixels tinted red, more strongly the higher their probability; at
+        preview size (every k-th row and column, the long side at most ``max_side``
+        pixels; default :data:`microtopo.viz.PREVIEW_MAX_SIDE`, None: the full map)."""
+        from ..viz import PREVIEW_MAX_SIDE, hillshade, preview
+        from ..viz._render import preview_step
 
-        depth = np.asarray(self.maps.depth, dtype=np.float64)
-        smooth = np.asarray(self.maps.smoothed, dtype=np.float64)
+        side = PREVIEW_MAX_SIDE if max_side is None else max_side
+        k = preview_step(self.labels.shape, side)
+        depth = np.asarray(preview(self.maps.depth, side), dtype=np.float32)
+        smooth = np.asarray(preview(self.maps.smoothed, side), dtype=np.float32)
         relief = np.where(np.isfinite(depth), depth, smooth)  # scattered empty pixels filled
-        shade = hillshade(-relief, self.maps.resolution, azimuths=(315.0,), altitude=35.0)
+        shade = hillshade(-relief, self.maps.resolution * k, azimuths=(315.0,), altitude=35.0)
         shown = np.isfinite(shade)
         grey = np.where(shown, 0.15 + 0.8 * np.nan_to_num(shade, nan=0.0), 0.0)
-        rgb = np.repeat(grey[..., None], 3, axis=2)
-        p = np.nan_to_num(self.probability.astype(np.float64), nan=0.0)
-        engraved = self.labels == 1
-        alpha = np.where(engraved, 0.35 + 0.5 * np.clip(p, 0.0, 1.0), 0.0)[..., None]
-        red = np.array([0.84, 0.15, 0.12])
-        rgb = (1 - alpha) * rgb + alpha * red
+        labels = preview(self.labels, side)
+        p = np.nan_to_num(preview(self.probability, side).astype(np.float32), nan=0.0)
+        alpha = np.where(labels == 1, 0.35 + 0.5 * np.clip(p, 0.0, 1.0), 0.0)
         out = np.empty((*grey.shape, 4), dtype=np.uint8)
-        out[..., :3] = np.clip(np.rint(rgb * 255), 0, 255).astype(np.uint8)
-        out[..., 3] = np.where(shown | (self.labels >= 0), 255, 0)
+        for ch, red in enumerate((0.84, 0.15, 0.12)):
+            v = (1 - alpha) * grey + alpha * red
+            out[..., ch] = np.clip(np.rint(v * 255), 0, 255).astype(np.uint8)
+        out[..., 3] = np.where(shown | (labels >= 0), 255, 0)
         return out
 
 
