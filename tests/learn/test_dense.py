@@ -41,37 +41,6 @@ def test_forest_equals_scikit_learn_with_missing_values() -> None:
         Forest.from_classifier(object())
 
 
-def test_sampled_pixels_weigh_for_their_class_on_the_surface() -> None:
-    from microtopo import extract
-    from microtopo.datasets import synthetic_scan
-    from microtopo.learn.dense import surface_sample
-
-    scan = synthetic_scan(seed=3, n_points=40_000, size=(12.0, 12.0))
-    maps = extract(scan, resolution=0.1, sigma=0.5)
-    s = surface_sample(maps, "s", scales=[0.2], colour=False, pixels=300,
-                       rng=np.random.default_rng(0))  # fmt: skip
-    labels = maps.raster.labels
-    valid = np.isfinite(maps.smoothed) & (labels >= 0)
-    for c in (0, 1):
-        assert np.sum(s.y == c) == 300
-        assert s.weight[s.y == c].sum() == pytest.approx(np.sum(valid & (labels == c)))
-    half = s.subset(s.y == 1)
-    assert half.X.shape == (300, s.X.shape[1]) and np.all(half.weight == s.weight[s.y == 1])
-
-
-def test_the_weighted_f1_threshold_follows_the_class_balance() -> None:
-    """Scores of a balanced sample: the f1-optimal cut of the surface's balance (1 engraved
-    pixel in 9) lies above the sample's own."""
-    from microtopo.learn.dense import _best_f1_threshold
-
-    rng = np.random.default_rng(0)
-    y = np.r_[np.zeros(2000, np.int64), np.ones(2000, np.int64)]
-    p = np.clip(np.r_[rng.normal(0.35, 0.15, 2000), rng.normal(0.65, 0.15, 2000)], 0, 1)
-    balanced = _best_f1_threshold(y, p)
-    rare = _best_f1_threshold(y, p, np.where(y == 1, 1.0, 8.0))
-    assert balanced < 0.5 < rare
-
-
 def test_sample_pixels_takes_up_to_n_of_each_class() -> None:
     labels = np.full((10, 10), -1)
     labels[:2] = 1

@@ -254,21 +254,19 @@ def sample_pixels(
 
 @dataclass(frozen=True)
 class PixelSample:
-    """Sampled labelled pixels of one surface: features at every candidate scale, and the
-    ``weight`` of each: how many labelled pixels of its class on the surface it stands for
-    (so that weighted scores see the surface's own class balance)."""
+    """Sampled labelled pixels of one surface: features at every candidate scale."""
 
     name: str
     X: NDArray[np.float32]
     y: NDArray[np.int64]
     quadrant: NDArray[np.int64]
     pixels: NDArray[np.int64]
-    weight: NDArray[np.float64]
 
     def subset(self, keep: NDArray[np.bool_]) -> PixelSample:
         """The sampled pixels where ``keep``."""
-        return PixelSample(self.name, self.X[keep], self.y[keep], self.quadrant[keep],
-                           self.pixels[keep], self.weight[keep])  # fmt: skip
+        return PixelSample(
+            self.name, self.X[keep], self.y[keep], self.quadrant[keep], self.pixels[keep]
+        )
 
 
 def surface_sample(
@@ -296,12 +294,7 @@ def surface_sample(
     rows, cols = labels.shape
     r, c = np.divmod(idx, cols)
     quadrant = (2 * (r >= rows // 2) + (c >= cols // 2)).astype(np.int64)
-    y = labels.ravel()[idx].astype(np.int64)
-    flat = labels.ravel()[valid.ravel()]
-    weight = np.ones(y.size)
-    for c in np.unique(y).tolist():
-        weight[y == c] = np.sum(flat == c) / np.sum(y == c)
-    return PixelSample(name, X, y, quadrant, idx, weight)
+    return PixelSample(name, X, labels.ravel()[idx].astype(np.int64), quadrant, idx)
 
 
 def _columns(n_all: int, chosen: Sequence[int], colour: bool, n_scales_all: int) -> list[int]:
@@ -319,12 +312,10 @@ def _columns(n_all: int, chosen: Sequence[int], colour: bool, n_scales_all: int)
     return cols
 
 
-def _best_f1_threshold(
-    y: NDArray[np.int64], p: NDArray[np.float64], weight: NDArray[np.float64] | None = None
-) -> float:
+def _best_f1_threshold(y: NDArray[np.int64], p: NDArray[np.float64]) -> float:
     from sklearn.metrics import precision_recall_curve
 
-    prec, rec, thr = precision_recall_curve(y, p, sample_weight=weight)
+    prec, rec, thr = precision_recall_curve(y, p)
     with np.errstate(invalid="ignore", divide="ignore"):
         f1 = np.where(prec + rec > 0, 2 * prec * rec / (prec + rec), 0.0)[:-1]
     return float(thr[int(np.argmax(f1))]) if thr.size else 0.5
@@ -582,37 +573,6 @@ def _context_training(
     return out
 
 
-CONTEXT_THRESHOLD = True
-
-
-def context_threshold(
-    samples: Sequence[PixelSample], ctx: NDArray[np.float32], y: NDArray[np.int64], *, seed: int
-) -> float:
-    """The threshold of the context stage that maximises the f1 of the positive class on
-    its out-of-fold probabilities (folds of whole surfaces, each fitted as the context
-    stage is: on balanced pixels), every pixel weighted by its sample's ``weight``, so
-    that the f1 is that of the surfaces' own class balance, not of the balanced sample."""
-    rng = np.random.default_rng(seed + 2)
-    n = len(samples)
-    n_folds = min(INNER_FOLDS, n)
-    fold_of = rng.permutation(np.arange(n) % n_folds)
-    owner = fold_of[np.concatenate([np.full(s.y.size, i) for i, s in enumerate(samples)])]
-    oof = np.full(y.size, np.nan)
-    for f in range(n_folds):
-        tr = np.flatnonzero(owner != f)
-        te = np.flatnonzero(owner == f)
-        if np.unique(y[tr]).size < 2:
-            continue
-        tr = tr[balanced_rows(y[tr], rng)]
-        clf = dense_classifier(seed=seed, **CONTEXT_CLASSIFIER_PARAMS).fit(ctx[tr], y[tr])
-        oof[te] = clf.predict_proba(ctx[te])[:, 1]
-    ok = np.isfinite(oof)
-    if np.unique(y[ok]).size < 2:
-        return 0.5
-    weight = np.concatenate([s.weight for s in samples])
-    return _best_f1_threshold(y[ok], oof[ok], weight[ok])
-
-
 def scale_union(scales: str | Sequence[float], resolution: float) -> tuple[list[float], bool]:
     """The sigmas (pixels) whose features the training samples hold, and whether the set
     is chosen among :data:`SCALE_CANDIDATES_PX` (``scales="auto"``) or given (cloud units).
@@ -686,7 +646,7 @@ def fit_dense(
         )  # fmt: skip
         step(f"fitting the context stage on {rows.size} pixels")
         stage2 = dense_classifier(seed=seed, **CONTEXT_CLASSIFIER_PARAMS).fit(ctx[rows], y[rows])
-        threshold = context_threshold(samples, ctx, y, seed=seed) if CONTEXT_THRESHOLD else 0.5
+        threshold = 0.5
     params = {
         "scales": scales_units,
         "scales_px": chosen_px,
