@@ -25,7 +25,8 @@ def forest_raw(
     reaches. A group of :data:`GROUP` rows walks all the trees together, one level of the
     group at a time: its steps are independent, so they overlap in the processor, and the
     group's features stay in the first-level cache (measured 2x faster than one level of
-    256 rows at a time). The rows of a block are grouped apart by whether they hold a
+    256 rows at a time); the eight walks of a group without NaN are eight scalars (in
+    registers, not an array the loop stores to and reloads). The rows of a block are grouped apart by whether they hold a
     NaN: groups without one skip the NaN test. ``out[i] = baseline + the sum over the
     trees``, for the rows of the blocks ``lo <= block < hi``.
     """
@@ -53,30 +54,59 @@ def forest_raw(
             else:
                 order[n_clean] = i
                 n_clean += 1
-        for part in range(2):
-            lo = 0 if part == 0 else ROW_BLOCK - n_nan
-            hi = n_clean if part == 0 else ROW_BLOCK
-            for g0 in range(lo, hi, GROUP):
-                m = min(hi, g0 + GROUP) - g0
-                for k in range(GROUP):
-                    rows[k] = order[g0 + min(k, m - 1)]
-                acc[:] = baseline
-                for t in range(n_trees):
-                    node[:] = roots[t]
-                    if part == 1:
-                        for _ in range(depths[t]):
-                            for k in range(GROUP):
-                                nd = node[k]
-                                x = X[rows[k], feature[nd]]
-                                go = (x > threshold[nd]) | ((x != x) & (nan_right[nd] != 0))
-                                node[k] = child[nd] + np.int32(go)
-                    else:
-                        for _ in range(depths[t]):
-                            for k in range(GROUP):
-                                nd = node[k]
-                                go = X[rows[k], feature[nd]] > threshold[nd]
-                                node[k] = child[nd] + np.int32(go)
+        for g0 in range(0, n_clean, GROUP):  # rows without NaN: 8 walks in registers
+            last = min(n_clean, g0 + GROUP) - 1
+            r0 = order[g0]
+            r1 = order[min(g0 + 1, last)]
+            r2 = order[min(g0 + 2, last)]
+            r3 = order[min(g0 + 3, last)]
+            r4 = order[min(g0 + 4, last)]
+            r5 = order[min(g0 + 5, last)]
+            r6 = order[min(g0 + 6, last)]
+            r7 = order[min(g0 + 7, last)]
+            a0 = a1 = a2 = a3 = a4 = a5 = a6 = a7 = baseline
+            for t in range(n_trees):
+                n0 = n1 = n2 = n3 = n4 = n5 = n6 = n7 = roots[t]
+                for _ in range(depths[t]):
+                    n0 = child[n0] + np.int32(X[r0, feature[n0]] > threshold[n0])
+                    n1 = child[n1] + np.int32(X[r1, feature[n1]] > threshold[n1])
+                    n2 = child[n2] + np.int32(X[r2, feature[n2]] > threshold[n2])
+                    n3 = child[n3] + np.int32(X[r3, feature[n3]] > threshold[n3])
+                    n4 = child[n4] + np.int32(X[r4, feature[n4]] > threshold[n4])
+                    n5 = child[n5] + np.int32(X[r5, feature[n5]] > threshold[n5])
+                    n6 = child[n6] + np.int32(X[r6, feature[n6]] > threshold[n6])
+                    n7 = child[n7] + np.int32(X[r7, feature[n7]] > threshold[n7])
+                a0 += value[n0]
+                a1 += value[n1]
+                a2 += value[n2]
+                a3 += value[n3]
+                a4 += value[n4]
+                a5 += value[n5]
+                a6 += value[n6]
+                a7 += value[n7]
+            # the rows past the last repeat it: they write its own value again
+            out[r7] = a7
+            out[r6] = a6
+            out[r5] = a5
+            out[r4] = a4
+            out[r3] = a3
+            out[r2] = a2
+            out[r1] = a1
+            out[r0] = a0
+        for g0 in range(ROW_BLOCK - n_nan, ROW_BLOCK, GROUP):  # rows with a NaN
+            m = min(ROW_BLOCK, g0 + GROUP) - g0
+            for k in range(GROUP):
+                rows[k] = order[g0 + min(k, m - 1)]
+            acc[:] = baseline
+            for t in range(n_trees):
+                node[:] = roots[t]
+                for _ in range(depths[t]):
                     for k in range(GROUP):
-                        acc[k] += value[node[k]]
-                for k in range(m):
-                    out[rows[k]] = acc[k]
+                        nd = node[k]
+                        x = X[rows[k], feature[nd]]
+                        go = (x > threshold[nd]) | ((x != x) & (nan_right[nd] != 0))
+                        node[k] = child[nd] + np.int32(go)
+                for k in range(GROUP):
+                    acc[k] += value[node[k]]
+            for k in range(m):
+                out[rows[k]] = acc[k]
