@@ -68,7 +68,7 @@ def _as_labels(name: str, values: ArrayLike) -> NDArray[np.int64]:
     integral = np.issubdtype(arr.dtype, np.integer) or arr.dtype == bool
     if arr.size and not integral and not np.all(np.isfinite(arr) & (arr == np.round(arr))):
         raise InputError(f"{name} must hold integer class labels, got {arr.dtype}")
-    return arr.astype(np.int64)
+    return arr.astype(np.int64) if not np.issubdtype(arr.dtype, np.integer) else arr
 
 
 def binary_scores(
@@ -111,9 +111,10 @@ def binary_scores(
         raise InputError(f"positive and negative classes must differ, both are {positive}")
 
     def prf(c: int) -> tuple[float, float, float]:
-        tp = float(np.sum((p == c) & (t == c)))
-        pred = float(np.sum(p == c))
-        true = float(np.sum(t == c))
+        pc, tc = p == c, t == c
+        tp = float(np.count_nonzero(pc & tc))
+        pred = float(np.count_nonzero(pc))
+        true = float(np.count_nonzero(tc))
         precision = tp / pred if pred else 0.0
         recall = tp / true if true else 0.0
         f1 = 2 * tp / (pred + true) if pred + true else 0.0
@@ -122,6 +123,7 @@ def binary_scores(
     pp, rp, fp = prf(int(positive))
     pn, rn, fn = prf(neg)
     present = [r for r, c in ((rp, positive), (rn, neg)) if np.any(t == c)]
+    n_positive = int(np.count_nonzero(t == positive))
     return {
         "f1": fp,
         "precision": pp,
@@ -129,11 +131,11 @@ def binary_scores(
         "precision_majority": pn,
         "recall_majority": rn,
         "f1_majority": fn,
-        "accuracy": float(np.mean(t == p)),
+        "accuracy": float(np.count_nonzero(t == p) / t.size),
         "balanced_accuracy": float(np.mean(present)) if present else 0.0,
         "n": int(t.size),
-        "n_positive": int(np.sum(t == positive)),
-        "n_predicted_positive": int(np.sum(p == positive)),
+        "n_positive": n_positive,
+        "n_predicted_positive": int(np.count_nonzero(p == positive)),
     }
 
 
@@ -163,7 +165,9 @@ def probability_scores(
     (1.0, 0.8, 0.667)
     """
     t = np.asarray(truth).ravel()
-    p = np.asarray(probability, dtype=np.float64).ravel()
+    p = np.asarray(probability).ravel()
+    if p.dtype != np.float32:  # float32 stays: it sorts faster, in the same order
+        p = p.astype(np.float64)
     if t.shape != p.shape:
         raise InputError(f"truth and probability differ in size: {t.size} and {p.size}")
     w = None if weight is None else np.asarray(weight, dtype=np.float64).ravel()
@@ -178,31 +182,52 @@ def probability_scores(
     out["n"] = float(y.size)
     if y.size == 0:
         return out
-    pred = q >= threshold
-    wt = np.ones(y.size) if ww is None else ww
-    tp = float(np.sum(wt[pred & (y == 1)]))
-    n_pred = float(np.sum(wt[pred]))
-    n_true = float(np.sum(wt[y == 1]))
+    pred = q >= _at_or_above(threshold, q.dtype)
+    if ww is None:
+        tp = float(np.count_nonzero(pred & (y == 1)))
+        n_pred = float(np.count_nonzero(pred))
+        n_true = float(np.count_nonzero(y))
+    else:
+        tp = float(np.sum(ww[pred & (y == 1)]))
+        n_pred = float(np.sum(ww[pred]))
+        n_true = float(np.sum(ww[y == 1]))
     out["precision"] = tp / n_pred if n_pred else 0.0
     out["recall"] = tp / n_true if n_true else nan
     out["f1"] = 2 * tp / (n_pred + n_true) if n_pred + n_true else nan
     union = n_pred + n_true - tp
     out["iou"] = tp / union if union else nan
     if 0 < y.sum() < y.size:
-        out["roc_auc"], out["average_precision"] = _ranking_scores(y, q, wt)
+        out["roc_auc"], out["average_precision"] = _ranking_scores(y, q, ww)
     return out
 
 
+def _at_or_above(threshold: float, dtype: np.dtype[Any]) -> Any:
+    """The smallest value of ``dtype`` at or above ``threshold``: for an array ``q`` of
+    that type, ``q >= it`` exactly when ``q >= threshold`` in real numbers.
+
+    >>> float(_at_or_above(0.1, np.dtype(np.float32))) >= 0.1
+    True
+    """
+    t = np.asarray(threshold, dtype=dtype)
+    if float(t) < threshold:
+        t = np.nextafter(t, np.asarray(np.inf, dtype=dtype))
+    return t
+
+
 def _ranking_scores(
-    y: NDArray[np.int64], q: NDArray[np.float64], w: NDArray[np.float64]
+    y: NDArray[np.int64], q: NDArray[np.floating], w: NDArray[np.float64] | None
 ) -> tuple[float, float]:
     """ROC AUC and average precision (scikit-learn's definitions, ties as one threshold)
-    of weighted 0/1 labels ``y`` ranked by ``q``, from one sort: scikit-learn's two
-    functions sort twice and check their input at length, 6 s of a 12 M-pixel scan's."""
-    order = np.argsort(-q, kind="stable")
+    of (weighted, ``w``) 0/1 labels ``y`` ranked by ``q``, from one sort: scikit-learn's
+    two functions sort twice and check their input at length, 6 s of a 12 M-pixel scan's."""
+    order = np.argsort(-q)  # the order within ties does not matter: a tie is one threshold
     qs = q[order]
-    pos = np.cumsum(w[order] * y[order])
-    allw = np.cumsum(w[order])
+    if w is None:  # integer counts: exact, and no weight array to multiply
+        pos = np.cumsum(y[order])
+        allw = np.arange(1, y.size + 1)
+    else:
+        pos = np.cumsum(w[order] * y[order])
+        allw = np.cumsum(w[order])
     last = np.r_[np.flatnonzero(np.diff(qs)), qs.size - 1]  # last of every distinct value
     tps, fps = pos[last], allw[last] - pos[last]
     tpr = np.r_[0.0, tps / tps[-1]]
