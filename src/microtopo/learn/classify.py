@@ -830,7 +830,8 @@ class Classification:
         cloud: PointCloud | None = None,
         overwrite: bool = False,
     ) -> Path:
-        """Write ``probability.tif/.png``, ``labels.tif/.png``, ``overlay.png``,
+        """Write ``probability.tif/.png``, ``labels.tif/.png``, ``overlay.png`` (PNGs at
+        preview size),
         ``metadata.json`` and, with ``cloud``, ``points.ply`` (every point with its
         ``probability`` and predicted ``label``; the input labels, if any, as
         ``label_input``)."""
