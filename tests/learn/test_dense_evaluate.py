@@ -125,6 +125,10 @@ def test_dense_rows_pair_with_the_block_methods(ev) -> None:
     assert ev.test_score("dense", "pixel_f1") > 0.5
     summary = {r["method"]: r for r in ev.summary()}
     assert summary["dense"]["paper"] == "dense"
+    # the paper's findings are about block methods: the dense model stays out of them
+    check = ev.paper_check()
+    assert check["best"] == "etm:ghs+sf" and check["proposal_is_best"]
+    assert [r["representation"] for r in check["representation_ranking"]] == ["etm"]
     sig = ev.significance(metric="pixel_f1")
     assert sig[0]["method"] == ev.best_by("pixel_f1").name and sig[0]["n_pairs"] == 3
 

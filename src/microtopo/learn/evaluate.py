@@ -316,13 +316,19 @@ class Evaluation:
         return base[int(np.argmax(means))]
 
     def paper_check(self) -> dict[str, Any]:
-        """The paper's findings, checked: is ETM GHS+SF best, and significantly better than
-        the best baseline (and the best dense 3D descriptor)? Which representation ranks
-        first?"""
-        out: dict[str, Any] = {"proposal": PAPER_PROPOSAL, "best": self.best.name}
-        names = [m.name for m in self.methods]
+        """The paper's findings, checked: is ETM GHS+SF the best block method, and
+        significantly better than the best baseline (and the best dense 3D descriptor)?
+        Which representation ranks first? (The dense model, not a block method, is left
+        out of these: the paper's claims are about block features.)"""
+        blocks = [m for m in self.methods if not m.is_dense]
+        if not blocks:
+            return {"proposal": PAPER_PROPOSAL, "best": None, "representation_ranking": []}
+        means = [float(np.mean(self.fold_scores(m))) for m in blocks]
+        best = blocks[int(np.argmax(means))].name
+        out: dict[str, Any] = {"proposal": PAPER_PROPOSAL, "best": best}
+        names = [m.name for m in blocks]
         if PAPER_PROPOSAL in names:
-            out["proposal_is_best"] = self.best.name == PAPER_PROPOSAL
+            out["proposal_is_best"] = best == PAPER_PROPOSAL
             out["proposal_f1_mean"] = float(np.mean(self.fold_scores(PAPER_PROPOSAL)))
             out["proposal_test_f1"] = self.test_score(PAPER_PROPOSAL)
             for key, better, base in (
@@ -355,7 +361,8 @@ class Evaluation:
         baseline features (LBP, SIFT, HOG, GLCM) that every paper representation has."""
         groups: dict[str, list[Method]] = {}
         for m in self.methods:
-            groups.setdefault(m.representation, []).append(m)
+            if not m.is_dense:
+                groups.setdefault(m.representation, []).append(m)
         rows: list[dict[str, Any]] = []
         for rep, ms in groups.items():
             means = {m.name: float(np.mean(self.fold_scores(m))) for m in ms}

@@ -289,7 +289,7 @@ def _summary_md(
     lines += ["", "## The paper's findings, checked", ""]
     if "proposal_is_best" in check:
         lines.append(
-            f"- ETM with GHS+SF (`{check['proposal']}`) is the best method: "
+            f"- ETM with GHS+SF (`{check['proposal']}`) is the best block method: "
             f"**{'yes' if check['proposal_is_best'] else 'no'}** (best: `{check['best']}`; "
             f"ETM GHS+SF f1 {check['proposal_f1_mean']:.3f}, test {check['proposal_test_f1']:.3f})."
         )
