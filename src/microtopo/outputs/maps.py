@@ -324,18 +324,33 @@ def write_maps(
                 if maps.raster.aggregate != "farthest"
                 else "z-buffer: barycentric depth of the farthest triangle"
             )
-        if geo is not None:
-            meta["georeferencing"] = geo
         meta["outputs"] = outputs.describe(maps.depth.shape)
-        if fill is not None:
-            meta["fill"] = fill
-        meta["timings"]["write"] = time.perf_counter() - t0
-        if extra_metadata:
-            meta.update(extra_metadata)
-        meta["files"] = sorted([*files, "metadata.json"])
-        (tmp / "metadata.json").write_text(json.dumps(meta, indent=2) + "\n")
+        meta.setdefault("timings", {})["write"] = time.perf_counter() - t0
+        write_metadata(tmp, meta, files, georeferencing=geo, fill=fill, extra=extra_metadata)
     log.info("wrote %d files to %s", len(files) + 1, outdir)
     return Path(outdir)
+
+
+def write_metadata(
+    tmp: Path,
+    meta: dict[str, Any],
+    files: list[str],
+    *,
+    georeferencing: Mapping[str, Any] | None = None,
+    fill: Mapping[str, Any] | None = None,
+    extra: Mapping[str, Any] | None = None,
+) -> None:
+    """Complete ``meta`` (the georeferencing, the fill, the caller's ``extra`` entries, the
+    list of ``files`` written) and write it as ``tmp/metadata.json``: the last file of every
+    extraction's outputs (in memory, multi-scale, streamed)."""
+    if georeferencing is not None:
+        meta["georeferencing"] = georeferencing
+    if fill is not None:
+        meta["fill"] = fill
+    if extra:
+        meta.update(extra)
+    meta["files"] = sorted([*files, "metadata.json"])
+    (tmp / "metadata.json").write_text(json.dumps(meta, indent=2) + "\n")
 
 
 def with_quality(

@@ -23,7 +23,6 @@ Everything is written into a temporary folder that replaces ``OUTDIR`` only when
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import time
@@ -91,6 +90,7 @@ def write_multiscale(
         grid_description,
         raster_layers,
         with_quality,
+        write_metadata,
     )
 
     outputs = OutputOptions() if outputs is None else outputs
@@ -142,14 +142,7 @@ def write_multiscale(
         meta = maps.metadata()
         meta["mesh_mode"] = raster.mesh_mode
         meta["outputs"] = outputs.describe(maps.depth.shape)
-        if geo is not None:
-            meta["georeferencing"] = geo
-        if fill is not None:
-            meta["fill"] = fill
         meta.setdefault("timings", {})["write"] = time.perf_counter() - t0
-        if extra_metadata:
-            meta.update(extra_metadata)
-        meta["files"] = sorted([*files, "metadata.json"])
-        (tmp / "metadata.json").write_text(json.dumps(meta, indent=2) + "\n")
+        write_metadata(tmp, meta, files, georeferencing=geo, fill=fill, extra=extra_metadata)
     log.info("wrote %d files to %s", len(files) + 1, outdir)
     return Path(outdir)

@@ -21,7 +21,6 @@ The output contract of ``microtopo extract`` holds, with these differences (reco
 
 from __future__ import annotations
 
-import json
 import logging
 from collections.abc import Mapping
 from pathlib import Path
@@ -30,7 +29,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._version import __version__
 from ..types import GridSpec, Plane
 from ._store import DerivedGrid, RawGrid
 
@@ -90,6 +88,7 @@ def write_outputs(
         OutputOptions,
         map_description,
         tiff_tags,
+        write_metadata,
     )
     from ..topography import MAP_NAMES
     from ..viz import preview_step, write_hillshade_png, write_map_png, write_png
@@ -180,11 +179,7 @@ def write_outputs(
         files.append("maps.zarr")
     metadata["outputs"] = outputs.describe((grid.rows, grid.cols))
     scale["png"] = metadata["outputs"]["png"]
-    if geo is not None:
-        metadata["georeferencing"] = geo
-    metadata["microtopo_version"] = __version__
-    metadata["files"] = sorted([*files, "metadata.json"])
-    (tmp / "metadata.json").write_text(json.dumps(metadata, indent=2) + "\n")
+    write_metadata(tmp, metadata, files, georeferencing=geo)
     return metadata
 
 
