@@ -37,3 +37,32 @@ def test_in_process_callers_keep_their_gc_thresholds(capsys) -> None:
     with pytest.raises(SystemExit):
         main(["extract", "--help"])
     assert gc.get_threshold() == before != GC_THRESHOLDS
+
+
+@pytest.mark.parametrize("own_process", [False, True])
+def test_only_the_command_itself_warms_up(tmp_path, monkeypatch, own_process) -> None:
+    # a thread that outlives main([...]) would run kernels beside the caller's next work
+    # (a test's tracemalloc or memory limits: a segfault in CI once)
+    import sys
+
+    import numpy as np
+
+    import microtopo.cli.extract as extract_cli
+    from microtopo import PointCloud
+    from microtopo.io import write_points
+
+    calls: list[int] = []
+    monkeypatch.setattr(extract_cli, "warm_extraction", lambda: calls.append(1))
+    g = np.mgrid[0:30, 0:30].reshape(2, -1).T * 0.1
+    scan = write_points(tmp_path / "s.ply", PointCloud(np.c_[g, 0.01 * np.sin(9 * g[:, 0])]))
+    argv = ["extract", str(scan), "-o", str(tmp_path / "m"), "-q", "--sigma", "0.4"]
+    if own_process:
+        monkeypatch.setattr(sys, "argv", ["microtopo", *argv])
+        before = gc.get_threshold()
+        try:
+            assert main() == 0
+        finally:
+            gc.set_threshold(*before)
+    else:
+        assert main(argv) == 0
+    assert calls == ([1] if own_process else [])

@@ -145,18 +145,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status.
 
     Run as the command (``argv`` None: the process's own arguments), it first raises the
-    garbage collector's thresholds (:data:`GC_THRESHOLDS`) for the rest of the process; a
-    caller passing ``argv`` (tests, notebooks) keeps its own.
+    garbage collector's thresholds (:data:`GC_THRESHOLDS`) for the rest of the process,
+    and ``extract`` and ``demo`` load their kernels on a thread while the input is read
+    (:func:`~microtopo.cli._common.warm_extraction`); a caller passing ``argv`` (tests,
+    notebooks) keeps its own settings and gets no thread that outlives the call.
     """
     from .._signals import exit_status, interrupts_raise
 
-    if argv is None:
+    own_process = argv is None
+    if own_process:
         gc.set_threshold(*GC_THRESHOLDS)
 
     argv = list(sys.argv[1:] if argv is None else argv)
     command = _command_of(argv)
     parser = build_parser([] if command is None else [command])
     args = parser.parse_args(argv)
+    args.own_process = own_process
     _setup_logging(args)
     name = f"microtopo {args.command}"
     try:

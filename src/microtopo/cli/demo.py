@@ -64,7 +64,8 @@ def run(args: argparse.Namespace) -> int:
     overwrite = args.overwrite or _is_previous_demo(out)
     check_output_dir(out, overwrite=overwrite)  # before generating the scan
     announce_first_compile(kernels_cached(), quiet=args.quiet)
-    warm_extraction()  # the extraction's kernels load while the scan is made
+    if getattr(args, "own_process", False):
+        warm_extraction()  # the extraction's kernels load while the scan is made
     cloud = synthetic_scan(seed=args.seed, n_points=args.n_points)
     path = extract_to_folder(
         cloud,

@@ -294,7 +294,8 @@ def add_scale_options(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..pipeline import extract_to_folder
 
-    if not (args.chunk_size or args.tile_size or args.workers or args.scheduler):
+    streamed = args.chunk_size or args.tile_size or args.workers or args.scheduler
+    if getattr(args, "own_process", False) and not streamed:
         warm_extraction()  # the in-memory kernels load while the input is read
     out = extract_to_folder(
         args.input,
