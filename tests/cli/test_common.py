@@ -9,13 +9,13 @@ import logging
 import pytest
 
 from microtopo.cli import GC_THRESHOLDS, _setup_logging, main
-from microtopo.cli._common import WARM_UP_THREAD, warm_extraction
+from microtopo.cli._common import WARM_UP_THREAD, join_warm_up, warm_extraction
 
 
 def test_warm_up_loads_the_kernels_quietly(capsys) -> None:
     thread = warm_extraction()
     assert thread.name == WARM_UP_THREAD and thread.daemon
-    thread.join(120)
+    join_warm_up()  # what the command does before it exits
     assert not thread.is_alive()
     captured = capsys.readouterr()
     assert captured.out == "" and captured.err == ""

@@ -99,4 +99,15 @@ def warm_extraction() -> threading.Thread:
 
     thread = threading.Thread(target=task, name=WARM_UP_THREAD, daemon=True)
     thread.start()
+    _warm_ups.append(thread)
     return thread
+
+
+_warm_ups: list[threading.Thread] = []
+
+
+def join_warm_up() -> None:
+    """Wait for the warm-up threads started (at most a second or two: a tiny extraction):
+    a daemon thread still inside a kernel when the interpreter exits can crash it."""
+    while _warm_ups:
+        _warm_ups.pop().join()

@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from ._common import add_verbosity, positive_int, warm_extraction
+from ._common import add_verbosity, join_warm_up, positive_int, warm_extraction
 from .extract import add_extract_options, options_from, output_options_from
 
 DEFAULT_DIR = "microtopo-demo"
@@ -66,18 +66,21 @@ def run(args: argparse.Namespace) -> int:
     announce_first_compile(kernels_cached(), quiet=args.quiet)
     if getattr(args, "own_process", False):
         warm_extraction()  # the extraction's kernels load while the scan is made
-    cloud = synthetic_scan(seed=args.seed, n_points=args.n_points)
-    path = extract_to_folder(
-        cloud,
-        out,
-        options_from(args),
-        points=args.points,
-        figure=True,
-        overwrite=overwrite,
-        quiet=args.quiet,
-        extra_metadata={"demo": True, "input": f"synthetic_scan(seed={args.seed})"},
-        outputs=output_options_from(args),
-    )
+    try:
+        cloud = synthetic_scan(seed=args.seed, n_points=args.n_points)
+        path = extract_to_folder(
+            cloud,
+            out,
+            options_from(args),
+            points=args.points,
+            figure=True,
+            overwrite=overwrite,
+            quiet=args.quiet,
+            extra_metadata={"demo": True, "input": f"synthetic_scan(seed={args.seed})"},
+            outputs=output_options_from(args),
+        )
+    finally:
+        join_warm_up()  # no thread left in a kernel as the interpreter exits
     if not args.quiet:
         print(f"demo maps of a synthetic {len(cloud):,}-point scan written to {path.resolve()}")
         print(f"  look at {path / 'overview.png'} first; metadata in {path / 'metadata.json'}")

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 
 from ._common import (
     add_verbosity,
+    join_warm_up,
     positive_float,
     positive_int,
     resolution_value,
@@ -16,6 +17,8 @@ from ._common import (
 from ._surface import add_cutoff_option, add_height_map_options
 
 if TYPE_CHECKING:
+    from pathlib import Path
+
     from ..outputs.maps import OutputOptions
     from ..topography import ExtractOptions
 
@@ -292,12 +295,22 @@ def add_scale_options(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..pipeline import extract_to_folder
-
     streamed = args.chunk_size or args.tile_size or args.workers or args.scheduler
     if getattr(args, "own_process", False) and not streamed:
         warm_extraction()  # the in-memory kernels load while the input is read
-    out = extract_to_folder(
+    try:
+        out = _extract(args)
+    finally:
+        join_warm_up()  # no thread left in a kernel as the interpreter exits
+    if not args.quiet:
+        print(f"maps written to {out}")
+    return 0
+
+
+def _extract(args: argparse.Namespace) -> Path:
+    from ..pipeline import extract_to_folder
+
+    return extract_to_folder(
         args.input,
         args.output,
         options_from(args),
@@ -317,6 +330,3 @@ def run(args: argparse.Namespace) -> int:
         pixel_size=args.pixel_size,
         channel=args.channel,
     )
-    if not args.quiet:
-        print(f"maps written to {out}")
-    return 0
