@@ -39,6 +39,7 @@ from ..types import (
     Aggregate,
     GaussianMethod,
     MeshMode,
+    Plane,
     PlaneMethod,
     SpacingMethod,
     SupportKind,
@@ -223,20 +224,24 @@ class Parameters:
     log_floor: float
     min_coverage: float
 
-    @property
-    def sigma_px(self) -> float:
-        """The standard deviation in pixels of a one-scale extraction."""
+    def _one_scale(self) -> None:
         if len(self.sigmas_px) != 1:
             raise InputError(
                 f"{len(self.sigmas_px)} scales were given where one is taken; use "
                 "microtopo.topography.multiscale (--multiscale) for several"
             )
+
+    @property
+    def sigma_px(self) -> float:
+        """The standard deviation in pixels of a one-scale extraction."""
+        self._one_scale()
         return self.sigmas_px[0]
 
     @property
     def method(self) -> str:
         """The Gaussian of a one-scale extraction."""
-        return self.methods[self.sigmas_px.index(self.sigma_px)]
+        self._one_scale()
+        return self.methods[0]
 
     @property
     def sigma(self) -> float:
@@ -286,8 +291,6 @@ def method_for(
 def split_support(support: Any) -> tuple[SupportKind, Any, Any]:
     """A ``support`` argument (a kind, a :class:`~microtopo.Plane`, a fitted surface or
     None) as (the option's kind, the plane given, the surface given)."""
-    from ..types import Plane
-
     if isinstance(support, Plane):
         return "plane", support, None
     if support is None or isinstance(support, str):
