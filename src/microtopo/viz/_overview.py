@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
 from ._render import STYLES, hillshade, limits_for, preview_step
@@ -24,11 +25,44 @@ __all__ = ["PANELS", "multiscale_figure", "overview_figure", "save_figure"]
 PANELS = ("appearance", "labels", *(n for n in STYLES if n not in ("labels", "probability")))
 
 
-#: Longest side, in pixels, of the maps a panel draws (over three times a panel's pixels
-#: at the default size and dpi, so matplotlib's antialiasing still averages away the
-#: empty pixels between points): larger maps are decimated first, so drawing a 12 M-pixel
-#: map costs about what a 4 M-pixel one does.
-FIGURE_MAX_SIDE = 2048
+#: Width of a panel's column, inches (the map and its colour bar).
+PANEL_WIDTH = 5.35
+
+
+def _panel_step(shape: tuple[int, ...], dpi: int) -> int:
+    """The block size :func:`_block_mean` reduces a map of ``shape`` by for a panel at ``dpi``:
+    the map comes out about as many pixels wide as the panel's column, so matplotlib
+    resamples a map of about its own size (the cost of a panel no longer grows with the
+    map: 1.4 s for the demo's four panels at 1278 px, 0.6 s at panel size, measured)."""
+    return preview_step(shape, int(PANEL_WIDTH * dpi))
+
+
+def _block_mean(values: ArrayLike, step: int) -> NDArray[np.float32]:
+    """Mean of the finite values of each ``step x step`` block of a 2D map (or of each
+    channel of an (M, N, C) image), NaN for a block without any: the decimation of a
+    figure's panels, which keeps every pixel's contribution (a stride would alias the
+    empty pixels between points into speckle).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> _block_mean(np.array([[1.0, 3.0, np.nan], [np.nan, 5.0, np.nan]]), 2).tolist()
+    [[3.0, nan]]
+    """
+    arr = np.asarray(values, dtype=np.float32)
+    if step == 1:
+        return arr
+    rows, cols = arr.shape[:2]
+    pr, pc = -rows % step, -cols % step
+    pad = [(0, pr), (0, pc)] + [(0, 0)] * (arr.ndim - 2)
+    arr = np.pad(arr, pad, constant_values=np.nan)
+    shape = (arr.shape[0] // step, step, arr.shape[1] // step, step, *arr.shape[2:])
+    blocks = arr.reshape(shape)
+    finite = np.isfinite(blocks)
+    total = np.where(finite, blocks, np.float32(0.0)).sum(axis=(1, 3), dtype=np.float32)
+    n = finite.sum(axis=(1, 3))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, total / n, np.float32(np.nan)).astype(np.float32)
 
 
 def _draw(
@@ -36,15 +70,18 @@ def _draw(
 ) -> None:
     unit = maps.units or "units"
     shown: dict[str, Any] = {"interpolation": "antialiased", "extent": extent}
-    step = preview_step(maps.depth.shape, FIGURE_MAX_SIDE)
+    step = _panel_step(maps.depth.shape, int(fig.dpi))
 
     def small(values: Any) -> Any:
-        return values[::step, ::step]
+        return _block_mean(values, step)
 
     if name == "appearance":
         if maps.raster.rgb is not None:
-            alpha = np.where(small(maps.count) > 0, 255, 0).astype(np.uint8)
-            ax.imshow(np.dstack([small(maps.raster.rgb), alpha]), **shown)
+            empty = np.where(maps.count[..., None] > 0, maps.raster.rgb, np.nan)
+            rgb = small(empty)
+            alpha = np.isfinite(rgb[..., 0])
+            rgba = np.dstack([np.nan_to_num(rgb).round().astype(np.uint8), alpha * np.uint8(255)])
+            ax.imshow(rgba, **shown)
             ax.set_title("appearance (mean colour)")
         else:
             relief = hillshade(
@@ -71,7 +108,7 @@ def _draw(
         "peaks": "enhanced peaks Ep = log(Tp * G)",
     }
     ax.set_title(title or titles.get(name, name))
-    fig.colorbar(im, ax=ax, shrink=0.8)
+    fig.colorbar(im, cax=ax.inset_axes((1.04, 0.0, 0.045, 1.0)))
 
 
 def overview_figure(
@@ -132,8 +169,9 @@ def multiscale_figure(maps: MultiScaleMaps, *, dpi: int = 110) -> Figure:
     >>> from microtopo.topography import multiscale
     >>> g = np.mgrid[0:60, 0:60].reshape(2, -1).T * 0.1
     >>> ms = multiscale(np.c_[g, 0.02 * np.sin(4 * g[:, 0])], resolution=0.1, sigmas=[0.3, 0.6])
-    >>> len(multiscale_figure(ms).axes)  # three panels and two colour bars
-    5
+    >>> fig = multiscale_figure(ms)
+    >>> len(fig.axes), sum(len(ax.child_axes) for ax in fig.axes)  # panels, colour bars
+    (3, 2)
     """
     n = maps.n_scales + 1
     ncols = min(n, 3)
@@ -167,14 +205,28 @@ def _title(maps: TopographyMaps | MultiScaleMaps) -> str:
 def _panel_grid(
     maps: TopographyMaps | MultiScaleMaps, nrows: int, ncols: int, dpi: int
 ) -> tuple[Figure, Any]:
-    """A figure of ``nrows x ncols`` map panels sharing their axes, labelled in cloud units."""
+    """A figure of ``nrows x ncols`` map panels sharing their axes, labelled in cloud units.
+
+    The margins are fixed (in inches, room for the titles, the colour bars beside each
+    panel and the tick labels), not found by a layout engine: matplotlib's constrained
+    layout drew the figure again to measure it, a third of the figure's time (measured).
+    """
     from matplotlib.figure import Figure
 
     grid, unit = maps.grid, maps.units or "units"
     aspect = grid.rows / max(grid.cols, 1)
-    width = 5.5 * ncols
-    fig = Figure(
-        figsize=(width, width / ncols * nrows * aspect * 0.92 + 0.8), dpi=dpi, layout="constrained"
+    bar, left, right, top, bottom, gap = 0.95, 0.7, 0.1, 0.75, 0.55, 0.5  # inches
+    panel = PANEL_WIDTH - bar  # the map's width; the colour bar and its labels beside it
+    width = left + ncols * PANEL_WIDTH + right
+    height = top + nrows * panel * aspect + (nrows - 1) * gap + bottom
+    fig = Figure(figsize=(width, height), dpi=dpi)
+    fig.subplots_adjust(
+        left=left / width,
+        right=1.0 - (bar + right) / width,
+        bottom=bottom / height,
+        top=1.0 - top / height,
+        wspace=bar / panel,
+        hspace=gap / (panel * aspect),
     )
     axes = np.asarray(fig.subplots(nrows, ncols, sharex=True, sharey=True, squeeze=False))
     for ax in axes[-1]:
