@@ -5,30 +5,32 @@ Private: arrays and scalars only, no validation (see ``_plane.py``).
 
 from __future__ import annotations
 
-import numpy as np
-
 from .._jit import jit
 
-_CHUNK = 1 << 16
+#: Points per chunk of :func:`chunk_moments` (its rows).
+CHUNK = 1 << 16
+#: Sums per chunk: weight, 3 first moments, 6 second moments, weighted r^2, points used.
+MOMENTS = 12
 
 
 @jit()
-def weighted_moments(xyz, centre, normal, scale):
-    """Weighted sum, first and second moments about ``centre``.
+def chunk_moments(xyz, centre, normal, scale, parts, c0, c1):
+    """Weighted sum, first and second moments about ``centre`` of the chunks
+    ``c0 <= chunk < c1`` (:data:`CHUNK` points each) into the rows of ``parts``
+    (chunks, :data:`MOMENTS`): ``[sum_w, sum_w_d (3), sum_w_d_d (xx, xy, xz, yy, yz, zz),
+    sum_w_r2, n_used]`` with ``d = x - centre``.
 
     ``scale <= 0``: every weight is 1 (least squares). Otherwise Tukey's biweight of the
     residual ``r = (x - centre) . normal``: ``w = (1 - (r/scale)^2)^2`` for ``|r| < scale``.
-    Returns ``(sum_w, sum_w_d (3,), sum_w_d_d (3, 3), sum_w_r2, n_used)`` with
-    ``d = x - centre``. Summed in scalars per chunk of points, the chunks' sums then added
-    in order (two-level summation: the same bits on every machine); serial, since the pass
-    is memory-bound (a parallel loop ran no faster on 2 cores and cost 10 s of compile
-    time).
+    Summed in scalars per chunk (12 independent chains, the pass is compute-bound); the
+    caller adds the chunks' sums in chunk order, so the bits do not depend on how the
+    chunks were shared among threads (run in bands by :func:`microtopo._jit.in_bands`).
     """
     n = xyz.shape[0]
-    tot = np.zeros(12)
-    for lo in range(0, n, _CHUNK):
+    for chunk in range(c0, c1):
+        lo = chunk * CHUNK
         s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = s8 = s9 = s10 = s11 = 0.0
-        for i in range(lo, min(n, lo + _CHUNK)):
+        for i in range(lo, min(n, lo + CHUNK)):
             d0 = xyz[i, 0] - centre[0]
             d1 = xyz[i, 1] - centre[1]
             d2 = xyz[i, 2] - centre[2]
@@ -51,25 +53,7 @@ def weighted_moments(xyz, centre, normal, scale):
             s9 += w * d2 * d2
             s10 += w * r * r
             s11 += 1.0
-        tot[0] += s0
-        tot[1] += s1
-        tot[2] += s2
-        tot[3] += s3
-        tot[4] += s4
-        tot[5] += s5
-        tot[6] += s6
-        tot[7] += s7
-        tot[8] += s8
-        tot[9] += s9
-        tot[10] += s10
-        tot[11] += s11
-    m1 = np.empty(3)
-    m1[0], m1[1], m1[2] = tot[1], tot[2], tot[3]
-    m2 = np.empty((3, 3))
-    m2[0, 0] = tot[4]
-    m2[0, 1] = m2[1, 0] = tot[5]
-    m2[0, 2] = m2[2, 0] = tot[6]
-    m2[1, 1] = tot[7]
-    m2[1, 2] = m2[2, 1] = tot[8]
-    m2[2, 2] = tot[9]
-    return tot[0], m1, m2, tot[10], tot[11]
+        row = parts[chunk]
+        row[0], row[1], row[2], row[3] = s0, s1, s2, s3
+        row[4], row[5], row[6], row[7] = s4, s5, s6, s7
+        row[8], row[9], row[10], row[11] = s8, s9, s10, s11

@@ -8,6 +8,7 @@ import logging
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._jit import in_bands
 from ..errors import InputError
 from ..types import PLANE_METHODS, Plane, PlaneMethod, PointCloud, as_cloud
 from . import _kernels
@@ -123,7 +124,15 @@ def _moments(
     # contiguous float64 vectors and a float scale: one compiled specialisation
     centre = np.ascontiguousarray(centre, dtype=np.float64)
     normal = np.ascontiguousarray(normal, dtype=np.float64)
-    w, m1, m2, wr2, n_used = _kernels.weighted_moments(xyz, centre, normal, float(scale))
+    chunks = -(-xyz.shape[0] // _kernels.CHUNK)
+    parts = np.empty((chunks, _kernels.MOMENTS))
+    in_bands(_kernels.chunk_moments, chunks, xyz, centre, normal, float(scale), parts)
+    # the chunks' sums added in chunk order (accumulate is sequential): the same bits
+    # whatever the number of threads
+    tot = np.add.accumulate(parts, axis=0)[-1] if chunks else np.zeros(_kernels.MOMENTS)
+    w, wr2, n_used = float(tot[0]), float(tot[10]), int(tot[11])
+    m1 = tot[1:4]
+    m2 = tot[[4, 5, 6, 5, 7, 8, 6, 8, 9]].reshape(3, 3)
     if w <= 0:
         raise InputError("no point is close to the plane; the cloud is too scattered to fit")
     mean_d = m1 / w

@@ -13,25 +13,33 @@ import numpy as np
 
 from .._jit import jit, prange
 
+#: Points per chunk of :func:`chunk_bounds_uv` (its rows).
+BOUNDS_CHUNK = 1 << 16
+
 
 @jit()
-def bounds_uv(xyz, origin, e1, e2):
-    """Min and max of the plane coordinates (u, v) of all points (serial: memory-bound)."""
-    umin = np.inf
-    umax = -np.inf
-    vmin = np.inf
-    vmax = -np.inf
-    for i in range(xyz.shape[0]):
-        d0 = xyz[i, 0] - origin[0]
-        d1 = xyz[i, 1] - origin[1]
-        d2 = xyz[i, 2] - origin[2]
-        u = d0 * e1[0] + d1 * e1[1] + d2 * e1[2]
-        v = d0 * e2[0] + d1 * e2[1] + d2 * e2[2]
-        umin = min(umin, u)
-        umax = max(umax, u)
-        vmin = min(vmin, v)
-        vmax = max(vmax, v)
-    return umin, umax, vmin, vmax
+def chunk_bounds_uv(xyz, origin, e1, e2, parts, c0, c1):
+    """Min and max of the plane coordinates ``(umin, umax, vmin, vmax)`` of the chunks
+    ``c0 <= chunk < c1`` of :data:`BOUNDS_CHUNK` points into the rows of ``parts``
+    (a band of :func:`microtopo._jit.in_bands`; the caller takes min and max over rows)."""
+    n = xyz.shape[0]
+    for chunk in range(c0, c1):
+        umin = np.inf
+        umax = -np.inf
+        vmin = np.inf
+        vmax = -np.inf
+        for i in range(chunk * BOUNDS_CHUNK, min(n, (chunk + 1) * BOUNDS_CHUNK)):
+            d0 = xyz[i, 0] - origin[0]
+            d1 = xyz[i, 1] - origin[1]
+            d2 = xyz[i, 2] - origin[2]
+            u = d0 * e1[0] + d1 * e1[1] + d2 * e1[2]
+            v = d0 * e2[0] + d1 * e2[1] + d2 * e2[2]
+            umin = min(umin, u)
+            umax = max(umax, u)
+            vmin = min(vmin, v)
+            vmax = max(vmax, v)
+        parts[chunk, 0], parts[chunk, 1] = umin, umax
+        parts[chunk, 2], parts[chunk, 3] = vmin, vmax
 
 
 @jit(parallel=True)

@@ -100,8 +100,11 @@ def uv_bounds(xyz: ArrayLike, plane: Plane) -> tuple[float, float, float, float]
     pts = np.ascontiguousarray(xyz, dtype=np.float64)
     if pts.shape[0] == 0:
         return (math.inf, -math.inf, math.inf, -math.inf)
-    b = _kernels.bounds_uv(pts, plane.origin, plane.e1, plane.e2)
-    return (float(b[0]), float(b[1]), float(b[2]), float(b[3]))
+    chunks = -(-pts.shape[0] // _kernels.BOUNDS_CHUNK)
+    parts = np.empty((chunks, 4))
+    in_bands(_kernels.chunk_bounds_uv, chunks, pts, plane.origin, plane.e1, plane.e2, parts)
+    lo, hi = parts.min(axis=0), parts.max(axis=0)
+    return (float(lo[0]), float(hi[1]), float(lo[2]), float(hi[3]))
 
 
 def point_pixels(
