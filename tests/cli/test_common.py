@@ -12,8 +12,9 @@ from microtopo.cli import GC_THRESHOLDS, _setup_logging, main
 from microtopo.cli._common import WARM_UP_THREAD, join_warm_up, warm_extraction
 
 
-def test_warm_up_loads_the_kernels_quietly(capsys) -> None:
-    thread = warm_extraction()
+@pytest.mark.parametrize("figure", [False, True])
+def test_warm_up_loads_the_kernels_quietly(capsys, figure) -> None:
+    thread = warm_extraction(figure=figure)
     assert thread.name == WARM_UP_THREAD and thread.daemon
     join_warm_up()  # what the command does before it exits
     assert not thread.is_alive()
@@ -52,7 +53,7 @@ def test_only_the_command_itself_warms_up(tmp_path, monkeypatch, own_process) ->
     from microtopo.io import write_points
 
     calls: list[int] = []
-    monkeypatch.setattr(extract_cli, "warm_extraction", lambda: calls.append(1))
+    monkeypatch.setattr(extract_cli, "warm_extraction", lambda **_: calls.append(1))
     g = np.mgrid[0:30, 0:30].reshape(2, -1).T * 0.1
     scan = write_points(tmp_path / "s.ply", PointCloud(np.c_[g, 0.01 * np.sin(9 * g[:, 0])]))
     argv = ["extract", str(scan), "-o", str(tmp_path / "m"), "-q", "--sigma", "0.4"]

@@ -64,10 +64,12 @@ def resolution_value(text: str) -> float | str:
 WARM_UP_THREAD = "microtopo-warm-up"
 
 
-def warm_extraction() -> threading.Thread:
+def warm_extraction(*, figure: bool = False) -> threading.Thread:
     """Load the kernels of an in-memory extraction and of its writing on a daemon thread
     while the command reads or makes its input: a tiny extraction of a coloured, labelled
-    cloud, and the hillshade of its depth. Returns the thread.
+    cloud, and the hillshade of its depth; with ``figure``, matplotlib's figure and Agg
+    canvas are imported too (0.3-0.6 s, otherwise at the start of the writing). Returns
+    the thread.
 
     Loading a command's cached kernels takes 0.5-0.8 s, much of it in LLVM with the GIL
     released, and reading the input is mostly I/O and copies that release it too, so the
@@ -94,6 +96,9 @@ def warm_extraction() -> threading.Thread:
         try:
             maps = extract(PointCloud(xyz, rgb=rgb, labels=labels))
             hillshade(maps.depth, maps.resolution, z_factor=-1.0, as_bytes=True)
+            if figure:  # imported by no other module of the job before the writing
+                import matplotlib.backends.backend_agg
+                import matplotlib.figure  # noqa: F401
         except Exception:  # a warm-up only: the job reports its own errors
             return
 

@@ -65,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     check_output_dir(out, overwrite=overwrite)  # before generating the scan
     announce_first_compile(kernels_cached(), quiet=args.quiet)
     if getattr(args, "own_process", False):
-        warm_extraction()  # the extraction's kernels load while the scan is made
+        warm_extraction(figure=True)  # kernels and matplotlib load while the scan is made
     try:
         cloud = synthetic_scan(seed=args.seed, n_points=args.n_points)
         path = extract_to_folder(

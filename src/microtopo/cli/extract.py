@@ -297,7 +297,7 @@ def add_scale_options(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     streamed = args.chunk_size or args.tile_size or args.workers or args.scheduler
     if getattr(args, "own_process", False) and not streamed:
-        warm_extraction()  # the in-memory kernels load while the input is read
+        warm_extraction(figure=args.figure)  # the kernels load while the input is read
     try:
         out = _extract(args)
     finally:

@@ -14,10 +14,15 @@ import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Literal
 
 from .._progress import Progress
 
-__all__ = ["FileJobs"]
+__all__ = ["FileJobs", "JobKind"]
+
+#: What a file is to the writing order (:meth:`FileJobs.run`).
+JobKind = Literal["figure", "file", "preview"]
+_ORDER: dict[str, int] = {"figure": 0, "file": 1, "preview": 2}
 
 #: Seconds an interrupted run waits for the files being written to finish (their threads
 #: are daemons: whatever is still running then dies with the process, and the temporary
@@ -31,6 +36,13 @@ class FileJobs:
     ``write(path)`` writes one file. :meth:`run` returns the names written (in the order
     they were added) and records each file's seconds in :attr:`seconds`.
 
+    The files are begun in the order of their ``kind``, each kind in the order added: a
+    figure first (one file that takes several times as long as any other: begun last, it
+    would end alone on one core), then the full-size files, then the previews (a preview
+    drawn from a value its full-size file computes, such as the hillshade, then finds it
+    made instead of waiting for it on the other core). Measured on the 12.3 M-pixel maps:
+    the writing 0.4-1 s faster than in the order added (benchmarks/results.md).
+
     Examples
     --------
     >>> import tempfile, pathlib
@@ -42,12 +54,13 @@ class FileJobs:
 
     def __init__(self, tmp: Path) -> None:
         self.tmp = Path(tmp)
-        self.jobs: list[tuple[str, Callable[[Path], object]]] = []
+        self.jobs: list[tuple[str, Callable[[Path], object], JobKind]] = []
         self.seconds: dict[str, float] = {}
 
-    def add(self, name: str, write: Callable[[Path], object]) -> None:
-        """Add the file ``name``, written by ``write(path)``."""
-        self.jobs.append((name, write))
+    def add(self, name: str, write: Callable[[Path], object], kind: JobKind = "file") -> None:
+        """Add the file ``name``, written by ``write(path)``; ``kind`` says when it is begun
+        (see the class)."""
+        self.jobs.append((name, write, kind))
 
     def run(self, *, quiet: bool = False, workers: int | None = None) -> list[str]:
         """Write every file (``workers`` threads, default one per core).
@@ -55,10 +68,10 @@ class FileJobs:
         The first error is raised once the files being written are finished, the rest not
         begun; an interruption (SIGINT, SIGTERM) waits at most :data:`INTERRUPT_GRACE`.
         """
-        names = [name for name, _ in self.jobs]
+        names = [name for name, _, _ in self.jobs]
         todo: queue.SimpleQueue[tuple[str, Callable[[Path], object]]] = queue.SimpleQueue()
-        for job in self.jobs:
-            todo.put(job)
+        for name, write, _ in sorted(self.jobs, key=lambda job: _ORDER[job[2]]):  # stable
+            todo.put((name, write))
         self.jobs = []
         done: queue.SimpleQueue[tuple[str, BaseException | None]] = queue.SimpleQueue()
         stop = threading.Event()

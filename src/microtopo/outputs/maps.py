@@ -230,9 +230,9 @@ def add_map(
 
     if np.ndim(png) == 3:
         for k in range(len(png)):
-            jobs.add(f"{name}_s{k}.png", one_png(png[k]))
+            jobs.add(f"{name}_s{k}.png", one_png(png[k]), "preview")
     else:
-        jobs.add(f"{name}.png", one_png(png))
+        jobs.add(f"{name}.png", one_png(png), "preview")
 
 
 def map_description(
@@ -313,7 +313,7 @@ def write_maps(
             from ..viz import overview_figure, save_figure
 
             # an object-oriented matplotlib figure (no pyplot state): drawn beside the files
-            jobs.add("overview.png", lambda p: save_figure(overview_figure(maps), p))
+            jobs.add("overview.png", lambda p: save_figure(overview_figure(maps), p), "figure")
         files = jobs.run(quiet=quiet)
         meta = maps.metadata()
         meta["mesh_mode"] = maps.raster.mesh_mode
@@ -503,7 +503,9 @@ def add_terrain(
         from ..viz import write_hillshade_png
 
         size = outputs.preview_size
-        jobs.add("hillshade.png", lambda p: write_hillshade_png(p, shade(), max_side=size))
+        jobs.add(
+            "hillshade.png", lambda p: write_hillshade_png(p, shade(), max_side=size), "preview"
+        )
 
 
 class _Once:
@@ -559,7 +561,7 @@ def add_colour_and_labels(
                 alpha = np.where(preview(raster.count, outputs.preview_size) > 0, 255, 0)
                 write_png(path, np.dstack([shown, alpha.astype(np.uint8)]))
 
-            jobs.add("color.png", colour_png)
+            jobs.add("color.png", colour_png, "preview")
     if raster.labels is not None and outputs.wants("labels"):
         labels = raster.labels
         shown = np.where(labels >= 0, labels.astype(np.float32), np.nan)

@@ -137,7 +137,7 @@ def write_multiscale(
         if figure:
             from ..viz import multiscale_figure, save_figure
 
-            jobs.add("overview.png", lambda p: save_figure(multiscale_figure(maps), p))
+            jobs.add("overview.png", lambda p: save_figure(multiscale_figure(maps), p), "figure")
         files = jobs.run(quiet=quiet)
         meta = maps.metadata()
         meta["mesh_mode"] = raster.mesh_mode
