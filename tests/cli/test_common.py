@@ -67,3 +67,28 @@ def test_only_the_command_itself_warms_up(tmp_path, monkeypatch, own_process) ->
     else:
         assert main(argv) == 0
     assert calls == ([1] if own_process else [])
+
+
+@pytest.mark.parametrize("preset", [None, "2"])
+def test_the_command_gives_blas_one_thread_unless_told(preset) -> None:
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from microtopo.cli import main\n"
+        "sys.argv = ['microtopo', 'synth', '--help']\n"
+        "try:\n    main()\nexcept SystemExit:\n    pass\n"
+        "import numpy, threadpoolctl\n"
+        "print(sorted({p['num_threads'] for p in threadpoolctl.threadpool_info()\n"
+        "              if p['user_api'] == 'blas'}))\n"
+    )
+    env = {
+        k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+    }
+    if preset is not None:
+        env["OPENBLAS_NUM_THREADS"] = preset
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == f"[{preset or 1}]"

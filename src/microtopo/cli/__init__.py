@@ -17,6 +17,7 @@ import argparse
 import gc
 import importlib
 import logging
+import os
 import sys
 import tempfile
 import time
@@ -51,6 +52,14 @@ EXIT_BAD_INPUT = 2
 #: collections, 0.3-0.6 s of an ``extract`` (measured, ``benchmarks/results.md``); with
 #: these, 2 collections (the maps are freed by reference counting either way).
 GC_THRESHOLDS = (100_000, 50, 1000)
+
+#: Threads of the BLAS library (OpenBLAS in numpy's and scipy's wheels) in a command,
+#: unless the environment sets them: the command's parallel work is its own (kernels in
+#: bands, files written on all cores), and BLAS's threads, which spin while they wait,
+#: made the small products it does (a (N, 3) x (3, 3) pose, projections) up to 30x slower
+#: beside that work or another job: 0.35 s against 0.013 s for 1 M points; ``demo``
+#: 0.5-0.7 s less CPU with one thread (measured, ``benchmarks/results.md``).
+BLAS_THREADS = {"OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -146,7 +155,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Run as the command (``argv`` None: the process's own arguments), it first raises the
     garbage collector's thresholds (:data:`GC_THRESHOLDS`) for the rest of the process,
-    and ``extract`` and ``demo`` load their kernels on a thread while the input is read
+    gives BLAS one thread (:data:`BLAS_THREADS`, before numpy is loaded; a value the
+    environment sets is kept), and ``extract`` and ``demo`` load their kernels on a thread
+    while the input is read
     (:func:`~microtopo.cli._common.warm_extraction`); a caller passing ``argv`` (tests,
     notebooks) keeps its own settings and gets no thread that outlives the call.
     """
@@ -155,6 +166,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     own_process = argv is None
     if own_process:
         gc.set_threshold(*GC_THRESHOLDS)
+        for name, value in BLAS_THREADS.items():
+            os.environ.setdefault(name, value)
 
     argv = list(sys.argv[1:] if argv is None else argv)
     command = _command_of(argv)
