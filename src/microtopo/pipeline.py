@@ -43,6 +43,7 @@ def extract_to_folder(
     workers: int | None = None,
     scheduler: str | None = None,
     zarr: bool = False,
+    scratch_dir: str | os.PathLike[str] | None = None,
     outputs: OutputOptions | None = None,
     pixel_size: float | None = None,
     channel: Any = None,
@@ -67,7 +68,9 @@ def extract_to_folder(
     same stages on Dask. A file whose in-memory extraction would not fit in the available
     memory is streamed without being asked (one that needs the in-memory path -- a mesh
     rasterized by its faces, a curved support, patches, several scales -- is refused with
-    a ResourceError before it is read); ``zarr`` also writes ``maps.zarr`` (out of core).
+    a ResourceError before it is read); ``zarr`` also writes ``maps.zarr`` (out of core);
+    ``scratch_dir`` is where an out-of-core run keeps its band files (default: beside
+    ``outdir``; on a cluster, a folder every worker reaches).
     See ``DESIGN.md``, "Scale".
 
     Examples
@@ -122,6 +125,7 @@ def extract_to_folder(
             options,
             scale_args,
             outputs,
+            scratch_dir=scratch_dir,
             overwrite=overwrite,
             quiet=quiet,
             input_format=input_format,
@@ -247,6 +251,8 @@ def _extract_out_of_core(
     options: ExtractOptions,
     scale_args: tuple[Any, ...],
     outputs: OutputOptions,
+    *,
+    scratch_dir: str | os.PathLike[str] | None,
     **kwargs: Any,
 ) -> Path:
     from .scale import DEFAULT_CHUNK_SIZE, DEFAULT_TILE_SIZE, ScaleOptions, extract_streaming
@@ -257,6 +263,7 @@ def _extract_out_of_core(
         chunk_size=DEFAULT_CHUNK_SIZE if chunk_size is None else int(chunk_size),
         tile_size=DEFAULT_TILE_SIZE if tile_size is None else int(tile_size),
         zarr=bool(zarr),
+        scratch_dir=None if scratch_dir is None else os.fspath(scratch_dir),
         outputs=outputs,
     )
     if workers is None and scheduler is None:

@@ -387,3 +387,30 @@ def test_help_says_where_up_comes_from(capsys):
         main(["extract", "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert "scanner position" in text and "normals" in text and "else +z" in text
+
+
+def test_scratch_dir_holds_the_out_of_core_band_files(tmp_path, monkeypatch, capsys) -> None:
+    import microtopo.scale._stream as stream
+
+    g = np.mgrid[0:60, 0:60].reshape(2, -1).T * 0.1
+    scan = write_points(tmp_path / "s.ply", PointCloud(np.c_[g, 0.01 * np.sin(9 * g[:, 0])]))
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    parents: list[Path] = []
+    original = stream.scratch_folder
+
+    def spy(parent: Path) -> Path:
+        parents.append(Path(parent))
+        return original(parent)
+
+    monkeypatch.setattr(stream, "scratch_folder", spy)
+    argv = ["extract", str(scan), "-o", str(tmp_path / "m"), "-q", "--sigma", "0.4"]
+    assert main([*argv, "--chunk-size", "1000", "--scratch-dir", str(scratch)]) == 0
+    assert parents == [scratch] and list(scratch.iterdir()) == []  # used, then removed
+    assert (tmp_path / "m" / "topography.tif").is_file()
+    missing = tmp_path / "nowhere"
+    code = main([*argv[:3], str(tmp_path / "m2"), "-q", "--chunk-size", "1000",
+                 "--scratch-dir", str(missing)])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and str(missing) in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "m2").exists()

@@ -280,6 +280,12 @@ def add_scale_options(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="also write maps.zarr, every map as a Zarr array chunked by tile (needs zarr)",
     )
+    group.add_argument(
+        "--scratch-dir",
+        metavar="DIR",
+        help="where an out-of-core run keeps its band files (default: beside the output "
+        "folder); with --scheduler, a folder on storage every worker reaches",
+    )
     where = group.add_mutually_exclusive_group()
     where.add_argument(
         "--workers",
@@ -326,6 +332,7 @@ def _extract(args: argparse.Namespace) -> Path:
         workers=args.workers,
         scheduler=args.scheduler,
         zarr=args.zarr,
+        scratch_dir=args.scratch_dir,
         outputs=output_options_from(args),
         pixel_size=args.pixel_size,
         channel=args.channel,
