@@ -2,12 +2,11 @@
 
 from ._rasterize import (
     AGGREGATES,
-    aggregate_pixels,
+    PixelLayers,
+    aggregate_layers,
     available_memory,
     grid_for,
     height_map_raster,
-    majority_labels,
-    mean_rgb,
     point_pixels,
     rasterize,
     uv_bounds,
@@ -16,13 +15,12 @@ from ._spacing import estimate_spacing, mean_spacing, nn_distances
 
 __all__ = [
     "AGGREGATES",
-    "aggregate_pixels",
+    "PixelLayers",
+    "aggregate_layers",
     "available_memory",
     "estimate_spacing",
     "grid_for",
     "height_map_raster",
-    "majority_labels",
-    "mean_rgb",
     "mean_spacing",
     "nn_distances",
     "point_pixels",

@@ -84,82 +84,71 @@ def pixel_depth(xyz, origin, e1, e2, normal, u0, v0, res, rows, cols, pix, depth
 
 
 @jit()
-def accumulate_sum(pix, values, total, count, lo, hi):
-    """``total[p] += values[i]`` and ``count[p] += 1`` for ``p = pix[i]`` in the band of
-    pixels ``lo <= p < hi``: each thread of :func:`microtopo._jit.in_bands` reads all
-    indices but writes only its own band, so no two threads touch the same pixel."""
+def accumulate_layers(
+    pix, values, rgb, labels, as_count, total, count, rgb_total, votes, rgb_out, labels_out, lo, hi
+):
+    """The per-pixel layers of the points whose pixel ``p = pix[i]`` lies in the band
+    ``lo <= p < hi``, in one read of the points: each thread of
+    :func:`microtopo._jit.in_bands` reads every point and writes only its own pixels.
+
+    Always ``count`` (int32 zeros). A layer whose input is empty (length 0) is skipped:
+    the mean of ``values`` into ``total`` (float64 zeros; the count instead with
+    ``as_count``; NaN without points), the mean colour of ``rgb`` (P, 3) uint8 into
+    ``rgb_out`` (rounded, 0 without points; sums in ``rgb_total`` uint32 zeros, exact up
+    to 16 M points per pixel), the majority of ``labels`` (``0 <= label <
+    votes.shape[1]``, negative: unlabelled; the smallest class winning ties) into
+    ``labels_out`` (pre-filled with the no-label value; votes in ``votes`` int32 zeros).
+    The tallies are numpy's zeros: its memory comes in huge pages and is faster to touch
+    the first time than a kernel's own. One pass instead of three (sum, colour, labels):
+    the points' pixel indices are read once.
+    """
+    sums = total.shape[0] > 0
+    colour = rgb.shape[0] > 0
+    voted = labels.shape[0] > 0
     for i in range(pix.shape[0]):
         p = pix[i]
         if lo <= p < hi:
-            total[p] += values[i]
             count[p] += 1
-
-
-@jit()
-def finish_mean(total, count, as_count, lo, hi):
-    """Turn per-pixel sums into means (or counts), NaN where no point fell, in place, for
-    the pixels ``lo <= p < hi``."""
+            if sums:
+                total[p] += values[i]
+            if colour:
+                rgb_total[p, 0] += rgb[i, 0]
+                rgb_total[p, 1] += rgb[i, 1]
+                rgb_total[p, 2] += rgb[i, 2]
+            if voted:
+                k = labels[i]
+                if k >= 0:
+                    votes[p, k] += 1
     for p in range(lo, hi):
-        if count[p] == 0:
-            total[p] = np.nan
-        elif as_count:
-            total[p] = count[p]
-        else:
-            total[p] = total[p] / count[p]
+        n = count[p]
+        if sums:
+            if n == 0:
+                total[p] = np.nan
+            elif as_count:
+                total[p] = n
+            else:
+                total[p] = total[p] / n
+        if colour:
+            for c in range(3):
+                rgb_out[p, c] = np.uint8(np.rint(rgb_total[p, c] / n)) if n > 0 else 0
+        if voted:
+            best = 0
+            for k in range(votes.shape[1]):
+                if votes[p, k] > best:
+                    best = votes[p, k]
+                    labels_out[p] = k
 
 
 @jit()
-def accumulate_extreme(pix, values, out, count, use_max):
-    """Per-pixel minimum (or maximum) into ``out`` (pre-filled with NaN) and count."""
+def accumulate_extreme(pix, values, out, use_max):
+    """Per-pixel minimum (or maximum) of ``values`` into ``out`` (pre-filled with NaN; the
+    values are finite)."""
     for i in range(pix.shape[0]):
         p = pix[i]
         x = values[i]
-        if count[p] == 0 or (x > out[p] if use_max else x < out[p]):
+        o = out[p]
+        if o != o or (x > o if use_max else x < o):
             out[p] = x
-        count[p] += 1
-
-
-@jit()
-def mean_rgb(pix, rgb, count, total, out, lo, hi):
-    """Per-pixel mean colour (rounded, 0 where no point fell) into ``out`` (size, 3) uint8,
-    for the band of pixels ``lo <= p < hi`` (each thread of
-    :func:`microtopo._jit.in_bands` reads every point and sums only its own pixels).
-
-    Sums in ``total`` (size, 3) uint32, zeros (exact up to 16 M points per pixel; numpy's
-    memory, which comes in huge pages, is faster to touch the first time than the
-    kernel's own), then one pass over the pixels:
-    the numpy version of this (uint64 sums, boolean indexing, a float division) cost 1.4 s
-    on a 12 M-pixel grid, this 0.15 s.
-    """
-    for i in range(pix.shape[0]):
-        p = pix[i]
-        if lo <= p < hi:
-            total[p, 0] += rgb[i, 0]
-            total[p, 1] += rgb[i, 1]
-            total[p, 2] += rgb[i, 2]
-    for p in range(lo, hi):
-        n = count[p]
-        for c in range(3):
-            out[p, c] = np.uint8(np.rint(total[p, c] / n)) if n > 0 else 0
-
-
-@jit()
-def majority_small(pix, labels, votes, out, lo, hi):
-    """Per-pixel majority of labels ``0 <= label < n_classes`` (negative: unlabelled), the
-    smallest class winning ties, for the band of pixels ``lo <= p < hi`` (as
-    :func:`mean_rgb`); ``votes`` (size, n_classes) int32 zeros, ``out`` pre-filled with
-    the no-label value."""
-    for i in range(pix.shape[0]):
-        k = labels[i]
-        p = pix[i]
-        if k >= 0 and lo <= p < hi:
-            votes[p, k] += 1
-    for p in range(lo, hi):
-        best = 0
-        for k in range(votes.shape[1]):
-            if votes[p, k] > best:
-                best = votes[p, k]
-                out[p] = k
 
 
 @jit()

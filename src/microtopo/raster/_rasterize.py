@@ -246,23 +246,19 @@ def rasterize(
     if mode == "faces":
         del depth_pts
         return _rasterize_faces(cloud, plane, grid, pix, aggregate)
-    depth, count = aggregate_pixels(pix, depth_pts, grid.size, aggregate)
+    layers = aggregate_layers(
+        pix, depth_pts, grid.size, aggregate, rgb=cloud.rgb, labels=cloud.labels
+    )
     del depth_pts
-    rgb: np.ndarray | None = None
-    if cloud.rgb is not None:
-        rgb = mean_rgb(pix, cloud.rgb, count).reshape(grid.rows, grid.cols, 3)
-    labels = None
-    if cloud.labels is not None:
-        labels = majority_labels(pix, cloud.labels, grid.size).reshape(grid.shape)
     return Raster(
         grid=grid,
         plane=plane,
-        depth=depth.reshape(grid.shape),
-        count=count.reshape(grid.shape),
+        depth=layers.depth.reshape(grid.shape),
+        count=layers.count.reshape(grid.shape),
         pixel_of_point=pix,
         aggregate=aggregate,
-        rgb=rgb,
-        labels=labels,
+        rgb=None if layers.rgb is None else layers.rgb.reshape(grid.rows, grid.cols, 3),
+        labels=None if layers.labels is None else layers.labels.reshape(grid.shape),
     )
 
 
@@ -487,59 +483,97 @@ def _barycentric(tu: np.ndarray, tv: np.ndarray, pu: np.ndarray, pv: np.ndarray)
     return w / w.sum(axis=1, keepdims=True)
 
 
-def aggregate_pixels(
-    pix: np.ndarray, values: np.ndarray, size: int, aggregate: str
-) -> tuple[np.ndarray, np.ndarray]:
-    count = np.zeros(size, dtype=np.int32)
-    if aggregate in ("mean", "count"):
-        total = np.zeros(size, dtype=np.float64)
-        in_bands(_kernels.accumulate_sum, size, pix, values, total, count)
-        in_bands(_kernels.finish_mean, size, total, count, aggregate == "count")
-        return total, count
-    out = np.full(size, np.nan)
-    if aggregate in ("min", "max"):
-        _kernels.accumulate_extreme(pix, values, out, count, aggregate == "max")
-        return out, count
-    # median does not decompose: sort the points by (pixel, depth) once
-    order = np.lexsort((values, pix))
-    _kernels.sorted_group_median(pix[order], values[order], out)
-    count[:] = np.bincount(pix, minlength=size)
-    return out, count
-
-
-def mean_rgb(pix: np.ndarray, rgb: np.ndarray, count: np.ndarray) -> np.ndarray:
-    """The mean colour (size, 3) uint8 of the points of every pixel (0 without points)."""
-    out = np.empty((count.size, 3), dtype=np.uint8)
-    rgb8 = np.ascontiguousarray(rgb, dtype=np.uint8)
-    total = np.zeros((count.size, 3), dtype=np.uint32)
-    in_bands(_kernels.mean_rgb, count.size, pix, rgb8, count.reshape(-1), total, out)
-    return out
-
-
-#: Label values up to which the majority is voted in one pass (a vote table per pixel).
+#: Label values up to which the majority is voted in the points' one pass (a vote table
+#: per pixel); more classes are voted by one bincount each.
 _SMALL_LABELS = 16
 
 
-def majority_labels(pix: np.ndarray, labels: np.ndarray, size: int) -> np.ndarray:
-    out = np.full(size, LABEL_NONE, dtype=np.int16)
-    top = int(labels.max()) if labels.size else -1
-    if top < 0:
-        return out
-    if top > np.iinfo(np.int16).max:
-        raise InputError(f"labels must be below 32768, got {top}")
-    if top < _SMALL_LABELS:  # the usual case (0/1): one pass, 0.05 s on 12 M points
-        # int32 (a cloud's own type: no copy); unlabelled values all count as -1
-        small: np.ndarray = labels
-        if labels.dtype != np.int32:
-            small = np.maximum(labels, -1).astype(np.int32)
-        tally = np.zeros((size, top + 1), dtype=np.int32)
-        in_bands(_kernels.majority_small, size, pix, np.ascontiguousarray(small), tally, out)
-        return out
+@dataclasses.dataclass(frozen=True)
+class PixelLayers:
+    """The per-pixel layers of :func:`aggregate_layers` (flat, one entry per pixel)."""
+
+    depth: NDArray[np.float64]
+    count: NDArray[np.int32]
+    rgb: NDArray[np.uint8] | None
+    labels: NDArray[np.int16] | None
+
+
+def aggregate_layers(
+    pix: NDArray[np.int64],
+    values: NDArray[np.float64],
+    size: int,
+    aggregate: str,
+    *,
+    rgb: NDArray[Any] | None = None,
+    labels: NDArray[Any] | None = None,
+) -> PixelLayers:
+    """Depth (``aggregate`` of the points' ``values``), count, mean colour and majority
+    label of every pixel of a flat grid of ``size`` from the points' pixels ``pix``: the
+    one aggregation of the in-memory and the out-of-core paths (the same kernel, the same
+    order of the points, so the same bits). The mean, the count, the colour and labels of
+    up to :data:`_SMALL_LABELS` classes take one pass over the points.
+    """
+    empty = np.empty(0)
+    count = np.zeros(size, dtype=np.int32)
+    sums = aggregate in ("mean", "count")
+    total = np.zeros(size, dtype=np.float64) if sums else empty
+    rgb8 = np.empty((0, 3), dtype=np.uint8)
+    rgb_total = np.empty((0, 3), dtype=np.uint32)
+    rgb_out = None
+    if rgb is not None:
+        rgb8 = np.ascontiguousarray(rgb, dtype=np.uint8)
+        rgb_total = np.zeros((size, 3), dtype=np.uint32)
+        rgb_out = np.empty((size, 3), dtype=np.uint8)
+    small = np.empty(0, dtype=np.int32)
+    votes = np.empty((0, 1), dtype=np.int32)
+    labels_out, top = None, -1
+    if labels is not None:
+        labels_out = np.full(size, LABEL_NONE, dtype=np.int16)
+        top = int(labels.max()) if labels.size else -1
+        if top > np.iinfo(np.int16).max:
+            raise InputError(f"labels must be below 32768, got {top}")
+        if 0 <= top < _SMALL_LABELS:  # the usual case (0/1): in the one pass
+            # int32 (a cloud's own type: no copy); unlabelled values all count as -1
+            small = labels if labels.dtype == np.int32 else np.maximum(labels, -1).astype(np.int32)
+            small = np.ascontiguousarray(small)
+            votes = np.zeros((size, top + 1), dtype=np.int32)
+    in_bands(
+        _kernels.accumulate_layers,
+        size,
+        pix,
+        values if sums else empty,
+        rgb8,
+        small,
+        aggregate == "count",
+        total,
+        count,
+        rgb_total,
+        votes,
+        rgb_out if rgb_out is not None else rgb8,
+        labels_out if labels_out is not None and small.size else np.empty(0, dtype=np.int16),
+    )
+    if labels is not None and top >= _SMALL_LABELS:
+        assert labels_out is not None
+        _vote_by_class(pix, labels, labels_out)
+    if sums:
+        depth = total
+    else:
+        depth = np.full(size, np.nan)
+        if aggregate in ("min", "max"):
+            _kernels.accumulate_extreme(pix, values, depth, aggregate == "max")
+        else:  # median does not decompose: sort the points by (pixel, depth) once
+            order = np.lexsort((values, pix))
+            _kernels.sorted_group_median(pix[order], values[order], depth)
+    return PixelLayers(depth, count, rgb_out, labels_out)
+
+
+def _vote_by_class(pix: NDArray[np.int64], labels: NDArray[Any], out: NDArray[np.int16]) -> None:
+    """The majority label of every pixel, many classes: one bincount per class."""
+    size = out.size
     classes = np.unique(labels[labels >= 0])
     best = np.zeros(size, dtype=np.int64)
-    for k in classes:  # few classes: one bincount each
+    for k in classes:
         votes = np.bincount(pix[labels == k], minlength=size)
         win = votes > best
         out[win] = k
         best[win] = votes[win]
-    return out

@@ -21,7 +21,7 @@ from typing import Any, cast
 import numpy as np
 from numpy.typing import NDArray
 
-from ..types import LABEL_NONE, GridSpec
+from ..types import GridSpec
 
 __all__ = ["Bands", "BucketWriter", "DerivedGrid", "RawGrid", "aggregate_band", "record_dtype"]
 
@@ -333,24 +333,27 @@ def aggregate_band(
 ) -> dict[str, NDArray[Any]]:
     """Depth, count (and rgb, labels) of one band from its records, exactly as
     :func:`microtopo.rasterize` aggregates (same kernels, same order of the points)."""
-    from ..raster import aggregate_pixels, majority_labels, mean_rgb
+    from ..raster import aggregate_layers
 
     size = nrows * cols
     pix = records["pix"].astype(np.int64)
-    depth, count = aggregate_pixels(pix, np.ascontiguousarray(records["depth"]), size, aggregate)
-    out: dict[str, NDArray[Any]] = {
-        "depth": depth.reshape(nrows, cols),
-        "count": count.reshape(nrows, cols),
-    }
     names = records.dtype.names or ()
-    if "rgb" in names:
-        out["rgb"] = mean_rgb(pix, records["rgb"], count).reshape(nrows, cols, 3)
-    if "label" in names:
-        labels = np.ascontiguousarray(records["label"])
-        if labels.size:
-            out["labels"] = majority_labels(pix, labels, size).reshape(nrows, cols)
-        else:
-            out["labels"] = np.full((nrows, cols), LABEL_NONE, dtype=np.int16)
+    layers = aggregate_layers(
+        pix,
+        np.ascontiguousarray(records["depth"]),
+        size,
+        aggregate,
+        rgb=records["rgb"] if "rgb" in names else None,
+        labels=np.ascontiguousarray(records["label"]) if "label" in names else None,
+    )
+    out: dict[str, NDArray[Any]] = {
+        "depth": layers.depth.reshape(nrows, cols),
+        "count": layers.count.reshape(nrows, cols),
+    }
+    if layers.rgb is not None:
+        out["rgb"] = layers.rgb.reshape(nrows, cols, 3)
+    if layers.labels is not None:
+        out["labels"] = layers.labels.reshape(nrows, cols)
     return out
 
 
