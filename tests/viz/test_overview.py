@@ -64,4 +64,32 @@ def test_titles_colour_bars_and_labels_fit_in_the_figure(wide_maps) -> None:
         assert box.y0 - 1 <= extent.y0 and extent.y1 <= box.y1 + 1, artist
     panels = [ax.get_window_extent(renderer) for ax in fig.axes]
     assert not any(a.overlaps(b) for i, a in enumerate(panels) for b in panels[i + 1 :])
+    for ax in fig.axes:  # a colour bar and its labels stay clear of the other panels
+        for bar in ax.child_axes:
+            extent = bar.get_tightbbox(renderer)
+            others = [p for other, p in zip(fig.axes, panels, strict=True) if other is not ax]
+            assert not any(extent.overlaps(p) for p in others)
     assert len([ax for ax in fig.axes if ax.child_axes]) == 3  # depth, T, Ev have bars
+
+
+def test_multi_scale_panels_in_rows_of_three_keep_clear_of_each_other() -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from microtopo.topography import multiscale
+    from microtopo.viz import multiscale_figure
+
+    g = np.mgrid[0:120, 0:200].reshape(2, -1).T * 0.1
+    z = 0.02 * np.sin(4 * g[:, 0]) + 0.01 * np.cos(3 * g[:, 1])
+    ms = multiscale(np.c_[g[:, 1], g[:, 0], z], resolution=0.1, sigmas=[0.3, 1.2, 2.4, 4.8])
+    fig = multiscale_figure(ms, dpi=60)
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    fig.draw(renderer)
+    shown = [ax for ax in fig.axes if ax.get_visible()]
+    boxes = [ax.get_tightbbox(renderer) for ax in shown]  # with colour bars and labels
+    bars = [[b.get_tightbbox(renderer) for b in ax.child_axes] for ax in shown]
+    for i in range(len(shown)):
+        for j, other in enumerate(shown):
+            if i != j:
+                panel = other.get_window_extent(renderer)
+                assert not any(bar.overlaps(panel) for bar in bars[i]), (i, j)
+    assert all(fig.bbox.x0 - 1 <= b.x0 and b.x1 <= fig.bbox.x1 + 1 for b in boxes)

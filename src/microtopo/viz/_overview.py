@@ -26,7 +26,7 @@ PANELS = ("appearance", "labels", *(n for n in STYLES if n not in ("labels", "pr
 
 
 #: Width of a panel's column, inches (the map and its colour bar).
-PANEL_WIDTH = 5.35
+PANEL_WIDTH = 5.55
 
 
 def _panel_step(shape: tuple[int, ...], dpi: int) -> int:
@@ -215,7 +215,7 @@ def _panel_grid(
 
     grid, unit = maps.grid, maps.units or "units"
     aspect = grid.rows / max(grid.cols, 1)
-    bar, left, right, top, bottom, gap = 0.95, 0.7, 0.1, 0.75, 0.55, 0.5  # inches
+    bar, left, right, top, bottom, gap = 1.15, 0.7, 0.1, 0.75, 0.55, 0.5  # inches
     panel = PANEL_WIDTH - bar  # the map's width; the colour bar and its labels beside it
     width = left + ncols * PANEL_WIDTH + right
     height = top + nrows * panel * aspect + (nrows - 1) * gap + bottom
