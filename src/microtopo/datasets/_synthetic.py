@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, cast
 
 import numpy as np
@@ -485,6 +486,26 @@ def synthetic_scan(
     step = min(nominal / 1.5, max(0.04, math.sqrt(area / 4e6)))
     grid = NodeGrid.covering(width, height, step)
 
+    # 3 (first, on a thread: its own random stream, FFTs that release the GIL, beside the
+    # sampling and the relief): the micro-roughness field on the node grid
+    rr = rngs["roughness"]
+    beta = rr.uniform(*p.roughness_beta)
+    aniso = rr.uniform(*p.roughness_anisotropy)
+    grain = rr.uniform(0.0, math.pi)
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="microtopo-synth")
+    roughness = pool.submit(
+        fractal_field,
+        rr,
+        grid.shape,
+        step,
+        beta=beta,
+        rms=p.roughness_rms,
+        cutoff=p.roughness_cutoff,
+        anisotropy=aniso,
+        angle=grain,
+    )
+    pool.shutdown(wait=False)
+
     # 1. where the scanner samples
     u, v, sampling = _positions(rngs["sampling"], n, width, height, p)
     density = n / sampling["covered_area"]
@@ -501,20 +522,7 @@ def synthetic_scan(
     del nat_relief, eng_relief
 
     # 3. micro-topography on the node grid: roughness minus relief
-    rr = rngs["roughness"]
-    beta = rr.uniform(*p.roughness_beta)
-    aniso = rr.uniform(*p.roughness_anisotropy)
-    grain = rr.uniform(0.0, math.pi)
-    micro = fractal_field(
-        rr,
-        grid.shape,
-        step,
-        beta=beta,
-        rms=p.roughness_rms,
-        cutoff=p.roughness_cutoff,
-        anisotropy=aniso,
-        angle=grain,
-    )
+    micro = roughness.result()
     micro -= relief
     h, gx, gy = _kernels.sample_with_gradient(micro, grid.u0, grid.v0, step, u, v)
     del micro
