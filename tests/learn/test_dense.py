@@ -12,7 +12,14 @@ from microtopo import PointCloud
 from microtopo.errors import InputError
 from microtopo.io import read_points, write_points
 from microtopo.learn import classify, dataset_surfaces, load_model, train
-from microtopo.learn.dense import SCALE_CANDIDATES_PX, Forest, sample_pixels
+from microtopo.learn.dense import (
+    DEFAULT_PIXELS,
+    MIN_TOTAL_PIXELS,
+    SCALE_CANDIDATES_PX,
+    Forest,
+    pixels_per_surface,
+    sample_pixels,
+)
 from microtopo.learn.metrics import probability_scores
 from tests.learn.helpers import small_dataset
 
@@ -51,6 +58,14 @@ def test_sample_pixels_takes_up_to_n_of_each_class() -> None:
     got = labels.ravel()[idx]
     assert np.sum(got == 1) == 20 and np.sum(got == 0) == 30 and np.all(idx < 90)
     assert np.all(np.diff(idx) > 0)
+
+
+def test_few_surfaces_give_more_pixels_each_many_the_default() -> None:
+    for n in range(1, 40):
+        per = pixels_per_surface(n)
+        assert per >= DEFAULT_PIXELS and per * n >= MIN_TOTAL_PIXELS
+        assert per == DEFAULT_PIXELS or (per - 1) * n < MIN_TOTAL_PIXELS  # no more than needed
+    assert pixels_per_surface(19) == DEFAULT_PIXELS  # the sherds' folds: unchanged
 
 
 @pytest.fixture(scope="module")

@@ -12,6 +12,7 @@ from microtopo.learn import _dense_eval, evaluate
 from microtopo.learn._dense_eval import DenseEvaluation, _block_owner, dense_options
 from microtopo.learn._methods import BlockTable, Method, labelled_counts
 from microtopo.learn.evaluate import block_pixel_scores
+from microtopo.learn.dense import pixels_per_surface
 from tests.learn.helpers import BLOCK, TILE, small_dataset
 
 FAST = {"scales": [0.2, 0.8], "pixels": 1500, "classifier_params": {"max_iter": 10}}
@@ -150,6 +151,11 @@ def test_training_pixels_of_a_split_lie_in_its_training_blocks(ev, dataset) -> N
         owner = _block_owner(table, g, maps[g].grid.shape).ravel()
         assert np.array_equal(owner[s.pixels], rows)
         assert set(rows.tolist()) <= set(train_idx.tolist())
+    assert de.pixels == FAST["pixels"] and ev.config["dense"]["pixels"] == FAST["pixels"]
+    auto = DenseEvaluation(table, maps, {0: "a", 1: "b"}, dense_options({**FAST, "pixels": None}),
+                           positive=1, seed=0, resolution=plan.resolution)  # fmt: skip
+    auto.sample([0, 1], lambda _label: None)
+    assert auto.pixels == pixels_per_surface(2)  # the default: as train's for two surfaces
 
 
 def test_dense_alone_uses_the_layout_blocks_and_refuses_stray_options(dataset) -> None:

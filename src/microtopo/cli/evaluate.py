@@ -97,7 +97,7 @@ def scales_value(text: str) -> str | list[float]:
 def add_dense_options(parser: argparse.ArgumentParser, title: str) -> None:
     """``--scales``, ``--pixels``, ``--no-colour`` of the dense model (``train``, and the
     method ``dense`` of ``evaluate``)."""
-    from ..learn.dense import DEFAULT_PIXELS
+    from ..learn.dense import DEFAULT_PIXELS, MIN_TOTAL_PIXELS
 
     dense = parser.add_argument_group(title)
     dense.add_argument(
@@ -112,7 +112,8 @@ def add_dense_options(parser: argparse.ArgumentParser, title: str) -> None:
         "--pixels",
         type=positive_int,
         metavar="N",
-        help=f"labelled pixels sampled per class and surface (default: {DEFAULT_PIXELS})",
+        help=f"labelled pixels sampled per class and surface (default: {DEFAULT_PIXELS}, "
+        f"more with few surfaces, so that each class has {MIN_TOTAL_PIXELS} in all)",
     )
     dense.add_argument(
         "--no-colour",

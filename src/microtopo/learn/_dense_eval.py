@@ -34,12 +34,12 @@ from numpy.typing import NDArray
 
 from ..errors import InputError
 from .dense import (
-    DEFAULT_PIXELS,
     DenseEstimator,
     PixelSample,
     dense_classifier,
     dense_probability,
     fit_dense,
+    pixels_per_surface,
     scale_union,
     surface_sample,
 )
@@ -53,11 +53,12 @@ __all__ = ["DENSE_OPTIONS", "DenseEvaluation", "dense_options"]
 
 #: The options of the dense method in :func:`~microtopo.learn.evaluate` and their defaults
 #: (those of ``train``): scales ("auto" or cloud units), labelled pixels per class and
-#: surface, colour (None: when the scans have colours), the boosting parameters, the
+#: surface (None: :func:`~microtopo.learn.dense.pixels_per_surface` of the training
+#: surfaces), colour (None: when the scans have colours), the boosting parameters, the
 #: context stage.
 DENSE_OPTIONS: dict[str, Any] = {
     "scales": "auto",
-    "pixels": DEFAULT_PIXELS,
+    "pixels": None,
     "colour": None,
     "classifier_params": {},
     "context": True,
@@ -69,6 +70,8 @@ def dense_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
 
     >>> dense_options({"pixels": 500})["pixels"], dense_options(None)["scales"]
     (500, 'auto')
+    >>> dense_options(None)["pixels"] is None
+    True
     """
     given = dict(options or {})
     unknown = sorted(set(given) - set(DENSE_OPTIONS))
@@ -79,7 +82,7 @@ def dense_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
         )
     out = {**DENSE_OPTIONS, **{k: v for k, v in given.items() if v is not None}}
     n = out["pixels"]
-    if isinstance(n, bool) or not isinstance(n, int) or n < 10:
+    if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 10):
         raise InputError(f"pixels must be an integer >= 10 (per class and surface), got {n!r}")
     out["classifier_params"] = dict(out["classifier_params"])
     dense_classifier(**out["classifier_params"])  # refuses unknown parameters
@@ -119,17 +122,20 @@ class DenseEvaluation:
         self.colour = all(has_rgb) if colour is None else bool(colour)
         self.rng = np.random.default_rng(self.seed)
         self.pool: list[tuple[int, PixelSample, NDArray[np.int64]]] = []
+        self.pixels: int | None = self.options["pixels"]  # per class and surface, once sampled
 
     def sample(self, groups: Sequence[int], step: Callable[[str], None]) -> None:
         """Sample and describe the training pixels of the surfaces ``groups``."""
         union = [s * self.resolution for s in self.union_px]
+        given = self.options["pixels"]
+        n = self.pixels = pixels_per_surface(len(groups)) if given is None else int(given)
         for g in groups:
             step(f"pixel features of {self.names[g]}")
             maps = self.maps[g]
             owner = _block_owner(self.table, g, maps.grid.shape)
             s = surface_sample(
                 maps, self.names[g], scales=union, colour=self.colour,
-                pixels=int(self.options["pixels"]), rng=self.rng, within=owner >= 0,
+                pixels=n, rng=self.rng, within=owner >= 0,
             )  # fmt: skip
             self.pool.append((g, s, owner.ravel()[s.pixels]))
 

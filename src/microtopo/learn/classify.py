@@ -398,7 +398,8 @@ def train(
         Dense model: use the colours (default: when the first surface has them).
     pixels : int, optional
         Dense model: labelled pixels sampled per class and surface (default
-        :data:`~microtopo.learn.dense.DEFAULT_PIXELS`).
+        :func:`~microtopo.learn.dense.pixels_per_surface`: 6000, more with fewer than
+        ten surfaces, so that each class has 60 000 in all).
     extract_options : microtopo.pipeline.ExtractOptions, optional
         Resolution, sigma or window, aggregation, plane method.
     seed : int
@@ -476,14 +477,14 @@ def _train_dense(
     progress: Callable[[str], None] | None,
     t0: float,
 ) -> Model:
-    from .dense import DEFAULT_PIXELS, dense_classifier, train_dense
+    from .dense import dense_classifier, pixels_per_surface, train_dense
 
     if classifier is not None and classifier != "hgb":
         raise InputError(
             f"the dense model uses gradient boosting (hgb), got classifier {classifier!r}; "
             "use --model blocks for the other classifiers"
         )
-    n_pix = DEFAULT_PIXELS if pixels is None else pixels
+    n_pix = pixels_per_surface(len(chosen)) if pixels is None else pixels
     if isinstance(n_pix, bool) or not isinstance(n_pix, int) or n_pix < 10:
         raise InputError(f"pixels must be an integer >= 10 (per class and surface), got {pixels!r}")
     dense_classifier(seed=seed, **params)  # validate first

@@ -57,11 +57,13 @@ log = logging.getLogger("microtopo")
 
 __all__ = [
     "DEFAULT_PIXELS",
+    "MIN_TOTAL_PIXELS",
     "SCALE_CANDIDATES_PX",
     "Forest",
     "choose_scales",
     "dense_classifier",
     "dense_probability",
+    "pixels_per_surface",
     "sample_pixels",
 ]
 
@@ -71,8 +73,12 @@ SCALE_CANDIDATES_PX: tuple[tuple[float, ...], ...] = (
     (1.0, 2.0, 4.0, 8.0, 16.0),
     (2.0, 4.0, 8.0, 16.0, 32.0),
 )
-#: Labelled pixels sampled per class and surface for training.
+#: Labelled pixels sampled per class and surface for training (at least; see
+#: :data:`MIN_TOTAL_PIXELS`).
 DEFAULT_PIXELS = 6000
+#: Labelled pixels sampled per class over all training surfaces, at least: with few
+#: surfaces, each gives more (:func:`pixels_per_surface`; measured in DESIGN.md).
+MIN_TOTAL_PIXELS = 60_000
 #: Gradient-boosting settings of the dense model (trained on class-balanced pixels).
 #: Compact: classify walks 25 x 6 tree levels per pixel (measured against 100 trees at
 #: learning rate 0.15, and 40 of depth 5, in DESIGN.md).
@@ -224,6 +230,17 @@ def _below_in_float32(threshold: NDArray[np.float64]) -> NDArray[np.float32]:
     above = t32.astype(np.float64) > threshold
     t32[above] = np.nextafter(t32[above], np.float32(-np.inf))
     return t32
+
+
+def pixels_per_surface(n_surfaces: int) -> int:
+    """The default labelled pixels sampled per class and surface for ``n_surfaces``
+    training surfaces: :data:`DEFAULT_PIXELS`, or more where the surfaces are too few to
+    give :data:`MIN_TOTAL_PIXELS` of each class together.
+
+    >>> pixels_per_surface(19), pixels_per_surface(3), pixels_per_surface(1)
+    (6000, 20000, 60000)
+    """
+    return max(DEFAULT_PIXELS, -(-MIN_TOTAL_PIXELS // max(1, int(n_surfaces))))
 
 
 def balanced_rows(y: NDArray[np.int64], rng: np.random.Generator) -> NDArray[np.int64]:

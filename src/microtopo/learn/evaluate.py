@@ -673,6 +673,7 @@ def evaluate(
         dense_config = {
             **{k: v for k, v in dense_opts.items() if k != "colour"},
             "colour": dense_eval.colour,
+            "pixels": dense_eval.pixels,
             "scales_px_per_split": [
                 results[(dense_mi[0], k)]["scales_px"] for k in range(n_splits)
             ],
