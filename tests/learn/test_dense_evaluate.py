@@ -11,8 +11,8 @@ from microtopo.errors import InputError
 from microtopo.learn import _dense_eval, evaluate
 from microtopo.learn._dense_eval import DenseEvaluation, _block_owner, dense_options
 from microtopo.learn._methods import BlockTable, Method, labelled_counts
-from microtopo.learn.evaluate import block_pixel_scores
 from microtopo.learn.dense import pixels_per_surface
+from microtopo.learn.evaluate import block_pixel_scores
 from tests.learn.helpers import BLOCK, TILE, small_dataset
 
 FAST = {"scales": [0.2, 0.8], "pixels": 1500, "classifier_params": {"max_iter": 10}}
