@@ -218,20 +218,46 @@ def _ranking_scores(
     y: NDArray[np.int64], q: NDArray[np.floating], w: NDArray[np.float64] | None
 ) -> tuple[float, float]:
     """ROC AUC and average precision (scikit-learn's definitions, ties as one threshold)
-    of (weighted, ``w``) 0/1 labels ``y`` ranked by ``q``, from one sort: scikit-learn's
-    two functions sort twice and check their input at length, 6 s of a 12 M-pixel scan's."""
+    of (weighted, ``w``) 0/1 labels ``y`` ranked by ``q``: scikit-learn's two functions
+    sort twice and check their input at length, 6 s of a 12 M-pixel scan's. Unweighted,
+    from the two classes' values sorted apart (:func:`_class_ranking`); weighted, from
+    one joint order."""
+    if w is None:
+        return _class_ranking(np.sort(q[y == 1]), np.sort(q[y == 0]))
     order = np.argsort(-q)  # the order within ties does not matter: a tie is one threshold
     qs = q[order]
-    if w is None:  # integer counts: exact, and no weight array to multiply
-        pos = np.cumsum(y[order])
-        allw = np.arange(1, y.size + 1)
-    else:
-        pos = np.cumsum(w[order] * y[order])
-        allw = np.cumsum(w[order])
+    pos = np.cumsum(w[order] * y[order])
+    allw = np.cumsum(w[order])
     last = np.r_[np.flatnonzero(np.diff(qs)), qs.size - 1]  # last of every distinct value
     tps, fps = pos[last], allw[last] - pos[last]
     tpr = np.r_[0.0, tps / tps[-1]]
     fpr = np.r_[0.0, fps / fps[-1]]
     auc = float(np.sum(np.diff(fpr) * (tpr[1:] + tpr[:-1]) * 0.5))
     ap = float(np.sum(np.diff(tpr) * tps / (tps + fps)))
+    return auc, ap
+
+
+def _class_ranking(
+    pos: NDArray[np.floating], neg: NDArray[np.floating]
+) -> tuple[float, float]:
+    """ROC AUC and average precision from the sorted (ascending) values of the positives
+    and of the negatives. Only thresholds at a positive's value move the recall, so both
+    are sums over the distinct positive values v: the AUC counts, for every positive, the
+    negatives below it and half those equal (the trapezoids of the ROC curve, ties as one
+    threshold); the AP weighs the precision at v, #pos >= v / #all >= v, by the positives
+    at v. A sort per class is several times faster than one joint ``argsort``.
+
+    >>> _class_ranking(np.array([0.5, 0.9]), np.array([0.1, 0.5]))
+    (0.875, 0.8333333333333333)
+    """
+    n_pos, n_neg = pos.size, neg.size
+    start = np.r_[0, np.flatnonzero(pos[1:] != pos[:-1]) + 1]
+    vals = pos[start]
+    count = np.diff(np.r_[start, n_pos]).astype(np.float64)
+    below = np.searchsorted(neg, vals, side="left")
+    equal = np.searchsorted(neg, vals, side="right") - below
+    auc = float(np.sum(count * (below + 0.5 * equal)) / (float(n_pos) * float(n_neg)))
+    tps = (n_pos - start).astype(np.float64)
+    fps = (n_neg - below).astype(np.float64)
+    ap = float(np.sum(count * tps / (tps + fps)) / n_pos)
     return auc, ap
