@@ -78,7 +78,14 @@ def test_classify_refuses_a_mismatched_scan(trained, tmp_path, capsys) -> None:
     argv = ["classify", str(not_a_model), str(data / "surface_02.ply"), "-o", str(tmp_path / "c")]
     assert main([*argv, "-q"]) == 2
     assert "not a microtopo model in the safe format" in capsys.readouterr().err
-    assert not any((tmp_path / n).exists() for n in "abc")
+    # the model loads while the scan is read: a broken scan, or both broken, is one line too
+    broken = tmp_path / "broken.ply"
+    broken.write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 10\n")
+    for m in (model, not_a_model):
+        assert main(["classify", str(m), str(broken), "-o", str(tmp_path / "d"), "-q"]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "broken.ply" in err and "Traceback" not in err
+    assert not any((tmp_path / n).exists() for n in "abcd")
 
 
 def test_classify_refuses_an_existing_output(trained, tmp_path, capsys) -> None:

@@ -1170,12 +1170,24 @@ def classify_to_folder(
 
     check_output_dir(outdir, overwrite=overwrite)
     bar = Progress(7, quiet=quiet)
-    mdl = model if isinstance(model, Model) else load_model(model, trust=trust)
     if isinstance(source, PointCloud):
+        mdl = model if isinstance(model, Model) else load_model(model, trust=trust)
         cloud = source
-    else:
+    elif isinstance(model, Model):
         bar.step(f"reading {Path(source).name}")
         cloud = read_points(source)
+        mdl = model
+    else:
+        # loading a model imports scikit-learn and skops (1.5-2.5 s, mostly holding the
+        # GIL); reading a scan is mostly I/O and copies that release it: side by side, and
+        # the bar starts once both are done (a refused model or scan is one line)
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(1) as pool:
+            loading = pool.submit(load_model, model, trust=trust)
+            cloud = read_points(source)
+            mdl = loading.result()
+        bar.step(f"read {Path(source).name} and the model")
     if units is not None:
         cloud = cloud.with_units(units)
     result = classify(mdl, cloud, stride=stride, threshold=threshold, up=up, progress=bar.step)

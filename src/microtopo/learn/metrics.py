@@ -237,9 +237,7 @@ def _ranking_scores(
     return auc, ap
 
 
-def _class_ranking(
-    pos: NDArray[np.floating], neg: NDArray[np.floating]
-) -> tuple[float, float]:
+def _class_ranking(pos: NDArray[np.floating], neg: NDArray[np.floating]) -> tuple[float, float]:
     """ROC AUC and average precision from the sorted (ascending) values of the positives
     and of the negatives. Only thresholds at a positive's value move the recall, so both
     are sums over the distinct positive values v: the AUC counts, for every positive, the
