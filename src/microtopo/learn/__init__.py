@@ -26,7 +26,8 @@ Examples
 True
 """
 
-from ._boost import RUSBoost
+from typing import TYPE_CHECKING, Any
+
 from ._data import ExtractionPlan, Surface, dataset_surfaces, plan_extraction, select_surfaces
 from ._methods import (
     BASELINE_FEATURES,
@@ -61,6 +62,20 @@ from .stats import (
     paired_t_test,
     randomization_test,
 )
+
+if TYPE_CHECKING:
+    from ._boost import RUSBoost
+
+
+def __getattr__(name: str) -> Any:
+    """``RUSBoost`` on first use: its module imports scikit-learn (1.5-2.5 s), which the
+    rest of the package imports only where it is used."""
+    if name == "RUSBoost":
+        from ._boost import RUSBoost
+
+        return RUSBoost
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "BASELINE_FEATURES",

@@ -42,13 +42,18 @@ Examples
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from sklearn.base import ClassifierMixin, clone, is_classifier
-from sklearn.pipeline import Pipeline
 
 from ..errors import InputError
+
+if TYPE_CHECKING:
+    from sklearn.pipeline import Pipeline
+
+# scikit-learn is imported where it is used: importing it takes 1.5-2.5 s (it pulls in
+# pandas, scipy.stats and dask.array), which `microtopo classify` overlaps with reading
+# the scan (see `classify_to_folder`)
 
 __all__ = [
     "CLASSIFIERS",
@@ -129,6 +134,9 @@ def make_classifier(
     InputError
         Unknown name, an object that is not a classifier, an unknown parameter.
     """
+    from sklearn.base import clone
+    from sklearn.pipeline import Pipeline
+
     if isinstance(classifier, str):
         key = classifier.strip().lower()
         if key not in CLASSIFIERS:
@@ -162,6 +170,8 @@ def make_classifier(
 
 
 def _is_classifier(obj: Any) -> bool:
+    from sklearn.base import ClassifierMixin, is_classifier
+
     if isinstance(obj, ClassifierMixin):
         return True
     try:
@@ -184,6 +194,8 @@ def _set(est: Any, params: dict[str, Any]) -> None:
 
 
 def _final(model: Any) -> Any:
+    from sklearn.pipeline import Pipeline
+
     return model.steps[-1][1] if isinstance(model, Pipeline) else model
 
 
