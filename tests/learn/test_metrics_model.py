@@ -35,15 +35,16 @@ def test_binary_scores_match_scikit_learn() -> None:
     assert s["n"] == 500 and s["n_positive"] == int(t.sum())
 
 
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
 @pytest.mark.parametrize("weighted", [False, True])
-def test_probability_scores_rank_as_scikit_learn(weighted: bool) -> None:
+def test_probability_scores_rank_as_scikit_learn(weighted: bool, dtype: type) -> None:
     from sklearn.metrics import average_precision_score, roc_auc_score
 
     from microtopo.learn.metrics import probability_scores
 
     rng = np.random.default_rng(4)
     y = (rng.random(5000) < 0.2).astype(int)
-    p = np.round(rng.random(5000) * 0.6 + 0.4 * y, 2)  # many ties
+    p = np.round(rng.random(5000) * 0.6 + 0.4 * y, 2).astype(dtype)  # many ties
     w = rng.random(5000) if weighted else None
     s = probability_scores(y, p, weight=w)
     assert s["roc_auc"] == pytest.approx(roc_auc_score(y, p, sample_weight=w), abs=1e-12)
