@@ -512,6 +512,15 @@ def aggregate_layers(
     one aggregation of the in-memory and the out-of-core paths (the same kernel, the same
     order of the points, so the same bits). The mean, the count, the colour and labels of
     up to :data:`_SMALL_LABELS` classes take one pass over the points.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> pix = np.array([0, 0, 2])
+    >>> layers = aggregate_layers(pix, np.array([1.0, 3.0, 5.0]), 3, "mean",
+    ...                           labels=np.array([1, 1, 0], dtype=np.int32))
+    >>> layers.depth.tolist(), layers.count.tolist(), layers.labels.tolist()
+    ([2.0, nan, 5.0], [2, 0, 1], [1, -1, 0])
     """
     empty = np.empty(0)
     count = np.zeros(size, dtype=np.int32)
