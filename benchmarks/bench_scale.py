@@ -133,7 +133,7 @@ def child(args: argparse.Namespace) -> None:
     out = Path(args.out)
     shutil.rmtree(out, ignore_errors=True)
     t = time.perf_counter()
-    from microtopo.io.maps import OutputOptions
+    from microtopo.outputs.maps import OutputOptions
 
     outputs = (
         OutputOptions(maps=tuple(args.outputs.split(","))) if args.outputs else OutputOptions()

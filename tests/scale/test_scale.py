@@ -19,6 +19,7 @@ from microtopo.raster import estimate_spacing, grid_for
 from microtopo.scale import Moments, ScaleOptions, Survey, extract_streaming, plane_of
 from microtopo.scale._survey import resolution_of
 from microtopo.scale._tiles import halo_pixels, kernel_radius
+from microtopo.types import Aggregate, GaussianMethod
 
 MAPS = ("depth", "smoothed", "topography", "valleys", "peaks", "coverage", "count")
 WINDOW = 20.0  # px: sigma 3.3 px, kernel radius 13 px, halo 26 px (> the 16-px tiles)
@@ -153,7 +154,7 @@ def test_halo_is_twice_the_radius() -> None:
 @pytest.mark.parametrize("method", ["exact", "auto"])
 @pytest.mark.parametrize("n_chunks", [1, 2, 4])
 def test_streaming_equals_in_memory(
-    ply: Path, in_memory: dict[str, Path], tmp_path: Path, n_chunks: int, method: str
+    ply: Path, in_memory: dict[str, Path], tmp_path: Path, n_chunks: int, method: GaussianMethod
 ) -> None:
     """The same filter as in memory (issue 18): the exact one gives the same numbers, the
     default (recursive) one the same to its weights beyond the tiles' reach."""
@@ -201,7 +202,7 @@ def test_streaming_many_bands_and_median(
 
 
 @pytest.mark.parametrize("aggregate", ["min", "max", "count"])
-def test_streaming_other_aggregates(tmp_path: Path, aggregate: str) -> None:
+def test_streaming_other_aggregates(tmp_path: Path, aggregate: Aggregate) -> None:
     cloud = scan(6000, seed=2, rgb=True, labels=True)
     path = write_points(tmp_path / "c.ply", cloud)
     options = ExtractOptions(window=WINDOW, gaussian_method="exact", aggregate=aggregate)
@@ -330,7 +331,7 @@ def test_dask_equals_in_memory(
     tmp_path: Path,
     n_chunks: int,
     tile: int,
-    method: str,
+    method: GaussianMethod,
 ) -> None:
     from microtopo.scale import extract_dask
 
@@ -445,18 +446,17 @@ def test_compressed_input_is_decoded_once(tmp_path: Path) -> None:
     assert not list(tmp_path.glob(".microtopo-scratch-*"))
 
 
-@pytest.mark.skip(
-    reason="intermittent hang: a LocalCluster of worker processes sometimes leaves the "
-    "bucketing tasks of pass 3 unfinished with its workers idle (twice in about six runs, "
-    "in tests/scale alone and in a CI run); open in issue 19"
-)
-def test_dask_worker_processes_equal_streaming(ply: Path, tmp_path: Path) -> None:
+def test_dask_worker_processes_equal_streaming(client, ply: Path, tmp_path: Path) -> None:
     """A LocalCluster of separate processes: the shuffle and the grids go through the
-    scratch folder, and the maps are the streamed ones, number for number."""
-    pytest.importorskip("distributed", reason="needs dask.distributed")
+    scratch folder, and the maps are the streamed ones, number for number. Another
+    client (the thread cluster's) is the current one meanwhile: waiting for the job's
+    tasks on that client's loop lost results and hung about one run in two."""
+    from distributed import default_client
+
     from microtopo.scale import extract_dask
 
-    options = ScaleOptions(window=WINDOW, chunk_size=4000, tile_size=32)
+    assert default_client() is client
+    options = ScaleOptions(window=WINDOW, chunk_size=1000, tile_size=16)
     ref = extract_streaming(ply, tmp_path / "stream", options)
     out = extract_dask(ply, tmp_path / "dask", options, workers=2)
     ratios = assert_same_maps(out, ref, names=(*MAPS, "height", "hillshade"))
@@ -464,6 +464,26 @@ def test_dask_worker_processes_equal_streaming(ply: Path, tmp_path: Path) -> Non
     meta = json.loads((out / "metadata.json").read_text())
     assert meta["scale"]["dask_workers"] == 2 and meta["scale"]["row_bands"] >= 1
     assert not list(tmp_path.glob(".microtopo-scratch-*"))
+
+
+def test_a_stuck_cluster_is_an_error_not_a_wait(
+    ply: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A scheduler whose workers never run the job's tasks (here: it has none) gives a
+    ResourceError naming the stage, and nothing is written."""
+    distributed = pytest.importorskip("distributed", reason="needs dask.distributed")
+    from microtopo.scale import _dask, extract_dask
+
+    monkeypatch.setattr(_dask, "STALL_SECONDS", 1.0)
+    monkeypatch.setattr(_dask, "STALL_POLL_SECONDS", 0.2)
+    cluster = distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=":0")
+    with (
+        distributed.Client(cluster) as empty,
+        pytest.raises(ResourceError, match=r"stuck in pass 1/3 on dask.*0 workers"),
+    ):
+        extract_dask(ply, tmp_path / "out", ScaleOptions(window=WINDOW), client=empty)
+    cluster.close()
+    assert not list(tmp_path.iterdir())
 
 
 def test_the_spill_is_refused_before_the_disk_fills(

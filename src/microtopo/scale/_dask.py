@@ -31,6 +31,8 @@ from __future__ import annotations
 
 import logging
 import os
+import queue
+import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -248,19 +250,46 @@ class DaskBackend:
     def _run(
         self, func: Callable[..., Any], calls: Iterable[Sequence[Any]], label: str, quiet: bool
     ) -> list[Any]:
-        """``func(*args)`` for each of ``calls`` on the workers; the results in call order."""
-        from distributed import as_completed
+        """``func(*args)`` for each of ``calls`` on the workers; the results in call order.
 
-        futures = [self.client.submit(func, *args, pure=False) for args in calls]
-        index = {f.key: i for i, f in enumerate(futures)}
+        Each future tells a queue when it is done through its own client's loop
+        (``add_done_callback``), never through ``as_completed``/``wait``, which run on the
+        *default* client's loop: with another client current (a notebook's, a test's)
+        that loop drives this client's connections from a second thread and a result
+        can be lost, leaving the job waiting forever. If nothing finishes for
+        :data:`STALL_SECONDS` while no worker runs any of the job's tasks, the cluster is
+        stuck and :func:`_stalled` says so."""
+        futures: list[Any] = [self.client.submit(func, *args, pure=False) for args in calls]
+        done: queue.Queue[int] = queue.Queue()
+        for i, future in enumerate(futures):
+            future.add_done_callback(lambda _f, i=i: done.put(i))
         results: list[Any] = [None] * len(futures)
         progress = Progress(len(futures), quiet=quiet)
-        for k, (future, result) in enumerate(as_completed(futures, with_results=True)):
-            results[index[future.key]] = result
+        for k in range(len(futures)):
+            i = self._next_done(done, futures, label)
+            try:
+                results[i] = futures[i].result()
+            finally:
+                futures[i].release()
+                futures[i] = None
             progress.step(f"{label} {k + 1}/{len(futures)}")
-            future.release()
         progress.done()
         return results
+
+    def _next_done(self, done: queue.Queue[int], futures: list[Any], label: str) -> int:
+        """The index of the next finished future; raises when the cluster is stuck."""
+        quiet_since = time.monotonic()
+        while True:
+            try:
+                return done.get(timeout=min(STALL_POLL_SECONDS, STALL_SECONDS))
+            except queue.Empty:
+                pass
+            pending = {f.key for f in futures if f is not None}
+            running = {key for keys in self.client.processing().values() for key in keys}
+            if pending & running:  # a task of ours is running: slow, not stuck
+                quiet_since = time.monotonic()
+            elif time.monotonic() - quiet_since >= STALL_SECONDS:
+                raise _stalled(label, len(pending), len(futures), len(running), self.client)
 
     def _ranges(self, job: Job) -> list[tuple[int, int]]:
         n = job.spill.n if job.spill is not None else job.n_expected
@@ -375,6 +404,27 @@ class DaskBackend:
         return threshold
 
 
+def _stalled(label: str, pending: int, total: int, running: int, client: Any) -> ResourceError:
+    workers = len(client.scheduler_info().get("workers", {}))
+    busy = (
+        f"its {workers} workers run {running} other tasks"
+        if running
+        else f"its {workers} workers run nothing"
+    )
+    return ResourceError(
+        f"the Dask cluster is stuck in {label.split(',')[0]}: {pending} of its {total} tasks "
+        f"have not finished and none ran for {STALL_SECONDS:g} s ({busy}); nothing was "
+        "written. Look at the workers' logs or the scheduler's dashboard, restart the "
+        "cluster (dask-scheduler / dask-worker, or --workers N for a local one), or run "
+        "without --scheduler/--workers to stream on this machine"
+    )
+
+
+#: Seconds without a finished task, while no worker runs any of the job's tasks, after
+#: which the cluster is taken as stuck (tasks that run for longer are not affected).
+STALL_SECONDS = 120.0
+#: Seconds between two looks at the cluster while waiting for a task.
+STALL_POLL_SECONDS = 5.0
 #: Seconds to wait for a ``--scheduler`` to answer (distributed's default is 30).
 SCHEDULER_TIMEOUT = 5.0
 #: Most local workers per core ``workers=`` may start (each is a process with its own
