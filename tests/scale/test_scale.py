@@ -151,13 +151,23 @@ def test_halo_is_twice_the_radius() -> None:
 # ------------------------------------------------------------------ streaming equality
 
 
+@pytest.mark.parametrize("windows", ["whole rows", "tile-wide"])
 @pytest.mark.parametrize("method", ["exact", "auto"])
 @pytest.mark.parametrize("n_chunks", [1, 2, 4])
 def test_streaming_equals_in_memory(
-    ply: Path, in_memory: dict[str, Path], tmp_path: Path, n_chunks: int, method: GaussianMethod
+    ply: Path,
+    in_memory: dict[str, Path],
+    tmp_path: Path,
+    n_chunks: int,
+    method: GaussianMethod,
+    windows: str,
+    monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """The same filter as in memory (issue 18): the exact one gives the same numbers, the
-    default (recursive) one the same to its weights beyond the tiles' reach."""
+    default (recursive) one the same to its weights beyond the tiles' reach; whether a
+    tile row is filtered as one window or as tile-wide windows (16 px, under the halo)."""
+    if windows == "tile-wide":
+        monkeypatch.setattr("microtopo.scale._tiles.WINDOW_PIXELS", 1)
     n = len(read_points(ply))
     options = ScaleOptions(
         window=WINDOW, chunk_size=math.ceil(n / n_chunks), tile_size=16, gaussian_method=method

@@ -22,7 +22,7 @@ The output contract of ``microtopo extract`` holds, with these differences (reco
 from __future__ import annotations
 
 import logging
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -61,6 +61,31 @@ def _zarr(path: Path, raws: Mapping[str, RawGrid], tile: int, attrs: Mapping[str
         )
         for r0 in range(0, grid.rows, tile):
             arr[r0 : r0 + tile] = grid.read(r0, r0 + tile)
+
+
+class _Previewed:
+    """A grid's tiles in TIFF order, read a band of rows at a time, keeping every
+    ``step``-th row and column of each band as they pass (``step`` 0: none): the PNG's
+    preview, equal to ``grid.read_strided(step)``, without reading the grid (or making a
+    :class:`DerivedGrid`'s rows) a second time."""
+
+    def __init__(self, grid: Any, step: int) -> None:
+        self.grid, self.step = grid, int(step)
+        self.rows, self.cols, self.channels = grid.rows, grid.cols, grid.channels
+        self.dtype = grid.dtype
+        self._parts: list[NDArray[Any]] = []
+
+    def tiles(self, size: int) -> Iterator[NDArray[Any]]:
+        for r0 in range(0, self.rows, size):
+            band = self.grid.read(r0, r0 + size)
+            if self.step:
+                self._parts.append(band[(-r0) % self.step :: self.step, :: self.step].copy())
+            for c0 in range(0, self.cols, size):
+                yield band[:, c0 : c0 + size]
+
+    def preview(self) -> NDArray[Any]:
+        """The preview of the tiles read so far (all of them once the TIFF is written)."""
+        return np.concatenate(self._parts)
 
 
 def write_outputs(
@@ -105,9 +130,10 @@ def write_outputs(
     names = [n for n in (*TIFF_MAPS, *TERRAIN_MAPS, "labels") if n in sources and outputs.wants(n)]
     for name in names:
         log.info("writing %s.tif (tiled)%s", name, f" and {name}.png" if outputs.png else "")
+        source = _Previewed(sources[name], step if outputs.png else 0)
         write_tiff(
             tmp / f"{name}.tif",
-            sources[name],
+            source,
             description=map_description(name, grid_desc),
             extratags=tags,
             compression=outputs.compression,
@@ -116,7 +142,7 @@ def write_outputs(
         files.append(f"{name}.tif")
         if not outputs.png:
             continue
-        values = sources[name].read_strided(step)
+        values = source.preview()
         if name == "hillshade":
             write_hillshade_png(tmp / "hillshade.png", values, max_side=None)
         else:
@@ -127,16 +153,17 @@ def write_outputs(
         del values
     if "rgb" in raws and outputs.wants("color"):
         desc = {"map": "color", **grid_desc}
+        color = _Previewed(raws["rgb"], step if outputs.png else 0)
         write_tiff(
             tmp / "color.tif",
-            raws["rgb"],
+            color,
             description=desc,
             extratags=tags,
             compression=outputs.compression,
         )
         files.append("color.tif")
     if "rgb" in raws and outputs.png and outputs.wants("color"):
-        rgb = raws["rgb"].read_strided(step)
+        rgb = color.preview()
         alpha = np.where(raws["count"].read_strided(step) > 0, 255, 0).astype(np.uint8)
         write_png(tmp / "color.png", np.dstack([rgb, alpha]))
         files.append("color.png")

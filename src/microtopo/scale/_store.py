@@ -79,13 +79,6 @@ class RawGrid:
             out[i] = self.read(r, r + 1)[0, ::step]
         return out
 
-    def tiles(self, size: int) -> Iterator[NDArray[Any]]:
-        """Tiles of ``size`` x ``size`` in TIFF order (row-major), a band of rows at a time."""
-        for r0 in range(0, self.rows, size):
-            band = self.read(r0, r0 + size)
-            for c0 in range(0, self.cols, size):
-                yield band[:, c0 : c0 + size]
-
     def remove(self) -> None:
         self.path.unlink(missing_ok=True)
 
@@ -150,12 +143,9 @@ class BandedGrid(RawGrid):
 class DerivedGrid:
     """A map made a band of rows at a time from grids of the same shape: ``make(*bands)`` of
     their rows ``r0 - halo : r1 + halo`` (clipped at the edges), cropped to ``r0:r1``.
-    Read like a :class:`RawGrid` (``read``, ``read_strided``, ``tiles``); nothing is held
+    Read like a :class:`RawGrid` (``read``); nothing is held
     beyond one band, and a band's values equal those of ``make`` on the whole grids when
     ``make`` looks at most ``halo`` rows away."""
-
-    #: Rows computed at a time by :meth:`read_strided`.
-    BAND = 512
 
     def __init__(
         self,
@@ -174,21 +164,6 @@ class DerivedGrid:
         a, b = max(0, r0 - self.halo), min(self.rows, r1 + self.halo)
         out = self.make(*(src.read(a, b) for src in self.sources))
         return np.asarray(out[r0 - a : r1 - a], dtype=self.dtype)
-
-    def read_strided(self, step: int) -> NDArray[Any]:
-        """Every ``step``-th row and column (a preview), computed a band at a time."""
-        parts = []
-        band = max(step, self.BAND // step * step)  # a multiple of step: rows stay in phase
-        for r0 in range(0, self.rows, band):
-            parts.append(self.read(r0, r0 + band)[::step, ::step])
-        return np.concatenate(parts) if parts else np.empty((0, 0), self.dtype)
-
-    def tiles(self, size: int) -> Iterator[NDArray[Any]]:
-        """Tiles of ``size`` x ``size`` in TIFF order (row-major), a band of rows at a time."""
-        for r0 in range(0, self.rows, size):
-            band = self.read(r0, r0 + size)
-            for c0 in range(0, self.cols, size):
-                yield band[:, c0 : c0 + size]
 
 
 class Bands:

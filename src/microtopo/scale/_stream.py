@@ -329,15 +329,17 @@ def coverage_rows(
     count: Any, r0: int, r1: int, sigma_px: float, method: str, size: int
 ) -> list[np.ndarray]:
     """The coverage sample of the tiles of rows ``r0:r1`` (one tile row) of the ``count``
-    grid, read with a halo of the kernel radius."""
+    grid, read with a halo of the kernel radius, filtered a window of
+    :func:`~microtopo.scale._tiles.column_span` columns at a time."""
     rows, cols = count.rows, count.cols
     radius = _tiles.kernel_radius(sigma_px, method)
     stride = _tiles.coverage_stride(rows * cols)
     w0, w1 = max(0, r0 - radius), min(rows, r1 + radius)
     window = count.read(w0, w1)
+    span = _tiles.column_span(w1 - w0, cols, radius, size)
     samples = []
-    for c0 in range(0, cols, size):
-        tile = _tiles.Tile(r0, r1, c0, min(cols, c0 + size))
+    for c0 in range(0, cols, span):
+        tile = _tiles.Tile(r0, r1, c0, min(cols, c0 + span))
         win = _tiles.window_of(tile, radius, rows, cols)
         cnt = window[:, win.c0 : win.c1]
         cov = coverage_map(np.ascontiguousarray(cnt), sigma_px, method)
@@ -357,15 +359,17 @@ def chain_rows(
     method: str,
     size: int,
 ) -> dict[str, np.ndarray]:
-    """The maps (``_tiles.CHAIN_MAPS``) of rows ``r0:r1`` (one tile row), each tile computed
-    on its window of the ``depth`` and ``count`` grids with a halo of twice the radius."""
+    """The maps (``_tiles.CHAIN_MAPS``) of rows ``r0:r1`` (one tile row), computed on
+    windows of the ``depth`` and ``count`` grids with a halo of twice the radius, each
+    :func:`~microtopo.scale._tiles.column_span` columns wide."""
     rows, cols = depth.rows, depth.cols
     halo = 2 * _tiles.kernel_radius(sigma_px, method)
     w0, w1 = max(0, r0 - halo), min(rows, r1 + halo)
     d, c = depth.read(w0, w1), count.read(w0, w1)
     out = {n: np.empty((r1 - r0, cols), dtype=np.float32) for n in _tiles.CHAIN_MAPS}
-    for c0 in range(0, cols, size):
-        tile = _tiles.Tile(r0, r1, c0, min(cols, c0 + size))
+    span = _tiles.column_span(w1 - w0, cols, halo, size)
+    for c0 in range(0, cols, span):
+        tile = _tiles.Tile(r0, r1, c0, min(cols, c0 + span))
         win = _tiles.window_of(tile, halo, rows, cols)
         maps, _ = maps_from_raster(
             np.ascontiguousarray(d[:, win.c0 : win.c1], dtype=np.float64),
@@ -723,11 +727,11 @@ def stream_memory(
     tile = min(int(options.tile_size), grid.rows)
     halo = _tiles.halo_pixels(sigma_px, method_for(options.gaussian_method, sigma_px))
     rows = min(grid.rows, tile + 2 * halo)
-    side = min(grid.cols, int(options.tile_size)) + 2 * halo
+    span = _tiles.column_span(rows, grid.cols, halo, int(options.tile_size))
     tile_row = (
         rows * grid.cols * (8 + 4)
         + len(_tiles.CHAIN_MAPS) * tile * grid.cols * 4
-        + rows * min(grid.cols, side) * CHAIN_BYTES_PER_PIXEL
+        + rows * min(grid.cols, span + 2 * halo) * CHAIN_BYTES_PER_PIXEL
     )
     return {
         "chunk": min(int(options.chunk_size), n_points) * CHUNK_BYTES_PER_POINT,
