@@ -507,3 +507,20 @@ def test_the_spill_is_refused_before_the_disk_fills(
     with pytest.raises(ResourceError, match=r"decoded points.*nearly full"):
         extract_streaming(path, tmp_path / "out", ScaleOptions(window=WINDOW, chunk_size=1000))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in"]
+
+
+def test_a_failure_in_the_grid_passes_stops_the_early_outputs(
+    ply: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The maps of pass 3 are written on a thread beside the grid passes: when those
+    fail, the thread stops, the error is the grid passes' and nothing is left."""
+    import threading
+
+    def broken(*args: Any, **kwargs: Any) -> Any:
+        raise InputError("broken chain")
+
+    monkeypatch.setattr("microtopo.scale._stream.chain_rows", broken)
+    with pytest.raises(InputError, match="broken chain"):
+        extract_streaming(ply, tmp_path / "out", ScaleOptions(window=WINDOW, tile_size=16))
+    assert not list(tmp_path.iterdir())
+    assert "microtopo-outputs" not in [t.name for t in threading.enumerate()]

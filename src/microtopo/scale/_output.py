@@ -22,6 +22,7 @@ The output contract of ``microtopo extract`` holds, with these differences (reco
 from __future__ import annotations
 
 import logging
+import threading
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -29,6 +30,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import MicrotopoError
 from ..types import GridSpec, Plane
 from ._store import DerivedGrid, RawGrid
 
@@ -37,7 +39,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("microtopo")
 
-__all__ = ["NPZ_MAX_PIXELS", "write_outputs"]
+__all__ = ["NPZ_MAX_PIXELS", "StreamedOutputs"]
 
 #: Largest grid (pixels) whose maps are also written whole to ``maps.npz``.
 NPZ_MAX_PIXELS = 25_000_000
@@ -69,14 +71,16 @@ class _Previewed:
     preview, equal to ``grid.read_strided(step)``, without reading the grid (or making a
     :class:`DerivedGrid`'s rows) a second time."""
 
-    def __init__(self, grid: Any, step: int) -> None:
-        self.grid, self.step = grid, int(step)
+    def __init__(self, grid: Any, step: int, stop: threading.Event | None = None) -> None:
+        self.grid, self.step, self.stop = grid, int(step), stop
         self.rows, self.cols, self.channels = grid.rows, grid.cols, grid.channels
         self.dtype = grid.dtype
         self._parts: list[NDArray[Any]] = []
 
     def tiles(self, size: int) -> Iterator[NDArray[Any]]:
         for r0 in range(0, self.rows, size):
+            if self.stop is not None and self.stop.is_set():
+                raise MicrotopoError("stopped: the job failed while its outputs were written")
             band = self.grid.read(r0, r0 + size)
             if self.step:
                 self._parts.append(band[(-r0) % self.step :: self.step, :: self.step].copy())
@@ -88,126 +92,172 @@ class _Previewed:
         return np.concatenate(self._parts)
 
 
-def write_outputs(
-    tmp: Path,
-    raws: Mapping[str, RawGrid],
-    *,
-    plane: Plane,
-    grid: GridSpec,
-    tile_size: int,
-    metadata: dict[str, Any],
-    crs: Mapping[str, Any] | None,
-    npz_max_pixels: int = NPZ_MAX_PIXELS,
-    zarr: bool = False,
-    outputs: OutputOptions | None = None,
-) -> dict[str, Any]:
-    """Write TIFFs, PNGs, (maps.npz, maps.zarr) and metadata.json into ``tmp``; returns the
-    metadata."""
-    from .._memory import available_memory, human_bytes
-    from ..io.numpy_formats import write_arrays
-    from ..io.tiff import write_tiff
-    from ..outputs.maps import (
-        NODATA,
-        TERRAIN_MAPS,
-        TIFF_MAPS,
-        OutputOptions,
-        map_description,
-        tiff_tags,
-        write_metadata,
-    )
-    from ..topography import MAP_NAMES
-    from ..viz import preview_step, write_hillshade_png, write_map_png, write_png
+class StreamedOutputs:
+    """The files of an out-of-core extraction, written into ``tmp`` in two parts:
+    :meth:`write_early`, the maps that need only the grids of pass 3 (depth, count,
+    height, hillshade, labels; count and labels alone with ``--fill``, which changes the
+    depth), which can run on a thread while the grid passes make the rest; then
+    :meth:`write_rest`, the chain's maps, colour, (maps.npz, maps.zarr) and
+    metadata.json. ``raws`` gains the chain's grids between the two."""
 
-    outputs = OutputOptions() if outputs is None else outputs
-    geo, tags = tiff_tags(plane, grid, crs)
-    grid_desc = {"grid": grid.to_dict(), "plane": plane.to_dict(), "units": metadata["units"]}
-    step = preview_step((grid.rows, grid.cols), outputs.preview_size)
-    files: list[str] = []
-    sources: dict[str, Any] = dict(raws)
-    if outputs.fill is not None and outputs.wants_depth():
-        metadata["fill"] = _fill_grids(sources, outputs.fill, float(grid.resolution))
-    sources.update(_terrain_grids(sources["depth"], float(grid.resolution), outputs))
-    names = [n for n in (*TIFF_MAPS, *TERRAIN_MAPS, "labels") if n in sources and outputs.wants(n)]
-    for name in names:
-        log.info("writing %s.tif (tiled)%s", name, f" and {name}.png" if outputs.png else "")
-        source = _Previewed(sources[name], step if outputs.png else 0)
-        write_tiff(
-            tmp / f"{name}.tif",
-            source,
-            description=map_description(name, grid_desc),
-            extratags=tags,
-            compression=outputs.compression,
-            nodata=NODATA.get(name),
-        )
-        files.append(f"{name}.tif")
-        if not outputs.png:
-            continue
-        values = source.preview()
-        if name == "hillshade":
-            write_hillshade_png(tmp / "hillshade.png", values, max_side=None)
+    def __init__(
+        self,
+        tmp: Path,
+        raws: Mapping[str, RawGrid],
+        *,
+        plane: Plane,
+        grid: GridSpec,
+        tile_size: int,
+        units: str | None,
+        crs: Mapping[str, Any] | None,
+        npz_max_pixels: int = NPZ_MAX_PIXELS,
+        zarr: bool = False,
+        outputs: OutputOptions | None = None,
+    ) -> None:
+        from ..outputs.maps import OutputOptions, tiff_tags
+        from ..viz import preview_step
+
+        self.tmp, self.raws, self.grid, self.tile_size = tmp, raws, grid, int(tile_size)
+        self.outputs = OutputOptions() if outputs is None else outputs
+        self.npz_max_pixels, self.zarr = int(npz_max_pixels), bool(zarr)
+        self.geo, self.tags = tiff_tags(plane, grid, crs)
+        self.grid_desc = {"grid": grid.to_dict(), "plane": plane.to_dict(), "units": units}
+        self.step = preview_step((grid.rows, grid.cols), self.outputs.preview_size)
+        self.files: list[str] = []
+        self.early: tuple[str, ...] = ("count", "labels")
+        if self.outputs.fill is None:
+            self.early = ("depth", "count", "height", "hillshade", "labels")
+        self._done: set[str] = set()
+        self._stop = threading.Event()
+
+    def stop(self) -> None:
+        """Make a :meth:`write_early` running on another thread give up at its next band
+        of rows (the job failed; the folder is being removed)."""
+        self._stop.set()
+
+    def _names(self, sources: Mapping[str, Any]) -> list[str]:
+        from ..outputs.maps import TERRAIN_MAPS, TIFF_MAPS
+
+        every = (*TIFF_MAPS, *TERRAIN_MAPS, "labels")
+        return [n for n in every if n in sources and self.outputs.wants(n) and n not in self._done]
+
+    def write_early(self) -> None:
+        """The TIFFs and PNGs of the maps in ``self.early``."""
+        sources: dict[str, Any] = dict(self.raws)
+        if self.outputs.fill is None:
+            resolution = float(self.grid.resolution)
+            sources.update(_terrain_grids(sources["depth"], resolution, self.outputs))
+        self._write_maps(sources, [n for n in self._names(sources) if n in self.early])
+
+    def write_rest(self, metadata: dict[str, Any]) -> dict[str, Any]:
+        """Every other file, then metadata.json; returns the metadata."""
+        from .._memory import available_memory, human_bytes
+        from ..io.numpy_formats import write_arrays
+        from ..outputs.maps import write_metadata
+        from ..topography import MAP_NAMES
+
+        raws, grid, outputs = self.raws, self.grid, self.outputs
+        sources: dict[str, Any] = dict(raws)
+        if outputs.fill is not None and outputs.wants_depth():
+            metadata["fill"] = _fill_grids(sources, outputs.fill, float(grid.resolution))
+        sources.update(_terrain_grids(sources["depth"], float(grid.resolution), outputs))
+        self._write_maps(sources, self._names(sources))
+        self._write_color()
+        files = self.files
+        scale = metadata.setdefault("scale", {})
+        scale["png_step"] = self.step
+        # every map whole, plus valleys_raw and peaks_raw (float32) derived from topography
+        npz_bytes = grid.size * (sum(r.dtype.itemsize * r.channels for r in raws.values()) + 8)
+        have = available_memory()
+        if not outputs.npz:
+            scale["npz"] = "not asked for (--npz)"
+        elif grid.size <= self.npz_max_pixels and npz_bytes > 0.8 * have:
+            scale["npz"] = (
+                f"not written: holding the maps whole needs about {human_bytes(npz_bytes)} of "
+                f"memory but {human_bytes(have)} were available; the tiled TIFFs hold the same "
+                "maps"
+            )
+            log.warning("maps.npz %s", scale["npz"])
+        elif grid.size <= self.npz_max_pixels:
+            arrays: dict[str, NDArray[Any]] = {}
+            for name in MAP_NAMES:
+                if name in ("valleys_raw", "peaks_raw"):
+                    topo = arrays["topography"]
+                    arrays[name] = np.maximum(topo if name == "valleys_raw" else -topo, 0.0)
+                else:
+                    arrays[name] = raws[name].read(0, grid.rows)
+            arrays["count"] = raws["count"].read(0, grid.rows)
+            for extra in ("rgb", "labels"):
+                if extra in raws:
+                    arrays[extra] = raws[extra].read(0, grid.rows)
+            write_arrays(self.tmp / "maps.npz", arrays, compress=False)
+            del arrays
+            files.append("maps.npz")
+            scale["npz"] = "written"
         else:
-            if name == "labels":
-                values = np.where(values >= 0, values.astype(np.float32), np.nan)
-            write_map_png(tmp / f"{name}.png", name, values, max_side=None)
-        files.append(f"{name}.png")
-        del values
-    if "rgb" in raws and outputs.wants("color"):
-        desc = {"map": "color", **grid_desc}
-        color = _Previewed(raws["rgb"], step if outputs.png else 0)
+            scale["npz"] = (
+                f"not written: the grid has {grid.size} pixels, more than npz_max_pixels = "
+                f"{self.npz_max_pixels}; the tiled TIFFs hold the same maps"
+            )
+        if self.zarr:
+            _zarr(self.tmp / "maps.zarr", raws, self.tile_size, self.grid_desc)
+            files.append("maps.zarr")
+        metadata["outputs"] = outputs.describe((grid.rows, grid.cols))
+        scale["png"] = metadata["outputs"]["png"]
+        write_metadata(self.tmp, metadata, files, georeferencing=self.geo)
+        return metadata
+
+    def _write_maps(self, sources: Mapping[str, Any], names: list[str]) -> None:
+        from ..io.tiff import write_tiff
+        from ..outputs.maps import NODATA, map_description
+        from ..viz import write_hillshade_png, write_map_png
+
+        tmp, png = self.tmp, self.outputs.png
+        for name in names:
+            log.info("writing %s.tif (tiled)%s", name, f" and {name}.png" if png else "")
+            source = _Previewed(sources[name], self.step if png else 0, self._stop)
+            write_tiff(
+                tmp / f"{name}.tif",
+                source,
+                description=map_description(name, self.grid_desc),
+                extratags=self.tags,
+                compression=self.outputs.compression,
+                nodata=NODATA.get(name),
+            )
+            self.files.append(f"{name}.tif")
+            self._done.add(name)
+            if not png:
+                continue
+            values = source.preview()
+            if name == "hillshade":
+                write_hillshade_png(tmp / "hillshade.png", values, max_side=None)
+            else:
+                if name == "labels":
+                    values = np.where(values >= 0, values.astype(np.float32), np.nan)
+                write_map_png(tmp / f"{name}.png", name, values, max_side=None)
+            self.files.append(f"{name}.png")
+            del values
+
+    def _write_color(self) -> None:
+        from ..io.tiff import write_tiff
+        from ..viz import write_png
+
+        raws, outputs = self.raws, self.outputs
+        if "rgb" not in raws or not outputs.wants("color"):
+            return
+        color = _Previewed(raws["rgb"], self.step if outputs.png else 0, self._stop)
         write_tiff(
-            tmp / "color.tif",
+            self.tmp / "color.tif",
             color,
-            description=desc,
-            extratags=tags,
+            description={"map": "color", **self.grid_desc},
+            extratags=self.tags,
             compression=outputs.compression,
         )
-        files.append("color.tif")
-    if "rgb" in raws and outputs.png and outputs.wants("color"):
-        rgb = color.preview()
-        alpha = np.where(raws["count"].read_strided(step) > 0, 255, 0).astype(np.uint8)
-        write_png(tmp / "color.png", np.dstack([rgb, alpha]))
-        files.append("color.png")
-    scale = metadata.setdefault("scale", {})
-    scale["png_step"] = step
-    # every map whole, plus valleys_raw and peaks_raw (float32) derived from topography
-    npz_bytes = grid.size * (sum(r.dtype.itemsize * r.channels for r in raws.values()) + 8)
-    have = available_memory()
-    if not outputs.npz:
-        scale["npz"] = "not asked for (--npz)"
-    elif grid.size <= npz_max_pixels and npz_bytes > 0.8 * have:
-        scale["npz"] = (
-            f"not written: holding the maps whole needs about {human_bytes(npz_bytes)} of memory "
-            f"but {human_bytes(have)} were available; the tiled TIFFs hold the same maps"
-        )
-        log.warning("maps.npz %s", scale["npz"])
-    elif grid.size <= npz_max_pixels:
-        arrays: dict[str, NDArray[Any]] = {}
-        for name in MAP_NAMES:
-            if name in ("valleys_raw", "peaks_raw"):
-                topo = arrays["topography"]
-                arrays[name] = np.maximum(topo if name == "valleys_raw" else -topo, 0.0)
-            else:
-                arrays[name] = raws[name].read(0, grid.rows)
-        arrays["count"] = raws["count"].read(0, grid.rows)
-        for extra in ("rgb", "labels"):
-            if extra in raws:
-                arrays[extra] = raws[extra].read(0, grid.rows)
-        write_arrays(tmp / "maps.npz", arrays, compress=False)
-        del arrays
-        files.append("maps.npz")
-        scale["npz"] = "written"
-    else:
-        scale["npz"] = (
-            f"not written: the grid has {grid.size} pixels, more than npz_max_pixels = "
-            f"{npz_max_pixels}; the tiled TIFFs hold the same maps"
-        )
-    if zarr:
-        _zarr(tmp / "maps.zarr", raws, tile_size, grid_desc)
-        files.append("maps.zarr")
-    metadata["outputs"] = outputs.describe((grid.rows, grid.cols))
-    scale["png"] = metadata["outputs"]["png"]
-    write_metadata(tmp, metadata, files, georeferencing=geo)
-    return metadata
+        self.files.append("color.tif")
+        if outputs.png:
+            alpha = np.where(raws["count"].read_strided(self.step) > 0, 255, 0).astype(np.uint8)
+            write_png(self.tmp / "color.png", np.dstack([color.preview(), alpha]))
+            self.files.append("color.png")
 
 
 def _terrain_grids(depth: Any, resolution: float, outputs: OutputOptions) -> dict[str, Any]:

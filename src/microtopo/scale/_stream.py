@@ -26,8 +26,10 @@ import logging
 import math
 import os
 import shutil
+import threading
 import time
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, cast
@@ -52,7 +54,7 @@ from ..topography import (
 )
 from ..types import GridSpec, Plane, PointCloud, crs_of
 from . import _tiles
-from ._output import NPZ_MAX_PIXELS, write_outputs
+from ._output import NPZ_MAX_PIXELS, StreamedOutputs
 from ._store import (
     Bands,
     BucketWriter,
@@ -678,35 +680,63 @@ def _stages(
         t = time.perf_counter()
         raws = backend.rasterize(job, survey, plane, grid, scratch)
         job.timings["pass3_rasterize"] = time.perf_counter() - t
-        t = time.perf_counter()
-        threshold = backend.maps(job, raws, grid, sigma_px, floor, scratch)
-        job.timings["maps"] = time.perf_counter() - t
-        t = time.perf_counter()
-        meta = base_metadata(job, survey, plane, grid, params, threshold, backend.mode)
-        meta["scale"].update(backend_info(backend))
-        if extra_metadata:
-            meta.update(extra_metadata)
-        crs = crs_of(survey.meta)
+        meta = base_metadata(job, survey, plane, grid, params, math.nan, backend.mode)
         with atomic_output_dir(out, overwrite=overwrite) as tmp:
-            job.timings["total_before_writing"] = time.perf_counter() - t0
-            meta["timings"] = dict(job.timings)
-            write_outputs(
+            writer = StreamedOutputs(
                 tmp,
                 raws,
                 plane=plane,
                 grid=grid,
                 tile_size=int(options.tile_size),
-                metadata=meta,
-                crs=crs,
+                units=meta["units"],
+                crs=crs_of(survey.meta),
                 npz_max_pixels=int(options.npz_max_pixels),
                 zarr=bool(options.zarr),
                 outputs=options.outputs,
             )
+            t = time.perf_counter()
+            with _on_a_thread(writer.write_early, writer.stop):  # encoding beside the maps
+                threshold = backend.maps(job, raws, grid, sigma_px, floor, scratch)
+                job.timings["maps"] = time.perf_counter() - t
+            job.timings["maps_and_early_outputs"] = time.perf_counter() - t
+            t = time.perf_counter()
+            meta["scale"]["coverage_threshold"] = threshold
+            meta["scale"].update(backend_info(backend))
+            if extra_metadata:
+                meta.update(extra_metadata)
+            job.timings["total_before_writing"] = time.perf_counter() - t0
+            meta["timings"] = dict(job.timings)
+            writer.write_rest(meta)
         log.info("outputs written in %.1f s", time.perf_counter() - t)
     except OSError as exc:
         if isinstance(exc, MicrotopoError):
             raise
         raise io_error("write the scratch files in", scratch, exc) from exc
+
+
+@contextmanager
+def _on_a_thread(work: Callable[[], None], stop: Callable[[], None]) -> Iterator[None]:
+    """Run ``work`` on a thread while the block runs and wait for it at the end, raising
+    its error; if the block fails, ``stop()`` first asks ``work`` to stop early."""
+    errors: list[BaseException] = []
+
+    def run() -> None:
+        try:
+            work()
+        except BaseException as exc:  # re-raised in the caller's thread
+            errors.append(exc)
+
+    thread = threading.Thread(target=run, name="microtopo-outputs", daemon=True)
+    thread.start()
+    try:
+        yield
+    except BaseException:
+        stop()
+        raise
+    finally:
+        thread.join()
+    if errors:
+        raise errors[0]
 
 
 #: Bytes per point of a chunk in memory: the reader's columns, the cloud, the pixel,
