@@ -161,16 +161,17 @@ def test_streaming_equals_in_memory(
     n_chunks: int,
     method: GaussianMethod,
     windows: str,
-    monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """The same filter as in memory (issue 18): the exact one gives the same numbers, the
     default (recursive) one the same to its weights beyond the tiles' reach; whether a
     tile row is filtered as one window or as tile-wide windows (16 px, under the halo)."""
-    if windows == "tile-wide":
-        monkeypatch.setattr("microtopo.scale._tiles.WINDOW_PIXELS", 1)
     n = len(read_points(ply))
     options = ScaleOptions(
-        window=WINDOW, chunk_size=math.ceil(n / n_chunks), tile_size=16, gaussian_method=method
+        window=WINDOW,
+        chunk_size=math.ceil(n / n_chunks),
+        tile_size=16,
+        gaussian_method=method,
+        window_pixels=1 if windows == "tile-wide" else ScaleOptions.window_pixels,
     )
     out = extract_streaming(ply, tmp_path / "out", options)
     reference = in_memory["mean" if method == "exact" else "default"]

@@ -159,9 +159,9 @@ def _band_task(
 
 
 def _coverage_task(
-    count: RawGrid, r0: int, r1: int, sigma_px: float, method: str, size: int
+    count: RawGrid, r0: int, r1: int, sigma_px: float, method: str, size: int, window: int
 ) -> list[np.ndarray]:
-    return coverage_rows(count, r0, r1, sigma_px, method, size)
+    return coverage_rows(count, r0, r1, sigma_px, method, size, window)
 
 
 def _chain_task(
@@ -173,8 +173,11 @@ def _chain_task(
     floor: float,
     method: str,
     size: int,
+    window: int,
 ) -> None:
-    out = chain_rows(raws["depth"], raws["count"], r0, r1, sigma_px, threshold, floor, method, size)
+    out = chain_rows(
+        raws["depth"], raws["count"], r0, r1, sigma_px, threshold, floor, method, size, window
+    )
     for name in _tiles.CHAIN_MAPS:
         raws[name].write(r0, out[name])
 
@@ -387,10 +390,10 @@ class DaskBackend:
         floor: float,
         scratch: Path,
     ) -> float:
-        size = int(job.options.tile_size)
+        size, window = int(job.options.tile_size), int(job.options.window_pixels)
         method = job.options.gaussian_method
         rows = [(r0, min(grid.rows, r0 + size)) for r0 in range(0, grid.rows, size)]
-        cover = [(raws["count"], r0, r1, sigma_px, method, size) for r0, r1 in rows]
+        cover = [(raws["count"], r0, r1, sigma_px, method, size, window) for r0, r1 in rows]
         samples = self._run(_coverage_task, cover, "coverage on dask, tile row", job.quiet)
         threshold = _tiles.threshold_of(
             [s for row in samples for s in row], job.options.min_coverage
@@ -399,7 +402,9 @@ class DaskBackend:
         starts = [r0 for r0, _ in rows] + [grid.rows]
         for name in _tiles.CHAIN_MAPS:
             raws[name] = BandedGrid(scratch / f"{name}.f32", starts, grid.cols, np.float32)
-        calls = [(raws, r0, r1, sigma_px, threshold, floor, method, size) for r0, r1 in rows]
+        calls = [
+            (raws, r0, r1, sigma_px, threshold, floor, method, size, window) for r0, r1 in rows
+        ]
         self._run(_chain_task, calls, "maps on dask, tile row", job.quiet)
         return threshold
 

@@ -100,6 +100,9 @@ class ScaleOptions(ExtractOptions):
     chunk_size: int = DEFAULT_CHUNK_SIZE
     tile_size: int = DEFAULT_TILE_SIZE
     band_budget: int = DEFAULT_BAND_BUDGET
+    #: Most pixels the chain filters at once (lowered by :func:`fit_memory` like the band
+    #: budget); see :func:`~microtopo.scale._tiles.column_span`.
+    window_pixels: int = _tiles.WINDOW_PIXELS
     npz_max_pixels: int = NPZ_MAX_PIXELS
     zarr: bool = False
     #: The files written (``--outputs``, ``--npz``, ``--compression``, ``--preview-size``).
@@ -134,6 +137,10 @@ class ScaleOptions(ExtractOptions):
                 f"{DEFAULT_CHUNK_SIZE} does at once"
             )
         _tiles.check_tile_size(self.tile_size)
+        if isinstance(self.window_pixels, bool) or int(self.window_pixels) < 1:
+            raise InputError(
+                f"window_pixels must be a whole number >= 1, got {self.window_pixels!r}"
+            )
         if self.zarr:
             from .._optional import import_optional
 
@@ -328,7 +335,7 @@ def rasterize_stream(
 
 
 def coverage_rows(
-    count: Any, r0: int, r1: int, sigma_px: float, method: str, size: int
+    count: Any, r0: int, r1: int, sigma_px: float, method: str, size: int, window_pixels: int
 ) -> list[np.ndarray]:
     """The coverage sample of the tiles of rows ``r0:r1`` (one tile row) of the ``count``
     grid, read with a halo of the kernel radius, filtered a window of
@@ -338,7 +345,7 @@ def coverage_rows(
     stride = _tiles.coverage_stride(rows * cols)
     w0, w1 = max(0, r0 - radius), min(rows, r1 + radius)
     window = count.read(w0, w1)
-    span = _tiles.column_span(w1 - w0, cols, radius, size)
+    span = _tiles.column_span(w1 - w0, cols, radius, size, window_pixels)
     samples = []
     for c0 in range(0, cols, span):
         tile = _tiles.Tile(r0, r1, c0, min(cols, c0 + span))
@@ -360,6 +367,7 @@ def chain_rows(
     floor: float,
     method: str,
     size: int,
+    window_pixels: int,
 ) -> dict[str, np.ndarray]:
     """The maps (``_tiles.CHAIN_MAPS``) of rows ``r0:r1`` (one tile row), computed on
     windows of the ``depth`` and ``count`` grids with a halo of twice the radius, each
@@ -369,7 +377,7 @@ def chain_rows(
     w0, w1 = max(0, r0 - halo), min(rows, r1 + halo)
     d, c = depth.read(w0, w1), count.read(w0, w1)
     out = {n: np.empty((r1 - r0, cols), dtype=np.float32) for n in _tiles.CHAIN_MAPS}
-    span = _tiles.column_span(w1 - w0, cols, halo, size)
+    span = _tiles.column_span(w1 - w0, cols, halo, size, window_pixels)
     for c0 in range(0, cols, span):
         tile = _tiles.Tile(r0, r1, c0, min(cols, c0 + span))
         win = _tiles.window_of(tile, halo, rows, cols)
@@ -398,7 +406,7 @@ def maps_stream(
 ) -> float:
     """Grid passes: coverage sample (halo r), then the chain (halo 2r); returns the
     coverage threshold. The maps go to raw float32 grids added to ``raws``."""
-    size = int(job.options.tile_size)
+    size, window = int(job.options.tile_size), int(job.options.window_pixels)
     method = job.options.gaussian_method
     samples: list[np.ndarray] = []
     rows_t = math.ceil(grid.rows / size)
@@ -406,7 +414,7 @@ def maps_stream(
     for i, r0 in enumerate(range(0, grid.rows, size)):
         progress.step(f"coverage, tile row {i + 1}/{rows_t}")
         r1 = min(grid.rows, r0 + size)
-        samples += coverage_rows(raws["count"], r0, r1, sigma_px, method, size)
+        samples += coverage_rows(raws["count"], r0, r1, sigma_px, method, size, window)
     progress.done()
     threshold = _tiles.threshold_of(samples, job.options.min_coverage)
     del samples
@@ -417,7 +425,7 @@ def maps_stream(
         progress.step(f"maps, tile row {i + 1}/{rows_t}")
         r1 = min(grid.rows, r0 + size)
         out = chain_rows(
-            raws["depth"], raws["count"], r0, r1, sigma_px, threshold, floor, method, size
+            raws["depth"], raws["count"], r0, r1, sigma_px, threshold, floor, method, size, window
         )
         for name in _tiles.CHAIN_MAPS:
             raws[name].write(r0, out[name])
@@ -757,7 +765,9 @@ def stream_memory(
     tile = min(int(options.tile_size), grid.rows)
     halo = _tiles.halo_pixels(sigma_px, method_for(options.gaussian_method, sigma_px))
     rows = min(grid.rows, tile + 2 * halo)
-    span = _tiles.column_span(rows, grid.cols, halo, int(options.tile_size))
+    span = _tiles.column_span(
+        rows, grid.cols, halo, int(options.tile_size), int(options.window_pixels)
+    )
     tile_row = (
         rows * grid.cols * (8 + 4)
         + len(_tiles.CHAIN_MAPS) * tile * grid.cols * 4
@@ -786,6 +796,9 @@ def fit_memory(
     if options.band_budget > budget:
         log.info("band budget lowered to %s (%s available)", human_bytes(budget), human_bytes(have))
         options = replace(options, band_budget=budget)
+    window = max(1, budget // CHAIN_BYTES_PER_PIXEL)
+    if options.window_pixels > window:
+        options = replace(options, window_pixels=window)
     need = stream_memory(options, grid, sigma_px, n_points)
     if max(need.values()) <= 0.8 * have:
         return options

@@ -100,21 +100,21 @@ def tiles(rows: int, cols: int, size: int) -> Iterator[Tile]:
             yield Tile(r0, min(rows, r0 + size), c0, min(cols, c0 + size))
 
 
-#: Most pixels of one window that the chain (or the coverage) filters at once: about
-#: ``CHAIN_BYTES_PER_PIXEL`` (64) bytes each, so 384 MB.
-WINDOW_PIXELS = 6_000_000
+#: Default for the most pixels of one window that the chain (or the coverage) filters at
+#: once (``ScaleOptions.window_pixels``): about 64 bytes each, so 256 MB.
+WINDOW_PIXELS = 4_000_000
 
 
-def column_span(window_rows: int, cols: int, halo: int, size: int) -> int:
+def column_span(window_rows: int, cols: int, halo: int, size: int, budget: int) -> int:
     """Columns of output computed on one window of a tile row: all ``cols`` when the
-    whole-width window of ``window_rows`` rows holds at most :data:`WINDOW_PIXELS`
-    pixels, else the widest multiple of ``size`` (at least ``size``) whose window,
-    ``2 halo`` columns wider, does. Wide windows filter fewer halo pixels per output
-    pixel than ``size``-wide ones: the halo is ``2 x 208`` px at the default scale, so
-    1024-px windows filter 1.4x their columns, 3072-px ones 1.14x."""
-    if window_rows * cols <= WINDOW_PIXELS:
+    whole-width window of ``window_rows`` rows holds at most ``budget`` pixels, else the
+    widest multiple of ``size`` (at least ``size``) whose window, ``2 halo`` columns
+    wider, does. Wide windows filter fewer halo pixels per output pixel than ``size``-wide
+    ones: the halo is ``2 x 208`` px at the default scale, so 1024-px windows filter 1.4x
+    their columns, 2048-px ones 1.2x."""
+    if window_rows * cols <= budget:
         return cols
-    k = max(1, (WINDOW_PIXELS // max(1, window_rows) - 2 * halo) // size)
+    k = max(1, (budget // max(1, window_rows) - 2 * halo) // size)
     return min(cols, k * size)
 
 
