@@ -47,19 +47,3 @@ def band_order(pix, band_pixel0, order, local, edges):
         pos[k] = j + 1
         order[j] = i
         local[j] = pix[i] - band_pixel0[k]
-
-
-@jit()
-def below_threshold(values, depth, coverage, threshold, out):
-    """``out = values``, NaN where ``depth`` is NaN (an empty pixel) and ``coverage`` is
-    below ``threshold``: the test of ``topography._kernels.topography`` (float32 coverage
-    against the float64 threshold), put on maps made with threshold 0. One pass, no
-    temporaries; ``out`` may be ``values``."""
-    rows, cols = values.shape
-    for r in range(rows):
-        for c in range(cols):
-            d = depth[r, c]
-            if d != d and coverage[r, c] < threshold:
-                out[r, c] = np.nan
-            else:
-                out[r, c] = values[r, c]

@@ -393,12 +393,11 @@ def below_threshold(
     values: NDArray[Any], depth: NDArray[Any], coverage: NDArray[Any], *, threshold: float
 ) -> NDArray[Any]:
     """``values`` (rows of a map of :data:`THRESHOLDED_MAPS` made with threshold 0), NaN
-    where the pixel is empty and its coverage is below ``threshold``: the map made with
-    that threshold (in place: ``values`` is a band just read)."""
-    from ._kernels import below_threshold as kernel
-
-    kernel(values, depth, coverage, float(threshold), values)
-    return values
+    where the pixel is empty and its coverage is below ``threshold``: the maps made with
+    that threshold (the comparison of the kernel: float32 coverage against the float64
+    threshold)."""
+    drop = np.isnan(depth) & (coverage.astype(np.float64) < threshold)
+    return np.where(drop, np.float32(np.nan), values)
 
 
 def mask_below_threshold(raws: dict[str, Any], threshold: float) -> None:
