@@ -16,9 +16,10 @@ summaries.
   in it; one task per band then reads its slice of every partition file, in partition
   order, aggregates it (every aggregate, median included, as in memory) and writes its
   rows of depth and count (rgb, labels) as its own files (:class:`BandedGrid`).
-- **Maps**: one task per tile row computes the chain (halo 2r), writes its rows of every
-  map as its own files and returns its coverage sample, from which the client takes the
-  threshold: streaming's :func:`chain_rows` runs on the workers.
+- **Maps**: one task per tile row computes the coverage sample (halo r) from the count
+  files, then, once the client has the threshold, one task per tile row computes the
+  chain (halo 2r) and writes its rows of every map as its own files: the functions of
+  streaming (:func:`coverage_rows`, :func:`chain_rows`) run on the workers.
 - The client writes the tiled TIFFs from those files as streaming does.
 
 No cluster code of our own: ``scheduler`` is the address of an existing
@@ -50,6 +51,7 @@ from ._stream import (
     Job,
     ScaleOptions,
     chain_rows,
+    coverage_rows,
     plan_bands,
     run_job,
     store_band,
@@ -156,23 +158,28 @@ def _band_task(
     return store_band(raws, r0, band_maps)
 
 
+def _coverage_task(
+    count: RawGrid, r0: int, r1: int, sigma_px: float, method: str, size: int, window: int
+) -> list[np.ndarray]:
+    return coverage_rows(count, r0, r1, sigma_px, method, size, window)
+
+
 def _chain_task(
     raws: dict[str, RawGrid],
     r0: int,
     r1: int,
     sigma_px: float,
+    threshold: float,
     floor: float,
     method: str,
     size: int,
     window: int,
-) -> list[np.ndarray]:
-    """The maps of one tile row, written as its own files; returns its coverage sample."""
-    out, samples = chain_rows(
-        raws["depth"], raws["count"], r0, r1, sigma_px, floor, method, size, window
+) -> None:
+    out = chain_rows(
+        raws["depth"], raws["count"], r0, r1, sigma_px, threshold, floor, method, size, window
     )
     for name in _tiles.CHAIN_MAPS:
         raws[name].write(r0, out[name])
-    return samples
 
 
 # ------------------------------------------------------------------------------ backend
@@ -386,12 +393,20 @@ class DaskBackend:
         size, window = int(job.options.tile_size), int(job.options.window_pixels)
         method = job.options.gaussian_method
         rows = [(r0, min(grid.rows, r0 + size)) for r0 in range(0, grid.rows, size)]
+        cover = [(raws["count"], r0, r1, sigma_px, method, size, window) for r0, r1 in rows]
+        samples = self._run(_coverage_task, cover, "coverage on dask, tile row", job.quiet)
+        threshold = _tiles.threshold_of(
+            [s for row in samples for s in row], job.options.min_coverage
+        )
+        del samples
         starts = [r0 for r0, _ in rows] + [grid.rows]
         for name in _tiles.CHAIN_MAPS:
             raws[name] = BandedGrid(scratch / f"{name}.f32", starts, grid.cols, np.float32)
-        calls = [(raws, r0, r1, sigma_px, floor, method, size, window) for r0, r1 in rows]
-        samples = self._run(_chain_task, calls, "maps on dask, tile row", job.quiet)
-        return _tiles.threshold_of([s for row in samples for s in row], job.options.min_coverage)
+        calls = [
+            (raws, r0, r1, sigma_px, threshold, floor, method, size, window) for r0, r1 in rows
+        ]
+        self._run(_chain_task, calls, "maps on dask, tile row", job.quiet)
+        return threshold
 
 
 def _stalled(label: str, pending: int, total: int, running: int, client: Any) -> ResourceError:

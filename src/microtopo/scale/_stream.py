@@ -1,6 +1,6 @@
 """Streaming out-of-core extraction: bounded memory on one machine.
 
-Three passes over the file, then one over the grid, all in bounded memory:
+Three passes over the file, then two over the grid, all in bounded memory:
 
 1. **survey** (pass 1): per chunk, the count, mean and centred covariance (merged with
    Chan's formula), sums of normals and the resolution sample -> plane, resolution;
@@ -10,10 +10,10 @@ Three passes over the file, then one over the grid, all in bounded memory:
    appended to the file of the point's row band; then each band is aggregated alone
    (every aggregate, the median included: a pixel's points are all in one band) into raw
    depth / count (rgb, labels) grids on disk;
-4. **maps** (the grid pass): the whole chain tile by tile with a halo of twice the
-   radius, into raw float32 grids, and the coverage sample whose median sets the hole
-   threshold, put on the maps as they are read (:func:`mask_below_threshold`); then the
-   tiled TIFFs are written from them tile by tile.
+4. **coverage** (grid pass 1): G*M tile by tile with a halo of the kernel radius, to
+   collect the coverage sample whose median sets the hole threshold;
+5. **maps** (grid pass 2): the whole chain tile by tile with a halo of twice the radius,
+   into raw float32 grids; then the tiled TIFFs are written from them tile by tile.
 
 Peak memory is set by ``chunk_size`` (points), ``tile_size`` and the grid's width (a band
 of rows), and ``band_budget`` (points and pixels of one band): not by the number of
@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from .._atomic import io_error
 from .._progress import Progress
@@ -45,6 +45,7 @@ from ..raster import grid_for, point_pixels
 from ..topography import (
     ExtractOptions,
     Parameters,
+    coverage_map,
     maps_from_raster,
     maps_metadata,
     method_for,
@@ -57,7 +58,6 @@ from ._output import NPZ_MAX_PIXELS, StreamedOutputs
 from ._store import (
     Bands,
     BucketWriter,
-    DerivedGrid,
     RawGrid,
     Spill,
     aggregate_band,
@@ -334,9 +334,27 @@ def rasterize_stream(
     return raws
 
 
-#: The maps that are NaN where the smoothed surface is (``topography._kernels``: an
-#: empty pixel keeps a smoothed value only where its coverage reaches the threshold).
-THRESHOLDED_MAPS = ("smoothed", "valleys", "peaks", "valleys_smoothed", "peaks_smoothed")
+def coverage_rows(
+    count: Any, r0: int, r1: int, sigma_px: float, method: str, size: int, window_pixels: int
+) -> list[np.ndarray]:
+    """The coverage sample of the tiles of rows ``r0:r1`` (one tile row) of the ``count``
+    grid, read with a halo of the kernel radius, filtered a window of
+    :func:`~microtopo.scale._tiles.column_span` columns at a time."""
+    rows, cols = count.rows, count.cols
+    radius = _tiles.kernel_radius(sigma_px, method)
+    stride = _tiles.coverage_stride(rows * cols)
+    w0, w1 = max(0, r0 - radius), min(rows, r1 + radius)
+    window = count.read(w0, w1)
+    span = _tiles.column_span(w1 - w0, cols, radius, size, window_pixels)
+    samples = []
+    for c0 in range(0, cols, span):
+        tile = _tiles.Tile(r0, r1, c0, min(cols, c0 + span))
+        win = _tiles.window_of(tile, radius, rows, cols)
+        cnt = window[:, win.c0 : win.c1]
+        cov = coverage_map(np.ascontiguousarray(cnt), sigma_px, method)
+        sl = (slice(tile.r0 - w0, tile.r1 - w0), slice(tile.c0 - win.c0, tile.c1 - win.c0))
+        samples.append(_tiles.coverage_sample(cov[sl], cnt[sl], tile.r0, tile.c0, cols, stride))
+    return samples
 
 
 def chain_rows(
@@ -345,73 +363,37 @@ def chain_rows(
     r0: int,
     r1: int,
     sigma_px: float,
+    threshold: float,
     floor: float,
     method: str,
     size: int,
     window_pixels: int,
-) -> tuple[dict[str, np.ndarray], list[np.ndarray]]:
+) -> dict[str, np.ndarray]:
     """The maps (``_tiles.CHAIN_MAPS``) of rows ``r0:r1`` (one tile row), computed on
     windows of the ``depth`` and ``count`` grids with a halo of twice the radius, each
-    :func:`~microtopo.scale._tiles.column_span` columns wide, and the coverage sample of
-    those rows.
-
-    The coverage threshold is the median of the whole grid's sample, known only once
-    every row is done, so the maps are made with threshold 0 and
-    :func:`below_threshold` masks them afterwards: the threshold only decides whether an
-    *empty* pixel keeps its smoothed value (and the maps that are NaN where it is not);
-    every other value, T and the filters of T included, is the same whatever it is."""
+    :func:`~microtopo.scale._tiles.column_span` columns wide."""
     rows, cols = depth.rows, depth.cols
     halo = 2 * _tiles.kernel_radius(sigma_px, method)
-    stride = _tiles.coverage_stride(rows * cols)
     w0, w1 = max(0, r0 - halo), min(rows, r1 + halo)
     d, c = depth.read(w0, w1), count.read(w0, w1)
     out = {n: np.empty((r1 - r0, cols), dtype=np.float32) for n in _tiles.CHAIN_MAPS}
-    samples = []
     span = _tiles.column_span(w1 - w0, cols, halo, size, window_pixels)
     for c0 in range(0, cols, span):
         tile = _tiles.Tile(r0, r1, c0, min(cols, c0 + span))
         win = _tiles.window_of(tile, halo, rows, cols)
-        cnt = np.ascontiguousarray(c[:, win.c0 : win.c1])
         maps, _ = maps_from_raster(
             np.ascontiguousarray(d[:, win.c0 : win.c1], dtype=np.float64),
-            cnt,
+            np.ascontiguousarray(c[:, win.c0 : win.c1]),
             sigma_px,
             method,
             floor,
-            threshold=0.0,
+            threshold=threshold,
         )
         sl = (slice(tile.r0 - w0, tile.r1 - w0), slice(tile.c0 - win.c0, tile.c1 - win.c0))
         for name in _tiles.CHAIN_MAPS:
             out[name][:, tile.c0 : tile.c1] = maps[name][sl]
-        cov = maps["coverage"][sl]
-        samples.append(_tiles.coverage_sample(cov, cnt[sl], tile.r0, tile.c0, cols, stride))
         del maps
-    return out, samples
-
-
-def below_threshold(
-    values: NDArray[Any], depth: NDArray[Any], coverage: NDArray[Any], *, threshold: float
-) -> NDArray[Any]:
-    """``values`` (rows of a map of :data:`THRESHOLDED_MAPS` made with threshold 0), NaN
-    where the pixel is empty and its coverage is below ``threshold``: the maps made with
-    that threshold (the comparison of the kernel: float32 coverage against the float64
-    threshold)."""
-    drop = np.isnan(depth) & (coverage.astype(np.float64) < threshold)
-    return np.where(drop, np.float32(np.nan), values)
-
-
-def mask_below_threshold(raws: dict[str, Any], threshold: float) -> None:
-    """Put the threshold on the maps of :data:`THRESHOLDED_MAPS` in ``raws``: each becomes
-    a :class:`DerivedGrid` of its scratch grid, the depth and the coverage, masked a band
-    of rows at a time as it is read (for the TIFFs, maps.npz, maps.zarr, --fill)."""
-    from functools import partial
-
-    for name in THRESHOLDED_MAPS:
-        raws[name] = DerivedGrid(
-            partial(below_threshold, threshold=threshold),
-            [raws[name], raws["depth"], raws["coverage"]],
-            np.float32,
-        )
+    return out
 
 
 def maps_stream(
@@ -422,28 +404,34 @@ def maps_stream(
     floor: float,
     scratch: Path,
 ) -> float:
-    """The grid pass: the chain (halo 2r) tile row by tile row into raw float32 grids added
-    to ``raws``, and the coverage sample; returns the coverage threshold (the caller
-    masks the maps with it: :func:`mask_below_threshold`)."""
+    """Grid passes: coverage sample (halo r), then the chain (halo 2r); returns the
+    coverage threshold. The maps go to raw float32 grids added to ``raws``."""
     size, window = int(job.options.tile_size), int(job.options.window_pixels)
     method = job.options.gaussian_method
     samples: list[np.ndarray] = []
     rows_t = math.ceil(grid.rows / size)
+    progress = Progress(rows_t, quiet=job.quiet)
+    for i, r0 in enumerate(range(0, grid.rows, size)):
+        progress.step(f"coverage, tile row {i + 1}/{rows_t}")
+        r1 = min(grid.rows, r0 + size)
+        samples += coverage_rows(raws["count"], r0, r1, sigma_px, method, size, window)
+    progress.done()
+    threshold = _tiles.threshold_of(samples, job.options.min_coverage)
+    del samples
     for name in _tiles.CHAIN_MAPS:
         raws[name] = RawGrid(scratch / f"{name}.f32", grid.rows, grid.cols, np.float32)
     progress = Progress(rows_t, quiet=job.quiet)
     for i, r0 in enumerate(range(0, grid.rows, size)):
         progress.step(f"maps, tile row {i + 1}/{rows_t}")
         r1 = min(grid.rows, r0 + size)
-        out, sample = chain_rows(
-            raws["depth"], raws["count"], r0, r1, sigma_px, floor, method, size, window
+        out = chain_rows(
+            raws["depth"], raws["count"], r0, r1, sigma_px, threshold, floor, method, size, window
         )
-        samples += sample
         for name in _tiles.CHAIN_MAPS:
             raws[name].write(r0, out[name])
         del out
     progress.done()
-    return _tiles.threshold_of(samples, job.options.min_coverage)
+    return threshold
 
 
 # ------------------------------------------------------------------------------ the job
@@ -718,7 +706,6 @@ def _stages(
             with _on_a_thread(writer.write_early, writer.stop):  # encoding beside the maps
                 threshold = backend.maps(job, raws, grid, sigma_px, floor, scratch)
                 job.timings["maps"] = time.perf_counter() - t
-            mask_below_threshold(raws, threshold)
             job.timings["maps_and_early_outputs"] = time.perf_counter() - t
             t = time.perf_counter()
             meta["scale"]["coverage_threshold"] = threshold
