@@ -260,8 +260,8 @@ class DaskBackend:
         *default* client's loop: with another client current (a notebook's, a test's)
         that loop drives this client's connections from a second thread and a result
         can be lost, leaving the job waiting forever. If nothing finishes for
-        :data:`STALL_SECONDS` while no worker runs any of the job's tasks, the cluster is
-        stuck and :func:`_stalled` says so."""
+        :data:`STALL_SECONDS` while no worker runs any task, the cluster is stuck and
+        :func:`_stalled` says so."""
         futures: list[Any] = [self.client.submit(func, *args, pure=False) for args in calls]
         done: queue.Queue[int] = queue.Queue()
         for i, future in enumerate(futures):
@@ -287,12 +287,11 @@ class DaskBackend:
                 return done.get(timeout=min(STALL_POLL_SECONDS, STALL_SECONDS))
             except queue.Empty:
                 pass
-            pending = {f.key for f in futures if f is not None}
-            running = {key for keys in self.client.processing().values() for key in keys}
-            if pending & running:  # a task of ours is running: slow, not stuck
+            if any(self.client.processing().values()):  # busy (with ours or others')
                 quiet_since = time.monotonic()
             elif time.monotonic() - quiet_since >= STALL_SECONDS:
-                raise _stalled(label, len(pending), len(futures), len(running), self.client)
+                pending = sum(f is not None for f in futures)
+                raise _stalled(label, pending, len(futures), self.client)
 
     def _ranges(self, job: Job) -> list[tuple[int, int]]:
         n = job.spill.n if job.spill is not None else job.n_expected
@@ -409,24 +408,21 @@ class DaskBackend:
         return threshold
 
 
-def _stalled(label: str, pending: int, total: int, running: int, client: Any) -> ResourceError:
+def _stalled(label: str, pending: int, total: int, client: Any) -> ResourceError:
     workers = len(client.scheduler_info().get("workers", {}))
-    busy = (
-        f"its {workers} workers run {running} other tasks"
-        if running
-        else f"its {workers} workers run nothing"
-    )
     return ResourceError(
         f"the Dask cluster is stuck in {label.split(',')[0]}: {pending} of its {total} tasks "
-        f"have not finished and none ran for {STALL_SECONDS:g} s ({busy}); nothing was "
-        "written. Look at the workers' logs or the scheduler's dashboard, restart the "
-        "cluster (dask-scheduler / dask-worker, or --workers N for a local one), or run "
-        "without --scheduler/--workers to stream on this machine"
+        f"have not finished and its {workers} workers have run nothing for "
+        f"{STALL_SECONDS:g} s; nothing was written. Look at the workers' logs or the "
+        "scheduler's dashboard, restart the cluster (dask-scheduler / dask-worker, or "
+        "--workers N for a local one), or run without --scheduler/--workers to stream on "
+        "this machine"
     )
 
 
-#: Seconds without a finished task, while no worker runs any of the job's tasks, after
-#: which the cluster is taken as stuck (tasks that run for longer are not affected).
+#: Seconds without a finished task, while no worker runs any task, after which the
+#: cluster is taken as stuck (tasks that run for longer, or a cluster busy with other
+#: jobs, are not).
 STALL_SECONDS = 120.0
 #: Seconds between two looks at the cluster while waiting for a task.
 STALL_POLL_SECONDS = 5.0
