@@ -725,7 +725,9 @@ def _stages(
 @contextmanager
 def _on_a_thread(work: Callable[[], None], stop: Callable[[], None]) -> Iterator[None]:
     """Run ``work`` on a thread while the block runs and wait for it at the end, raising
-    its error; if the block fails, ``stop()`` first asks ``work`` to stop early."""
+    its error; if the block fails, ``stop()`` asks ``work`` to stop early and the error
+    goes on after at most :data:`STOP_WAIT_SECONDS` (the thread is a daemon: a command
+    that exits does not wait for it)."""
     errors: list[BaseException] = []
 
     def run() -> None:
@@ -738,13 +740,18 @@ def _on_a_thread(work: Callable[[], None], stop: Callable[[], None]) -> Iterator
     thread.start()
     try:
         yield
-    except BaseException:
-        stop()
-        raise
-    finally:
         thread.join()
+    except BaseException:  # the block failed, or an interruption came while waiting
+        stop()  # it gives up at its next band of rows; an interruption does not wait long
+        thread.join(timeout=STOP_WAIT_SECONDS)
+        raise
     if errors:
         raise errors[0]
+
+
+#: Seconds a failed or interrupted job waits for its output thread to stop (it checks
+#: between two bands of rows, well under a second apart).
+STOP_WAIT_SECONDS = 5.0
 
 
 #: Bytes per point of a chunk in memory: the reader's columns, the cloud, the pixel,
