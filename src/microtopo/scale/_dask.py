@@ -31,6 +31,8 @@ from __future__ import annotations
 
 import logging
 import os
+import queue
+import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -157,9 +159,9 @@ def _band_task(
 
 
 def _coverage_task(
-    count: RawGrid, r0: int, r1: int, sigma_px: float, method: str, size: int
+    count: RawGrid, r0: int, r1: int, sigma_px: float, method: str, size: int, window: int
 ) -> list[np.ndarray]:
-    return coverage_rows(count, r0, r1, sigma_px, method, size)
+    return coverage_rows(count, r0, r1, sigma_px, method, size, window)
 
 
 def _chain_task(
@@ -171,8 +173,11 @@ def _chain_task(
     floor: float,
     method: str,
     size: int,
+    window: int,
 ) -> None:
-    out = chain_rows(raws["depth"], raws["count"], r0, r1, sigma_px, threshold, floor, method, size)
+    out = chain_rows(
+        raws["depth"], raws["count"], r0, r1, sigma_px, threshold, floor, method, size, window
+    )
     for name in _tiles.CHAIN_MAPS:
         raws[name].write(r0, out[name])
 
@@ -248,19 +253,45 @@ class DaskBackend:
     def _run(
         self, func: Callable[..., Any], calls: Iterable[Sequence[Any]], label: str, quiet: bool
     ) -> list[Any]:
-        """``func(*args)`` for each of ``calls`` on the workers; the results in call order."""
-        from distributed import as_completed
+        """``func(*args)`` for each of ``calls`` on the workers; the results in call order.
 
-        futures = [self.client.submit(func, *args, pure=False) for args in calls]
-        index = {f.key: i for i, f in enumerate(futures)}
+        Each future tells a queue when it is done through its own client's loop
+        (``add_done_callback``), never through ``as_completed``/``wait``, which run on the
+        *default* client's loop: with another client current (a notebook's, a test's)
+        that loop drives this client's connections from a second thread and a result
+        can be lost, leaving the job waiting forever. If nothing finishes for
+        :data:`STALL_SECONDS` while no worker runs any task, the cluster is stuck and
+        :func:`_stalled` says so."""
+        futures: list[Any] = [self.client.submit(func, *args, pure=False) for args in calls]
+        done: queue.Queue[int] = queue.Queue()
+        for i, future in enumerate(futures):
+            future.add_done_callback(lambda _f, i=i: done.put(i))
         results: list[Any] = [None] * len(futures)
         progress = Progress(len(futures), quiet=quiet)
-        for k, (future, result) in enumerate(as_completed(futures, with_results=True)):
-            results[index[future.key]] = result
+        for k in range(len(futures)):
+            i = self._next_done(done, futures, label)
+            try:
+                results[i] = futures[i].result()
+            finally:
+                futures[i].release()
+                futures[i] = None
             progress.step(f"{label} {k + 1}/{len(futures)}")
-            future.release()
         progress.done()
         return results
+
+    def _next_done(self, done: queue.Queue[int], futures: list[Any], label: str) -> int:
+        """The index of the next finished future; raises when the cluster is stuck."""
+        quiet_since = time.monotonic()
+        while True:
+            try:
+                return done.get(timeout=min(STALL_POLL_SECONDS, STALL_SECONDS))
+            except queue.Empty:
+                pass
+            if any(self.client.processing().values()):  # busy (with ours or others')
+                quiet_since = time.monotonic()
+            elif time.monotonic() - quiet_since >= STALL_SECONDS:
+                pending = sum(f is not None for f in futures)
+                raise _stalled(label, pending, len(futures), self.client)
 
     def _ranges(self, job: Job) -> list[tuple[int, int]]:
         n = job.spill.n if job.spill is not None else job.n_expected
@@ -358,10 +389,10 @@ class DaskBackend:
         floor: float,
         scratch: Path,
     ) -> float:
-        size = int(job.options.tile_size)
+        size, window = int(job.options.tile_size), int(job.options.window_pixels)
         method = job.options.gaussian_method
         rows = [(r0, min(grid.rows, r0 + size)) for r0 in range(0, grid.rows, size)]
-        cover = [(raws["count"], r0, r1, sigma_px, method, size) for r0, r1 in rows]
+        cover = [(raws["count"], r0, r1, sigma_px, method, size, window) for r0, r1 in rows]
         samples = self._run(_coverage_task, cover, "coverage on dask, tile row", job.quiet)
         threshold = _tiles.threshold_of(
             [s for row in samples for s in row], job.options.min_coverage
@@ -370,11 +401,31 @@ class DaskBackend:
         starts = [r0 for r0, _ in rows] + [grid.rows]
         for name in _tiles.CHAIN_MAPS:
             raws[name] = BandedGrid(scratch / f"{name}.f32", starts, grid.cols, np.float32)
-        calls = [(raws, r0, r1, sigma_px, threshold, floor, method, size) for r0, r1 in rows]
+        calls = [
+            (raws, r0, r1, sigma_px, threshold, floor, method, size, window) for r0, r1 in rows
+        ]
         self._run(_chain_task, calls, "maps on dask, tile row", job.quiet)
         return threshold
 
 
+def _stalled(label: str, pending: int, total: int, client: Any) -> ResourceError:
+    workers = len(client.scheduler_info().get("workers", {}))
+    return ResourceError(
+        f"the Dask cluster is stuck in {label.split(',')[0]}: {pending} of its {total} tasks "
+        f"have not finished and its {workers} workers have run nothing for "
+        f"{STALL_SECONDS:g} s; nothing was written. Look at the workers' logs or the "
+        "scheduler's dashboard, restart the cluster (dask-scheduler / dask-worker, or "
+        "--workers N for a local one), or run without --scheduler/--workers to stream on "
+        "this machine"
+    )
+
+
+#: Seconds without a finished task, while no worker runs any task, after which the
+#: cluster is taken as stuck (tasks that run for longer, or a cluster busy with other
+#: jobs, are not).
+STALL_SECONDS = 120.0
+#: Seconds between two looks at the cluster while waiting for a task.
+STALL_POLL_SECONDS = 5.0
 #: Seconds to wait for a ``--scheduler`` to answer (distributed's default is 30).
 SCHEDULER_TIMEOUT = 5.0
 #: Most local workers per core ``workers=`` may start (each is a process with its own

@@ -26,8 +26,10 @@ import logging
 import math
 import os
 import shutil
+import threading
 import time
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, cast
@@ -52,7 +54,7 @@ from ..topography import (
 )
 from ..types import GridSpec, Plane, PointCloud, crs_of
 from . import _tiles
-from ._output import NPZ_MAX_PIXELS, write_outputs
+from ._output import NPZ_MAX_PIXELS, StreamedOutputs
 from ._store import (
     Bands,
     BucketWriter,
@@ -98,6 +100,9 @@ class ScaleOptions(ExtractOptions):
     chunk_size: int = DEFAULT_CHUNK_SIZE
     tile_size: int = DEFAULT_TILE_SIZE
     band_budget: int = DEFAULT_BAND_BUDGET
+    #: Most pixels the chain filters at once (lowered by :func:`fit_memory` like the band
+    #: budget); see :func:`~microtopo.scale._tiles.column_span`.
+    window_pixels: int = _tiles.WINDOW_PIXELS
     npz_max_pixels: int = NPZ_MAX_PIXELS
     zarr: bool = False
     #: The files written (``--outputs``, ``--npz``, ``--compression``, ``--preview-size``).
@@ -132,6 +137,10 @@ class ScaleOptions(ExtractOptions):
                 f"{DEFAULT_CHUNK_SIZE} does at once"
             )
         _tiles.check_tile_size(self.tile_size)
+        if isinstance(self.window_pixels, bool) or int(self.window_pixels) < 1:
+            raise InputError(
+                f"window_pixels must be a whole number >= 1, got {self.window_pixels!r}"
+            )
         if self.zarr:
             from .._optional import import_optional
 
@@ -326,18 +335,20 @@ def rasterize_stream(
 
 
 def coverage_rows(
-    count: Any, r0: int, r1: int, sigma_px: float, method: str, size: int
+    count: Any, r0: int, r1: int, sigma_px: float, method: str, size: int, window_pixels: int
 ) -> list[np.ndarray]:
     """The coverage sample of the tiles of rows ``r0:r1`` (one tile row) of the ``count``
-    grid, read with a halo of the kernel radius."""
+    grid, read with a halo of the kernel radius, filtered a window of
+    :func:`~microtopo.scale._tiles.column_span` columns at a time."""
     rows, cols = count.rows, count.cols
     radius = _tiles.kernel_radius(sigma_px, method)
     stride = _tiles.coverage_stride(rows * cols)
     w0, w1 = max(0, r0 - radius), min(rows, r1 + radius)
     window = count.read(w0, w1)
+    span = _tiles.column_span(w1 - w0, cols, radius, size, window_pixels)
     samples = []
-    for c0 in range(0, cols, size):
-        tile = _tiles.Tile(r0, r1, c0, min(cols, c0 + size))
+    for c0 in range(0, cols, span):
+        tile = _tiles.Tile(r0, r1, c0, min(cols, c0 + span))
         win = _tiles.window_of(tile, radius, rows, cols)
         cnt = window[:, win.c0 : win.c1]
         cov = coverage_map(np.ascontiguousarray(cnt), sigma_px, method)
@@ -356,16 +367,19 @@ def chain_rows(
     floor: float,
     method: str,
     size: int,
+    window_pixels: int,
 ) -> dict[str, np.ndarray]:
-    """The maps (``_tiles.CHAIN_MAPS``) of rows ``r0:r1`` (one tile row), each tile computed
-    on its window of the ``depth`` and ``count`` grids with a halo of twice the radius."""
+    """The maps (``_tiles.CHAIN_MAPS``) of rows ``r0:r1`` (one tile row), computed on
+    windows of the ``depth`` and ``count`` grids with a halo of twice the radius, each
+    :func:`~microtopo.scale._tiles.column_span` columns wide."""
     rows, cols = depth.rows, depth.cols
     halo = 2 * _tiles.kernel_radius(sigma_px, method)
     w0, w1 = max(0, r0 - halo), min(rows, r1 + halo)
     d, c = depth.read(w0, w1), count.read(w0, w1)
     out = {n: np.empty((r1 - r0, cols), dtype=np.float32) for n in _tiles.CHAIN_MAPS}
-    for c0 in range(0, cols, size):
-        tile = _tiles.Tile(r0, r1, c0, min(cols, c0 + size))
+    span = _tiles.column_span(w1 - w0, cols, halo, size, window_pixels)
+    for c0 in range(0, cols, span):
+        tile = _tiles.Tile(r0, r1, c0, min(cols, c0 + span))
         win = _tiles.window_of(tile, halo, rows, cols)
         maps, _ = maps_from_raster(
             np.ascontiguousarray(d[:, win.c0 : win.c1], dtype=np.float64),
@@ -392,7 +406,7 @@ def maps_stream(
 ) -> float:
     """Grid passes: coverage sample (halo r), then the chain (halo 2r); returns the
     coverage threshold. The maps go to raw float32 grids added to ``raws``."""
-    size = int(job.options.tile_size)
+    size, window = int(job.options.tile_size), int(job.options.window_pixels)
     method = job.options.gaussian_method
     samples: list[np.ndarray] = []
     rows_t = math.ceil(grid.rows / size)
@@ -400,7 +414,7 @@ def maps_stream(
     for i, r0 in enumerate(range(0, grid.rows, size)):
         progress.step(f"coverage, tile row {i + 1}/{rows_t}")
         r1 = min(grid.rows, r0 + size)
-        samples += coverage_rows(raws["count"], r0, r1, sigma_px, method, size)
+        samples += coverage_rows(raws["count"], r0, r1, sigma_px, method, size, window)
     progress.done()
     threshold = _tiles.threshold_of(samples, job.options.min_coverage)
     del samples
@@ -411,7 +425,7 @@ def maps_stream(
         progress.step(f"maps, tile row {i + 1}/{rows_t}")
         r1 = min(grid.rows, r0 + size)
         out = chain_rows(
-            raws["depth"], raws["count"], r0, r1, sigma_px, threshold, floor, method, size
+            raws["depth"], raws["count"], r0, r1, sigma_px, threshold, floor, method, size, window
         )
         for name in _tiles.CHAIN_MAPS:
             raws[name].write(r0, out[name])
@@ -674,35 +688,70 @@ def _stages(
         t = time.perf_counter()
         raws = backend.rasterize(job, survey, plane, grid, scratch)
         job.timings["pass3_rasterize"] = time.perf_counter() - t
-        t = time.perf_counter()
-        threshold = backend.maps(job, raws, grid, sigma_px, floor, scratch)
-        job.timings["maps"] = time.perf_counter() - t
-        t = time.perf_counter()
-        meta = base_metadata(job, survey, plane, grid, params, threshold, backend.mode)
-        meta["scale"].update(backend_info(backend))
-        if extra_metadata:
-            meta.update(extra_metadata)
-        crs = crs_of(survey.meta)
+        meta = base_metadata(job, survey, plane, grid, params, math.nan, backend.mode)
         with atomic_output_dir(out, overwrite=overwrite) as tmp:
-            job.timings["total_before_writing"] = time.perf_counter() - t0
-            meta["timings"] = dict(job.timings)
-            write_outputs(
+            writer = StreamedOutputs(
                 tmp,
                 raws,
                 plane=plane,
                 grid=grid,
                 tile_size=int(options.tile_size),
-                metadata=meta,
-                crs=crs,
+                units=meta["units"],
+                crs=crs_of(survey.meta),
                 npz_max_pixels=int(options.npz_max_pixels),
                 zarr=bool(options.zarr),
                 outputs=options.outputs,
             )
+            t = time.perf_counter()
+            with _on_a_thread(writer.write_early, writer.stop):  # encoding beside the maps
+                threshold = backend.maps(job, raws, grid, sigma_px, floor, scratch)
+                job.timings["maps"] = time.perf_counter() - t
+            job.timings["maps_and_early_outputs"] = time.perf_counter() - t
+            t = time.perf_counter()
+            meta["scale"]["coverage_threshold"] = threshold
+            meta["scale"].update(backend_info(backend))
+            if extra_metadata:
+                meta.update(extra_metadata)
+            job.timings["total_before_writing"] = time.perf_counter() - t0
+            meta["timings"] = dict(job.timings)
+            writer.write_rest(meta)
         log.info("outputs written in %.1f s", time.perf_counter() - t)
     except OSError as exc:
         if isinstance(exc, MicrotopoError):
             raise
         raise io_error("write the scratch files in", scratch, exc) from exc
+
+
+@contextmanager
+def _on_a_thread(work: Callable[[], None], stop: Callable[[], None]) -> Iterator[None]:
+    """Run ``work`` on a thread while the block runs and wait for it at the end, raising
+    its error; if the block fails, ``stop()`` asks ``work`` to stop early and the error
+    goes on after at most :data:`STOP_WAIT_SECONDS` (the thread is a daemon: a command
+    that exits does not wait for it)."""
+    errors: list[BaseException] = []
+
+    def run() -> None:
+        try:
+            work()
+        except BaseException as exc:  # re-raised in the caller's thread
+            errors.append(exc)
+
+    thread = threading.Thread(target=run, name="microtopo-outputs", daemon=True)
+    thread.start()
+    try:
+        yield
+        thread.join()
+    except BaseException:  # the block failed, or an interruption came while waiting
+        stop()  # it gives up at its next band of rows; an interruption does not wait long
+        thread.join(timeout=STOP_WAIT_SECONDS)
+        raise
+    if errors:
+        raise errors[0]
+
+
+#: Seconds a failed or interrupted job waits for its output thread to stop (it checks
+#: between two bands of rows, well under a second apart).
+STOP_WAIT_SECONDS = 5.0
 
 
 #: Bytes per point of a chunk in memory: the reader's columns, the cloud, the pixel,
@@ -723,11 +772,13 @@ def stream_memory(
     tile = min(int(options.tile_size), grid.rows)
     halo = _tiles.halo_pixels(sigma_px, method_for(options.gaussian_method, sigma_px))
     rows = min(grid.rows, tile + 2 * halo)
-    side = min(grid.cols, int(options.tile_size)) + 2 * halo
+    span = _tiles.column_span(
+        rows, grid.cols, halo, int(options.tile_size), int(options.window_pixels)
+    )
     tile_row = (
         rows * grid.cols * (8 + 4)
         + len(_tiles.CHAIN_MAPS) * tile * grid.cols * 4
-        + rows * min(grid.cols, side) * CHAIN_BYTES_PER_PIXEL
+        + rows * min(grid.cols, span + 2 * halo) * CHAIN_BYTES_PER_PIXEL
     )
     return {
         "chunk": min(int(options.chunk_size), n_points) * CHUNK_BYTES_PER_POINT,
@@ -752,6 +803,9 @@ def fit_memory(
     if options.band_budget > budget:
         log.info("band budget lowered to %s (%s available)", human_bytes(budget), human_bytes(have))
         options = replace(options, band_budget=budget)
+    window = max(1, budget // CHAIN_BYTES_PER_PIXEL)
+    if options.window_pixels > window:
+        options = replace(options, window_pixels=window)
     need = stream_memory(options, grid, sigma_px, n_points)
     if max(need.values()) <= 0.8 * have:
         return options
