@@ -31,6 +31,10 @@ COMPRESSIONS = ("zstd", "deflate", "lzw", "none")
 DEFAULT_COMPRESSION = "zstd"
 #: Tile side in pixels (a multiple of 16, as the TIFF specification asks).
 TILE = 512
+#: Bytes of tiles tifffile encodes at a time on its threads (its default, 512 MB, held
+#: that much of an out-of-core map's tiles in memory at once: ~450 MB of a streamed run's
+#: peak, measured; 64 tiles of 1 MB keep both cores busy).
+ENCODE_BUFFER = 64 << 20
 
 
 class TileSource(Protocol):
@@ -150,6 +154,7 @@ def write_tiff(
         software="microtopo",
         extratags=tags,
         maxworkers=workers or os.cpu_count() or 1,
+        buffersize=ENCODE_BUFFER,
         **_codec(compression, dtype),
         **kwargs,
     )
