@@ -385,8 +385,8 @@ class Spill:
             raise ResourceError(
                 f"the out-of-core extraction keeps the decoded points in {self.path.parent} "
                 f"({human_bytes(self.n * self.dtype.itemsize)} so far) and the disk is nearly "
-                f"full ({human_bytes(have)} free); free space there or pass scratch_dir=... on "
-                "another disk"
+                f"full ({human_bytes(have)} free); free space there or pass --scratch-dir "
+                "(scratch_dir=...) on another disk"
             )
         self._file.write(memoryview(cast(Any, rec)).cast("B"))
         self.n += len(rec)

@@ -835,7 +835,7 @@ def check_scratch_space(parent: Path, survey: Survey, grid: GridSpec) -> None:
         raise ResourceError(
             f"the out-of-core extraction needs about {human_bytes(need)} of scratch and output "
             f"space in {parent} but only {human_bytes(have)} are free; free space there, pass "
-            "scratch_dir=... on another disk, or use a coarser resolution"
+            "--scratch-dir (scratch_dir=...) on another disk, or use a coarser resolution"
         )
 
 
