@@ -19,6 +19,11 @@ a job is a steadier figure than its wall time. The stage times come from the run
 ``metadata.json``.
 
     python benchmarks/bench_cli.py [--points 12300000] [--repeat 3] [--scan PATH] [--skip-cold]
+                                   [--before TREE]
+
+``--before TREE`` (a source tree: ``git worktree add TREE REV``) then times ``extract`` and
+``demo`` of that tree and of this one, alternating ``--repeat`` times, and prints the ratio
+of their best wall times: the price or the gain of a change, measured in the same minutes.
 
 Targets on a 2-core machine: extract <= 5 s and <= 3x read + extract, peak RSS <= 2.5 GB;
 demo <= 5 s warm, <= 30 s cold; --help <= 0.3 s.
@@ -93,6 +98,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--scan", type=Path, help="an existing PLY to use instead")
     parser.add_argument("--skip-cold", action="store_true", help="no empty-cache demo run")
+    parser.add_argument("--before", type=Path, metavar="TREE", help="also compare with TREE")
     args = parser.parse_args()
 
     spec = importlib.util.find_spec("microtopo")
@@ -187,8 +193,45 @@ def main() -> None:
                 {**os.environ, "NUMBA_CACHE_DIR": str(cold)},
                 before=empty_cache,
             )
+        if args.before is not None:
+            compare(args.before, Path(package).parent, scan, work, env, args.repeat)
     finally:
         shutil.rmtree(work, ignore_errors=True)
+
+
+def compare(
+    before: Path, after: Path, scan: Path, work: Path, env: dict[str, str], repeat: int
+) -> None:
+    """``extract`` and ``demo`` of the tree ``before`` and of the source folder ``after``
+    (each warm), alternating, ``repeat`` times: best wall and CPU of each, and the ratio."""
+    trees = {
+        "before": {**env, "PYTHONPATH": str(before.resolve() / "src")},
+        "after": {**env, "PYTHONPATH": str(after)},
+    }
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(before / "src")], check=True)
+    for name, tree_env in trees.items():  # fill each tree's numba cache
+        warm = [*MICROTOPO, "demo", "-o", str(work / f"warm-{name}"), "--quiet", "--n-points"]
+        subprocess.run([*warm, "20000"], check=True, env=tree_env)
+    jobs = {
+        "extract": [*MICROTOPO, "extract", str(scan), "-o", str(work / "ab"), "--overwrite"],
+        "demo": [*MICROTOPO, "demo", "-o", str(work / "ab-demo")],
+    }
+    for job, cmd in jobs.items():
+        walls: dict[str, list[float]] = {name: [] for name in trees}
+        cpus: dict[str, list[float]] = {name: [] for name in trees}
+        for _ in range(repeat):
+            for name, tree_env in trees.items():
+                wall, _, _, cpu = run([*cmd, "--quiet"], tree_env)
+                walls[name].append(wall)
+                cpus[name].append(cpu)
+        for name in trees:
+            runs = ", ".join(f"{w:.2f}" for w in walls[name])
+            print(
+                f"{job} ({name}){'':<{34 - len(job) - len(name)}} best {min(walls[name]):7.2f} s"
+                f"   (runs {runs}; CPU best {min(cpus[name]):.2f} s)"
+            )
+        ratio = min(walls["after"]) / min(walls["before"])
+        print(f"    {job}: after / before = {ratio:.3f} (load {os.getloadavg()[0]:.1f})")
 
 
 if __name__ == "__main__":
