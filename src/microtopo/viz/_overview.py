@@ -37,11 +37,14 @@ def _panel_step(shape: tuple[int, ...], dpi: int) -> int:
     return preview_step(shape, int(PANEL_WIDTH * dpi))
 
 
-def _block_mean(values: ArrayLike, step: int) -> NDArray[np.float32]:
+def _block_mean(
+    values: ArrayLike, step: int, valid: NDArray[np.bool_] | None = None
+) -> NDArray[np.float32]:
     """Mean of the finite values of each ``step x step`` block of a 2D map (or of each
     channel of an (M, N, C) image), NaN for a block without any: the decimation of a
     figure's panels, which keeps every pixel's contribution (a stride would alias the
-    empty pixels between points into speckle).
+    empty pixels between points into speckle). ``valid`` (M, N) leaves out the pixels it
+    is False at as well (a colour image's pixels without points).
 
     Examples
     --------
@@ -49,18 +52,20 @@ def _block_mean(values: ArrayLike, step: int) -> NDArray[np.float32]:
     >>> _block_mean(np.array([[1.0, 3.0, np.nan], [np.nan, 5.0, np.nan]]), 2).tolist()
     [[3.0, nan]]
     """
-    arr = np.asarray(values, dtype=np.float32)
+    arr = np.asarray(values)
+    if arr.ndim == 3:  # channel by channel: the temporaries stay 2D float32
+        return np.dstack([_block_mean(arr[..., k], step, valid) for k in range(arr.shape[2])])
+    v = arr.astype(np.float32, copy=False)
+    ok = np.isfinite(v) if valid is None else valid & np.isfinite(v)
     if step == 1:
-        return arr
-    rows, cols = arr.shape[:2]
-    pr, pc = -rows % step, -cols % step
-    pad = [(0, pr), (0, pc)] + [(0, 0)] * (arr.ndim - 2)
-    arr = np.pad(arr, pad, constant_values=np.nan)
-    shape = (arr.shape[0] // step, step, arr.shape[1] // step, step, *arr.shape[2:])
-    blocks = arr.reshape(shape)
-    finite = np.isfinite(blocks)
-    total = np.where(finite, blocks, np.float32(0.0)).sum(axis=(1, 3), dtype=np.float32)
-    n = finite.sum(axis=(1, 3))
+        return np.where(ok, v, np.float32(np.nan))
+    rows, cols = v.shape
+    pad = ((0, -rows % step), (0, -cols % step))
+    v = np.pad(np.where(ok, v, np.float32(0.0)), pad)
+    ok = np.pad(ok, pad)
+    shape = (v.shape[0] // step, step, v.shape[1] // step, step)
+    total = v.reshape(shape).sum(axis=(1, 3), dtype=np.float32)
+    n = ok.reshape(shape).sum(axis=(1, 3))
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(n > 0, total / n, np.float32(np.nan)).astype(np.float32)
 
@@ -77,8 +82,7 @@ def _draw(
 
     if name == "appearance":
         if maps.raster.rgb is not None:
-            empty = np.where(maps.count[..., None] > 0, maps.raster.rgb, np.nan)
-            rgb = small(empty)
+            rgb = _block_mean(maps.raster.rgb, step, valid=maps.count > 0)
             alpha = np.isfinite(rgb[..., 0])
             rgba = np.dstack([np.nan_to_num(rgb).round().astype(np.uint8), alpha * np.uint8(255)])
             ax.imshow(rgba, **shown)
