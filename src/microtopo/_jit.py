@@ -12,10 +12,11 @@ kernel as plain Python (slow, but with ordinary tracebacks).
 from __future__ import annotations
 
 import os
+import queue
 import sys
 import threading
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future
 from typing import Any, TypeVar, cast
 
 import numba
@@ -50,7 +51,41 @@ def jit(*, parallel: bool = False) -> Callable[[F], F]:
 
 prange = numba.prange
 
-_pool: ThreadPoolExecutor | None = None
+
+class _BandPool:
+    """Daemon threads that run the bands of :func:`in_bands` after the first.
+
+    Not a ``ThreadPoolExecutor``: the interpreter joins an executor's workers at exit. A
+    signal turned into an exception (``_signals.interrupts_raise``) can land while the main
+    thread holds a library's lock, llvmlite's while numba loads a cached kernel, and a
+    worker then waits on that lock forever: the interrupted command printed its message
+    and hung at exit (seen in CI, ``tests/adversarial/test_signals.py``). Daemons do not
+    hold the exit up.
+    """
+
+    def __init__(self, workers: int) -> None:
+        self._tasks: queue.SimpleQueue[tuple[Future[Any], Callable[..., Any], tuple[Any, ...]]]
+        self._tasks = queue.SimpleQueue()
+        for k in range(workers):
+            threading.Thread(target=self._work, name=f"microtopo_{k}", daemon=True).start()
+
+    def submit(self, func: Callable[..., Any], *args: Any) -> Future[Any]:
+        future: Future[Any] = Future()
+        self._tasks.put((future, func, args))
+        return future
+
+    def _work(self) -> None:
+        while True:
+            future, func, args = self._tasks.get()
+            if not future.set_running_or_notify_cancel():
+                continue
+            try:
+                future.set_result(func(*args))
+            except BaseException as exc:  # handed to the caller of in_bands
+                future.set_exception(exc)
+
+
+_pool: _BandPool | None = None
 _pool_lock = threading.Lock()
 
 
@@ -73,7 +108,7 @@ def in_bands(kernel: Callable[..., Any], n: int, *args: Any) -> None:
         return
     with _pool_lock:
         if _pool is None:
-            _pool = ThreadPoolExecutor(max_workers=threads() - 1, thread_name_prefix="microtopo")
+            _pool = _BandPool(threads() - 1)
         pool = _pool
     edges = [n * k // bands for k in range(bands + 1)]
     futures = [pool.submit(kernel, *args, edges[k], edges[k + 1]) for k in range(1, bands)]
