@@ -102,3 +102,29 @@ def test_recursive_is_linear_and_bounded(rows, cols, sigma, seed):
     ga, gb, gab = (gaussian(x, sigma, method="recursive") for x in (a, b, 2 * a - b))
     assert np.allclose(gab, 2 * ga - gb, atol=1e-9)
     assert np.abs(ga).max() <= np.abs(a).max() * (1 + 1e-2)
+
+
+@settings(max_examples=20, deadline=None)
+@given(cols=st.integers(1, 20_000), bands=st.integers(1, 16))
+def test_column_blocks_cover_the_columns_in_equal_shares(cols, bands):
+    from microtopo.topography._kernels import _COL_WIDTH, col_blocks
+
+    width, blocks = col_blocks(cols, bands)
+    assert 1 <= width <= _COL_WIDTH
+    assert (blocks - 1) * width < cols <= blocks * width
+    if cols >= bands * bands:  # a multiple of the bands: equal work per band
+        assert blocks % bands == 0
+
+
+@pytest.mark.parametrize("width", [1, 7, 64, 300])
+def test_the_column_block_width_does_not_change_the_result(width):
+    from microtopo.topography import _kernels
+    from microtopo.topography._gaussian import iir_coefficients
+
+    rng = np.random.default_rng(5)
+    src = rng.standard_normal((50, 300)).astype(np.float32)
+    coef = iir_coefficients(4.0)
+    ref, out = np.empty_like(src), np.empty_like(src)
+    _kernels.iir_cols(src, ref, coef, 300, 0, 1)
+    _kernels.iir_cols(src, out, coef, width, 0, -(-300 // width))
+    assert np.array_equal(out, ref)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._jit import in_bands
+from .._jit import in_bands, threads
 from ..errors import InputError
 from ..types import GAUSSIAN_METHODS, GaussianMethod
 from . import _kernels
@@ -191,7 +191,8 @@ def filter_into(
         return out
     coef = iir_coefficients(sigma)
     in_bands(_kernels.iir_rows, _kernels.row_blocks(src.shape[0]), src, tmp, coef, what)
-    in_bands(_kernels.iir_cols, _kernels.col_blocks(src.shape[1]), tmp, out, coef)
+    width, blocks = _kernels.col_blocks(src.shape[1], threads())
+    in_bands(_kernels.iir_cols, blocks, tmp, out, coef, width)
     return out
 
 
