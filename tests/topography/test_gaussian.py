@@ -128,3 +128,20 @@ def test_the_column_block_width_does_not_change_the_result(width):
     _kernels.iir_cols(src, ref, coef, 300, 0, 1)
     _kernels.iir_cols(src, out, coef, width, 0, -(-300 // width))
     assert np.array_equal(out, ref)
+
+
+@pytest.mark.parametrize("rows", [1, 15, 16, 17, 37])
+def test_rows_filtered_in_blocks_equal_each_row_alone(rows):
+    from microtopo.topography import _kernels
+    from microtopo.topography._gaussian import iir_coefficients
+
+    rng = np.random.default_rng(rows)
+    src = rng.standard_normal((rows, 60)).astype(np.float32)
+    src[0, 3] = np.nan
+    coef = iir_coefficients(4.0)
+    out = np.empty_like(src)
+    _kernels.iir_rows(src, out, coef, _kernels.POSITIVE, 0, _kernels.row_blocks(rows))
+    for r in range(rows):
+        alone = np.empty((1, 60), dtype=np.float32)
+        _kernels.iir_rows(src[r : r + 1], alone, coef, _kernels.POSITIVE, 0, 1)
+        assert np.array_equal(out[r], alone[0])
