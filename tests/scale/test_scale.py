@@ -457,7 +457,7 @@ def test_compressed_input_is_decoded_once(tmp_path: Path) -> None:
     assert not list(tmp_path.glob(".microtopo-scratch-*"))
 
 
-def test_dask_worker_processes_equal_streaming(client, ply: Path, tmp_path: Path) -> None:
+def test_dask_worker_processes_equal_streaming(client, tmp_path: Path) -> None:
     """A LocalCluster of separate processes: the shuffle and the grids go through the
     scratch folder, and the maps are the streamed ones, number for number. Another
     client (the thread cluster's) is the current one meanwhile: waiting for the job's
@@ -468,10 +468,17 @@ def test_dask_worker_processes_equal_streaming(client, ply: Path, tmp_path: Path
 
     assert default_client() is client
     options = ScaleOptions(window=WINDOW, chunk_size=1000, tile_size=16)
+    ply = write_points(tmp_path / "c.ply", scan(rgb=True, labels=True))
     ref = extract_streaming(ply, tmp_path / "stream", options)
     out = extract_dask(ply, tmp_path / "dask", options, workers=2)
     ratios = assert_same_maps(out, ref, names=(*MAPS, "height", "hillshade"))
     assert max(ratios.values()) == 0.0
+    # the workers encoded the tiles, the client copied them: the streamed files, byte
+    # for byte
+    tifs = sorted(p.name for p in ref.glob("*.tif"))
+    assert tifs == sorted(p.name for p in out.glob("*.tif")) and len(tifs) == 11
+    for name in tifs:
+        assert (out / name).read_bytes() == (ref / name).read_bytes(), name
     meta = json.loads((out / "metadata.json").read_text())
     assert meta["scale"]["dask_workers"] == 2 and meta["scale"]["row_bands"] >= 1
     assert not list(tmp_path.glob(".microtopo-scratch-*"))

@@ -10,7 +10,10 @@ codecs are decided here once (``DESIGN.md``, "Outputs"):
   maps and the horizontal one for integers), ``"deflate"`` (zlib level 1, the same
   predictors: the most widely readable), ``"lzw"`` or ``"none"``; the tiles are encoded
   on all cores (the codecs release the GIL);
-- row 0 at the top; the bytes are deterministic (no time stamp).
+- row 0 at the top; the bytes are deterministic (no time stamp);
+- the tiles may be encoded elsewhere (:func:`encode_tiles`, e.g. by the Dask workers of an
+  out-of-core extraction) and handed over as bytes: the file is byte for byte the one
+  :func:`write_tiff` makes from the values.
 """
 
 from __future__ import annotations
@@ -18,12 +21,19 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Iterator, Mapping, Sequence
-from typing import Any, Protocol
+from typing import Any, Protocol, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["COMPRESSIONS", "DEFAULT_COMPRESSION", "TILE", "read_tiff", "write_tiff"]
+__all__ = [
+    "COMPRESSIONS",
+    "DEFAULT_COMPRESSION",
+    "TILE",
+    "encode_tiles",
+    "read_tiff",
+    "write_tiff",
+]
 
 #: Codecs ``--compression`` accepts.
 COMPRESSIONS = ("zstd", "deflate", "lzw", "none")
@@ -39,14 +49,15 @@ ENCODE_BUFFER = 64 << 20
 
 class TileSource(Protocol):
     """A map too large to hold: its shape, dtype and tiles in TIFF order (``channels`` 3
-    with uint8: an RGB image)."""
+    with uint8: an RGB image). With ``encoded`` true, ``tiles`` yields each tile already
+    encoded by :func:`encode_tiles` with the ``compression`` given to :func:`write_tiff`."""
 
     rows: int
     cols: int
     channels: int
     dtype: np.dtype[Any]
 
-    def tiles(self, size: int) -> Iterator[NDArray[Any]]: ...
+    def tiles(self, size: int) -> Iterator[NDArray[Any]] | Iterator[bytes]: ...
 
 
 def check_compression(compression: str) -> str:
@@ -72,6 +83,57 @@ def _codec(compression: str, dtype: np.dtype[Any]) -> dict[str, Any]:
     return {"compression": codec, "compressionargs": {"level": 1}, "predictor": predictor}
 
 
+def _stored_dtype(dtype: Any) -> np.dtype[Any]:
+    """The dtype a map is stored as: float32 for floating maps, else its own."""
+    dtype = np.dtype(dtype)
+    return np.dtype(np.float32) if np.issubdtype(dtype, np.floating) else dtype
+
+
+def encode_tiles(band: NDArray[Any], compression: str = DEFAULT_COMPRESSION) -> list[bytes]:
+    """The TIFF tiles of a band of rows, encoded exactly as :func:`write_tiff` encodes them.
+
+    ``band``: rows ``k * TILE`` to ``(k + 1) * TILE`` of a map (fewer at its bottom), full
+    width; 2D, or (rows, cols, 3) uint8 for colour. Returns the encoded tiles, left to
+    right: each tile zero-padded to ``TILE`` x ``TILE``, the predictor (along its rows)
+    then the codec of ``compression`` applied by tifffile's own functions, so the
+    bytes handed to :func:`write_tiff` (a :class:`TileSource` with ``encoded`` true) give
+    the file it writes from the values (tested byte for byte). The codecs release the GIL.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> tiles = encode_tiles(np.zeros((10, TILE + 1)))
+    >>> len(tiles), all(isinstance(t, bytes) for t in tiles)
+    (2, True)
+    """
+    import tifffile
+
+    arr = np.asarray(band)
+    arr = arr.astype(_stored_dtype(arr.dtype), copy=False)
+    codec = _codec(compression, arr.dtype)
+    if arr.ndim == 2:
+        arr = arr[..., None]  # one sample per pixel: tiles of TILE x TILE x 1, as tifffile
+    predict = tifffile.TIFF.PREDICTORS[codec["predictor"]] if "predictor" in codec else None
+    name = codec["compression"]
+    compress = None
+    if name is not None:
+        tag = tifffile.COMPRESSION.ADOBE_DEFLATE if name == "zlib" else name
+        compress = tifffile.TIFF.COMPRESSORS[tifffile.enumarg(tifffile.COMPRESSION, tag).value]
+    args = codec.get("compressionargs", {})
+    shape = (TILE, TILE, arr.shape[2])
+    out = []
+    for c0 in range(0, arr.shape[1], TILE):
+        tile = np.ascontiguousarray(arr[:TILE, c0 : c0 + TILE])
+        if tile.shape != shape:
+            tile = np.pad(tile, [(0, s - t) for s, t in zip(shape, tile.shape, strict=True)])
+        if compress is None:
+            out.append(tile.tobytes())
+            continue
+        data = predict(tile, axis=-2) if predict is not None else tile
+        out.append(bytes(compress(data, **args)))
+    return out
+
+
 def write_tiff(
     path: str | os.PathLike[str],
     values: NDArray[Any] | TileSource,
@@ -88,8 +150,8 @@ def write_tiff(
     ``values``: a 2D map; a (bands, rows, cols) float stack (one page, one sample per band,
     planar configuration "separate", which GDAL reads as bands); a (rows, cols, 3) uint8
     colour image; or a :class:`TileSource` (an out-of-core grid, written a tile at a
-    time). Floating maps are stored as float32 with NaN for no data, integer maps as they
-    are. ``description`` (JSON-serialisable) goes into the ImageDescription tag, so a TIFF
+    time; its tiles may come encoded by :func:`encode_tiles`). Floating maps are stored
+    as float32 with NaN for no data, integer maps as they are. ``description`` (JSON-serialisable) goes into the ImageDescription tag, so a TIFF
     alone says where its pixels are. ``extratags`` are written as given (tifffile's
     ``(code, dtype, count, value, writeonce)``), e.g. the GeoTIFF tags of
     :func:`microtopo.io.geotiff.georeferencing`; float maps then also get
@@ -127,14 +189,19 @@ def write_tiff(
         data, dtype = arr, arr.dtype
     else:
         source = values
-        dtype = np.dtype(np.float32) if np.issubdtype(source.dtype, np.floating) else source.dtype
+        dtype = _stored_dtype(source.dtype)
+
+        channels = int(getattr(source, "channels", 1))
 
         def tiles() -> Iterator[NDArray[Any]]:
             for t in source.tiles(TILE):
-                yield t.astype(dtype, copy=False)
+                t = cast(NDArray[Any], t).astype(dtype, copy=False)
+                # a samples axis, as the whole-map path has: tifffile then applies the
+                # predictor along the rows of every tile (without it, along the columns
+                # of a one-column map: its issue 185, a file that read back wrong)
+                yield t[..., None] if channels == 1 else t
 
-        data = tiles()
-        channels = int(getattr(source, "channels", 1))
+        data = source.tiles(TILE) if getattr(source, "encoded", False) else tiles()
         if channels == 3 and dtype == np.uint8:
             kwargs.update(shape=(source.rows, source.cols, 3), photometric="rgb")
         else:

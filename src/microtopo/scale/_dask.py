@@ -33,7 +33,7 @@ import logging
 import os
 import queue
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
@@ -46,6 +46,7 @@ from ..errors import InputError, MissingDependencyError, ResourceError
 from ..raster import point_pixels
 from ..types import GridSpec, Plane, PointCloud
 from . import _tiles
+from ._output import Encoder, encode_rows
 from ._store import BandedGrid, Bands, RawGrid, aggregate_band, record_dtype, split_by_band
 from ._stream import (
     Job,
@@ -253,31 +254,35 @@ class DaskBackend:
     def _run(
         self, func: Callable[..., Any], calls: Iterable[Sequence[Any]], label: str, quiet: bool
     ) -> list[Any]:
-        """``func(*args)`` for each of ``calls`` on the workers; the results in call order.
+        """``func(*args)`` for each of ``calls`` on the workers; the results in call order."""
+        return list(self._submit(func, calls, label, quiet))
 
-        Each future tells a queue when it is done through its own client's loop
-        (``add_done_callback``), never through ``as_completed``/``wait``, which run on the
-        *default* client's loop: with another client current (a notebook's, a test's)
-        that loop drives this client's connections from a second thread and a result
-        can be lost, leaving the job waiting forever. If nothing finishes for
-        :data:`STALL_SECONDS` while no worker runs any task, the cluster is stuck and
-        :func:`_stalled` says so."""
-        futures: list[Any] = [self.client.submit(func, *args, pure=False) for args in calls]
-        done: queue.Queue[int] = queue.Queue()
-        for i, future in enumerate(futures):
-            future.add_done_callback(lambda _f, i=i: done.put(i))
-        results: list[Any] = [None] * len(futures)
-        progress = Progress(len(futures), quiet=quiet)
-        for k in range(len(futures)):
-            i = self._next_done(done, futures, label)
-            try:
-                results[i] = futures[i].result()
-            finally:
-                futures[i].release()
-                futures[i] = None
-            progress.step(f"{label} {k + 1}/{len(futures)}")
-        progress.done()
-        return results
+    def _submit(
+        self, func: Callable[..., Any], calls: Iterable[Sequence[Any]], label: str, quiet: bool
+    ) -> _Tasks:
+        """Submit ``func(*args)`` for each of ``calls`` now; iterate the answer for their
+        results in call order."""
+        futures = [self.client.submit(func, *args, pure=False) for args in calls]
+        return _Tasks(self, futures, label, quiet)
+
+    def encoder(self, scratch: Path, quiet: bool) -> Encoder:
+        """The workers encode the TIFF tiles (:func:`~microtopo.scale._output.encode_rows`,
+        a task per row of tiles, into files of ``scratch``): the client only copies them
+        into each TIFF, so the encoding, the largest part of the writing, runs on every
+        worker instead of the client's cores."""
+        from ..io.tiff import TILE
+
+        folder = scratch / "tiles"
+        folder.mkdir(exist_ok=True)
+
+        def encode(name: str, grid: Any, compression: str, step: int) -> Iterator[Any]:
+            calls = [
+                (grid, r0, compression, step, str(folder / f"{name}.{k:05d}"))
+                for k, r0 in enumerate(range(0, grid.rows, TILE))
+            ]
+            return self._submit(encode_rows, calls, f"encoding {name}.tif, row of tiles", quiet)
+
+        return encode
 
     def _next_done(self, done: queue.Queue[int], futures: list[Any], label: str) -> int:
         """The index of the next finished future; raises when the cluster is stuck."""
@@ -406,6 +411,69 @@ class DaskBackend:
         ]
         self._run(_chain_task, calls, "maps on dask, tile row", job.quiet)
         return threshold
+
+
+class _Tasks:
+    """Tasks submitted to the cluster; iterating gives their results in submission order,
+    each fetched (and its future released) as soon as its task ends.
+
+    Each future tells a queue when it is done through its own client's loop
+    (``add_done_callback``), never through ``as_completed``/``wait``, which run on the
+    *default* client's loop: with another client current (a notebook's, a test's) that
+    loop drives this client's connections from a second thread and a result can be lost,
+    leaving the job waiting forever. If nothing finishes for :data:`STALL_SECONDS` while no
+    worker runs any task, the cluster is stuck and :func:`_stalled` says so.
+
+    When the iteration stops early (a task failed, the cluster is stuck, the consumer gave
+    up: :meth:`close`), the tasks not finished are cancelled, so that none runs on
+    against the scratch folder the failed job removes."""
+
+    def __init__(self, backend: DaskBackend, futures: list[Any], label: str, quiet: bool):
+        self.backend, self.futures, self.label = backend, futures, label
+        self.done: queue.Queue[int] = queue.Queue()
+        for i, future in enumerate(futures):
+            future.add_done_callback(lambda _f, i=i: self.done.put(i))
+        self.results: dict[int, Any] = {}
+        self.next = 0
+        self.progress = Progress(len(futures), quiet=quiet)
+        self.finished = 0
+
+    def __iter__(self) -> _Tasks:
+        return self
+
+    def __next__(self) -> Any:
+        if self.next == len(self.futures):
+            self.progress.done()
+            raise StopIteration
+        try:
+            while self.next not in self.results:
+                i = self.backend._next_done(self.done, self.futures, self.label)
+                future = self.futures[i]
+                try:
+                    self.results[i] = future.result()
+                finally:
+                    future.release()
+                    self.futures[i] = None
+                self.finished += 1
+                self.progress.step(f"{self.label} {self.finished}/{len(self.futures)}")
+        except BaseException:
+            self.close()
+            raise
+        self.next += 1
+        return self.results.pop(self.next - 1)
+
+    def close(self) -> None:
+        """Cancel the tasks not finished (nothing to do once all are)."""
+        pending = [f for f in self.futures if f is not None]
+        self.futures = [None] * len(self.futures)
+        self.next = len(self.futures)
+        self.results.clear()
+        if not pending:
+            return
+        try:
+            self.backend.client.cancel(pending)
+        except Exception:  # pragma: no cover - a dead cluster: nothing left to cancel
+            log.debug("cancelling %d tasks failed", len(pending), exc_info=True)
 
 
 def _stalled(label: str, pending: int, total: int, client: Any) -> ResourceError:

@@ -22,8 +22,9 @@ The output contract of ``microtopo extract`` holds, with these differences (reco
 from __future__ import annotations
 
 import logging
+import os
 import threading
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -65,11 +66,19 @@ def _zarr(path: Path, raws: Mapping[str, RawGrid], tile: int, attrs: Mapping[str
             arr[r0 : r0 + tile] = grid.read(r0, r0 + tile)
 
 
+def _preview_rows(band: NDArray[Any], r0: int, step: int) -> NDArray[Any]:
+    """Every ``step``-th row and column of the grid among the rows of ``band``, which
+    starts at row ``r0``."""
+    return band[(-r0) % step :: step, ::step].copy()
+
+
 class _Previewed:
     """A grid's tiles in TIFF order, read a band of rows at a time, keeping every
     ``step``-th row and column of each band as they pass (``step`` 0: none): the PNG's
     preview, equal to ``grid.read_strided(step)``, without reading the grid (or making a
     :class:`DerivedGrid`'s rows) a second time."""
+
+    encoded = False
 
     def __init__(self, grid: Any, step: int, stop: threading.Event | None = None) -> None:
         self.grid, self.step, self.stop = grid, int(step), stop
@@ -77,19 +86,81 @@ class _Previewed:
         self.dtype = grid.dtype
         self._parts: list[NDArray[Any]] = []
 
-    def tiles(self, size: int) -> Iterator[NDArray[Any]]:
+    def _check_stop(self) -> None:
+        if self.stop is not None and self.stop.is_set():
+            raise MicrotopoError("stopped: the job failed while its outputs were written")
+
+    def tiles(self, size: int) -> Iterator[Any]:
         for r0 in range(0, self.rows, size):
-            if self.stop is not None and self.stop.is_set():
-                raise MicrotopoError("stopped: the job failed while its outputs were written")
+            self._check_stop()
             band = self.grid.read(r0, r0 + size)
             if self.step:
-                self._parts.append(band[(-r0) % self.step :: self.step, :: self.step].copy())
+                self._parts.append(_preview_rows(band, r0, self.step))
             for c0 in range(0, self.cols, size):
                 yield band[:, c0 : c0 + size]
 
     def preview(self) -> NDArray[Any]:
         """The preview of the tiles read so far (all of them once the TIFF is written)."""
         return np.concatenate(self._parts)
+
+    def close(self) -> None:
+        """Nothing to give back (see :class:`_Encoded`)."""
+
+
+#: What an :data:`Encoder` gives for each TIFF row of tiles of a grid, top to bottom: the
+#: file holding the row's encoded tiles one after the other, their sizes in bytes, and
+#: the row's part of the preview (None without one).
+EncodedRow = tuple[str, list[int], NDArray[Any] | None]
+#: ``encoder(name, grid, compression, step)``: the grid's tiles encoded elsewhere (the Dask
+#: workers, :func:`encode_rows`), as :data:`EncodedRow` in TIFF order.
+Encoder = Callable[[str, Any, str, int], Iterator[EncodedRow]]
+
+
+def encode_rows(grid: Any, r0: int, compression: str, step: int, path: str) -> EncodedRow:
+    """Encode the TIFF row of tiles of ``grid`` that starts at row ``r0`` into the file
+    ``path`` (:func:`~microtopo.io.tiff.encode_tiles`); returns :data:`EncodedRow`."""
+    from ..io.tiff import TILE, encode_tiles
+
+    band = grid.read(r0, r0 + TILE)
+    tiles = encode_tiles(band, compression)
+    tmp = f"{path}.partial"
+    with open(tmp, "wb") as f:
+        for tile in tiles:
+            f.write(tile)
+    os.replace(tmp, path)
+    return path, [len(t) for t in tiles], _preview_rows(band, r0, step) if step else None
+
+
+class _Encoded(_Previewed):
+    """A grid's tiles already encoded (:data:`Encoder`), read back one at a time from the
+    files of :func:`encode_rows`, each file removed once read; the preview is made of the
+    rows' parts."""
+
+    encoded = True
+
+    def __init__(self, grid: Any, rows: Iterator[EncodedRow], stop: threading.Event) -> None:
+        super().__init__(grid, 0, stop)
+        self._rows = rows
+
+    def tiles(self, size: int) -> Iterator[Any]:
+        from ..io.tiff import TILE
+
+        if size != TILE:
+            raise ValueError(f"the tiles were encoded {TILE} pixels wide, not {size}")
+        for path, sizes, part in self._rows:
+            self._check_stop()
+            if part is not None:
+                self._parts.append(part)
+            with open(path, "rb") as f:
+                for n in sizes:
+                    yield f.read(n)
+            os.unlink(path)
+
+    def close(self) -> None:
+        """Give back the rows not read (the encoder cancels their work)."""
+        close = getattr(self._rows, "close", None)
+        if close is not None:
+            close()
 
 
 class StreamedOutputs:
@@ -113,6 +184,7 @@ class StreamedOutputs:
         npz_max_pixels: int = NPZ_MAX_PIXELS,
         zarr: bool = False,
         outputs: OutputOptions | None = None,
+        encoder: Encoder | None = None,
     ) -> None:
         from ..outputs.maps import OutputOptions, tiff_tags
         from ..viz import preview_step
@@ -129,6 +201,15 @@ class StreamedOutputs:
             self.early = ("depth", "count", "height", "hillshade", "labels")
         self._done: set[str] = set()
         self._stop = threading.Event()
+        self.encoder = encoder
+
+    def _tiles(self, name: str, grid: Any, step: int) -> _Previewed:
+        """The tiles of ``grid`` for its TIFF: encoded by the :data:`Encoder` when there is
+        one, else read here (and encoded by :func:`~microtopo.io.tiff.write_tiff`)."""
+        if self.encoder is None:
+            return _Previewed(grid, step, self._stop)
+        rows = self.encoder(name, grid, self.outputs.compression, step)
+        return _Encoded(grid, rows, self._stop)
 
     def stop(self) -> None:
         """Make a :meth:`write_early` running on another thread give up at its next band
@@ -208,35 +289,45 @@ class StreamedOutputs:
         return metadata
 
     def _write_maps(self, sources: Mapping[str, Any], names: list[str]) -> None:
+        png = self.outputs.png
+        # every map's tiles asked for at once: an encoder's workers go on with the next
+        # maps while a TIFF is written here
+        tiles = {name: self._tiles(name, sources[name], self.step if png else 0) for name in names}
+        try:
+            for name in names:
+                self._write_map(name, tiles[name])
+        finally:
+            for source in tiles.values():
+                source.close()
+
+    def _write_map(self, name: str, source: _Previewed) -> None:
         from ..io.tiff import write_tiff
         from ..outputs.maps import NODATA, map_description
         from ..viz import write_hillshade_png, write_map_png
 
         tmp, png = self.tmp, self.outputs.png
-        for name in names:
-            log.info("writing %s.tif (tiled)%s", name, f" and {name}.png" if png else "")
-            source = _Previewed(sources[name], self.step if png else 0, self._stop)
-            write_tiff(
-                tmp / f"{name}.tif",
-                source,
-                description=map_description(name, self.grid_desc),
-                extratags=self.tags,
-                compression=self.outputs.compression,
-                nodata=NODATA.get(name),
-            )
-            self.files.append(f"{name}.tif")
-            self._done.add(name)
-            if not png:
-                continue
-            values = source.preview()
-            if name == "hillshade":
-                write_hillshade_png(tmp / "hillshade.png", values, max_side=None)
-            else:
-                if name == "labels":
-                    values = np.where(values >= 0, values.astype(np.float32), np.nan)
-                write_map_png(tmp / f"{name}.png", name, values, max_side=None)
-            self.files.append(f"{name}.png")
-            del values
+        log.info("writing %s.tif (tiled)%s", name, f" and {name}.png" if png else "")
+        write_tiff(
+            tmp / f"{name}.tif",
+            source,
+            description=map_description(name, self.grid_desc),
+            extratags=self.tags,
+            compression=self.outputs.compression,
+            nodata=NODATA.get(name),
+        )
+        self.files.append(f"{name}.tif")
+        self._done.add(name)
+        if not png:
+            return
+        values = source.preview()
+        if name == "hillshade":
+            write_hillshade_png(tmp / "hillshade.png", values, max_side=None)
+        else:
+            if name == "labels":
+                values = np.where(values >= 0, values.astype(np.float32), np.nan)
+            write_map_png(tmp / f"{name}.png", name, values, max_side=None)
+        self.files.append(f"{name}.png")
+        del values
 
     def _write_color(self) -> None:
         from ..io.tiff import write_tiff
@@ -245,14 +336,17 @@ class StreamedOutputs:
         raws, outputs = self.raws, self.outputs
         if "rgb" not in raws or not outputs.wants("color"):
             return
-        color = _Previewed(raws["rgb"], self.step if outputs.png else 0, self._stop)
-        write_tiff(
-            self.tmp / "color.tif",
-            color,
-            description={"map": "color", **self.grid_desc},
-            extratags=self.tags,
-            compression=outputs.compression,
-        )
+        color = self._tiles("color", raws["rgb"], self.step if outputs.png else 0)
+        try:
+            write_tiff(
+                self.tmp / "color.tif",
+                color,
+                description={"map": "color", **self.grid_desc},
+                extratags=self.tags,
+                compression=outputs.compression,
+            )
+        finally:
+            color.close()
         self.files.append("color.tif")
         if outputs.png:
             alpha = np.where(raws["count"].read_strided(self.step) > 0, 255, 0).astype(np.uint8)

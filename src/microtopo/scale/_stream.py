@@ -593,6 +593,11 @@ class StreamBackend:
     ) -> float:
         return maps_stream(job, raws, grid, sigma_px, floor, scratch)
 
+    def encoder(self, scratch: Path, quiet: bool) -> None:
+        """None: :func:`~microtopo.io.tiff.write_tiff` encodes the tiles on this machine's
+        cores."""
+        return None
+
     def close(self) -> None:
         return None
 
@@ -701,6 +706,7 @@ def _stages(
                 npz_max_pixels=int(options.npz_max_pixels),
                 zarr=bool(options.zarr),
                 outputs=options.outputs,
+                encoder=backend.encoder(scratch, job.quiet),
             )
             t = time.perf_counter()
             with _on_a_thread(writer.write_early, writer.stop):  # encoding beside the maps
