@@ -532,3 +532,32 @@ def test_a_failure_in_the_grid_passes_stops_the_early_outputs(
         extract_streaming(ply, tmp_path / "out", ScaleOptions(window=WINDOW, tile_size=16))
     assert not list(tmp_path.iterdir())
     assert "microtopo-outputs" not in [t.name for t in threading.enumerate()]
+
+
+def _slow_or_failing(i: int, folder: str) -> int:
+    """Task 0 fails at once; the others take a while, then leave a file."""
+    import time
+
+    if i == 0:
+        raise InputError("task 0 failed")
+    time.sleep(0.2)
+    (Path(folder) / f"{i}.done").touch()
+    return i
+
+
+def test_a_failed_task_cancels_the_tasks_not_run(client, tmp_path: Path) -> None:
+    """When a task fails, the job's other tasks are cancelled: they used to run on against
+    the scratch folder the failed job removes (FileNotFoundError in the workers' logs),
+    as long as the error (its traceback, holding the futures) was alive."""
+    import time
+
+    from microtopo.scale._dask import DaskBackend
+
+    backend = DaskBackend(client=client)
+    calls = [(i, str(tmp_path)) for i in range(30)]
+    with pytest.raises(InputError, match="task 0 failed") as failure:
+        backend._run(_slow_or_failing, calls, "test", quiet=True)
+    time.sleep(3.0)  # 29 tasks of 0.2 s on 2 workers would all be done by now
+    assert failure.value is not None  # the traceback is still held
+    assert len(list(tmp_path.glob("*.done"))) <= 4
+    assert not any(client.processing().values())
