@@ -151,8 +151,9 @@ def write_tiff(
     planar configuration "separate", which GDAL reads as bands); a (rows, cols, 3) uint8
     colour image; or a :class:`TileSource` (an out-of-core grid, written a tile at a
     time; its tiles may come encoded by :func:`encode_tiles`). Floating maps are stored
-    as float32 with NaN for no data, integer maps as they are. ``description`` (JSON-serialisable) goes into the ImageDescription tag, so a TIFF
-    alone says where its pixels are. ``extratags`` are written as given (tifffile's
+    as float32 with NaN for no data, integer maps as they are. ``description``
+    (JSON-serialisable) goes into the ImageDescription tag, so a TIFF alone says where its
+    pixels are. ``extratags`` are written as given (tifffile's
     ``(code, dtype, count, value, writeonce)``), e.g. the GeoTIFF tags of
     :func:`microtopo.io.geotiff.georeferencing`; float maps then also get
     ``GDAL_NODATA = nan``, integer maps ``GDAL_NODATA = nodata`` when it is given (the

@@ -51,6 +51,7 @@ from ._store import BandedGrid, Bands, RawGrid, aggregate_band, record_dtype, sp
 from ._stream import (
     Job,
     ScaleOptions,
+    aggregation_bytes,
     chain_rows,
     coverage_rows,
     plan_bands,
@@ -344,7 +345,7 @@ class DaskBackend:
         first = survey.first
         has_rgb = first is not None and first.rgb is not None
         has_labels = first is not None and first.labels is not None
-        bands = plan_bands(survey, plane, grid, job.options)
+        bands = plan_bands(survey, plane, grid, self._band_options(job.options, survey, grid))
         dtype = record_dtype(rgb=has_rgb, labels=has_labels)
         folder = scratch / "buckets"
         folder.mkdir()
@@ -384,6 +385,15 @@ class DaskBackend:
         job.info["bucket_bytes"] = int(survey.n_points) * dtype.itemsize
         job.info["pixels_with_data"] = int(sum(with_data))
         return raws
+
+    def _band_options(self, options: ScaleOptions, survey: Survey, grid: GridSpec) -> ScaleOptions:
+        """``options`` with a band budget small enough for :data:`BANDS_PER_WORKER` bands
+        per worker (a band is one task: a few large bands leave workers idle)."""
+        from dataclasses import replace
+
+        workers = max(1, len(self.client.scheduler_info().get("workers", {})))
+        budget = max(1, aggregation_bytes(survey.n_points, grid) // (BANDS_PER_WORKER * workers))
+        return replace(options, band_budget=min(int(options.band_budget), budget))
 
     def maps(
         self,
@@ -494,6 +504,8 @@ def _stalled(label: str, pending: int, total: int, client: Any) -> ResourceError
 STALL_SECONDS = 120.0
 #: Seconds between two looks at the cluster while waiting for a task.
 STALL_POLL_SECONDS = 5.0
+#: Row bands per worker the bucketing aims at (each band is one aggregation task).
+BANDS_PER_WORKER = 4
 #: Seconds to wait for a ``--scheduler`` to answer (distributed's default is 30).
 SCHEDULER_TIMEOUT = 5.0
 #: Most local workers per core ``workers=`` may start (each is a process with its own

@@ -251,6 +251,12 @@ def bounds_stream(job: Job, plane: Plane) -> tuple[float, float, float, float]:
     return bounds
 
 
+def aggregation_bytes(n_points: int, grid: GridSpec) -> int:
+    """Bytes the aggregation of all the points and pixels would hold at once (the sum over
+    the bands of what each holds)."""
+    return int(n_points) * _BYTES_PER_POINT + grid.size * _BYTES_PER_PIXEL
+
+
 def plan_bands(survey: Survey, plane: Plane, grid: GridSpec, options: ScaleOptions) -> Bands:
     """Row bands sized from the sample's distribution of points over the rows."""
     u, v, _ = plane.project(survey.sample)
@@ -788,9 +794,7 @@ def stream_memory(
     )
     return {
         "chunk": min(int(options.chunk_size), n_points) * CHUNK_BYTES_PER_POINT,
-        "band": min(
-            int(options.band_budget), n_points * _BYTES_PER_POINT + grid.size * _BYTES_PER_PIXEL
-        ),
+        "band": min(int(options.band_budget), aggregation_bytes(n_points, grid)),
         "tile_row": int(tile_row),
     }
 
