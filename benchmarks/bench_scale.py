@@ -49,8 +49,9 @@ SPACING = 0.05  # mm: a rock panel scanned at 0.05 mm
 COMPARE_MAX_PIXELS = 50_000_000
 
 
-def surface_rows(n_points: int, rows_per_block: int, seed: int = 0):
-    """Blocks of (x, y, z) world points of a scan of ``n_points``, in scan (row) order."""
+def surface_rows(n_points: int, rows_per_block: int, seed: int = 0, offset: float = 1.0e5):
+    """Blocks of (x, y, z) world points of a scan of ``n_points``, in scan (row) order,
+    ``offset * (1, 2, 3)`` from the origin."""
     side = math.isqrt(n_points - 1) + 1
     rng = np.random.default_rng(seed)
     a, b = np.radians(25.0), np.radians(10.0)
@@ -74,22 +75,28 @@ def surface_rows(n_points: int, rows_per_block: int, seed: int = 0):
         z += 0.01 * rng.standard_normal(take)
         xyz: np.ndarray = np.empty((take, 3))
         for k in range(3):
-            xyz[:, k] = rot[k, 0] * x + rot[k, 1] * y + rot[k, 2] * z + 1.0e5 * (k + 1)
+            xyz[:, k] = rot[k, 0] * x + rot[k, 1] * y + rot[k, 2] * z + offset * (k + 1)
         done += take
         yield xyz
 
 
-def make_ply(path: Path, n_points: int) -> None:
+def make_ply(path: Path, n_points: int, *, float32: bool = False) -> None:
+    """Binary PLY of x y z as doubles far from the origin (24 B a point), or with
+    ``float32`` as floats in the scanner's own frame (12 B a point: float32 holds
+    1.2e-4 mm at the 1.6 m of a billion-point scan; 0.0078 mm at 1e5 mm, too coarse for
+    0.05 mm spacing)."""
+    kind, offset, dtype = ("float", 0.0, np.float32) if float32 else ("double", 1.0e5, np.float64)
     header = (
         "ply\nformat binary_little_endian 1.0\ncomment units mm\n"
-        f"element vertex {n_points}\nproperty double x\nproperty double y\nproperty double z\n"
-        "end_header\n"
+        f"element vertex {n_points}\nproperty {kind} x\nproperty {kind} y\n"
+        f"property {kind} z\nend_header\n"
     ).encode()
     tmp = path.with_suffix(".partial")
     with open(tmp, "wb") as f:
         f.write(header)
-        for xyz in surface_rows(n_points, max(1, 4_000_000 // (math.isqrt(n_points) + 1))):
-            f.write(np.ascontiguousarray(xyz).tobytes())
+        rows = max(1, 4_000_000 // (math.isqrt(n_points) + 1))
+        for xyz in surface_rows(n_points, rows, offset=offset):
+            f.write(np.ascontiguousarray(xyz, dtype=dtype).tobytes())
     os.replace(tmp, path)
 
 
@@ -110,16 +117,24 @@ def make_las(path: Path, n_points: int) -> None:
     os.replace(tmp, path)
 
 
-def ensure(path: Path, n_points: int, kind: str) -> Path:
+def ensure(path: Path, n_points: int, kind: str, *, float32: bool = False) -> Path:
     if not path.exists():
         t = time.perf_counter()
-        (make_ply if kind == "ply" else make_las)(path, n_points)
+        if kind == "ply":
+            make_ply(path, n_points, float32=float32)
+        else:
+            make_las(path, n_points)
         print(
             f"generated {path.name}: {n_points / 1e6:.0f} M points, "
             f"{path.stat().st_size / 2**30:.2f} GiB, {time.perf_counter() - t:.0f} s",
             flush=True,
         )
     return path
+
+
+def free_bytes(path: Path) -> int:
+    st = os.statvfs(path)
+    return st.f_bavail * st.f_frsize
 
 
 # ------------------------------------------------------------------------------ children
@@ -205,10 +220,44 @@ def run_child(mode: str, src: Path, out: Path, args: argparse.Namespace, **extra
         cmd += ["--outputs", args.outputs]
     for k, v in extra.items():
         cmd += [f"--{k.replace('_', '-')}", str(v)]
-    res = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    if res.returncode != 0:
-        raise SystemExit(f"{mode} on {src.name} failed:\n{res.stderr[-3000:]}")
-    return json.loads(res.stdout.strip().splitlines()[-1])
+    # the disk is watched while the child runs: it is stopped (and its files removed)
+    # before the free space drops below --min-free-gb; the lowest free space gives the
+    # disk the job used at its peak
+    floor = args.min_free_gb * 2**30
+    before = lowest = free_bytes(out.parent)
+    with (
+        open(out.parent / f".{out.name}.stdout", "w+") as stdout,
+        open(out.parent / f".{out.name}.stderr", "w+") as stderr,
+    ):
+        proc = subprocess.Popen(cmd, stdout=stdout, stderr=stderr, text=True)
+        while proc.poll() is None:
+            lowest = min(lowest, free_bytes(out.parent))
+            if lowest < floor:
+                proc.kill()
+                proc.wait()
+                remove_job_files(out)
+                raise SystemExit(
+                    f"{mode} on {src.name} stopped: the disk's free space fell to "
+                    f"{lowest / 2**30:.1f} GiB (--min-free-gb {args.min_free_gb:g}); its "
+                    "outputs and scratch were removed"
+                )
+            time.sleep(0.5)
+        stdout.seek(0), stderr.seek(0)
+        out_text, err_text = stdout.read(), stderr.read()
+    for f in (f".{out.name}.stdout", f".{out.name}.stderr"):
+        (out.parent / f).unlink(missing_ok=True)
+    if proc.returncode != 0:
+        raise SystemExit(f"{mode} on {src.name} failed:\n{err_text[-3000:]}")
+    result = json.loads(out_text.strip().splitlines()[-1])
+    result["disk_peak_bytes"] = before - lowest
+    return result
+
+
+def remove_job_files(out: Path) -> None:
+    """A stopped job's output folder and the scratch and temporary folders it left."""
+    shutil.rmtree(out, ignore_errors=True)
+    for left in out.parent.glob(".microtopo-*"):
+        shutil.rmtree(left, ignore_errors=True)
 
 
 def report(label: str, r: dict) -> None:
@@ -228,7 +277,9 @@ def report(label: str, r: dict) -> None:
     )
     print(
         f"  disk: input {r['input_bytes'] / 2**30:.2f} GiB, scratch at most "
-        f"{r['scratch_bytes'] / 2**30:.2f} GiB, outputs {r['output_bytes'] / 2**30:.2f} GiB",
+        f"{r['scratch_bytes'] / 2**30:.2f} GiB, outputs {r['output_bytes'] / 2**30:.2f} GiB; "
+        f"the job's peak use of the disk (free space watched) "
+        f"{r['disk_peak_bytes'] / 2**30:.2f} GiB",
         flush=True,
     )
     stages = {k: round(v, 1) for k, v in r.get("timings", {}).items() if isinstance(v, float)}
@@ -267,6 +318,15 @@ def main() -> None:
     ap.add_argument("--outputs", default=None, help="maps to write, e.g. topography,valleys")
     ap.add_argument("--workdir", default="/tmp/microtopo-bench-scale")
     ap.add_argument("--clean", action="store_true", help="remove the generated files at the end")
+    ap.add_argument(
+        "--float32", action="store_true", help="the large PLY as float x y z (12 B a point)"
+    )
+    ap.add_argument(
+        "--min-free-gb",
+        type=float,
+        default=12.0,
+        help="stop a job (and remove its files) before the disk's free space drops below this",
+    )
     ap.add_argument("--skip", nargs="*", default=[], help="stream las laz inmem dask")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     ap.add_argument("--input", help=argparse.SUPPRESS)
@@ -280,7 +340,14 @@ def main() -> None:
     work.mkdir(parents=True, exist_ok=True)
     n = int(args.points)
     print(f"microtopo out-of-core benchmark, {os.cpu_count()} cores, workdir {work}", flush=True)
-    big = ensure(work / f"scan_{n // 10**6}M.ply", n, "ply")
+    name = f"scan_{n // 10**6}M{'_f32' if args.float32 else ''}.ply"
+    need = n * (12 if args.float32 else 24)
+    if not (work / name).exists() and free_bytes(work) - need < args.min_free_gb * 2**30:
+        raise SystemExit(
+            f"{name} needs {need / 2**30:.1f} GiB and would leave less than "
+            f"{args.min_free_gb:g} GiB free on {work}'s disk"
+        )
+    big = ensure(work / name, n, "ply", float32=args.float32)
     if "stream" not in args.skip:
         report("streaming, binary PLY", run_child("stream", big, work / "out_stream", args))
     if "las" not in args.skip:
@@ -307,7 +374,7 @@ def main() -> None:
         )
     if "dask" not in args.skip:
         dn = int(args.dask_points or args.points)
-        src = ensure(work / f"scan_{dn // 10**6}M.ply", dn, "ply")
+        src = big if dn == n else ensure(work / f"scan_{dn // 10**6}M.ply", dn, "ply")
         walls = {}
         for w in args.dask:
             r = run_child("dask", src, work / f"out_dask{w}", args, workers=w)
