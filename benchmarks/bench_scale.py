@@ -170,8 +170,11 @@ def child(args: argparse.Namespace) -> None:
     wall = time.perf_counter() - t
     meta = json.loads((out / "metadata.json").read_text())
     out_bytes = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
-    self_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-    kids_rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
+    me, kids = (
+        resource.getrusage(resource.RUSAGE_SELF),
+        resource.getrusage(resource.RUSAGE_CHILDREN),
+    )
+    self_rss, kids_rss = me.ru_maxrss * 1024, kids.ru_maxrss * 1024
     print(
         json.dumps(
             {
@@ -180,6 +183,10 @@ def child(args: argparse.Namespace) -> None:
                 "grid": [meta["grid"]["rows"], meta["grid"]["cols"]],
                 "peak_rss": self_rss,
                 "peak_rss_workers": kids_rss,
+                # CPU seconds of this process (the client) and of its ended children (the
+                # LocalCluster's workers): wall time on a loaded machine says little
+                "cpu_s": me.ru_utime + me.ru_stime,
+                "cpu_workers_s": kids.ru_utime + kids.ru_stime,
                 "timings": meta.get("timings", {}),
                 "input_bytes": Path(args.input).stat().st_size,
                 "scratch_bytes": scratch_bytes(meta),
@@ -265,9 +272,12 @@ def report(label: str, r: dict) -> None:
     passes = sum(
         r["timings"].get(k, 0.0) for k in ("pass1_survey", "pass2_bounds", "pass3_rasterize")
     )
-    extra = ""
+    extra = f", CPU {r['cpu_s']:.1f} s"
     if r.get("peak_rss_workers"):
-        extra = f", largest worker peak RSS {r['peak_rss_workers'] / 2**30:.2f} GiB"
+        extra += (
+            f" + workers' {r['cpu_workers_s']:.1f} s, largest worker peak RSS "
+            f"{r['peak_rss_workers'] / 2**30:.2f} GiB"
+        )
     print(
         f"{label:<34} {r['n_points'] / 1e6:7.1f} M pts  grid {r['grid'][0]} x {r['grid'][1]}  "
         f"{r['wall_s']:7.1f} s  {rate / 1e6:6.2f} M pts/s (passes over the points: "

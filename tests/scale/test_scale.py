@@ -561,3 +561,27 @@ def test_a_failed_task_cancels_the_tasks_not_run(client, tmp_path: Path) -> None
     assert failure.value is not None  # the traceback is still held
     assert len(list(tmp_path.glob("*.done"))) <= 4
     assert not any(client.processing().values())
+
+
+@pytest.mark.parametrize("npz", [False, True])
+def test_the_chain_grids_are_removed_once_their_tiffs_are_written(
+    ply: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, npz: bool
+) -> None:
+    """Each map of the chain leaves the scratch as soon as its TIFF is written (the
+    billion-point run's disk), unless maps.npz reads it again."""
+    from microtopo.outputs.maps import OutputOptions
+    from microtopo.scale._store import RawGrid
+
+    removed: list[str] = []
+    real = RawGrid.remove
+
+    def remove(self: RawGrid) -> None:
+        assert (tmp_path / "out").exists() is False  # still writing into the temporary folder
+        removed.append(self.path.name)
+        real(self)
+
+    monkeypatch.setattr(RawGrid, "remove", remove)
+    options = ScaleOptions(window=WINDOW, tile_size=16, outputs=OutputOptions(npz=npz))
+    out = extract_streaming(ply, tmp_path / "out", options)
+    assert sorted(removed) == ([] if npz else sorted(f"{m}.f32" for m in MAPS[1:6]))
+    assert (out / "maps.npz").exists() is npz

@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 from ..errors import MicrotopoError
 from ..types import GridSpec, Plane
 from ._store import DerivedGrid, RawGrid
+from ._tiles import CHAIN_MAPS
 
 if TYPE_CHECKING:
     from ..outputs.maps import OutputOptions
@@ -296,9 +297,17 @@ class StreamedOutputs:
         try:
             for name in names:
                 self._write_map(name, tiles[name])
+                if name in CHAIN_MAPS and not self._read_again():
+                    sources[name].remove()  # its scratch, gone as soon as its TIFF is made
         finally:
             for source in tiles.values():
                 source.close()
+
+    def _read_again(self) -> bool:
+        """Whether the chain's grids are read again once their TIFFs are written (by
+        ``maps.npz`` or ``maps.zarr``)."""
+        npz = self.outputs.npz and self.grid.size <= self.npz_max_pixels
+        return npz or self.zarr
 
     def _write_map(self, name: str, source: _Previewed) -> None:
         from ..io.tiff import write_tiff
