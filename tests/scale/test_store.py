@@ -83,3 +83,19 @@ def test_spill_gives_the_chunks_back(tmp_path: Path) -> None:
     assert back[0].units == "mm"
     part = read_spill(spill.path, spill.dtype, 13, 99, "mm")  # clipped at the end
     np.testing.assert_array_equal(part.xyz, clouds[2].xyz[-2:])
+
+
+def test_bands_split_a_tile_row_whose_points_exceed_the_budget() -> None:
+    """A band is sized by its points and pixels, not rounded to whole tile rows: dense
+    rows (a billion points on a few tile rows) give bands of a few rows, each within the
+    budget."""
+    from microtopo.scale._store import Bands
+
+    grid = GridSpec(u0=0.0, v0=0.0, resolution=1.0, rows=300, cols=100)
+    per_row = np.full(300, 1000.0)  # 40 kB of points + 2.4 kB of pixels a row
+    bands = Bands.plan(grid, per_row, budget=500_000, bytes_per_point=40, bytes_per_pixel=24)
+    sizes = np.diff(bands.starts)
+    assert bands.starts[0] == 0 and bands.starts[-1] == 300 and sizes.min() >= 1
+    assert ((sizes * 42_400) <= 500_000).all() and bands.count == 28  # 11 rows a band
+    one = Bands.plan(grid, per_row * 1e6, budget=1, bytes_per_point=40, bytes_per_pixel=24)
+    assert one.count == 300  # a row over the budget is a band of its own

@@ -186,23 +186,24 @@ class Bands:
         grid: GridSpec,
         row_points: NDArray[np.float64],
         *,
-        tile_size: int,
         budget: int,
         bytes_per_point: int,
         bytes_per_pixel: int,
     ) -> Bands:
-        """Bands of whole tile rows whose estimated points and pixels fit ``budget`` bytes.
+        """Bands of rows whose estimated points and pixels fit ``budget`` bytes (a band is
+        at least one row).
 
-        ``row_points``: the estimated points per grid row (from the pass-1 sample).
+        ``row_points``: the estimated points per grid row (from the pass-1 sample). Bands
+        used to be whole tile rows: a billion points on an 18 k-row grid put 55 M points
+        in each, 3.3 GB of peak memory against a 512 MB budget.
         """
+        costs = np.asarray(row_points, dtype=np.float64) * bytes_per_point
+        costs += grid.cols * bytes_per_pixel
         starts = [0]
         cost = 0.0
-        for r0 in range(0, grid.rows, tile_size):
-            r1 = min(grid.rows, r0 + tile_size)
-            step = float(row_points[r0:r1].sum()) * bytes_per_point
-            step += (r1 - r0) * grid.cols * bytes_per_pixel
+        for r, step in enumerate(costs.tolist()):
             if cost > 0 and cost + step > budget:
-                starts.append(r0)
+                starts.append(r)
                 cost = 0.0
             cost += step
         starts.append(grid.rows)

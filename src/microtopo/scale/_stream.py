@@ -268,7 +268,6 @@ def plan_bands(survey: Survey, plane: Plane, grid: GridSpec, options: ScaleOptio
     return Bands.plan(
         grid,
         per_row,
-        tile_size=int(options.tile_size),
         budget=int(options.band_budget),
         bytes_per_point=_BYTES_PER_POINT,
         bytes_per_pixel=_BYTES_PER_PIXEL,
