@@ -18,12 +18,14 @@ used (input, scratch, outputs):
         [--las-points 0] [--inmem-points 30000000] [--dask 1 2]
         [--workdir /tmp/microtopo-bench-scale]
 
-The billion-point demonstration (not run by default; about 22 GiB of PLY, 12 GiB of
-buckets and the grid's scratch, so check the free disk first; ``--resolution`` and
-``--outputs`` choose the grid and the maps written):
+The billion-point demonstration (not run by default; results.md, "Issue 19, session 7":
+261 s, peak 1.46 GiB). ``--float32`` writes x y z as floats in the scanner's frame (11.2
+GiB instead of 22); at ``--resolution 0.1`` (a quarter of the default's 1.31 G pixels) the
+job's scratch and outputs add about 14-21 GiB; each job is stopped, and its files
+removed, if the disk's free space falls below ``--min-free-gb`` (12):
 
-    python benchmarks/bench_scale.py --points 1e9 --skip laz inmem dask --clean \
-        --resolution 0.1 --outputs topography,valleys,peaks
+    python benchmarks/bench_scale.py --points 1e9 --float32 --resolution 0.1 \
+        --skip las laz inmem dask --clean
 
 Files are generated once per size and kept in ``--workdir`` (``--clean`` removes them). Each
 measurement runs in a fresh child process, so the peak RSS is that of the extraction alone.
