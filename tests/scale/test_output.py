@@ -30,3 +30,21 @@ def test_the_preview_is_taken_from_the_tiles_as_they_pass(tmp_path: Path, step: 
         for got, exp in zip(tiles, expected, strict=True):
             np.testing.assert_array_equal(got, exp)
         np.testing.assert_array_equal(previewed.preview(), want[::step, ::step])
+
+
+def test_a_truncated_file_of_encoded_tiles_is_an_error_not_a_short_tiff(tmp_path: Path) -> None:
+    """The client copies the tiles a worker encoded; a file that holds fewer bytes than
+    the worker said (a truncated scratch file) stops the job instead of writing a TIFF
+    whose tiles are cut."""
+    import threading
+
+    from microtopo.errors import MicrotopoError
+    from microtopo.scale._output import _Encoded
+
+    grid = RawGrid(tmp_path / "g.f32", 4, 4, np.float32)
+    (tmp_path / "row").write_bytes(b"x" * 10)
+    encoded = _Encoded(grid, iter([(str(tmp_path / "row"), [6, 6], None)]), threading.Event())
+    tiles = encoded.tiles(512)
+    assert next(tiles) == b"x" * 6
+    with pytest.raises(MicrotopoError, match="fewer bytes than its encoded tiles"):
+        next(tiles)

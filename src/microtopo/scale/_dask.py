@@ -20,7 +20,10 @@ summaries.
   files, then, once the client has the threshold, one task per tile row computes the
   chain (halo 2r) and writes its rows of every map as its own files: the functions of
   streaming (:func:`coverage_rows`, :func:`chain_rows`) run on the workers.
-- The client writes the tiled TIFFs from those files as streaming does.
+- **Outputs**: one task per map and row of TIFF tiles encodes them
+  (:func:`~microtopo.scale._output.encode_rows`) into a file of the scratch; the client
+  copies the encoded bytes into each TIFF (the files are streaming's, byte for byte) and
+  writes the small PNGs from the previews the tasks return.
 
 No cluster code of our own: ``scheduler`` is the address of an existing
 ``dask.distributed`` scheduler, ``workers`` starts a ``LocalCluster`` for the job (worker

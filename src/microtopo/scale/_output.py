@@ -154,7 +154,13 @@ class _Encoded(_Previewed):
                 self._parts.append(part)
             with open(path, "rb") as f:
                 for n in sizes:
-                    yield f.read(n)
+                    tile = f.read(n)
+                    if len(tile) != n:
+                        raise MicrotopoError(
+                            f"{path} holds fewer bytes than its encoded tiles (a worker's "
+                            "file was truncated on the scratch disk); rerun the job"
+                        )
+                    yield tile
             os.unlink(path)
 
     def close(self) -> None:
