@@ -457,7 +457,7 @@ def test_compressed_input_is_decoded_once(tmp_path: Path) -> None:
     assert not list(tmp_path.glob(".microtopo-scratch-*"))
 
 
-def test_dask_worker_processes_equal_streaming(client, ply: Path, tmp_path: Path) -> None:
+def test_dask_worker_processes_equal_streaming(client, tmp_path: Path) -> None:
     """A LocalCluster of separate processes: the shuffle and the grids go through the
     scratch folder, and the maps are the streamed ones, number for number. Another
     client (the thread cluster's) is the current one meanwhile: waiting for the job's
@@ -468,10 +468,17 @@ def test_dask_worker_processes_equal_streaming(client, ply: Path, tmp_path: Path
 
     assert default_client() is client
     options = ScaleOptions(window=WINDOW, chunk_size=1000, tile_size=16)
+    ply = write_points(tmp_path / "c.ply", scan(rgb=True, labels=True))
     ref = extract_streaming(ply, tmp_path / "stream", options)
     out = extract_dask(ply, tmp_path / "dask", options, workers=2)
     ratios = assert_same_maps(out, ref, names=(*MAPS, "height", "hillshade"))
     assert max(ratios.values()) == 0.0
+    # the workers encoded the tiles, the client copied them: the streamed files, byte
+    # for byte
+    tifs = sorted(p.name for p in ref.glob("*.tif"))
+    assert tifs == sorted(p.name for p in out.glob("*.tif")) and len(tifs) == 11
+    for name in tifs:
+        assert (out / name).read_bytes() == (ref / name).read_bytes(), name
     meta = json.loads((out / "metadata.json").read_text())
     assert meta["scale"]["dask_workers"] == 2 and meta["scale"]["row_bands"] >= 1
     assert not list(tmp_path.glob(".microtopo-scratch-*"))
@@ -525,3 +532,56 @@ def test_a_failure_in_the_grid_passes_stops_the_early_outputs(
         extract_streaming(ply, tmp_path / "out", ScaleOptions(window=WINDOW, tile_size=16))
     assert not list(tmp_path.iterdir())
     assert "microtopo-outputs" not in [t.name for t in threading.enumerate()]
+
+
+def _slow_or_failing(i: int, folder: str) -> int:
+    """Task 0 fails at once; the others take a while, then leave a file."""
+    import time
+
+    if i == 0:
+        raise InputError("task 0 failed")
+    time.sleep(0.2)
+    (Path(folder) / f"{i}.done").touch()
+    return i
+
+
+def test_a_failed_task_cancels_the_tasks_not_run(client, tmp_path: Path) -> None:
+    """When a task fails, the job's other tasks are cancelled: they used to run on against
+    the scratch folder the failed job removes (FileNotFoundError in the workers' logs),
+    as long as the error (its traceback, holding the futures) was alive."""
+    import time
+
+    from microtopo.scale._dask import DaskBackend
+
+    backend = DaskBackend(client=client)
+    calls = [(i, str(tmp_path)) for i in range(30)]
+    with pytest.raises(InputError, match="task 0 failed") as failure:
+        backend._run(_slow_or_failing, calls, "test", quiet=True)
+    time.sleep(3.0)  # 29 tasks of 0.2 s on 2 workers would all be done by now
+    assert failure.value is not None  # the traceback is still held
+    assert len(list(tmp_path.glob("*.done"))) <= 4
+    assert not any(client.processing().values())
+
+
+@pytest.mark.parametrize("npz", [False, True])
+def test_the_chain_grids_are_removed_once_their_tiffs_are_written(
+    ply: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, npz: bool
+) -> None:
+    """Each map of the chain leaves the scratch as soon as its TIFF is written (the
+    billion-point run's disk), unless maps.npz reads it again."""
+    from microtopo.outputs.maps import OutputOptions
+    from microtopo.scale._store import RawGrid
+
+    removed: list[str] = []
+    real = RawGrid.remove
+
+    def remove(self: RawGrid) -> None:
+        assert (tmp_path / "out").exists() is False  # still writing into the temporary folder
+        removed.append(self.path.name)
+        real(self)
+
+    monkeypatch.setattr(RawGrid, "remove", remove)
+    options = ScaleOptions(window=WINDOW, tile_size=16, outputs=OutputOptions(npz=npz))
+    out = extract_streaming(ply, tmp_path / "out", options)
+    assert sorted(removed) == ([] if npz else sorted(f"{m}.f32" for m in MAPS[1:6]))
+    assert (out / "maps.npz").exists() is npz

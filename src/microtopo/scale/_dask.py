@@ -20,7 +20,10 @@ summaries.
   files, then, once the client has the threshold, one task per tile row computes the
   chain (halo 2r) and writes its rows of every map as its own files: the functions of
   streaming (:func:`coverage_rows`, :func:`chain_rows`) run on the workers.
-- The client writes the tiled TIFFs from those files as streaming does.
+- **Outputs**: one task per map and row of TIFF tiles encodes them
+  (:func:`~microtopo.scale._output.encode_rows`) into a file of the scratch; the client
+  copies the encoded bytes into each TIFF (the files are streaming's, byte for byte) and
+  writes the small PNGs from the previews the tasks return.
 
 No cluster code of our own: ``scheduler`` is the address of an existing
 ``dask.distributed`` scheduler, ``workers`` starts a ``LocalCluster`` for the job (worker
@@ -33,7 +36,7 @@ import logging
 import os
 import queue
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
@@ -46,10 +49,12 @@ from ..errors import InputError, MissingDependencyError, ResourceError
 from ..raster import point_pixels
 from ..types import GridSpec, Plane, PointCloud
 from . import _tiles
+from ._output import Encoder, encode_rows
 from ._store import BandedGrid, Bands, RawGrid, aggregate_band, record_dtype, split_by_band
 from ._stream import (
     Job,
     ScaleOptions,
+    aggregation_bytes,
     chain_rows,
     coverage_rows,
     plan_bands,
@@ -253,31 +258,35 @@ class DaskBackend:
     def _run(
         self, func: Callable[..., Any], calls: Iterable[Sequence[Any]], label: str, quiet: bool
     ) -> list[Any]:
-        """``func(*args)`` for each of ``calls`` on the workers; the results in call order.
+        """``func(*args)`` for each of ``calls`` on the workers; the results in call order."""
+        return list(self._submit(func, calls, label, quiet))
 
-        Each future tells a queue when it is done through its own client's loop
-        (``add_done_callback``), never through ``as_completed``/``wait``, which run on the
-        *default* client's loop: with another client current (a notebook's, a test's)
-        that loop drives this client's connections from a second thread and a result
-        can be lost, leaving the job waiting forever. If nothing finishes for
-        :data:`STALL_SECONDS` while no worker runs any task, the cluster is stuck and
-        :func:`_stalled` says so."""
-        futures: list[Any] = [self.client.submit(func, *args, pure=False) for args in calls]
-        done: queue.Queue[int] = queue.Queue()
-        for i, future in enumerate(futures):
-            future.add_done_callback(lambda _f, i=i: done.put(i))
-        results: list[Any] = [None] * len(futures)
-        progress = Progress(len(futures), quiet=quiet)
-        for k in range(len(futures)):
-            i = self._next_done(done, futures, label)
-            try:
-                results[i] = futures[i].result()
-            finally:
-                futures[i].release()
-                futures[i] = None
-            progress.step(f"{label} {k + 1}/{len(futures)}")
-        progress.done()
-        return results
+    def _submit(
+        self, func: Callable[..., Any], calls: Iterable[Sequence[Any]], label: str, quiet: bool
+    ) -> _Tasks:
+        """Submit ``func(*args)`` for each of ``calls`` now; iterate the answer for their
+        results in call order."""
+        futures = [self.client.submit(func, *args, pure=False) for args in calls]
+        return _Tasks(self, futures, label, quiet)
+
+    def encoder(self, scratch: Path, quiet: bool) -> Encoder:
+        """The workers encode the TIFF tiles (:func:`~microtopo.scale._output.encode_rows`,
+        a task per row of tiles, into files of ``scratch``): the client only copies them
+        into each TIFF, so the encoding, the largest part of the writing, runs on every
+        worker instead of the client's cores."""
+        from ..io.tiff import TILE
+
+        folder = scratch / "tiles"
+        folder.mkdir(exist_ok=True)
+
+        def encode(name: str, grid: Any, compression: str, step: int) -> Iterator[Any]:
+            calls = [
+                (grid, r0, compression, step, str(folder / f"{name}.{k:05d}"))
+                for k, r0 in enumerate(range(0, grid.rows, TILE))
+            ]
+            return self._submit(encode_rows, calls, f"encoding {name}.tif, row of tiles", quiet)
+
+        return encode
 
     def _next_done(self, done: queue.Queue[int], futures: list[Any], label: str) -> int:
         """The index of the next finished future; raises when the cluster is stuck."""
@@ -339,7 +348,7 @@ class DaskBackend:
         first = survey.first
         has_rgb = first is not None and first.rgb is not None
         has_labels = first is not None and first.labels is not None
-        bands = plan_bands(survey, plane, grid, job.options)
+        bands = plan_bands(survey, plane, grid, self._band_options(job.options, survey, grid))
         dtype = record_dtype(rgb=has_rgb, labels=has_labels)
         folder = scratch / "buckets"
         folder.mkdir()
@@ -380,6 +389,15 @@ class DaskBackend:
         job.info["pixels_with_data"] = int(sum(with_data))
         return raws
 
+    def _band_options(self, options: ScaleOptions, survey: Survey, grid: GridSpec) -> ScaleOptions:
+        """``options`` with a band budget small enough for :data:`BANDS_PER_WORKER` bands
+        per worker (a band is one task: a few large bands leave workers idle)."""
+        from dataclasses import replace
+
+        workers = max(1, len(self.client.scheduler_info().get("workers", {})))
+        budget = max(1, aggregation_bytes(survey.n_points, grid) // (BANDS_PER_WORKER * workers))
+        return replace(options, band_budget=min(int(options.band_budget), budget))
+
     def maps(
         self,
         job: Job,
@@ -408,6 +426,69 @@ class DaskBackend:
         return threshold
 
 
+class _Tasks:
+    """Tasks submitted to the cluster; iterating gives their results in submission order,
+    each fetched (and its future released) as soon as its task ends.
+
+    Each future tells a queue when it is done through its own client's loop
+    (``add_done_callback``), never through ``as_completed``/``wait``, which run on the
+    *default* client's loop: with another client current (a notebook's, a test's) that
+    loop drives this client's connections from a second thread and a result can be lost,
+    leaving the job waiting forever. If nothing finishes for :data:`STALL_SECONDS` while no
+    worker runs any task, the cluster is stuck and :func:`_stalled` says so.
+
+    When the iteration stops early (a task failed, the cluster is stuck, the consumer gave
+    up: :meth:`close`), the tasks not finished are cancelled, so that none runs on
+    against the scratch folder the failed job removes."""
+
+    def __init__(self, backend: DaskBackend, futures: list[Any], label: str, quiet: bool):
+        self.backend, self.futures, self.label = backend, futures, label
+        self.done: queue.Queue[int] = queue.Queue()
+        for i, future in enumerate(futures):
+            future.add_done_callback(lambda _f, i=i: self.done.put(i))
+        self.results: dict[int, Any] = {}
+        self.next = 0
+        self.progress = Progress(len(futures), quiet=quiet)
+        self.finished = 0
+
+    def __iter__(self) -> _Tasks:
+        return self
+
+    def __next__(self) -> Any:
+        if self.next == len(self.futures):
+            self.progress.done()
+            raise StopIteration
+        try:
+            while self.next not in self.results:
+                i = self.backend._next_done(self.done, self.futures, self.label)
+                future = self.futures[i]
+                try:
+                    self.results[i] = future.result()
+                finally:
+                    future.release()
+                    self.futures[i] = None
+                self.finished += 1
+                self.progress.step(f"{self.label} {self.finished}/{len(self.futures)}")
+        except BaseException:
+            self.close()
+            raise
+        self.next += 1
+        return self.results.pop(self.next - 1)
+
+    def close(self) -> None:
+        """Cancel the tasks not finished (nothing to do once all are)."""
+        pending = [f for f in self.futures if f is not None]
+        self.futures = [None] * len(self.futures)
+        self.next = len(self.futures)
+        self.results.clear()
+        if not pending:
+            return
+        try:
+            self.backend.client.cancel(pending)
+        except Exception:  # pragma: no cover - a dead cluster: nothing left to cancel
+            log.debug("cancelling %d tasks failed", len(pending), exc_info=True)
+
+
 def _stalled(label: str, pending: int, total: int, client: Any) -> ResourceError:
     workers = len(client.scheduler_info().get("workers", {}))
     return ResourceError(
@@ -426,6 +507,8 @@ def _stalled(label: str, pending: int, total: int, client: Any) -> ResourceError
 STALL_SECONDS = 120.0
 #: Seconds between two looks at the cluster while waiting for a task.
 STALL_POLL_SECONDS = 5.0
+#: Row bands per worker the bucketing aims at (each band is one aggregation task).
+BANDS_PER_WORKER = 4
 #: Seconds to wait for a ``--scheduler`` to answer (distributed's default is 30).
 SCHEDULER_TIMEOUT = 5.0
 #: Most local workers per core ``workers=`` may start (each is a process with its own

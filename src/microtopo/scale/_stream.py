@@ -251,6 +251,12 @@ def bounds_stream(job: Job, plane: Plane) -> tuple[float, float, float, float]:
     return bounds
 
 
+def aggregation_bytes(n_points: int, grid: GridSpec) -> int:
+    """Bytes the aggregation of all the points and pixels would hold at once (the sum over
+    the bands of what each holds)."""
+    return int(n_points) * _BYTES_PER_POINT + grid.size * _BYTES_PER_PIXEL
+
+
 def plan_bands(survey: Survey, plane: Plane, grid: GridSpec, options: ScaleOptions) -> Bands:
     """Row bands sized from the sample's distribution of points over the rows."""
     u, v, _ = plane.project(survey.sample)
@@ -262,7 +268,6 @@ def plan_bands(survey: Survey, plane: Plane, grid: GridSpec, options: ScaleOptio
     return Bands.plan(
         grid,
         per_row,
-        tile_size=int(options.tile_size),
         budget=int(options.band_budget),
         bytes_per_point=_BYTES_PER_POINT,
         bytes_per_pixel=_BYTES_PER_PIXEL,
@@ -593,6 +598,11 @@ class StreamBackend:
     ) -> float:
         return maps_stream(job, raws, grid, sigma_px, floor, scratch)
 
+    def encoder(self, scratch: Path, quiet: bool) -> None:
+        """None: :func:`~microtopo.io.tiff.write_tiff` encodes the tiles on this machine's
+        cores."""
+        return None
+
     def close(self) -> None:
         return None
 
@@ -701,6 +711,7 @@ def _stages(
                 npz_max_pixels=int(options.npz_max_pixels),
                 zarr=bool(options.zarr),
                 outputs=options.outputs,
+                encoder=backend.encoder(scratch, job.quiet),
             )
             t = time.perf_counter()
             with _on_a_thread(writer.write_early, writer.stop):  # encoding beside the maps
@@ -782,9 +793,7 @@ def stream_memory(
     )
     return {
         "chunk": min(int(options.chunk_size), n_points) * CHUNK_BYTES_PER_POINT,
-        "band": min(
-            int(options.band_budget), n_points * _BYTES_PER_POINT + grid.size * _BYTES_PER_PIXEL
-        ),
+        "band": min(int(options.band_budget), aggregation_bytes(n_points, grid)),
         "tile_row": int(tile_row),
     }
 
