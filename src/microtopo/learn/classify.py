@@ -226,18 +226,24 @@ class Model:
         import skops.io as sio
 
         from .._atomic import atomic_file
+        from .dense import DenseForests
 
+        fitted = self.estimator
+        if isinstance(fitted, DenseForests):  # read for classify: the classifiers too now
+            fitted = fitted.fitted()
         payload = {
             "format": MODEL_FORMAT,
             "format_version": MODEL_FORMAT_VERSION,
             "microtopo_version": self.microtopo_version,
-            "estimator": self.estimator,
+            "estimator": fitted,
             "params": self.params,
             "training": self.training,
         }
         out = Path(path)
         with atomic_file(out, overwrite=overwrite) as tmp:
             sio.dump(payload, tmp)
+            if self.kind == "dense":
+                _write_forests(tmp, payload, fitted.forests())
         return out
 
 
@@ -250,6 +256,13 @@ def load_model(path: str | os.PathLike[str], *, trust: bool = False) -> Model:
     (``--trust``) also loads such a file, and the pickle models of microtopo 0.1: only for
     files you made or whose maker you trust, since unpickling runs any code they hold.
 
+    A dense model's file also holds its trees as plain arrays (:data:`FORESTS_MEMBER`):
+    they are read without scikit-learn or skops (0.05 s instead of 2-3 s of imports) and
+    are all that :func:`classify` needs; the fitted classifiers (and the check of the
+    types they name) are read from the skops part when first needed
+    (:meth:`Model.probability`, :meth:`Model.save`). Files without that member (block
+    models, dense models of earlier versions) are read by skops.
+
     Raises
     ------
     MicrotopoIOError
@@ -258,14 +271,34 @@ def load_model(path: str | os.PathLike[str], *, trust: bool = False) -> Model:
         Not a microtopo model, a format version this microtopo does not know, a type that
         is not model data, or a pickle without ``trust``.
     """
+    p = Path(path)
+    payload = _read_payload(p, trust, forests=True)
+    trained = str(payload.get("microtopo_version"))
+    if trained.split(".")[:2] != __version__.split(".")[:2]:
+        log.warning(
+            "model %s was trained with microtopo %s, this is %s; its features may differ",
+            p.name,
+            trained,
+            __version__,
+        )
+    return Model(
+        estimator=payload["estimator"],
+        params=dict(payload["params"]),
+        training=dict(payload.get("training", {})),
+        microtopo_version=trained,
+    )
+
+
+def _read_payload(p: Path, trust: bool, *, forests: bool) -> dict[str, Any]:
+    """The checked payload of a model file (see :func:`load_model`); with ``forests``, a
+    dense model's is read from its forests where it has them (:func:`_load_forests`)."""
     import zipfile
 
-    p = Path(path)
     if not p.is_file():
         raise MicrotopoIOError(f"model file {p} does not exist; train one with microtopo train")
     try:
         if zipfile.is_zipfile(p):
-            payload = _load_skops(p, trust)
+            payload = (_load_forests(p, trust) if forests else None) or _load_skops(p, trust)
         elif trust:
             import joblib
 
@@ -296,20 +329,81 @@ def load_model(path: str | os.PathLike[str], *, trust: bool = False) -> Model:
         raise FileFormatError(
             f"{p} is a damaged microtopo model (no estimator or parameters); retrain it"
         )
-    trained = str(payload.get("microtopo_version"))
-    if trained.split(".")[:2] != __version__.split(".")[:2]:
-        log.warning(
-            "model %s was trained with microtopo %s, this is %s; its features may differ",
-            p.name,
-            trained,
-            __version__,
-        )
-    return Model(
-        estimator=payload["estimator"],
-        params=dict(payload["params"]),
-        training=dict(payload.get("training", {})),
-        microtopo_version=trained,
-    )
+    return payload
+
+
+#: The member of a dense model's file holding its parameters and the names of its
+#: :class:`~microtopo.learn.dense.Forest` arrays (``FORESTS_MEMBER/<stage>/<array>.npy``),
+#: beside skops' members (which skops ignores it, and it them).
+FORESTS_MEMBER = "microtopo-forests"
+#: Version of that member's layout (another: the file is read by skops).
+FORESTS_VERSION = 1
+
+
+def _write_forests(path: Path, payload: Mapping[str, Any], forests: tuple[Any, Any]) -> None:
+    """Add a dense model's forests to its skops file ``path`` (see :func:`_load_forests`)."""
+    import io
+    import zipfile
+
+    head = {k: v for k, v in payload.items() if k != "estimator"}
+    stages = dict(zip(("pixels", "context"), forests, strict=True))
+    head["forests"] = {"version": FORESTS_VERSION, "stages": [k for k, f in stages.items() if f]}
+    with zipfile.ZipFile(path, "a") as z:
+        z.writestr(f"{FORESTS_MEMBER}/model.json", json.dumps(head, allow_nan=True))
+        for stage, forest in stages.items():
+            for name, arr in ({} if forest is None else forest.arrays()).items():
+                buf = io.BytesIO()
+                np.save(buf, arr, allow_pickle=False)
+                z.writestr(f"{FORESTS_MEMBER}/{stage}/{name}.npy", buf.getvalue())
+
+
+def _load_forests(p: Path, trust: bool) -> dict[str, Any] | None:
+    """The payload of a dense model file read from its forests, with a
+    :class:`~microtopo.learn.dense.DenseForests` as the estimator (no scikit-learn or
+    skops import, no object built from the file but JSON and arrays); None when the file
+    has no forests of this layout (a block model, an older file)."""
+    import functools
+    import zipfile
+
+    from .dense import DenseEstimator, DenseForests, Forest, context_names
+
+    with zipfile.ZipFile(p) as z:
+        try:
+            head = json.loads(z.read(f"{FORESTS_MEMBER}/model.json"))
+        except KeyError:
+            return None
+        about = head.get("forests") if isinstance(head, dict) else None
+        if not isinstance(about, dict) or about.get("version") != FORESTS_VERSION:
+            return None
+        params = head.get("params")
+        if not isinstance(params, dict) or not isinstance(params.get("feature_names"), list):
+            raise FileFormatError(f"{p} is a damaged microtopo model (no parameters); retrain it")
+        width = {"pixels": len(params["feature_names"]), "context": len(context_names())}
+        stages: dict[str, Forest | None] = {"pixels": None, "context": None}
+        for stage in about.get("stages", []):
+            if stage not in stages:
+                raise FileFormatError(f"{p} names a model stage {stage!r}; retrain it")
+            arrays = {
+                Path(name).stem: np.lib.format.read_array(z.open(name), allow_pickle=False)
+                for name in z.namelist()
+                if name.startswith(f"{FORESTS_MEMBER}/{stage}/") and name.endswith(".npy")
+            }
+            try:
+                stages[stage] = Forest.from_arrays(arrays, width[stage])
+            except InputError as exc:
+                raise FileFormatError(f"{p} is a damaged microtopo model ({exc}); retrain it")
+    pixels = stages["pixels"]
+    if pixels is None:
+        raise FileFormatError(f"{p} is a damaged microtopo model (no first stage); retrain it")
+
+    @functools.cache
+    def fitted() -> DenseEstimator:
+        est = _read_payload(p, trust, forests=False)["estimator"]
+        if not isinstance(est, DenseEstimator):
+            raise FileFormatError(f"{p} is a damaged dense model (its classifiers); retrain it")
+        return est
+
+    return {**head, "estimator": DenseForests(pixels, stages["context"], fitted)}
 
 
 def _load_skops(p: Path, trust: bool) -> Any:

@@ -38,8 +38,8 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -200,6 +200,58 @@ class Forest:
             baseline=float(np.ravel(clf._baseline_prediction)[0]),
         )
 
+    def arrays(self) -> dict[str, NDArray[Any]]:
+        """The forest as named arrays (``baseline`` 0-d), for a model file: see
+        :meth:`from_arrays`."""
+        out: dict[str, NDArray[Any]] = {k: getattr(self, k) for k in _FOREST_ARRAYS}
+        out["baseline"] = np.asarray(self.baseline, dtype=np.float64)
+        return out
+
+    @classmethod
+    def from_arrays(cls, arrays: Mapping[str, NDArray[Any]], n_features: int) -> Forest:
+        """The forest of :meth:`arrays`, checked so that a walk over rows of
+        ``n_features`` columns stays inside them (a model file is input: the kernel does
+        not check its indices).
+
+        Raises
+        ------
+        InputError
+            A missing array, another dtype or shape, or an index out of range.
+        """
+        try:
+            got = {k: np.asarray(arrays[k]) for k in (*_FOREST_ARRAYS, "baseline")}
+        except KeyError as exc:
+            raise InputError(f"the forest has no array {exc.args[0]!r}") from None
+        for k, dtype in _FOREST_ARRAYS.items():
+            if got[k].dtype != dtype or got[k].ndim != 1:
+                raise InputError(
+                    f"the forest's {k} must be a 1-d {dtype} array, got {got[k].dtype} "
+                    f"of shape {got[k].shape}"
+                )
+        n = got["feature"].size
+        n_trees = got["roots"].size
+        # a walk reads X[:, feature[n]] at every node, then goes to child[n], or to
+        # child[n] + 1 unless the threshold is +inf and NaN goes left (a leaf)
+        stays = np.isposinf(got["threshold"]) & (got["nan_right"] == 0)
+        last = got["child"].astype(np.int64) + np.where(stays, 0, 1)
+        ok = (
+            n > 0
+            and n_trees > 0
+            and got["baseline"].shape == ()
+            and all(got[k].size == n for k in ("threshold", "nan_right", "child", "value"))
+            and got["depths"].size == n_trees
+            and bool(np.all((got["roots"] >= 0) & (got["roots"] < n)))
+            and bool(np.all(got["depths"] >= 0))
+            and bool(np.all((got["child"] >= 0) & (last < n)))
+            and bool(np.all((got["feature"] >= 0) & (got["feature"] < n_features)))
+        )
+        if not ok:
+            raise InputError(
+                f"the forest's arrays are inconsistent (nodes, trees or indices out of range "
+                f"for {n_features} features)"
+            )
+        return cls(**{k: got[k] for k in _FOREST_ARRAYS}, baseline=float(got["baseline"]))
+
     def probability(self, X: NDArray[np.floating]) -> NDArray[np.float32]:
         """Probability of the second class for every row of ``X`` (n, d), float32."""
         arr: NDArray[np.floating] = np.ascontiguousarray(X)
@@ -215,6 +267,18 @@ class Forest:
         )  # fmt: skip
         with np.errstate(over="ignore"):
             return (1.0 / (1.0 + np.exp(-raw))).astype(np.float32)
+
+
+#: The arrays of a :class:`Forest` and their dtypes (besides the 0-d ``baseline``).
+_FOREST_ARRAYS: dict[str, type[np.generic]] = {
+    "feature": np.int32,
+    "threshold": np.float64,
+    "nan_right": np.uint8,
+    "child": np.int32,
+    "value": np.float64,
+    "roots": np.int32,
+    "depths": np.int32,
+}
 
 
 def _below_in_float32(threshold: NDArray[np.float64]) -> NDArray[np.float32]:
@@ -505,10 +569,44 @@ class DenseEstimator:
         """First-stage probabilities of feature rows (scikit-learn's layout)."""
         return np.asarray(self.pixels.predict_proba(X))
 
+    def forests(self) -> tuple[Forest, Forest | None]:
+        """Both stages compiled for the tree walk (:meth:`Forest.from_classifier`)."""
+        ctx = None if self.context is None else Forest.from_classifier(self.context)
+        return Forest.from_classifier(self.pixels), ctx
+
+
+@dataclass(frozen=True, eq=False)
+class DenseForests:
+    """A dense model's stages as :class:`Forest` arrays only, as its model file holds them
+    beside the fitted scikit-learn classifiers: all that :func:`dense_probability` needs,
+    read without importing scikit-learn or skops (2-3 s of a ``classify``). The fitted
+    classifiers (:class:`DenseEstimator`) are read from the file on first use, by
+    ``load`` (:meth:`predict_proba`, saving the model again)."""
+
+    pixels: Forest
+    context: Forest | None
+    load: Callable[[], DenseEstimator] = field(repr=False)
+
+    @property
+    def classes_(self) -> NDArray[np.int64]:
+        return np.array([0, 1])  # a dense stage is fitted on (label == positive)
+
+    def forests(self) -> tuple[Forest, Forest | None]:
+        """The two stages (the second None if the model has none)."""
+        return self.pixels, self.context
+
+    def fitted(self) -> DenseEstimator:
+        """The fitted classifiers, read from the model file."""
+        return self.load()
+
+    def predict_proba(self, X: NDArray[np.floating]) -> NDArray[np.float64]:
+        """First-stage probabilities of feature rows, by the fitted classifier."""
+        return self.fitted().predict_proba(X)
+
 
 def dense_probability(
     maps: TopographyMaps,
-    estimator: DenseEstimator,
+    estimator: DenseEstimator | DenseForests,
     *,
     scales: Sequence[float],
     colour: bool,
@@ -523,7 +621,7 @@ def dense_probability(
 
     rows, cols = maps.grid.shape
     out = np.full(rows * cols, np.nan, dtype=np.float32)
-    forest = Forest.from_classifier(estimator.pixels)
+    forest, context = estimator.forests()
     t_feat = t_pred = 0.0
     t = time.perf_counter()
     for r0, r1, X in iter_pixel_features(maps, scales=scales, colour=colour):
@@ -537,11 +635,11 @@ def dense_probability(
     if timings is not None:
         timings["features"] = t_feat
         timings["trees"] = t_pred
-    if estimator.context is not None:
+    if context is not None:
         t = time.perf_counter()
         ctx = context_features(out.reshape(rows, cols))
         t1 = time.perf_counter()
-        out = Forest.from_classifier(estimator.context).probability(ctx)
+        out = context.probability(ctx)
         del ctx
         out[invalid] = np.nan
         if timings is not None:
