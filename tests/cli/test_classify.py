@@ -137,3 +137,59 @@ def test_a_dense_model_is_the_default_and_classifies_every_pixel(trained, tmp_pa
     with pytest.raises(SystemExit) as exc:
         main(scales)
     assert exc.value.code == 2 and "--scales" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("own_process", [False, True])
+def test_only_the_command_itself_warms_up_and_waits_for_it(
+    trained, tmp_path, monkeypatch, own_process
+) -> None:
+    import gc
+    import sys
+    import threading
+
+    import microtopo.learn.classify  # noqa: F401  (the module, not the function)
+
+    learn_classify = sys.modules["microtopo.learn.classify"]
+    ran: list[str] = []
+
+    def task() -> None:
+        ran.append(threading.current_thread().name)
+
+    monkeypatch.setattr(learn_classify, "warm_up", lambda: task)
+    data, model = trained
+    argv = ["classify", str(model), str(data / "surface_02.ply"), "-o", str(tmp_path / "o"), "-q"]
+    if own_process:
+        monkeypatch.setattr(sys, "argv", ["microtopo", *argv])
+        before = gc.get_threshold()
+        try:
+            assert main() == 0
+        finally:
+            gc.set_threshold(*before)
+    else:
+        assert main(argv) == 0
+    assert ran == (["microtopo-warm-up"] if own_process else [])
+    assert not any(t.name == "microtopo-warm-up" for t in threading.enumerate())
+
+
+def test_the_warm_up_loads_the_dense_kernels() -> None:
+    """In a fresh process (where no kernel is loaded yet): the task drops its errors, so
+    check what it loaded."""
+    import os
+    import subprocess
+    import sys
+
+    if os.environ.get("NUMBA_DISABLE_JIT") == "1":
+        pytest.skip("no kernels without the JIT")
+    code = (
+        "import microtopo.topography as t\n"
+        "t.kernels_cached = lambda: True  # compile them if this checkout has not yet\n"
+        "from microtopo.features import _kernels as f\n"
+        "from microtopo.learn import _kernels as k\n"
+        "from microtopo.learn.classify import warm_up\n"
+        "kernels = [k.forest_raw, f.coarse_features, f.colour_features, f.scale_features]\n"
+        "assert not any(x.signatures for x in kernels)\n"
+        "warm_up()()\n"
+        "print([len(x.signatures) for x in kernels])\n"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert run.stdout.split() == ["[1,", "1,", "1,", "1]"]

@@ -22,6 +22,7 @@ from microtopo.learn.dense import (
 )
 from microtopo.learn.metrics import probability_scores
 from tests.learn.helpers import small_dataset
+from tests.learn.test_model_files import _calls
 
 FAST = {"max_iter": 30}
 
@@ -134,3 +135,104 @@ def test_dense_model_round_trips_and_refuses_block_options(dense_model, dataset,
         train(dataset, classifier="rusboost")
     with pytest.raises(InputError, match="no block size"):
         _ = dense_model.block
+
+
+def test_a_dense_model_file_classifies_from_its_forests_alone(dense_model, dataset, tmp_path):
+    """The trees are in the file as plain arrays: read without scikit-learn or skops, the
+    same probabilities bit for bit; the fitted classifiers load from the skops part when
+    first needed (saving again, Model.probability)."""
+    import subprocess
+    import sys
+    import zipfile
+
+    from microtopo.learn.classify import FORESTS_MEMBER
+    from microtopo.learn.dense import DenseForests
+
+    path = dense_model.save(tmp_path / "m.skops")
+    assert any(n.startswith(f"{FORESTS_MEMBER}/") for n in zipfile.ZipFile(path).namelist())
+    back = load_model(path)
+    assert isinstance(back.estimator, DenseForests)
+    assert back.params == dense_model.params and back.training == dense_model.training
+    for mine, theirs in zip(back.estimator.forests(), dense_model.estimator.forests(), strict=True):
+        for name, arr in mine.arrays().items():
+            want = theirs.arrays()[name]
+            assert arr.dtype == want.dtype and np.array_equal(arr, want), name
+    scan = dataset / "surface_02.ply"
+    want = classify(dense_model, scan).probability
+    assert np.array_equal(classify(back, scan).probability, want, equal_nan=True)
+    X = np.random.default_rng(0).normal(size=(7, len(dense_model.params["feature_names"])))
+    assert np.array_equal(back.probability(X), dense_model.probability(X))
+    again = load_model(back.save(tmp_path / "again.skops"))  # the classifiers read back
+    assert np.array_equal(again.probability(X), dense_model.probability(X))
+    code = (
+        "import sys\n"
+        "from microtopo.learn import classify, load_model\n"
+        f"classify(load_model({str(path)!r}), {str(scan)!r})\n"
+        "print(sorted(m for m in ('sklearn', 'skops') if m in sys.modules))\n"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert run.stdout.strip() == "[]"
+
+
+def test_forests_of_a_model_file_are_checked(dense_model, tmp_path):
+    """A model file is input: trees whose indices leave their arrays are refused (the walk
+    does not check them), and a skops part naming foreign types is still refused when
+    the classifiers are read."""
+    import io
+    import json
+    import zipfile
+
+    from microtopo.errors import FileFormatError
+    from microtopo.learn.classify import FORESTS_MEMBER
+
+    forest = dense_model.estimator.forests()[0]
+    n_features = len(dense_model.params["feature_names"])
+    assert Forest.from_arrays(forest.arrays(), n_features).arrays().keys() == forest.arrays().keys()
+    for name, bad, says in [
+        ("child", forest.child + np.int32(forest.child.size), "out of range"),
+        ("feature", np.full_like(forest.feature, n_features), "out of range"),
+        ("roots", forest.roots - np.int32(1), "out of range"),
+        ("value", forest.value[:-1], "inconsistent"),
+        ("threshold", forest.threshold.astype(np.float32), "threshold must be a 1-d float64"),
+    ]:
+        with pytest.raises(InputError, match=says):
+            Forest.from_arrays({**forest.arrays(), name: bad}, n_features)
+    with pytest.raises(InputError, match="depths"):
+        Forest.from_arrays({k: v for k, v in forest.arrays().items() if k != "depths"}, 3)
+
+    good = dense_model.save(tmp_path / "good.skops")
+
+    def rewrite(out, change):
+        with zipfile.ZipFile(good) as src, zipfile.ZipFile(out, "w") as dst:
+            for name in src.namelist():
+                data = change(name, src.read(name))
+                if data is not None:
+                    dst.writestr(name, data)
+        return out
+
+    def npy(arr):
+        buf = io.BytesIO()
+        np.save(buf, arr)
+        return buf.getvalue()
+
+    child = f"{FORESTS_MEMBER}/pixels/child.npy"
+    hostile = rewrite(tmp_path / "h.skops", lambda n, d: npy(forest.child + 10**6) if n == child else d)
+    with pytest.raises(FileFormatError, match="damaged"):
+        load_model(hostile)
+    marker = tmp_path / "ran"
+
+    def foreign(name, data):  # an estimator that runs code when skops builds it
+        if name != "schema.json":
+            return data
+        schema = json.loads(data)
+        code = f"open({str(marker)!r}, 'w').close()"
+        schema["content"]["estimator"] = _calls("numpy.testing._private.utils", "runstring",
+                                                [code, {}])  # fmt: skip
+        return json.dumps(schema)
+
+    swapped = load_model(rewrite(tmp_path / "f.skops", foreign))  # its forests are data
+    with pytest.raises(FileFormatError, match="runstring"):
+        swapped.save(tmp_path / "copy.skops")
+    assert not marker.exists() and not (tmp_path / "copy.skops").exists()
+    older = rewrite(tmp_path / "o.skops", lambda n, d: None if n.startswith(FORESTS_MEMBER) else d)
+    assert type(load_model(older).estimator).__name__ == "DenseEstimator"  # read by skops

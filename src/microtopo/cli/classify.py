@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import threading
 
-from ._common import add_verbosity, positive_float, vector3
+from ._common import WARM_UP_THREAD, add_verbosity, positive_float, vector3
 
 #: The line of ``microtopo --help``.
 HELP = "find engravings on a scan with a trained model"
@@ -76,20 +77,29 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..learn import classify_to_folder
+    from ..learn.classify import warm_up
 
-    out = classify_to_folder(
-        args.model,
-        args.input,
-        args.output,
-        points=args.points,
-        stride=args.stride,
-        threshold=args.threshold,
-        up=args.up,
-        units=args.units,
-        overwrite=args.overwrite,
-        quiet=args.quiet,
-        trust=args.trust,
-    )
+    warm = None
+    if getattr(args, "own_process", False):  # the kernels load while the input is read
+        warm = threading.Thread(target=warm_up(), name=WARM_UP_THREAD, daemon=True)
+        warm.start()
+    try:
+        out = classify_to_folder(
+            args.model,
+            args.input,
+            args.output,
+            points=args.points,
+            stride=args.stride,
+            threshold=args.threshold,
+            up=args.up,
+            units=args.units,
+            overwrite=args.overwrite,
+            quiet=args.quiet,
+            trust=args.trust,
+        )
+    finally:
+        if warm is not None:  # no thread left in a kernel as the interpreter exits
+            warm.join()
     if not args.quiet:
         print(f"maps written to {out}")
     return 0

@@ -89,6 +89,7 @@ __all__ = [
     "classify_to_folder",
     "load_model",
     "train",
+    "warm_up",
 ]
 
 #: Default decision threshold on the engraving probability.
@@ -1238,6 +1239,58 @@ def classify(
         model=mdl,
         timings=timings,
     )
+
+
+def warm_up() -> Callable[[], None]:
+    """A task that loads the kernels of a dense :func:`classify` and of its outputs, by
+    classifying a tiny coloured scan with a one-leaf model (extraction, the features at
+    fine and pyramid scales, colour, both stages' tree walks, the overlay's shading): for
+    a command to run on a thread while it reads the scan and the model.
+
+    Loading the cached kernels takes about 1.4 s, partly in LLVM with the GIL released,
+    and reading a scan is mostly I/O and copies that release it too. The task does
+    nothing before the kernels are first compiled (not cached: the job compiles what it
+    needs) and drops its errors (the job meets them itself). The modules it uses are
+    imported here, in the calling thread: two threads importing modules that import each
+    other can see them half-initialised.
+    """
+    from ..features.pixels import FEATURES_VERSION
+    from ..topography import extract, kernels_cached
+    from ..viz import hillshade
+    from .dense import DenseForests, Forest, dense_probability
+
+    del extract, hillshade, dense_probability  # imported for the task's thread
+
+    def task() -> None:
+        if not kernels_cached():
+            return
+        n = 64
+        g = np.mgrid[0:n, 0:n].reshape(2, -1).T.astype(np.float64)
+        rng = np.random.default_rng(0)
+        cloud = PointCloud(
+            np.c_[g, 0.05 * rng.standard_normal(len(g))],
+            rgb=rng.integers(0, 256, (len(g), 3), dtype=np.uint8),
+            labels=(g[:, 0] > n / 2).astype(np.int32),
+        )
+        leaf = Forest(
+            feature=np.zeros(1, np.int32), threshold=np.full(1, np.inf),
+            nan_right=np.zeros(1, np.uint8), child=np.zeros(1, np.int32), value=np.zeros(1),
+            roots=np.zeros(1, np.int32), depths=np.ones(1, np.int32), baseline=0.0,
+        )  # fmt: skip
+        model = Model(
+            DenseForests(leaf, leaf, lambda: None),  # type: ignore[arg-type,return-value]
+            params={
+                "kind": "dense", "scales": [1.0, 2.0, 4.0, 8.0], "colour": True,
+                "features_version": FEATURES_VERSION, "representations": ["color"],
+                "positive": 1, "extraction": {"resolution": 1.0, "sigma": 10.0, "units": None},
+            },
+        )  # fmt: skip
+        try:
+            classify(model, cloud).overlay()
+        except Exception:  # a warm-up only
+            return
+
+    return task
 
 
 def classify_to_folder(

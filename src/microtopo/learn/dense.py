@@ -225,7 +225,7 @@ class Forest:
         for k, dtype in _FOREST_ARRAYS.items():
             if got[k].dtype != dtype or got[k].ndim != 1:
                 raise InputError(
-                    f"the forest's {k} must be a 1-d {dtype} array, got {got[k].dtype} "
+                    f"the forest's {k} must be a 1-d {np.dtype(dtype)} array, got {got[k].dtype} "
                     f"of shape {got[k].shape}"
                 )
         n = got["feature"].size
