@@ -236,3 +236,42 @@ def test_forests_of_a_model_file_are_checked(dense_model, tmp_path):
     assert not marker.exists() and not (tmp_path / "copy.skops").exists()
     older = rewrite(tmp_path / "o.skops", lambda n, d: None if n.startswith(FORESTS_MEMBER) else d)
     assert type(load_model(older).estimator).__name__ == "DenseEstimator"  # read by skops
+
+
+def _numpy_context(probability, pixels=None):
+    """The context features as NumPy computes them (float32; the kernel's reference)."""
+    from microtopo.features.pixels import smooth_maps
+    from microtopo.learn.dense import CONTEXT_SCALES_PX, CONTEXT_SPREAD_PX, MIN_CONTEXT_WEIGHT
+
+    flat = np.arange(probability.size) if pixels is None else pixels
+    p = probability.astype(np.float32)
+    mask = np.isfinite(p).astype(np.float32)
+    p0 = np.where(mask > 0, p, np.float32(0.0))
+    cols = [p.ravel()[flat]]
+    spread = [m[0].ravel()[flat].copy() for m in smooth_maps([p0 * p0], CONTEXT_SPREAD_PX)]
+    sds = []
+    for s, sm in zip(CONTEXT_SCALES_PX, smooth_maps([mask, p0], CONTEXT_SCALES_PX), strict=True):
+        w = sm[0].ravel()[flat]
+        wd = np.maximum(w, np.float32(1e-12))
+        mean = sm[1].ravel()[flat] / wd
+        mean[w <= MIN_CONTEXT_WEIGHT] = np.nan
+        cols.append(mean)
+        if s in CONTEXT_SPREAD_PX:
+            var = spread[CONTEXT_SPREAD_PX.index(s)] / wd - mean * mean
+            sds.append(np.sqrt(np.maximum(var, 0.0)))
+    return np.stack(cols + sds, axis=1)
+
+
+def test_context_features_equal_numpy_bit_for_bit() -> None:
+    from microtopo.learn.dense import context_features
+
+    rng = np.random.default_rng(4)
+    p = rng.random((300, 410), dtype=np.float32) ** 3
+    p[::7, ::3] = np.nan  # scattered holes, a large one, and an empty border
+    p[100:180, 40:300] = np.nan
+    p[:, :5] = np.nan
+    want = _numpy_context(p)
+    assert np.isnan(want).any() and want.dtype == np.float32
+    assert context_features(p).tobytes() == want.tobytes()
+    idx = np.sort(rng.choice(p.size, 5000, replace=False))
+    assert context_features(p, idx).tobytes() == _numpy_context(p, idx).tobytes()

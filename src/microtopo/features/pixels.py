@@ -201,12 +201,18 @@ def _local_shape(
     in_bands(_kernels.shape_maps, rows, smooth, step, sigma, inv, shape)
 
 
-def _filter_stack(stack: NDArray[np.float32], sigma_px: float) -> NDArray[np.float32]:
-    """Every map of ``stack`` (n, rows, cols) smoothed by the truncated Gaussian."""
+def _filter_stack(
+    stack: NDArray[np.float32],
+    sigma_px: float,
+    out: NDArray[np.float32] | None = None,
+    scratch: NDArray[np.float32] | None = None,
+) -> NDArray[np.float32]:
+    """Every map of ``stack`` (n, rows, cols) smoothed by the truncated Gaussian, into
+    ``out`` (default: a new array; ``scratch``: one map)."""
     from ..topography import filter_into
 
-    out = np.empty_like(stack)
-    scratch = np.empty(stack.shape[1:], dtype=np.float32)
+    out = np.empty_like(stack) if out is None else out
+    scratch = np.empty(stack.shape[1:], dtype=np.float32) if scratch is None else scratch
     for k in range(stack.shape[0]):
         filter_into(stack[k], sigma_px, "exact", out[k], scratch)
     return out
@@ -218,7 +224,9 @@ def smooth_maps(
     """Gaussian means of whole maps at every scale of ``sigmas_px`` (pixels, ascending), as
     the filter bank computes them: the truncated Gaussian below :data:`PYRAMID_MIN_PX`, a
     pyramid level above (:func:`pyramid_level`; the levels are made once for all scales).
-    NaN counts as 0. Yields one array (n_images, rows, cols) of float32 per scale.
+    NaN counts as 0. Yields one array (n_images, rows, cols) of float32 per scale: the
+    same buffer each time (fresh pages for each scale's maps cost more than the filter
+    of a pyramid scale), so copy it to keep it past the next scale.
 
     >>> img = np.zeros((64, 64), np.float32); img[32, 32] = 1
     >>> [round(float(m.sum()), 3) for m in smooth_maps([img], [1.0, 8.0])]
@@ -228,12 +236,13 @@ def smooth_maps(
     np.copyto(stack, 0.0, where=~np.isfinite(stack))
     levels = [pyramid_level(s) for s in sigmas_px]
     pyr = {1: stack, **_pyramid(stack, sorted({f for f, _ in levels if f > 1}))}
+    full = np.empty_like(stack)
+    scratch = np.empty(stack.shape[1:], dtype=np.float32)
     for f, sig in levels:
-        smoothed = _filter_stack(pyr[f], sig)
         if f == 1:
-            yield smoothed
+            yield _filter_stack(stack, sig, full, scratch)
             continue
-        full = np.empty_like(stack)
+        smoothed = _filter_stack(pyr[f], sig)
         in_bands(_kernels.upsample, full.shape[1], smoothed, f, full)
         del smoothed
         yield full

@@ -111,3 +111,33 @@ def forest_raw(
                     acc[k] += value[node[k]]
             for k in range(m):
                 out[rows[k]] = acc[k]
+
+
+@jit()
+def context_columns(weight, total, squares, probability, pixels, min_weight, out, col, sd_col, p_col, lo, hi):
+    """One scale's columns of the context features (:func:`microtopo.learn.dense.context_features`)
+    for output rows ``lo:hi``, from the flat Gaussian means of the mask (``weight``), of
+    the probability (``total``) and, where ``sd_col >= 0``, of its square (``squares``):
+    ``out[i, col]`` the normalised mean (NaN where the weight is at or below
+    ``min_weight``), ``out[i, sd_col]`` the local standard deviation and, where
+    ``p_col >= 0``, ``out[i, p_col]`` the probability itself, of pixel ``pixels[i]`` (or
+    ``i`` where ``pixels`` is empty). float32 throughout, as NumPy computes them: the
+    weight floored at 1e-12, the variance's negative values (not NaN) made 0."""
+    nan = np.float32(np.nan)
+    eps = np.float32(1e-12)
+    zero = np.float32(0.0)
+    direct = pixels.shape[0] == 0
+    for i in range(lo, hi):
+        j = i if direct else pixels[i]
+        w = weight[j]
+        wd = w if (w >= eps or w != w) else eps
+        mean = total[j] / wd
+        if w <= min_weight:
+            mean = nan
+        out[i, col] = mean
+        if sd_col >= 0:
+            var = squares[j] / wd - mean * mean
+            var = var if (var > zero or var != var) else zero
+            out[i, sd_col] = np.sqrt(var)
+        if p_col >= 0:
+            out[i, p_col] = probability[j]

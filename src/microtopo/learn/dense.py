@@ -521,30 +521,24 @@ def context_features(
     from ..features.pixels import smooth_maps
 
     rows, cols = probability.shape
-    idx = np.arange(rows * cols) if pixels is None else np.asarray(pixels, dtype=np.int64)
-    out = np.empty((idx.size, len(context_names())), dtype=np.float32)
-    p = np.asarray(probability, dtype=np.float32)
-    out[:, 0] = p.ravel()[idx]
+    idx = np.empty(0, np.int64) if pixels is None else np.asarray(pixels, dtype=np.int64)
+    n_out = rows * cols if pixels is None else idx.size
+    out = np.empty((n_out, len(context_names())), dtype=np.float32)
+    p = np.ascontiguousarray(probability, dtype=np.float32)
     mask = np.isfinite(p).astype(np.float32)
     p0 = np.where(mask > 0, p, np.float32(0.0))
-
-    def at(m: NDArray[np.float32]) -> NDArray[np.float32]:
-        return m.ravel() if pixels is None else m.ravel()[idx]
-
     n = len(CONTEXT_SCALES_PX)
     squares = smooth_maps([p0 * p0], CONTEXT_SPREAD_PX)
+    floor = np.float32(MIN_CONTEXT_WEIGHT)
     for k, sm in enumerate(smooth_maps([mask, p0], CONTEXT_SCALES_PX)):
-        w = at(sm[0])
-        wd = np.maximum(w, np.float32(1e-12))
-        mean = at(sm[1]) / wd
-        mean[w <= MIN_CONTEXT_WEIGHT] = np.nan
-        out[:, 1 + k] = mean
-        if CONTEXT_SCALES_PX[k] in CONTEXT_SPREAD_PX:
-            var = at(next(squares)[0]) / wd - mean * mean
-            out[:, n + 1 + CONTEXT_SPREAD_PX.index(CONTEXT_SCALES_PX[k])] = np.sqrt(
-                np.maximum(var, 0.0)
-            )
-        del sm
+        spread = CONTEXT_SCALES_PX[k] in CONTEXT_SPREAD_PX
+        sq = next(squares)[0].ravel() if spread else p.ravel()
+        sd_col = n + 1 + CONTEXT_SPREAD_PX.index(CONTEXT_SCALES_PX[k]) if spread else -1
+        in_bands(
+            _kernels.context_columns, n_out, sm[0].ravel(), sm[1].ravel(), sq, p.ravel(), idx,
+            floor, out, 1 + k, sd_col, 0 if k == 0 else -1,
+        )  # fmt: skip
+        del sm, sq
     return out
 
 
