@@ -60,23 +60,50 @@ def _derivative(left, centre, right, step):
     return np.nan
 
 
+@numba.njit(inline="always")
+def _gradient_at(depth, r, c, step):
+    """|grad D| at pixel ``(r, c)`` with differences that use only valid neighbours; NaN
+    where undefined."""
+    rows, cols = depth.shape
+    z = depth[r, c]
+    if not math.isfinite(z):
+        return np.nan
+    left = depth[r, c - 1] if c > 0 else np.nan
+    right = depth[r, c + 1] if c + 1 < cols else np.nan
+    up = depth[r - 1, c] if r > 0 else np.nan
+    down = depth[r + 1, c] if r + 1 < rows else np.nan
+    gx = _derivative(left, z, right, step)
+    gy = _derivative(up, z, down, step)
+    return math.sqrt(gx * gx + gy * gy)  # NaN if either is NaN
+
+
 @jit(parallel=True)
 def gradient_magnitude(depth, step, out):
     """|grad D| with differences that use only valid neighbours; NaN where undefined."""
     rows, cols = depth.shape
     for r in prange(rows):
         for c in range(cols):
-            z = depth[r, c]
-            if not math.isfinite(z):
-                out[r, c] = np.nan
-                continue
-            left = depth[r, c - 1] if c > 0 else np.nan
-            right = depth[r, c + 1] if c + 1 < cols else np.nan
-            up = depth[r - 1, c] if r > 0 else np.nan
-            down = depth[r + 1, c] if r + 1 < rows else np.nan
-            gx = _derivative(left, z, right, step)
-            gy = _derivative(up, z, down, step)
-            out[r, c] = math.sqrt(gx * gx + gy * gy)  # NaN if either is NaN
+            out[r, c] = _gradient_at(depth, r, c, step)
+
+
+@jit()
+def gradient_column(depth, step, r0, out, col, lo, hi):
+    """|grad D| (:func:`gradient_magnitude`) of the rows ``r0 + lo:r0 + hi`` of ``depth``
+    into the feature column ``out[(r - r0) * cols + c, col]`` (rounded to its type)."""
+    cols = depth.shape[1]
+    for i in range(lo, hi):
+        for c in range(cols):
+            out[i * cols + c, col] = _gradient_at(depth, r0 + i, c, step)
+
+
+@jit()
+def scaled_column(src, scale, r0, out, col, lo, hi):
+    """``src * scale`` of the rows ``r0 + lo:r0 + hi`` of ``src`` into the feature column
+    ``out[(r - r0) * cols + c, col]`` (in the type of ``scale``)."""
+    cols = src.shape[1]
+    for i in range(lo, hi):
+        for c in range(cols):
+            out[i * cols + c, col] = src[r0 + i, c] * scale
 
 
 # --------------------------------------------------------------------------- block statistics

@@ -130,7 +130,7 @@ def _grey(maps: TopographyMaps) -> NDArray[np.float32] | None:
     rgb = maps.raster.rgb
     if rgb is None:
         return None
-    grey = (rgb.astype(np.float32) @ np.asarray(GREY_WEIGHTS, dtype=np.float32)).astype(np.float32)
+    grey = rgb.astype(np.float32) @ np.asarray(GREY_WEIGHTS, dtype=np.float32)
     grey[maps.count == 0] = np.nan
     return grey
 
@@ -333,10 +333,8 @@ def iter_pixel_features(
         out = whole[: (r1 - r0) * cols]
         t = t_full[a0:a1]
         d = np.where(np.isfinite(depth[a0:a1]), depth[a0:a1], maps.smoothed[a0:a1])
-        g = np.empty(d.shape, np.float64)
-        _kernels.gradient_magnitude(d, res, g)
-        out[:, 1] = g[h0:h1].ravel()
-        del d, g
+        in_bands(_kernels.gradient_column, r1 - r0, d, res, h0, out, 1)
+        del d
         buf = np.empty((n_maps, a1 - a0, cols), dtype=np.float32)
         smooth = np.empty((a1 - a0, cols), dtype=np.float32)
         scratch = np.empty((a1 - a0, cols), dtype=np.float32)
@@ -369,7 +367,7 @@ def iter_pixel_features(
                 )  # fmt: skip
             col += len(SCALE_FEATURES)
             ccol += len(COLOUR_FEATURES)
-        out[:, 0] = fine[h0:h1].ravel() * np.float32(inv)
+        in_bands(_kernels.scaled_column, r1 - r0, fine, np.float32(inv), h0, out, 0)
         yield r0, r1, out
 
 

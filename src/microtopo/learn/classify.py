@@ -937,9 +937,14 @@ class Classification:
         from ..outputs.maps import grid_description, tiff_tags
         from ..viz import write_map_png, write_png
 
+        from concurrent.futures import ThreadPoolExecutor
+
         desc = grid_description(self.maps)
         _, tags = tiff_tags(self.maps.plane, self.maps.grid, None)
-        with atomic_output_dir(outdir, overwrite=overwrite) as tmp:
+        point_labels = None if cloud is None else cloud.labels
+        with ThreadPoolExecutor(1) as pool, atomic_output_dir(outdir, overwrite=overwrite) as tmp:
+            # the scores (sorts of millions of values, without the GIL) beside the encoding
+            scored = pool.submit(self.metadata, point_labels)
             files = []
             for name, values in (("probability", self.probability), ("labels", self.labels)):
                 write_tiff(
@@ -956,9 +961,7 @@ class Classification:
                 "labels.png",
                 "overlay.png",
             ]
-            point_labels = None
             if cloud is not None:
-                point_labels = cloud.labels
                 per = self.at_points()
                 fields: dict[str, NDArray[Any]] = {
                     "probability": per["probability"].astype(np.float32)
@@ -980,7 +983,7 @@ class Classification:
                 )
                 write_points(tmp / "points.ply", out_cloud, fields=fields)
                 files.append("points.ply")
-            meta = self.metadata(point_labels)
+            meta = scored.result()
             meta["files"] = sorted([*files, "metadata.json"])
             (tmp / "metadata.json").write_text(
                 json.dumps(_jsonable(meta), indent=2, allow_nan=False) + "\n", encoding="utf-8"
