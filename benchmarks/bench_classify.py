@@ -12,7 +12,12 @@ best of ``--repeat``:
   ``classify`` of the loaded cloud with its stages (extraction, first-stage features and
   trees, context features and trees).
 
-    python benchmarks/bench_classify.py [--scan PLY] [--repeat 3] [--model M]
+    python benchmarks/bench_classify.py [--scan PLY] [--repeat 3] [--model M] [--before TREE]
+
+``--before TREE`` (a source tree: ``git worktree add TREE REV`` or ``git archive``) then
+runs the command of TREE and of this checkout alternately, ``--repeat`` times each on the
+same model file: wall and CPU seconds of every run, the ratio of the best walls, and
+whether the two wrote the same ``probability.tif`` and ``labels.tif``, byte for byte.
 
 Target on a 2-core machine: ``classify`` <= 10 s (see DESIGN.md, "Dense classification").
 The machine's load average is printed with the figures: other jobs slow every stage.
@@ -73,6 +78,7 @@ def main() -> None:
     parser.add_argument("--model", type=Path, help="use this dense model instead of training")
     parser.add_argument("--save-model", type=Path, help="save the trained model here")
     parser.add_argument("--no-cli", action="store_true", help="skip the command-line runs")
+    parser.add_argument("--before", type=Path, metavar="TREE", help="also compare with TREE")
     args = parser.parse_args()
 
     import numba
@@ -97,6 +103,8 @@ def main() -> None:
             t = time.perf_counter()
             subprocess.run(cmd, check=True)
             t_cli.append(time.perf_counter() - t)
+        if args.before is not None:
+            compare(args.before, model_path, scan, Path(tmp), args.repeat)
         t = time.perf_counter()
         cloud = read_points(scan)
         t_read = time.perf_counter() - t
@@ -133,6 +141,34 @@ def main() -> None:
           f"all {', '.join(f'{v:.1f}' for v in t_cls)}; CPU {min(cpu):.1f} s)")  # fmt: skip
     print("  stages of the best: " + ", ".join(f"{s} {best.get(s, 0.0):.2f}" for s in STAGES))
     print(f"ratio classify / extract: {c / e:.1f}x")
+
+
+def compare(before: Path, model: Path, scan: Path, work: Path, repeat: int) -> None:
+    """``microtopo classify`` of the tree ``before`` and of this checkout, alternating."""
+    from bench_cli import run  # one child's wall, peak RSS, output and CPU
+
+    here = Path(__file__).resolve().parents[1] / "src"
+    trees = {"before": before.resolve() / "src", "after": here}
+    walls: dict[str, list[float]] = {name: [] for name in trees}
+    cpus: dict[str, list[float]] = {name: [] for name in trees}
+    for k in range(repeat + 1):  # the first round fills each tree's numba cache
+        for name, src in trees.items():
+            cmd = [sys.executable, "-m", "microtopo", "classify", str(model), str(scan),
+                   "-o", str(work / name), "-q", "--overwrite"]  # fmt: skip
+            wall, _, _, cpu = run(cmd, {**os.environ, "PYTHONPATH": str(src)})
+            if k:
+                walls[name].append(wall)
+                cpus[name].append(cpu)
+    for name in trees:
+        print(f"classify command ({name}): best {min(walls[name]):.2f} s (runs "
+              f"{', '.join(f'{w:.2f}' for w in walls[name])}; CPU "
+              f"{', '.join(f'{c:.2f}' for c in cpus[name])})")  # fmt: skip
+    same = all(
+        (work / "before" / f).read_bytes() == (work / "after" / f).read_bytes()
+        for f in ("probability.tif", "labels.tif")
+    )
+    print(f"    after / before = {min(walls['after']) / min(walls['before']):.3f} (load "
+          f"{_load()}); probability.tif and labels.tif identical: {same}")  # fmt: skip
 
 
 if __name__ == "__main__":

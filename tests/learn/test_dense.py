@@ -216,7 +216,9 @@ def test_forests_of_a_model_file_are_checked(dense_model, tmp_path):
         return buf.getvalue()
 
     child = f"{FORESTS_MEMBER}/pixels/child.npy"
-    hostile = rewrite(tmp_path / "h.skops", lambda n, d: npy(forest.child + 10**6) if n == child else d)
+    hostile = rewrite(
+        tmp_path / "h.skops", lambda n, d: npy(forest.child + 10**6) if n == child else d
+    )
     with pytest.raises(FileFormatError, match="damaged"):
         load_model(hostile)
     marker = tmp_path / "ran"

@@ -329,7 +329,7 @@ def iter_pixel_features(
     for r0 in range(0, rows, band):
         r1 = min(rows, r0 + band)
         a0, a1 = max(0, r0 - halo), min(rows, r1 + halo)
-        h0, h1 = r0 - a0, r1 - a0
+        h0 = r0 - a0
         out = whole[: (r1 - r0) * cols]
         t = t_full[a0:a1]
         d = np.where(np.isfinite(depth[a0:a1]), depth[a0:a1], maps.smoothed[a0:a1])

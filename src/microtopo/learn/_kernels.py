@@ -114,8 +114,10 @@ def forest_raw(
 
 
 @jit()
-def context_columns(weight, total, squares, probability, pixels, min_weight, out, col, sd_col, p_col, lo, hi):
-    """One scale's columns of the context features (:func:`microtopo.learn.dense.context_features`)
+def context_columns(
+    weight, total, squares, probability, pixels, min_weight, out, col, sd_col, p_col, lo, hi
+):
+    """One scale's columns of the context features (:func:`~microtopo.learn.dense.context_features`)
     for output rows ``lo:hi``, from the flat Gaussian means of the mask (``weight``), of
     the probability (``total``) and, where ``sd_col >= 0``, of its square (``squares``):
     ``out[i, col]`` the normalised mean (NaN where the weight is at or below

@@ -392,7 +392,9 @@ def _load_forests(p: Path, trust: bool) -> dict[str, Any] | None:
             try:
                 stages[stage] = Forest.from_arrays(arrays, width[stage])
             except InputError as exc:
-                raise FileFormatError(f"{p} is a damaged microtopo model ({exc}); retrain it")
+                raise FileFormatError(
+                    f"{p} is a damaged microtopo model ({exc}); retrain it"
+                ) from None
     pixels = stages["pixels"]
     if pixels is None:
         raise FileFormatError(f"{p} is a damaged microtopo model (no first stage); retrain it")
@@ -931,13 +933,13 @@ class Classification:
         ``metadata.json`` and, with ``cloud``, ``points.ply`` (every point with its
         ``probability`` and predicted ``label``; the input labels, if any, as
         ``label_input``)."""
+        from concurrent.futures import ThreadPoolExecutor
+
         from .._atomic import atomic_output_dir
         from ..io import write_points
         from ..io.tiff import write_tiff
         from ..outputs.maps import grid_description, tiff_tags
         from ..viz import write_map_png, write_png
-
-        from concurrent.futures import ThreadPoolExecutor
 
         desc = grid_description(self.maps)
         _, tags = tiff_tags(self.maps.plane, self.maps.grid, None)
