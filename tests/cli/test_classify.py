@@ -140,7 +140,7 @@ def test_a_dense_model_is_the_default_and_classifies_every_pixel(trained, tmp_pa
 
 
 @pytest.mark.parametrize("own_process", [False, True])
-def test_only_the_command_itself_warms_up_and_waits_for_it(
+def test_only_the_command_itself_warms_up_waits_for_it_and_freezes_the_heap(
     trained, tmp_path, monkeypatch, own_process
 ) -> None:
     import gc
@@ -158,16 +158,21 @@ def test_only_the_command_itself_warms_up_and_waits_for_it(
     monkeypatch.setattr(learn_classify, "warm_up", lambda: task)
     data, model = trained
     argv = ["classify", str(model), str(data / "surface_02.ply"), "-o", str(tmp_path / "o"), "-q"]
+    frozen_before = gc.get_freeze_count()
     if own_process:
         monkeypatch.setattr(sys, "argv", ["microtopo", *argv])
         before = gc.get_threshold()
         try:
             assert main() == 0
+            frozen = gc.get_freeze_count()  # left out of the last collection, at exit
         finally:
             gc.set_threshold(*before)
+            gc.unfreeze()
     else:
         assert main(argv) == 0
+        frozen = gc.get_freeze_count()
     assert ran == (["microtopo-warm-up"] if own_process else [])
+    assert (frozen > frozen_before) == own_process
     assert not any(t.name == "microtopo-warm-up" for t in threading.enumerate())
 
 
