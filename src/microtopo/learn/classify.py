@@ -1258,13 +1258,20 @@ def warm_up() -> Callable[[], None]:
     needs) and drops its errors (the job meets them itself). The modules it uses are
     imported here, in the calling thread: two threads importing modules that import each
     other can see them half-initialised.
-    """
-    from ..features.pixels import FEATURES_VERSION
-    from ..topography import extract, kernels_cached
-    from ..viz import hillshade
-    from .dense import DenseForests, Forest, dense_probability
 
-    del extract, hillshade, dense_probability  # imported for the task's thread
+    Examples
+    --------
+    >>> import threading
+    >>> thread = threading.Thread(target=warm_up())
+    >>> thread.start()  # ... read the scan and the model meanwhile ...
+    >>> thread.join()
+    """
+    from .. import viz  # noqa: F401  (the overlay's, for the task's thread)
+    from ..features.pixels import FEATURES_VERSION
+    from ..geometry import fit_plane  # noqa: F401  (_check_compatible's, likewise)
+    from ..raster import estimate_spacing  # noqa: F401
+    from ..topography import kernels_cached
+    from .dense import DenseForests, Forest
 
     def task() -> None:
         if not kernels_cached():
