@@ -131,8 +131,11 @@ class Model:
 
     Attributes
     ----------
-    estimator : sklearn.pipeline.Pipeline
-        The fitted pipeline (impute -> scale -> classifier).
+    estimator : sklearn.pipeline.Pipeline or dense model stages
+        Block model: the fitted pipeline (impute -> scale -> classifier). Dense model: a
+        :class:`~microtopo.learn.dense.DenseEstimator` (the fitted stages), or, read from
+        a file, a :class:`~microtopo.learn.dense.DenseForests` (the trees as arrays; the
+        fitted stages read from the file on first use).
     params : dict
         ``method``, ``representations``, ``feature_params``, ``block``, ``block_px``,
         ``extraction`` (resolution, sigma, window_px, aggregate, plane_method,
