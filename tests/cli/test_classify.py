@@ -147,15 +147,14 @@ def test_only_the_command_itself_warms_up_waits_for_it_and_freezes_the_heap(
     import sys
     import threading
 
-    import microtopo.learn.classify  # noqa: F401  (the module, not the function)
+    import microtopo.learn
 
-    learn_classify = sys.modules["microtopo.learn.classify"]
     ran: list[str] = []
 
     def task() -> None:
         ran.append(threading.current_thread().name)
 
-    monkeypatch.setattr(learn_classify, "warm_up", lambda: task)
+    monkeypatch.setattr(microtopo.learn, "warm_up", lambda: task)
     data, model = trained
     argv = ["classify", str(model), str(data / "surface_02.ply"), "-o", str(tmp_path / "o"), "-q"]
     frozen_before = gc.get_freeze_count()
@@ -190,7 +189,7 @@ def test_the_warm_up_loads_the_dense_kernels() -> None:
         "t.kernels_cached = lambda: True  # compile them if this checkout has not yet\n"
         "from microtopo.features import _kernels as f\n"
         "from microtopo.learn import _kernels as k\n"
-        "from microtopo.learn.classify import warm_up\n"
+        "from microtopo.learn import warm_up\n"
         "kernels = [k.forest_raw, f.coarse_features, f.colour_features, f.scale_features]\n"
         "assert not any(x.signatures for x in kernels)\n"
         "warm_up()()\n"

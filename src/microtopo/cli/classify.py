@@ -77,8 +77,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..learn import classify_to_folder
-    from ..learn.classify import warm_up
+    from ..learn import classify_to_folder, warm_up
 
     warm = None
     if getattr(args, "own_process", False):  # the kernels load while the input is read

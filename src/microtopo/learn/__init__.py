@@ -48,6 +48,7 @@ from .classify import (
     classify_to_folder,
     load_model,
     train,
+    warm_up,
 )
 from .cv import DEFAULT_TILE_BLOCKS, SpatialFolds, spatial_folds, touching_pairs
 from .evaluate import DEFAULT_FOLDS, PAPER_PROPOSAL, Evaluation, evaluate
@@ -123,5 +124,6 @@ __all__ = [
     "spatial_folds",
     "touching_pairs",
     "train",
+    "warm_up",
     "write_report",
 ]

@@ -1269,11 +1269,12 @@ def warm_up() -> Callable[[], None]:
     >>> thread.start()  # ... read the scan and the model meanwhile ...
     >>> thread.join()
     """
-    from .. import viz  # noqa: F401  (the overlay's, for the task's thread)
+    # with the modules the task's classify imports (_check_compatible's, the overlay's)
     from ..features.pixels import FEATURES_VERSION
-    from ..geometry import fit_plane  # noqa: F401  (_check_compatible's, likewise)
+    from ..geometry import fit_plane  # noqa: F401
     from ..raster import estimate_spacing  # noqa: F401
     from ..topography import kernels_cached
+    from ..viz import hillshade  # noqa: F401
     from .dense import DenseForests, Forest
 
     def task() -> None:
