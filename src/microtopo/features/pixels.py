@@ -130,7 +130,7 @@ def _grey(maps: TopographyMaps) -> NDArray[np.float32] | None:
     rgb = maps.raster.rgb
     if rgb is None:
         return None
-    grey = (rgb.astype(np.float32) @ np.asarray(GREY_WEIGHTS, dtype=np.float32)).astype(np.float32)
+    grey = rgb.astype(np.float32) @ np.asarray(GREY_WEIGHTS, dtype=np.float32)
     grey[maps.count == 0] = np.nan
     return grey
 
@@ -201,12 +201,18 @@ def _local_shape(
     in_bands(_kernels.shape_maps, rows, smooth, step, sigma, inv, shape)
 
 
-def _filter_stack(stack: NDArray[np.float32], sigma_px: float) -> NDArray[np.float32]:
-    """Every map of ``stack`` (n, rows, cols) smoothed by the truncated Gaussian."""
+def _filter_stack(
+    stack: NDArray[np.float32],
+    sigma_px: float,
+    out: NDArray[np.float32] | None = None,
+    scratch: NDArray[np.float32] | None = None,
+) -> NDArray[np.float32]:
+    """Every map of ``stack`` (n, rows, cols) smoothed by the truncated Gaussian, into
+    ``out`` (default: a new array; ``scratch``: one map)."""
     from ..topography import filter_into
 
-    out = np.empty_like(stack)
-    scratch = np.empty(stack.shape[1:], dtype=np.float32)
+    out = np.empty_like(stack) if out is None else out
+    scratch = np.empty(stack.shape[1:], dtype=np.float32) if scratch is None else scratch
     for k in range(stack.shape[0]):
         filter_into(stack[k], sigma_px, "exact", out[k], scratch)
     return out
@@ -218,7 +224,9 @@ def smooth_maps(
     """Gaussian means of whole maps at every scale of ``sigmas_px`` (pixels, ascending), as
     the filter bank computes them: the truncated Gaussian below :data:`PYRAMID_MIN_PX`, a
     pyramid level above (:func:`pyramid_level`; the levels are made once for all scales).
-    NaN counts as 0. Yields one array (n_images, rows, cols) of float32 per scale.
+    NaN counts as 0. Yields one array (n_images, rows, cols) of float32 per scale: the
+    same buffer each time (fresh pages for each scale's maps cost more than the filter
+    of a pyramid scale), so copy it to keep it past the next scale.
 
     >>> img = np.zeros((64, 64), np.float32); img[32, 32] = 1
     >>> [round(float(m.sum()), 3) for m in smooth_maps([img], [1.0, 8.0])]
@@ -228,12 +236,13 @@ def smooth_maps(
     np.copyto(stack, 0.0, where=~np.isfinite(stack))
     levels = [pyramid_level(s) for s in sigmas_px]
     pyr = {1: stack, **_pyramid(stack, sorted({f for f, _ in levels if f > 1}))}
+    full = np.empty_like(stack)
+    scratch = np.empty(stack.shape[1:], dtype=np.float32)
     for f, sig in levels:
-        smoothed = _filter_stack(pyr[f], sig)
         if f == 1:
-            yield smoothed
+            yield _filter_stack(stack, sig, full, scratch)
             continue
-        full = np.empty_like(stack)
+        smoothed = _filter_stack(pyr[f], sig)
         in_bands(_kernels.upsample, full.shape[1], smoothed, f, full)
         del smoothed
         yield full
@@ -320,14 +329,12 @@ def iter_pixel_features(
     for r0 in range(0, rows, band):
         r1 = min(rows, r0 + band)
         a0, a1 = max(0, r0 - halo), min(rows, r1 + halo)
-        h0, h1 = r0 - a0, r1 - a0
+        h0 = r0 - a0
         out = whole[: (r1 - r0) * cols]
         t = t_full[a0:a1]
         d = np.where(np.isfinite(depth[a0:a1]), depth[a0:a1], maps.smoothed[a0:a1])
-        g = np.empty(d.shape, np.float64)
-        _kernels.gradient_magnitude(d, res, g)
-        out[:, 1] = g[h0:h1].ravel()
-        del d, g
+        in_bands(_kernels.gradient_column, r1 - r0, d, res, h0, out, 1)
+        del d
         buf = np.empty((n_maps, a1 - a0, cols), dtype=np.float32)
         smooth = np.empty((a1 - a0, cols), dtype=np.float32)
         scratch = np.empty((a1 - a0, cols), dtype=np.float32)
@@ -360,7 +367,7 @@ def iter_pixel_features(
                 )  # fmt: skip
             col += len(SCALE_FEATURES)
             ccol += len(COLOUR_FEATURES)
-        out[:, 0] = fine[h0:h1].ravel() * np.float32(inv)
+        in_bands(_kernels.scaled_column, r1 - r0, fine, np.float32(inv), h0, out, 0)
         yield r0, r1, out
 
 

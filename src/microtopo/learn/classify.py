@@ -89,6 +89,7 @@ __all__ = [
     "classify_to_folder",
     "load_model",
     "train",
+    "warm_up",
 ]
 
 #: Default decision threshold on the engraving probability.
@@ -130,8 +131,11 @@ class Model:
 
     Attributes
     ----------
-    estimator : sklearn.pipeline.Pipeline
-        The fitted pipeline (impute -> scale -> classifier).
+    estimator : sklearn.pipeline.Pipeline or dense model stages
+        Block model: the fitted pipeline (impute -> scale -> classifier). Dense model: a
+        :class:`~microtopo.learn.dense.DenseEstimator` (the fitted stages), or, read from
+        a file, a :class:`~microtopo.learn.dense.DenseForests` (the trees as arrays; the
+        fitted stages read from the file on first use).
     params : dict
         ``method``, ``representations``, ``feature_params``, ``block``, ``block_px``,
         ``extraction`` (resolution, sigma, window_px, aggregate, plane_method,
@@ -226,18 +230,24 @@ class Model:
         import skops.io as sio
 
         from .._atomic import atomic_file
+        from .dense import DenseForests
 
+        fitted = self.estimator
+        if isinstance(fitted, DenseForests):  # read for classify: the classifiers too now
+            fitted = fitted.fitted()
         payload = {
             "format": MODEL_FORMAT,
             "format_version": MODEL_FORMAT_VERSION,
             "microtopo_version": self.microtopo_version,
-            "estimator": self.estimator,
+            "estimator": fitted,
             "params": self.params,
             "training": self.training,
         }
         out = Path(path)
         with atomic_file(out, overwrite=overwrite) as tmp:
             sio.dump(payload, tmp)
+            if self.kind == "dense":
+                _write_forests(tmp, payload, fitted.forests())
         return out
 
 
@@ -250,6 +260,13 @@ def load_model(path: str | os.PathLike[str], *, trust: bool = False) -> Model:
     (``--trust``) also loads such a file, and the pickle models of microtopo 0.1: only for
     files you made or whose maker you trust, since unpickling runs any code they hold.
 
+    A dense model's file also holds its trees as plain arrays (:data:`FORESTS_MEMBER`):
+    they are read without scikit-learn or skops (0.05 s instead of 2-3 s of imports) and
+    are all that :func:`classify` needs; the fitted classifiers (and the check of the
+    types they name) are read from the skops part when first needed
+    (:meth:`Model.probability`, :meth:`Model.save`). Files without that member (block
+    models, dense models of earlier versions) are read by skops.
+
     Raises
     ------
     MicrotopoIOError
@@ -258,14 +275,34 @@ def load_model(path: str | os.PathLike[str], *, trust: bool = False) -> Model:
         Not a microtopo model, a format version this microtopo does not know, a type that
         is not model data, or a pickle without ``trust``.
     """
+    p = Path(path)
+    payload = _read_payload(p, trust, forests=True)
+    trained = str(payload.get("microtopo_version"))
+    if trained.split(".")[:2] != __version__.split(".")[:2]:
+        log.warning(
+            "model %s was trained with microtopo %s, this is %s; its features may differ",
+            p.name,
+            trained,
+            __version__,
+        )
+    return Model(
+        estimator=payload["estimator"],
+        params=dict(payload["params"]),
+        training=dict(payload.get("training", {})),
+        microtopo_version=trained,
+    )
+
+
+def _read_payload(p: Path, trust: bool, *, forests: bool) -> dict[str, Any]:
+    """The checked payload of a model file (see :func:`load_model`); with ``forests``, a
+    dense model's is read from its forests where it has them (:func:`_load_forests`)."""
     import zipfile
 
-    p = Path(path)
     if not p.is_file():
         raise MicrotopoIOError(f"model file {p} does not exist; train one with microtopo train")
     try:
         if zipfile.is_zipfile(p):
-            payload = _load_skops(p, trust)
+            payload = (_load_forests(p, trust) if forests else None) or _load_skops(p, trust)
         elif trust:
             import joblib
 
@@ -296,20 +333,83 @@ def load_model(path: str | os.PathLike[str], *, trust: bool = False) -> Model:
         raise FileFormatError(
             f"{p} is a damaged microtopo model (no estimator or parameters); retrain it"
         )
-    trained = str(payload.get("microtopo_version"))
-    if trained.split(".")[:2] != __version__.split(".")[:2]:
-        log.warning(
-            "model %s was trained with microtopo %s, this is %s; its features may differ",
-            p.name,
-            trained,
-            __version__,
-        )
-    return Model(
-        estimator=payload["estimator"],
-        params=dict(payload["params"]),
-        training=dict(payload.get("training", {})),
-        microtopo_version=trained,
-    )
+    return payload
+
+
+#: The member of a dense model's file holding its parameters and the names of its
+#: :class:`~microtopo.learn.dense.Forest` arrays (``FORESTS_MEMBER/<stage>/<array>.npy``),
+#: beside skops' members (which skops ignores it, and it them).
+FORESTS_MEMBER = "microtopo-forests"
+#: Version of that member's layout (another: the file is read by skops).
+FORESTS_VERSION = 1
+
+
+def _write_forests(path: Path, payload: Mapping[str, Any], forests: tuple[Any, Any]) -> None:
+    """Add a dense model's forests to its skops file ``path`` (see :func:`_load_forests`)."""
+    import io
+    import zipfile
+
+    head = {k: v for k, v in payload.items() if k != "estimator"}
+    stages = dict(zip(("pixels", "context"), forests, strict=True))
+    head["forests"] = {"version": FORESTS_VERSION, "stages": [k for k, f in stages.items() if f]}
+    with zipfile.ZipFile(path, "a") as z:
+        z.writestr(f"{FORESTS_MEMBER}/model.json", json.dumps(head, allow_nan=True))
+        for stage, forest in stages.items():
+            for name, arr in ({} if forest is None else forest.arrays()).items():
+                buf = io.BytesIO()
+                np.save(buf, arr, allow_pickle=False)
+                z.writestr(f"{FORESTS_MEMBER}/{stage}/{name}.npy", buf.getvalue())
+
+
+def _load_forests(p: Path, trust: bool) -> dict[str, Any] | None:
+    """The payload of a dense model file read from its forests, with a
+    :class:`~microtopo.learn.dense.DenseForests` as the estimator (no scikit-learn or
+    skops import, no object built from the file but JSON and arrays); None when the file
+    has no forests of this layout (a block model, an older file)."""
+    import functools
+    import zipfile
+
+    from .dense import DenseEstimator, DenseForests, Forest, context_names
+
+    with zipfile.ZipFile(p) as z:
+        try:
+            head = json.loads(z.read(f"{FORESTS_MEMBER}/model.json"))
+        except KeyError:
+            return None
+        about = head.get("forests") if isinstance(head, dict) else None
+        if not isinstance(about, dict) or about.get("version") != FORESTS_VERSION:
+            return None
+        params = head.get("params")
+        if not isinstance(params, dict) or not isinstance(params.get("feature_names"), list):
+            raise FileFormatError(f"{p} is a damaged microtopo model (no parameters); retrain it")
+        width = {"pixels": len(params["feature_names"]), "context": len(context_names())}
+        stages: dict[str, Forest | None] = {"pixels": None, "context": None}
+        for stage in about.get("stages", []):
+            if stage not in stages:
+                raise FileFormatError(f"{p} names a model stage {stage!r}; retrain it")
+            arrays = {
+                Path(name).stem: np.lib.format.read_array(z.open(name), allow_pickle=False)
+                for name in z.namelist()
+                if name.startswith(f"{FORESTS_MEMBER}/{stage}/") and name.endswith(".npy")
+            }
+            try:
+                stages[stage] = Forest.from_arrays(arrays, width[stage])
+            except InputError as exc:
+                raise FileFormatError(
+                    f"{p} is a damaged microtopo model ({exc}); retrain it"
+                ) from None
+    pixels = stages["pixels"]
+    if pixels is None:
+        raise FileFormatError(f"{p} is a damaged microtopo model (no first stage); retrain it")
+
+    @functools.cache
+    def fitted() -> DenseEstimator:
+        est = _read_payload(p, trust, forests=False)["estimator"]
+        if not isinstance(est, DenseEstimator):
+            raise FileFormatError(f"{p} is a damaged dense model (its classifiers); retrain it")
+        return est
+
+    return {**head, "estimator": DenseForests(pixels, stages["context"], fitted)}
 
 
 def _load_skops(p: Path, trust: bool) -> Any:
@@ -836,6 +936,8 @@ class Classification:
         ``metadata.json`` and, with ``cloud``, ``points.ply`` (every point with its
         ``probability`` and predicted ``label``; the input labels, if any, as
         ``label_input``)."""
+        from concurrent.futures import ThreadPoolExecutor
+
         from .._atomic import atomic_output_dir
         from ..io import write_points
         from ..io.tiff import write_tiff
@@ -844,7 +946,10 @@ class Classification:
 
         desc = grid_description(self.maps)
         _, tags = tiff_tags(self.maps.plane, self.maps.grid, None)
-        with atomic_output_dir(outdir, overwrite=overwrite) as tmp:
+        point_labels = None if cloud is None else cloud.labels
+        with ThreadPoolExecutor(1) as pool, atomic_output_dir(outdir, overwrite=overwrite) as tmp:
+            # the scores (sorts of millions of values, without the GIL) beside the encoding
+            scored = pool.submit(self.metadata, point_labels)
             files = []
             for name, values in (("probability", self.probability), ("labels", self.labels)):
                 write_tiff(
@@ -861,9 +966,7 @@ class Classification:
                 "labels.png",
                 "overlay.png",
             ]
-            point_labels = None
             if cloud is not None:
-                point_labels = cloud.labels
                 per = self.at_points()
                 fields: dict[str, NDArray[Any]] = {
                     "probability": per["probability"].astype(np.float32)
@@ -885,7 +988,7 @@ class Classification:
                 )
                 write_points(tmp / "points.ply", out_cloud, fields=fields)
                 files.append("points.ply")
-            meta = self.metadata(point_labels)
+            meta = scored.result()
             meta["files"] = sorted([*files, "metadata.json"])
             (tmp / "metadata.json").write_text(
                 json.dumps(_jsonable(meta), indent=2, allow_nan=False) + "\n", encoding="utf-8"
@@ -1144,6 +1247,66 @@ def classify(
         model=mdl,
         timings=timings,
     )
+
+
+def warm_up() -> Callable[[], None]:
+    """A task that loads the kernels of a dense :func:`classify` and of its outputs, by
+    classifying a tiny coloured scan with a one-leaf model (extraction, the features at
+    fine and pyramid scales, colour, both stages' tree walks, the overlay's shading): for
+    a command to run on a thread while it reads the scan and the model.
+
+    Loading the cached kernels takes about 1.4 s, partly in LLVM with the GIL released,
+    and reading a scan is mostly I/O and copies that release it too. The task does
+    nothing before the kernels are first compiled (not cached: the job compiles what it
+    needs) and drops its errors (the job meets them itself). The modules it uses are
+    imported here, in the calling thread: two threads importing modules that import each
+    other can see them half-initialised.
+
+    Examples
+    --------
+    >>> import threading
+    >>> thread = threading.Thread(target=warm_up())
+    >>> thread.start()  # ... read the scan and the model meanwhile ...
+    >>> thread.join()
+    """
+    # with the modules the task's classify imports (_check_compatible's, the overlay's)
+    from ..features.pixels import FEATURES_VERSION
+    from ..geometry import fit_plane  # noqa: F401
+    from ..raster import estimate_spacing  # noqa: F401
+    from ..topography import kernels_cached
+    from ..viz import hillshade  # noqa: F401
+    from .dense import DenseForests, Forest
+
+    def task() -> None:
+        if not kernels_cached():
+            return
+        n = 64
+        g = np.mgrid[0:n, 0:n].reshape(2, -1).T.astype(np.float64)
+        rng = np.random.default_rng(0)
+        cloud = PointCloud(
+            np.c_[g, 0.05 * rng.standard_normal(len(g))],
+            rgb=rng.integers(0, 256, (len(g), 3), dtype=np.uint8),
+            labels=(g[:, 0] > n / 2).astype(np.int32),
+        )
+        leaf = Forest(
+            feature=np.zeros(1, np.int32), threshold=np.full(1, np.inf),
+            nan_right=np.zeros(1, np.uint8), child=np.zeros(1, np.int32), value=np.zeros(1),
+            roots=np.zeros(1, np.int32), depths=np.ones(1, np.int32), baseline=0.0,
+        )  # fmt: skip
+        model = Model(
+            DenseForests(leaf, leaf, lambda: None),  # type: ignore[arg-type,return-value]
+            params={
+                "kind": "dense", "scales": [1.0, 2.0, 4.0, 8.0], "colour": True,
+                "features_version": FEATURES_VERSION, "representations": ["color"],
+                "positive": 1, "extraction": {"resolution": 1.0, "sigma": 10.0, "units": None},
+            },
+        )  # fmt: skip
+        try:
+            classify(model, cloud).overlay()
+        except Exception:  # a warm-up only
+            return
+
+    return task
 
 
 def classify_to_folder(

@@ -38,8 +38,8 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -200,6 +200,58 @@ class Forest:
             baseline=float(np.ravel(clf._baseline_prediction)[0]),
         )
 
+    def arrays(self) -> dict[str, NDArray[Any]]:
+        """The forest as named arrays (``baseline`` 0-d), for a model file: see
+        :meth:`from_arrays`."""
+        out: dict[str, NDArray[Any]] = {k: getattr(self, k) for k in _FOREST_ARRAYS}
+        out["baseline"] = np.asarray(self.baseline, dtype=np.float64)
+        return out
+
+    @classmethod
+    def from_arrays(cls, arrays: Mapping[str, NDArray[Any]], n_features: int) -> Forest:
+        """The forest of :meth:`arrays`, checked so that a walk over rows of
+        ``n_features`` columns stays inside them (a model file is input: the kernel does
+        not check its indices).
+
+        Raises
+        ------
+        InputError
+            A missing array, another dtype or shape, or an index out of range.
+        """
+        try:
+            got = {k: np.asarray(arrays[k]) for k in (*_FOREST_ARRAYS, "baseline")}
+        except KeyError as exc:
+            raise InputError(f"the forest has no array {exc.args[0]!r}") from None
+        for k, dtype in _FOREST_ARRAYS.items():
+            if got[k].dtype != dtype or got[k].ndim != 1:
+                raise InputError(
+                    f"the forest's {k} must be a 1-d {np.dtype(dtype)} array, got {got[k].dtype} "
+                    f"of shape {got[k].shape}"
+                )
+        n = got["feature"].size
+        n_trees = got["roots"].size
+        # a walk reads X[:, feature[n]] at every node, then goes to child[n], or to
+        # child[n] + 1 unless the threshold is +inf and NaN goes left (a leaf)
+        stays = np.isposinf(got["threshold"]) & (got["nan_right"] == 0)
+        last = got["child"].astype(np.int64) + np.where(stays, 0, 1)
+        ok = (
+            n > 0
+            and n_trees > 0
+            and got["baseline"].shape == ()
+            and all(got[k].size == n for k in ("threshold", "nan_right", "child", "value"))
+            and got["depths"].size == n_trees
+            and bool(np.all((got["roots"] >= 0) & (got["roots"] < n)))
+            and bool(np.all(got["depths"] >= 0))
+            and bool(np.all((got["child"] >= 0) & (last < n)))
+            and bool(np.all((got["feature"] >= 0) & (got["feature"] < n_features)))
+        )
+        if not ok:
+            raise InputError(
+                f"the forest's arrays are inconsistent (nodes, trees or indices out of range "
+                f"for {n_features} features)"
+            )
+        return cls(**{k: got[k] for k in _FOREST_ARRAYS}, baseline=float(got["baseline"]))
+
     def probability(self, X: NDArray[np.floating]) -> NDArray[np.float32]:
         """Probability of the second class for every row of ``X`` (n, d), float32."""
         arr: NDArray[np.floating] = np.ascontiguousarray(X)
@@ -215,6 +267,18 @@ class Forest:
         )  # fmt: skip
         with np.errstate(over="ignore"):
             return (1.0 / (1.0 + np.exp(-raw))).astype(np.float32)
+
+
+#: The arrays of a :class:`Forest` and their dtypes (besides the 0-d ``baseline``).
+_FOREST_ARRAYS: dict[str, type[np.generic]] = {
+    "feature": np.int32,
+    "threshold": np.float64,
+    "nan_right": np.uint8,
+    "child": np.int32,
+    "value": np.float64,
+    "roots": np.int32,
+    "depths": np.int32,
+}
 
 
 def _below_in_float32(threshold: NDArray[np.float64]) -> NDArray[np.float32]:
@@ -457,30 +521,24 @@ def context_features(
     from ..features.pixels import smooth_maps
 
     rows, cols = probability.shape
-    idx = np.arange(rows * cols) if pixels is None else np.asarray(pixels, dtype=np.int64)
-    out = np.empty((idx.size, len(context_names())), dtype=np.float32)
-    p = np.asarray(probability, dtype=np.float32)
-    out[:, 0] = p.ravel()[idx]
+    idx = np.empty(0, np.int64) if pixels is None else np.asarray(pixels, dtype=np.int64)
+    n_out = rows * cols if pixels is None else idx.size
+    out = np.empty((n_out, len(context_names())), dtype=np.float32)
+    p = np.ascontiguousarray(probability, dtype=np.float32)
     mask = np.isfinite(p).astype(np.float32)
     p0 = np.where(mask > 0, p, np.float32(0.0))
-
-    def at(m: NDArray[np.float32]) -> NDArray[np.float32]:
-        return m.ravel() if pixels is None else m.ravel()[idx]
-
     n = len(CONTEXT_SCALES_PX)
     squares = smooth_maps([p0 * p0], CONTEXT_SPREAD_PX)
+    floor = np.float32(MIN_CONTEXT_WEIGHT)
     for k, sm in enumerate(smooth_maps([mask, p0], CONTEXT_SCALES_PX)):
-        w = at(sm[0])
-        wd = np.maximum(w, np.float32(1e-12))
-        mean = at(sm[1]) / wd
-        mean[w <= MIN_CONTEXT_WEIGHT] = np.nan
-        out[:, 1 + k] = mean
-        if CONTEXT_SCALES_PX[k] in CONTEXT_SPREAD_PX:
-            var = at(next(squares)[0]) / wd - mean * mean
-            out[:, n + 1 + CONTEXT_SPREAD_PX.index(CONTEXT_SCALES_PX[k])] = np.sqrt(
-                np.maximum(var, 0.0)
-            )
-        del sm
+        spread = CONTEXT_SCALES_PX[k] in CONTEXT_SPREAD_PX
+        sq = next(squares)[0].ravel() if spread else p.ravel()
+        sd_col = n + 1 + CONTEXT_SPREAD_PX.index(CONTEXT_SCALES_PX[k]) if spread else -1
+        in_bands(
+            _kernels.context_columns, n_out, sm[0].ravel(), sm[1].ravel(), sq, p.ravel(), idx,
+            floor, out, 1 + k, sd_col, 0 if k == 0 else -1,
+        )  # fmt: skip
+        del sm, sq
     return out
 
 
@@ -505,10 +563,44 @@ class DenseEstimator:
         """First-stage probabilities of feature rows (scikit-learn's layout)."""
         return np.asarray(self.pixels.predict_proba(X))
 
+    def forests(self) -> tuple[Forest, Forest | None]:
+        """Both stages compiled for the tree walk (:meth:`Forest.from_classifier`)."""
+        ctx = None if self.context is None else Forest.from_classifier(self.context)
+        return Forest.from_classifier(self.pixels), ctx
+
+
+@dataclass(frozen=True, eq=False)
+class DenseForests:
+    """A dense model's stages as :class:`Forest` arrays only, as its model file holds them
+    beside the fitted scikit-learn classifiers: all that :func:`dense_probability` needs,
+    read without importing scikit-learn or skops (2-3 s of a ``classify``). The fitted
+    classifiers (:class:`DenseEstimator`) are read from the file on first use, by
+    ``load`` (:meth:`predict_proba`, saving the model again)."""
+
+    pixels: Forest
+    context: Forest | None
+    load: Callable[[], DenseEstimator] = field(repr=False)
+
+    @property
+    def classes_(self) -> NDArray[np.int64]:
+        return np.array([0, 1])  # a dense stage is fitted on (label == positive)
+
+    def forests(self) -> tuple[Forest, Forest | None]:
+        """The two stages (the second None if the model has none)."""
+        return self.pixels, self.context
+
+    def fitted(self) -> DenseEstimator:
+        """The fitted classifiers, read from the model file."""
+        return self.load()
+
+    def predict_proba(self, X: NDArray[np.floating]) -> NDArray[np.float64]:
+        """First-stage probabilities of feature rows, by the fitted classifier."""
+        return self.fitted().predict_proba(X)
+
 
 def dense_probability(
     maps: TopographyMaps,
-    estimator: DenseEstimator,
+    estimator: DenseEstimator | DenseForests,
     *,
     scales: Sequence[float],
     colour: bool,
@@ -523,7 +615,7 @@ def dense_probability(
 
     rows, cols = maps.grid.shape
     out = np.full(rows * cols, np.nan, dtype=np.float32)
-    forest = Forest.from_classifier(estimator.pixels)
+    forest, context = estimator.forests()
     t_feat = t_pred = 0.0
     t = time.perf_counter()
     for r0, r1, X in iter_pixel_features(maps, scales=scales, colour=colour):
@@ -537,11 +629,11 @@ def dense_probability(
     if timings is not None:
         timings["features"] = t_feat
         timings["trees"] = t_pred
-    if estimator.context is not None:
+    if context is not None:
         t = time.perf_counter()
         ctx = context_features(out.reshape(rows, cols))
         t1 = time.perf_counter()
-        out = Forest.from_classifier(estimator.context).probability(ctx)
+        out = context.probability(ctx)
         del ctx
         out[invalid] = np.nan
         if timings is not None:
