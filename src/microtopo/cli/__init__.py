@@ -156,10 +156,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     Run as the command (``argv`` None: the process's own arguments), it first raises the
     garbage collector's thresholds (:data:`GC_THRESHOLDS`) for the rest of the process,
     gives BLAS one thread (:data:`BLAS_THREADS`, before numpy is loaded; a value the
-    environment sets is kept), and ``extract`` and ``demo`` load their kernels on a thread
+    environment sets is kept), ``extract`` and ``demo`` load their kernels on a thread
     while the input is read
-    (:func:`~microtopo.cli._common.warm_extraction`); a caller passing ``argv`` (tests,
-    notebooks) keeps its own settings and gets no thread that outlives the call.
+    (:func:`~microtopo.cli._common.warm_extraction`), and the heap is frozen as the
+    command ends (``gc.freeze``: the interpreter's last collection, at exit, would
+    traverse every object alive, numba's and LLVM's above all, 0.3-0.5 s); a caller
+    passing ``argv`` (tests, notebooks) keeps its own settings and gets no thread that
+    outlives the call.
     """
     from .._signals import exit_status, interrupts_raise
 
@@ -179,7 +182,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with interrupts_raise():
             _check_inputs_kept(args)
-            return int(args.func(args))
+            status = int(args.func(args))
+        if own_process:  # the process ends here
+            gc.freeze()
+        return status
     except MicrotopoError as exc:
         print(f"{name}: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT

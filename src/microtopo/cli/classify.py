@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import gc
 import threading
 
 from ._common import WARM_UP_THREAD, add_verbosity, positive_float, vector3
@@ -102,8 +101,4 @@ def run(args: argparse.Namespace) -> int:
             warm.join()
     if not args.quiet:
         print(f"maps written to {out}")
-    if getattr(args, "own_process", False):
-        # the process ends here: its last garbage collection, at exit, would traverse
-        # every object alive (numba's and LLVM's types and code of the kernels: 0.3-0.4 s)
-        gc.freeze()
     return 0
