@@ -248,23 +248,34 @@ def atomic_output_dir(path: str | os.PathLike[str], *, overwrite: bool = False) 
     """
     out = check_output_dir(path, overwrite=overwrite)
     parent = out.absolute().parent
-    try:
-        tmp = Path(tempfile.mkdtemp(prefix=temp_prefix(f".{out.name}.partial-"), dir=parent))
-    except OSError as exc:
-        raise io_error("write", out, exc) from None
     old: list[Path] = []
+    made: list[Path] = []  # the temporary folder, once made
+
+    def discard() -> None:
+        for folder in made:
+            shutil.rmtree(folder, ignore_errors=True)
+
     try:
-        yield tmp
+        # the folder is made and known to the cleanup at once: an interruption just after
+        # mkdtemp (a loaded machine descheduling the job there) left it behind
+        with signals_deferred():
+            try:
+                made.append(
+                    Path(tempfile.mkdtemp(prefix=temp_prefix(f".{out.name}.partial-"), dir=parent))
+                )
+            except OSError as exc:
+                raise io_error("write", out, exc) from None
+        yield made[0]
         with signals_deferred():  # an interruption waits until the swap is done
-            _swap(tmp, out, old, overwrite=overwrite)
+            _swap(made[0], out, old, overwrite=overwrite)
     except MicrotopoError:
-        shutil.rmtree(tmp, ignore_errors=True)
+        discard()
         raise
     except OSError as exc:
-        shutil.rmtree(tmp, ignore_errors=True)
+        discard()
         raise io_error("write", out, exc) from exc
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        discard()
         raise
     finally:
         for folder in old:

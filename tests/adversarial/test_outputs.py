@@ -394,3 +394,24 @@ def test_no_output_replaces_a_file_the_command_reads(
         assert result.code == 2, argv
         assert len(result.err.strip().splitlines()) == 1, result.err
     assert snapshot(ds, maps, elsewhere, demo) == before
+
+
+def test_an_interruption_just_after_the_staging_folder_is_made_leaves_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """SIGINT landing right after mkdtemp returns (a loaded machine descheduling the job
+    there): the folder was made but not yet known to the cleanup, and was left behind."""
+    import signal
+    import tempfile
+
+    real = tempfile.mkdtemp
+
+    def mkdtemp_then_sigint(*args: Any, **kwargs: Any) -> str:
+        made = real(*args, **kwargs)
+        signal.raise_signal(signal.SIGINT)  # the default handler: KeyboardInterrupt
+        return made
+
+    monkeypatch.setattr(atomic.tempfile, "mkdtemp", mkdtemp_then_sigint)
+    with pytest.raises(KeyboardInterrupt), atomic.atomic_output_dir(tmp_path / "out") as tmp:
+        (tmp / "a.txt").write_text("never")
+    assert leftovers(tmp_path) == [] and not (tmp_path / "out").exists()
