@@ -162,7 +162,8 @@ def test_an_unstaged_interruption_never_leaves_a_mix(
 ) -> None:
     """SIGINT as soon as the outputs start being written, in a real run: the run either
     finished first (exit 0, the new outputs complete) or was interrupted (130, the
-    previous outputs) -- the files under the final name are one set or the other."""
+    previous outputs; or the new ones when the signal came during their swap into place)
+    -- the files under the final name are one set or the other."""
     scan = write_points(tmp_path / "scan.ply", sample_cloud(300, labels=False))
     out = tmp_path / "out"
     assert cli(["extract", scan, "-o", out, "--sigma", "2", "-q"], capsys).code == 0
@@ -182,7 +183,9 @@ def test_an_unstaged_interruption_never_leaves_a_mix(
             proc.wait()
     now = _outputs(out)
     meta = json.loads(now["metadata.json"])
-    if proc.returncode == 0:
+    # finished first; or interrupted during the swap, which holds the signal until the
+    # new outputs are in place (exit 130 with them: docs/reliability.md); or before it
+    if proc.returncode == 0 or (proc.returncode == 130 and meta["sigma"] == 3):
         assert meta["sigma"] == 3 and sorted(meta["files"]) == sorted(now)
     else:
         assert proc.returncode == 130 and now == previous
