@@ -540,7 +540,7 @@ def _slow_or_failing(i: int, folder: str) -> int:
 
     if i == 0:
         raise InputError("task 0 failed")
-    time.sleep(0.2)
+    time.sleep(0.5)
     (Path(folder) / f"{i}.done").touch()
     return i
 
@@ -557,9 +557,15 @@ def test_a_failed_task_cancels_the_tasks_not_run(client, tmp_path: Path) -> None
     calls = [(i, str(tmp_path)) for i in range(30)]
     with pytest.raises(InputError, match="task 0 failed") as failure:
         backend._run(_slow_or_failing, calls, "test", quiet=True)
-    time.sleep(3.0)  # 29 tasks of 0.2 s on 2 workers would all be done by now
+    # not cancelled, the 29 tasks of 0.5 s on 2 worker threads run for 7 s or more; cancelled,
+    # only those begun before the cancellation reached the workers (a few on a loaded
+    # machine: the bound leaves it 3 s)
+    deadline = time.monotonic() + 30.0
+    while any(client.processing().values()) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.0)  # a task that was running has left its file
     assert failure.value is not None  # the traceback is still held
-    assert len(list(tmp_path.glob("*.done"))) <= 4
+    assert len(list(tmp_path.glob("*.done"))) <= 15
     assert not any(client.processing().values())
 
 
