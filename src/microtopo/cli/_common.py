@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import threading
+from collections.abc import Callable
 
 
 def add_verbosity(parser: argparse.ArgumentParser) -> None:
@@ -102,13 +103,19 @@ def warm_extraction(*, figure: bool = False) -> threading.Thread:
         except Exception:  # a warm-up only: the job reports its own errors
             return
 
+    return start_warm_up(task)
+
+
+_warm_ups: list[threading.Thread] = []
+
+
+def start_warm_up(task: Callable[[], None]) -> threading.Thread:
+    """Run a command's warm-up ``task`` on a daemon thread named :data:`WARM_UP_THREAD`
+    (its log records are not shown), to be waited for by :func:`join_warm_up`."""
     thread = threading.Thread(target=task, name=WARM_UP_THREAD, daemon=True)
     thread.start()
     _warm_ups.append(thread)
     return thread
-
-
-_warm_ups: list[threading.Thread] = []
 
 
 def join_warm_up() -> None:

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import threading
 
-from ._common import WARM_UP_THREAD, add_verbosity, positive_float, vector3
+from ._common import add_verbosity, join_warm_up, positive_float, start_warm_up, vector3
 
 #: The line of ``microtopo --help``.
 HELP = "find engravings on a scan with a trained model"
@@ -78,10 +77,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..learn import classify_to_folder, warm_up
 
-    warm = None
     if getattr(args, "own_process", False):  # the kernels load while the input is read
-        warm = threading.Thread(target=warm_up(), name=WARM_UP_THREAD, daemon=True)
-        warm.start()
+        start_warm_up(warm_up())
     try:
         out = classify_to_folder(
             args.model,
@@ -97,8 +94,7 @@ def run(args: argparse.Namespace) -> int:
             trust=args.trust,
         )
     finally:
-        if warm is not None:  # no thread left in a kernel as the interpreter exits
-            warm.join()
+        join_warm_up()  # no thread left in a kernel as the interpreter exits
     if not args.quiet:
         print(f"maps written to {out}")
     return 0
