@@ -457,17 +457,20 @@ def test_compressed_input_is_decoded_once(tmp_path: Path) -> None:
     assert not list(tmp_path.glob(".microtopo-scratch-*"))
 
 
-def test_dask_worker_processes_equal_streaming(client, tmp_path: Path) -> None:
+@pytest.mark.parametrize("tile_size", [16, 1024])
+def test_dask_worker_processes_equal_streaming(client, tmp_path: Path, tile_size: int) -> None:
     """A LocalCluster of separate processes: the shuffle and the grids go through the
     scratch folder, and the maps are the streamed ones, number for number. Another
     client (the thread cluster's) is the current one meanwhile: waiting for the job's
-    tasks on that client's loop lost results and hung about one run in two."""
+    tasks on that client's loop lost results and hung about one run in two. Tiles of
+    16 px: the chain's maps through scratch grids; of 1024 (the default): encoded by the
+    workers as they are made."""
     from distributed import default_client
 
     from microtopo.scale import extract_dask
 
     assert default_client() is client
-    options = ScaleOptions(window=WINDOW, chunk_size=1000, tile_size=16)
+    options = ScaleOptions(window=WINDOW, chunk_size=1000, tile_size=tile_size)
     ply = write_points(tmp_path / "c.ply", scan(rgb=True, labels=True))
     ref = extract_streaming(ply, tmp_path / "stream", options)
     out = extract_dask(ply, tmp_path / "dask", options, workers=2)
@@ -591,3 +594,91 @@ def test_the_chain_grids_are_removed_once_their_tiffs_are_written(
     out = extract_streaming(ply, tmp_path / "out", options)
     assert sorted(removed) == ([] if npz else sorted(f"{m}.f32" for m in MAPS[1:6]))
     assert (out / "maps.npz").exists() is npz
+
+
+# ------------------------------------------------- the chain's maps encoded as made
+
+
+def _outputs_bytes(out: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(out.iterdir()) if p.suffix in (".tif", ".png")}
+
+
+@pytest.mark.parametrize("backend", ["streaming", "dask"])
+def test_the_chain_maps_encoded_as_made_are_the_files_of_the_scratch_grids(
+    client, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, backend: str
+) -> None:
+    """With nothing reading them again, the chain's maps are encoded into TIFF tiles as
+    each window of a tile row is made (no float32 scratch grid, issue 19's billion-point
+    disk): every TIFF and PNG is byte for byte that of the scratch-grid path (the raw
+    grids of the seven chain maps: 28 B a pixel). TIFF tiles
+    of 16 px here (the real 512 need grids of thousands of pixels), so that tile rows
+    hold two rows of tiles and windows several tiles each."""
+    import microtopo.io.tiff
+    from microtopo.scale import extract_dask
+    from microtopo.scale._output import StreamedOutputs
+    from microtopo.scale._store import BandedGrid, RawGrid
+
+    monkeypatch.setattr(microtopo.io.tiff, "TILE", 16)
+    ply = write_points(tmp_path / "c.ply", scan(rgb=True, labels=True))
+    options = ScaleOptions(window=WINDOW, chunk_size=3000, tile_size=32, window_pixels=3000)
+
+    def run(out: Path) -> Path:
+        if backend == "dask":
+            return extract_dask(ply, out, options, client=client)
+        return extract_streaming(ply, out, options)
+
+    made: list[str] = []
+    for cls in (RawGrid, BandedGrid):  # the scratch grids of streaming and of Dask
+
+        def init(self: Any, path: Path, *args: Any, real: Any = cls.__init__, **kw: Any) -> None:
+            made.append(Path(path).name)
+            real(self, path, *args, **kw)
+
+        monkeypatch.setattr(cls, "__init__", init)
+    chain = {f"{m}.f32" for m in MAPS[1:6]}
+    encoded = run(tmp_path / "encoded")
+    assert not chain & set(made), made  # no scratch grid of the chain
+    monkeypatch.setattr(StreamedOutputs, "chain_encoding", lambda *_a: None)
+    made.clear()
+    grids = run(tmp_path / "grids")
+    assert chain <= set(made), made
+    a, b = _outputs_bytes(encoded), _outputs_bytes(grids)
+    assert sorted(a) == sorted(b) and len(a) == 22
+    for name in a:
+        assert a[name] == b[name], name
+    assert not list(tmp_path.glob(".microtopo-scratch-*"))
+
+
+def test_the_chain_maps_go_to_scratch_grids_where_they_are_read_again() -> None:
+    """maps.npz, maps.zarr and --fill read the chain's grids again, and TIFF rows of
+    tiles must lie within a tile row: the scratch-grid path then."""
+    from microtopo.outputs.maps import OutputOptions
+    from microtopo.scale._output import encodes_chain
+
+    grid = grid_for((0.0, 99.0, 0.0, 99.0), 1.0)
+    assert encodes_chain(OutputOptions(), grid, 10**9, False, 1024)
+    assert encodes_chain(OutputOptions(), grid, 10**9, False, 512)
+    assert not encodes_chain(OutputOptions(), grid, 10**9, False, 256)
+    assert not encodes_chain(OutputOptions(npz=True), grid, 10**9, False, 1024)
+    assert encodes_chain(OutputOptions(npz=True), grid, 100, False, 1024)  # npz left out
+    assert not encodes_chain(OutputOptions(), grid, 10**9, True, 1024)
+    assert not encodes_chain(OutputOptions(fill=3), grid, 10**9, False, 1024)
+
+
+def test_the_scratch_check_counts_the_chain_grids_only_where_they_are_made(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The chain's maps encoded as they are made need no scratch grids (a billion points
+    at 0.05 mm: 1.3 G pixels x 28 B = 37 GB less disk)."""
+    from types import SimpleNamespace
+
+    from microtopo.scale._stream import check_scratch_space
+
+    survey = SimpleNamespace(first=None, n_points=1000)
+    grid = SimpleNamespace(size=1000)
+    # 12 B a point; a pixel: 12 B of depth and count, 28 of outputs (4 a chain map),
+    # 28 of the chain's float32 grids
+    monkeypatch.setattr("microtopo.scale._stream.disk_free", lambda _path: 12_000 + 40_000)
+    check_scratch_space(tmp_path, survey, grid, chain=False)
+    with pytest.raises(ResourceError, match="scratch"):
+        check_scratch_space(tmp_path, survey, grid, chain=True)

@@ -49,17 +49,19 @@ from ..errors import InputError, MissingDependencyError, ResourceError
 from ..raster import point_pixels
 from ..types import GridSpec, Plane, PointCloud
 from . import _tiles
-from ._output import Encoder, encode_rows
+from ._output import ChainEncoding, EncodedRow, Encoder, encode_rows
 from ._store import BandedGrid, Bands, RawGrid, aggregate_band, record_dtype, split_by_band
 from ._stream import (
     Job,
     ScaleOptions,
     aggregation_bytes,
+    chain_grids,
     chain_rows,
     coverage_rows,
     plan_bands,
     run_job,
     store_band,
+    store_chain_rows,
     survey_stream,
 )
 from ._survey import Survey, merge_bounds, uv_bounds
@@ -179,12 +181,19 @@ def _chain_task(
     method: str,
     size: int,
     window: int,
-) -> None:
+    encoding: ChainEncoding | None,
+) -> dict[str, list[EncodedRow]] | None:
+    """The chain of one tile row: its maps written as rows of the scratch grids, or with
+    ``encoding`` encoded into files of the scratch, whose rows of tiles it returns."""
     out = chain_rows(
-        raws["depth"], raws["count"], r0, r1, sigma_px, threshold, floor, method, size, window
-    )
+        raws["depth"], raws["count"], r0, r1, sigma_px, threshold, floor, method, size,
+        window, encoding,
+    )  # fmt: skip
+    if encoding is not None:
+        return out
     for name in _tiles.CHAIN_MAPS:
         raws[name].write(r0, out[name])
+    return None
 
 
 # ------------------------------------------------------------------------------ backend
@@ -406,6 +415,7 @@ class DaskBackend:
         sigma_px: float,
         floor: float,
         scratch: Path,
+        encoding: ChainEncoding | None = None,
     ) -> float:
         size, window = int(job.options.tile_size), int(job.options.window_pixels)
         method = job.options.gaussian_method
@@ -416,14 +426,28 @@ class DaskBackend:
             [s for row in samples for s in row], job.options.min_coverage
         )
         del samples
-        starts = [r0 for r0, _ in rows] + [grid.rows]
-        for name in _tiles.CHAIN_MAPS:
-            raws[name] = BandedGrid(scratch / f"{name}.f32", starts, grid.cols, np.float32)
         calls = [
-            (raws, r0, r1, sigma_px, threshold, floor, method, size, window) for r0, r1 in rows
+            (raws, r0, r1, sigma_px, threshold, floor, method, size, window, encoding)
+            for r0, r1 in rows
         ]
-        self._run(_chain_task, calls, "maps on dask, tile row", job.quiet)
+        if encoding is not None:
+            chain_grids(raws, scratch, grid, encoding)
+        else:
+            starts = [r0 for r0, _ in rows] + [grid.rows]
+            for name in _tiles.CHAIN_MAPS:
+                raws[name] = BandedGrid(scratch / f"{name}.f32", starts, grid.cols, np.float32)
+        for (r0, _), out in zip(
+            rows, self._submit(_chain_task, calls, "maps on dask, tile row", job.quiet), strict=True
+        ):
+            if out is not None:
+                store_chain_rows(raws, r0, out)
         return threshold
+
+    def encoding_threads(self) -> int:
+        """Threads that encode the chain's tiles as they are made: a worker's own (the
+        fewest of any worker)."""
+        workers = self.client.scheduler_info().get("workers", {}).values()
+        return max(1, min((int(w.get("nthreads", 1)) for w in workers), default=1))
 
 
 class _Tasks:

@@ -24,7 +24,8 @@ from __future__ import annotations
 import logging
 import os
 import threading
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -132,6 +133,123 @@ def encode_rows(grid: Any, r0: int, compression: str, step: int, path: str) -> E
     return path, [len(t) for t in tiles], _preview_rows(band, r0, step) if step else None
 
 
+class RowMaps:
+    """Where :func:`~microtopo.scale._stream.chain_rows` puts the maps of one tile row: full
+    width float32 rows, one array per map (:meth:`finish`), for the scratch grids."""
+
+    def __init__(self, names: Sequence[str], r0: int, r1: int, cols: int) -> None:
+        self.maps = {n: np.empty((r1 - r0, cols), dtype=np.float32) for n in names}
+
+    def add(self, name: str, c0: int, values: NDArray[Any]) -> None:
+        """Columns ``c0 : c0 + width`` of the tile row of map ``name``."""
+        self.maps[name][:, c0 : c0 + values.shape[1]] = values
+
+    def finish(self) -> dict[str, NDArray[np.float32]]:
+        return self.maps
+
+    def close(self) -> None:
+        """Nothing to give back (see :class:`RowTiles`)."""
+
+
+@dataclass(frozen=True)
+class ChainEncoding:
+    """The chain's maps encoded as TIFF tiles as they are made
+    (:meth:`StreamedOutputs.chain_encoding`): no scratch grid, no second read. ``names``:
+    the maps wanted; ``step``: the PNG previews' (0: none); ``folder``: where each TIFF
+    row of tiles goes, one file a map; ``threads``: encoding threads (the codecs release
+    the GIL)."""
+
+    names: tuple[str, ...]
+    compression: str
+    step: int
+    folder: str
+    threads: int = 1
+
+    def rows(self, r0: int, r1: int, cols: int) -> RowTiles:
+        """The sink of tile row ``r0:r1`` (whole TIFF rows of tiles)."""
+        return RowTiles(self, r0, r1, cols)
+
+
+class RowTiles:
+    """The other sink of :func:`~microtopo.scale._stream.chain_rows`: each block of columns
+    (a whole number of TIFF tiles wide, or up to the grid's edge) is encoded as it comes,
+    tile by tile (:func:`~microtopo.io.tiff.encode_tiles`, the bytes :func:`write_tiff`
+    would make), and appended to the file of its map and TIFF row of tiles, with the
+    preview's rows and columns; :meth:`finish` gives each map's :data:`EncodedRow` list,
+    top to bottom."""
+
+    def __init__(self, spec: ChainEncoding, r0: int, r1: int, cols: int) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        from ..io.tiff import TILE
+
+        self.spec, self.r0, self.cols = spec, int(r0), int(cols)
+        self.starts = list(range(r0, r1, TILE))
+        self.pool = ThreadPoolExecutor(spec.threads) if spec.threads > 1 else None
+        self.sizes: dict[tuple[str, int], list[int]] = {}
+        self.parts: dict[tuple[str, int], list[NDArray[Any]]] = {}
+
+    def _path(self, name: str, start: int) -> str:
+        from ..io.tiff import TILE
+
+        return os.path.join(self.spec.folder, f"{name}.c{start // TILE:06d}")
+
+    def add(self, name: str, c0: int, values: NDArray[Any]) -> None:
+        """Columns ``c0 : c0 + width`` of the tile row of map ``name``."""
+        from ..io.tiff import TILE, encode_tiles
+
+        spec, step = self.spec, self.spec.step
+        width = values.shape[1]
+        if width % TILE and c0 + width != self.cols:
+            raise ValueError(f"columns {c0}:{c0 + width} are not whole TIFF tiles")
+        for start in self.starts:
+            band = values[start - self.r0 : start - self.r0 + TILE]
+            cuts = [band[:, a : a + TILE] for a in range(0, width, TILE)]
+            codecs = [spec.compression] * len(cuts)
+            run = self.pool.map if self.pool is not None and len(cuts) > 1 else map
+            tiles = [t[0] for t in run(encode_tiles, cuts, codecs)]
+            key = (name, start)
+            if key not in self.sizes:
+                self.sizes[key], self.parts[key] = [], []
+            with open(self._path(name, start) + ".partial", "ab" if self.sizes[key] else "wb") as f:
+                for tile in tiles:
+                    f.write(tile)
+            self.sizes[key] += [len(t) for t in tiles]
+            if step:
+                self.parts[key].append(band[(-start) % step :: step, (-c0) % step :: step].copy())
+
+    def finish(self) -> dict[str, list[EncodedRow]]:
+        out: dict[str, list[EncodedRow]] = {}
+        for (name, start), sizes in self.sizes.items():
+            path = self._path(name, start)
+            os.replace(path + ".partial", path)
+            part = np.concatenate(self.parts[(name, start)], axis=1) if self.spec.step else None
+            out.setdefault(name, []).append((path, sizes, part))
+        self.close()
+        return out
+
+    def close(self) -> None:
+        """Stop the threads (a tile row that failed leaves its files to the scratch
+        folder's removal)."""
+        if self.pool is not None:
+            self.pool.shutdown()
+            self.pool = None
+
+
+class EncodedGrid:
+    """A chain map held as its encoded TIFF rows of tiles (:class:`RowTiles`), top to
+    bottom, in place of a scratch grid; the files go as the TIFF is written."""
+
+    channels = 1
+
+    def __init__(self, rows: int, cols: int) -> None:
+        self.rows, self.cols, self.dtype = int(rows), int(cols), np.dtype(np.float32)
+        self.parts: list[EncodedRow] = []
+
+    def remove(self) -> None:
+        """Nothing left: :class:`_Encoded` removed each file once copied."""
+
+
 class _Encoded(_Previewed):
     """A grid's tiles already encoded (:data:`Encoder`), read back one at a time from the
     files of :func:`encode_rows`, each file removed once read; the preview is made of the
@@ -213,6 +331,8 @@ class StreamedOutputs:
     def _tiles(self, name: str, grid: Any, step: int) -> _Previewed:
         """The tiles of ``grid`` for its TIFF: encoded by the :data:`Encoder` when there is
         one, else read here (and encoded by :func:`~microtopo.io.tiff.write_tiff`)."""
+        if isinstance(grid, EncodedGrid):
+            return _Encoded(grid, iter(grid.parts), self._stop)
         if self.encoder is None:
             return _Previewed(grid, step, self._stop)
         rows = self.encoder(name, grid, self.outputs.compression, step)
@@ -312,8 +432,19 @@ class StreamedOutputs:
     def _read_again(self) -> bool:
         """Whether the chain's grids are read again once their TIFFs are written (by
         ``maps.npz`` or ``maps.zarr``)."""
-        npz = self.outputs.npz and self.grid.size <= self.npz_max_pixels
-        return npz or self.zarr
+        return reads_chain_again(self.outputs, self.grid, self.npz_max_pixels, self.zarr)
+
+    def chain_encoding(self, scratch: Path, threads: int) -> ChainEncoding | None:
+        """How the chain's maps are encoded as they are made, or None where they go to
+        scratch grids first (:func:`encodes_chain`)."""
+        outputs = self.outputs
+        if not encodes_chain(outputs, self.grid, self.npz_max_pixels, self.zarr, self.tile_size):
+            return None
+        folder = scratch / "chain-tiles"
+        folder.mkdir(exist_ok=True)
+        names = tuple(n for n in CHAIN_MAPS if self.outputs.wants(n))
+        step = self.step if self.outputs.png else 0
+        return ChainEncoding(names, self.outputs.compression, step, str(folder), int(threads))
 
     def _write_map(self, name: str, source: _Previewed) -> None:
         from ..io.tiff import write_tiff
@@ -367,6 +498,30 @@ class StreamedOutputs:
             alpha = np.where(raws["count"].read_strided(self.step) > 0, 255, 0).astype(np.uint8)
             write_png(self.tmp / "color.png", np.dstack([color.preview(), alpha]))
             self.files.append("color.png")
+
+
+def reads_chain_again(
+    outputs: OutputOptions, grid: GridSpec, npz_max_pixels: int, zarr: bool
+) -> bool:
+    """Whether the chain's grids are read again once their TIFFs are written: by
+    ``maps.npz`` (on grids small enough for it) or ``maps.zarr``."""
+    npz = outputs.npz and grid.size <= npz_max_pixels
+    return bool(npz or zarr)
+
+
+def encodes_chain(
+    outputs: OutputOptions, grid: GridSpec, npz_max_pixels: int, zarr: bool, tile_size: int
+) -> bool:
+    """Whether the chain's maps are encoded as TIFF tiles as they are made
+    (:class:`ChainEncoding`) rather than written to scratch grids first: when nothing
+    reads them again (:func:`reads_chain_again`), ``--fill`` does not change them before
+    writing, and each tile row holds whole TIFF rows of tiles (``tile_size`` a multiple
+    of 512). It saves the scratch disk of the seven float32 maps (28 B a pixel) and a
+    write and a read of them."""
+    from ..io.tiff import TILE
+
+    again = reads_chain_again(outputs, grid, npz_max_pixels, zarr)
+    return not again and outputs.fill is None and tile_size % TILE == 0
 
 
 def _terrain_grids(depth: Any, resolution: float, outputs: OutputOptions) -> dict[str, Any]:

@@ -54,7 +54,14 @@ from ..topography import (
 )
 from ..types import GridSpec, Plane, PointCloud, crs_of
 from . import _tiles
-from ._output import NPZ_MAX_PIXELS, StreamedOutputs
+from ._output import (
+    NPZ_MAX_PIXELS,
+    ChainEncoding,
+    EncodedGrid,
+    RowMaps,
+    StreamedOutputs,
+    encodes_chain,
+)
 from ._store import (
     Bands,
     BucketWriter,
@@ -373,32 +380,39 @@ def chain_rows(
     method: str,
     size: int,
     window_pixels: int,
-) -> dict[str, np.ndarray]:
+    encoding: ChainEncoding | None = None,
+) -> dict[str, Any]:
     """The maps (``_tiles.CHAIN_MAPS``) of rows ``r0:r1`` (one tile row), computed on
     windows of the ``depth`` and ``count`` grids with a halo of twice the radius, each
-    :func:`~microtopo.scale._tiles.column_span` columns wide."""
+    :func:`~microtopo.scale._tiles.column_span` columns wide: each map's rows (float32,
+    full width), or with ``encoding`` the maps it names as their encoded TIFF rows of
+    tiles (:class:`~microtopo.scale._output.RowTiles`), a window's columns at a time."""
     rows, cols = depth.rows, depth.cols
     halo = 2 * _tiles.kernel_radius(sigma_px, method)
     w0, w1 = max(0, r0 - halo), min(rows, r1 + halo)
     d, c = depth.read(w0, w1), count.read(w0, w1)
-    out = {n: np.empty((r1 - r0, cols), dtype=np.float32) for n in _tiles.CHAIN_MAPS}
+    names = _tiles.CHAIN_MAPS if encoding is None else encoding.names
+    sink = RowMaps(names, r0, r1, cols) if encoding is None else encoding.rows(r0, r1, cols)
     span = _tiles.column_span(w1 - w0, cols, halo, size, window_pixels)
-    for c0 in range(0, cols, span):
-        tile = _tiles.Tile(r0, r1, c0, min(cols, c0 + span))
-        win = _tiles.window_of(tile, halo, rows, cols)
-        maps, _ = maps_from_raster(
-            np.ascontiguousarray(d[:, win.c0 : win.c1], dtype=np.float64),
-            np.ascontiguousarray(c[:, win.c0 : win.c1]),
-            sigma_px,
-            method,
-            floor,
-            threshold=threshold,
-        )
-        sl = (slice(tile.r0 - w0, tile.r1 - w0), slice(tile.c0 - win.c0, tile.c1 - win.c0))
-        for name in _tiles.CHAIN_MAPS:
-            out[name][:, tile.c0 : tile.c1] = maps[name][sl]
-        del maps
-    return out
+    try:
+        for c0 in range(0, cols, span):
+            tile = _tiles.Tile(r0, r1, c0, min(cols, c0 + span))
+            win = _tiles.window_of(tile, halo, rows, cols)
+            maps, _ = maps_from_raster(
+                np.ascontiguousarray(d[:, win.c0 : win.c1], dtype=np.float64),
+                np.ascontiguousarray(c[:, win.c0 : win.c1]),
+                sigma_px,
+                method,
+                floor,
+                threshold=threshold,
+            )
+            sl = (slice(tile.r0 - w0, tile.r1 - w0), slice(tile.c0 - win.c0, tile.c1 - win.c0))
+            for name in names:
+                sink.add(name, tile.c0, maps[name][sl])
+            del maps
+        return sink.finish()
+    finally:
+        sink.close()
 
 
 def maps_stream(
@@ -408,9 +422,11 @@ def maps_stream(
     sigma_px: float,
     floor: float,
     scratch: Path,
+    encoding: ChainEncoding | None = None,
 ) -> float:
     """Grid passes: coverage sample (halo r), then the chain (halo 2r); returns the
-    coverage threshold. The maps go to raw float32 grids added to ``raws``."""
+    coverage threshold. The maps go to raw float32 grids added to ``raws``, or with
+    ``encoding`` to :class:`~microtopo.scale._output.EncodedGrid`."""
     size, window = int(job.options.tile_size), int(job.options.window_pixels)
     method = job.options.gaussian_method
     samples: list[np.ndarray] = []
@@ -423,20 +439,41 @@ def maps_stream(
     progress.done()
     threshold = _tiles.threshold_of(samples, job.options.min_coverage)
     del samples
-    for name in _tiles.CHAIN_MAPS:
-        raws[name] = RawGrid(scratch / f"{name}.f32", grid.rows, grid.cols, np.float32)
+    chain_grids(raws, scratch, grid, encoding)
     progress = Progress(rows_t, quiet=job.quiet)
     for i, r0 in enumerate(range(0, grid.rows, size)):
         progress.step(f"maps, tile row {i + 1}/{rows_t}")
         r1 = min(grid.rows, r0 + size)
         out = chain_rows(
-            raws["depth"], raws["count"], r0, r1, sigma_px, threshold, floor, method, size, window
-        )
-        for name in _tiles.CHAIN_MAPS:
-            raws[name].write(r0, out[name])
+            raws["depth"], raws["count"], r0, r1, sigma_px, threshold, floor, method, size,
+            window, encoding,
+        )  # fmt: skip
+        store_chain_rows(raws, r0, out)
         del out
     progress.done()
     return threshold
+
+
+def chain_grids(
+    raws: dict[str, Any], scratch: Path, grid: GridSpec, encoding: ChainEncoding | None
+) -> None:
+    """Add the chain's grids to ``raws``: float32 scratch grids, or with ``encoding`` an
+    :class:`~microtopo.scale._output.EncodedGrid` for each map it names."""
+    if encoding is not None:
+        raws.update({n: EncodedGrid(grid.rows, grid.cols) for n in encoding.names})
+        return
+    for name in _tiles.CHAIN_MAPS:
+        raws[name] = RawGrid(scratch / f"{name}.f32", grid.rows, grid.cols, np.float32)
+
+
+def store_chain_rows(raws: dict[str, Any], r0: int, out: dict[str, Any]) -> None:
+    """Put what :func:`chain_rows` gave for the tile row at ``r0`` into the chain's grids
+    (tile rows in order, top to bottom, for the encoded ones)."""
+    for name, value in out.items():
+        if isinstance(raws[name], EncodedGrid):
+            raws[name].parts.extend(value)
+        else:
+            raws[name].write(r0, value)
 
 
 # ------------------------------------------------------------------------------ the job
@@ -595,8 +632,13 @@ class StreamBackend:
         sigma_px: float,
         floor: float,
         scratch: Path,
+        encoding: ChainEncoding | None = None,
     ) -> float:
-        return maps_stream(job, raws, grid, sigma_px, floor, scratch)
+        return maps_stream(job, raws, grid, sigma_px, floor, scratch, encoding)
+
+    def encoding_threads(self) -> int:
+        """Threads that encode the chain's tiles as they are made: every core here."""
+        return os.cpu_count() or 1
 
     def encoder(self, scratch: Path, quiet: bool) -> None:
         """None: :func:`~microtopo.io.tiff.write_tiff` encodes the tiles on this machine's
@@ -692,8 +734,14 @@ def _stages(
         _tiles.halo_pixels(sigma_px, options.gaussian_method),
         backend.mode,
     )
-    job.options = options = fit_memory(options, grid, sigma_px, survey.n_points)
-    check_scratch_space(scratch, survey, grid)
+    chain_scratch = not encodes_chain(
+        options.outputs, grid, int(options.npz_max_pixels), bool(options.zarr),
+        int(options.tile_size),
+    )  # fmt: skip
+    job.options = options = fit_memory(
+        options, grid, sigma_px, survey.n_points, chain=chain_scratch
+    )
+    check_scratch_space(scratch, survey, grid, chain=chain_scratch)
     try:
         t = time.perf_counter()
         raws = backend.rasterize(job, survey, plane, grid, scratch)
@@ -714,8 +762,9 @@ def _stages(
                 encoder=backend.encoder(scratch, job.quiet),
             )
             t = time.perf_counter()
+            encoding = writer.chain_encoding(scratch, backend.encoding_threads())
             with _on_a_thread(writer.write_early, writer.stop):  # encoding beside the maps
-                threshold = backend.maps(job, raws, grid, sigma_px, floor, scratch)
+                threshold = backend.maps(job, raws, grid, sigma_px, floor, scratch, encoding)
                 job.timings["maps"] = time.perf_counter() - t
             job.timings["maps_and_early_outputs"] = time.perf_counter() - t
             t = time.perf_counter()
@@ -775,11 +824,12 @@ CHAIN_BYTES_PER_PIXEL = 64
 
 
 def stream_memory(
-    options: ScaleOptions, grid: GridSpec, sigma_px: float, n_points: int
+    options: ScaleOptions, grid: GridSpec, sigma_px: float, n_points: int, *, chain: bool = True
 ) -> dict[str, int]:
     """Bytes the out-of-core passes of ``n_points`` hold at a time: a chunk of points, a
     band, and a row of tiles with its halo (rows of depth and count, the float32 output
-    rows, one tile's window through the chain)."""
+    rows unless the chain's maps are encoded as they are made, ``chain`` False, one
+    tile's window through the chain)."""
     tile = min(int(options.tile_size), grid.rows)
     halo = _tiles.halo_pixels(sigma_px, method_for(options.gaussian_method, sigma_px))
     rows = min(grid.rows, tile + 2 * halo)
@@ -788,7 +838,7 @@ def stream_memory(
     )
     tile_row = (
         rows * grid.cols * (8 + 4)
-        + len(_tiles.CHAIN_MAPS) * tile * grid.cols * 4
+        + (len(_tiles.CHAIN_MAPS) * tile * grid.cols * 4 if chain else 0)
         + rows * min(grid.cols, span + 2 * halo) * CHAIN_BYTES_PER_PIXEL
     )
     return {
@@ -799,11 +849,11 @@ def stream_memory(
 
 
 def fit_memory(
-    options: ScaleOptions, grid: GridSpec, sigma_px: float, n_points: int
+    options: ScaleOptions, grid: GridSpec, sigma_px: float, n_points: int, *, chain: bool = True
 ) -> ScaleOptions:
     """``options`` with the band budget lowered to half of the usable memory if it is
     larger; refuses a job whose chunks or tile rows would not fit, before any is
-    allocated."""
+    allocated (``chain``: as in :func:`stream_memory`)."""
     from .._memory import available_memory, human_bytes
     from ..errors import ResourceError
 
@@ -815,7 +865,7 @@ def fit_memory(
     window = max(1, budget // CHAIN_BYTES_PER_PIXEL)
     if options.window_pixels > window:
         options = replace(options, window_pixels=window)
-    need = stream_memory(options, grid, sigma_px, n_points)
+    need = stream_memory(options, grid, sigma_px, n_points, chain=chain)
     if max(need.values()) <= 0.8 * have:
         return options
     raise ResourceError(
@@ -828,8 +878,9 @@ def fit_memory(
     )
 
 
-def check_scratch_space(parent: Path, survey: Survey, grid: GridSpec) -> None:
-    """Refuse a job whose scratch files would not fit on the disk, before writing any."""
+def check_scratch_space(parent: Path, survey: Survey, grid: GridSpec, *, chain: bool) -> None:
+    """Refuse a job whose scratch files would not fit on the disk, before writing any
+    (``chain``: the chain's maps go to scratch grids, :func:`encodes_chain`)."""
     from .._memory import human_bytes
     from ..errors import ResourceError
 
@@ -837,7 +888,8 @@ def check_scratch_space(parent: Path, survey: Survey, grid: GridSpec) -> None:
     rgb = first is not None and first.rgb is not None
     labels = first is not None and first.labels is not None
     per_point = record_dtype(rgb=rgb, labels=labels).itemsize
-    per_pixel = 8 + 4 + 4 * len(_tiles.CHAIN_MAPS) + (3 if rgb else 0) + (2 if labels else 0)
+    per_pixel = 8 + 4 + (4 * len(_tiles.CHAIN_MAPS) if chain else 0)
+    per_pixel += (3 if rgb else 0) + (2 if labels else 0)
     need = survey.n_points * per_point + grid.size * (per_pixel + 4 * len(_tiles.CHAIN_MAPS))
     have = disk_free(parent)
     if need > have:
