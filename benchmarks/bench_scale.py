@@ -201,10 +201,11 @@ def child(args: argparse.Namespace) -> None:
 
 def scratch_bytes(meta: dict) -> int:
     """The most scratch the job held at a time: the buckets (with the spill, until pass 3
-    ends) plus the raw grids (depth, count, the maps)."""
+    ends) plus the raw grids (depth, count, and the seven float32 maps of the chain where
+    they went to scratch grids rather than being encoded as they were made)."""
     scale = meta.get("scale", {})
     pixels = meta["grid"]["rows"] * meta["grid"]["cols"] if "rows" in meta["grid"] else 0
-    grids = pixels * (8 + 4 + 4 * 5)
+    grids = pixels * (8 + 4 + (4 * 7 if scale.get("chain_maps") == "scratch grids" else 0))
     return int(scale.get("bucket_bytes", 0) + scale.get("spill_bytes", 0) + grids)
 
 

@@ -669,16 +669,36 @@ def test_the_scratch_check_counts_the_chain_grids_only_where_they_are_made(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The chain's maps encoded as they are made need no scratch grids (a billion points
-    at 0.05 mm: 1.3 G pixels x 28 B = 37 GB less disk)."""
+    at 0.05 mm: 1.3 G pixels x 28 B = 37 GB less disk); the buckets are gone before the
+    outputs are written."""
     from types import SimpleNamespace
 
+    from microtopo.outputs.maps import OutputOptions
     from microtopo.scale._stream import check_scratch_space
 
     survey = SimpleNamespace(first=None, n_points=1000)
     grid = SimpleNamespace(size=1000)
-    # 12 B a point; a pixel: 12 B of depth and count, 28 of outputs (4 a chain map),
-    # 28 of the chain's float32 grids
-    monkeypatch.setattr("microtopo.scale._stream.disk_free", lambda _path: 12_000 + 40_000)
-    check_scratch_space(tmp_path, survey, grid, chain=False)
+    outputs = OutputOptions(maps=("topography", "hillshade"), compression="none")
+    # 12 B a point of buckets; a pixel: 12 B of depth and count, 5 of outputs (4 + 1), and
+    # 28 of the chain's float32 grids where they are made
+    for free, chain, fits in [
+        (12_000 + 12_000, False, True),
+        (12_000 + 12_000 - 1, False, False),
+        (12_000 + 40_000, True, True),
+        (12_000 + 40_000 - 1, True, False),
+    ]:
+        monkeypatch.setattr("microtopo.scale._stream.disk_free", lambda _path, f=free: f)
+        if fits:
+            check_scratch_space(tmp_path, survey, grid, chain=chain, outputs=outputs)
+        else:
+            with pytest.raises(ResourceError, match="scratch"):
+                check_scratch_space(tmp_path, survey, grid, chain=chain, outputs=outputs)
+    # the outputs, not the buckets, when they are the larger: 8 maps of 4 B and the
+    # hillshade, at 0.6 of their size compressed
+    few = SimpleNamespace(first=None, n_points=10)
+    need = 12_000 + int(1000 * 0.6 * 33)
+    monkeypatch.setattr("microtopo.scale._stream.disk_free", lambda _path: need)
+    check_scratch_space(tmp_path, few, grid, chain=False, outputs=OutputOptions())
+    monkeypatch.setattr("microtopo.scale._stream.disk_free", lambda _path: need - 1)
     with pytest.raises(ResourceError, match="scratch"):
-        check_scratch_space(tmp_path, survey, grid, chain=True)
+        check_scratch_space(tmp_path, few, grid, chain=False, outputs=OutputOptions())

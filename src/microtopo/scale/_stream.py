@@ -741,7 +741,7 @@ def _stages(
     job.options = options = fit_memory(
         options, grid, sigma_px, survey.n_points, chain=chain_scratch
     )
-    check_scratch_space(scratch, survey, grid, chain=chain_scratch)
+    check_scratch_space(scratch, survey, grid, chain=chain_scratch, outputs=options.outputs)
     try:
         t = time.perf_counter()
         raws = backend.rasterize(job, survey, plane, grid, scratch)
@@ -769,6 +769,9 @@ def _stages(
             job.timings["maps_and_early_outputs"] = time.perf_counter() - t
             t = time.perf_counter()
             meta["scale"]["coverage_threshold"] = threshold
+            meta["scale"]["chain_maps"] = (
+                "scratch grids" if encoding is None else "encoded as they are made"
+            )
             meta["scale"].update(backend_info(backend))
             if extra_metadata:
                 meta.update(extra_metadata)
@@ -878,9 +881,22 @@ def fit_memory(
     )
 
 
-def check_scratch_space(parent: Path, survey: Survey, grid: GridSpec, *, chain: bool) -> None:
-    """Refuse a job whose scratch files would not fit on the disk, before writing any
-    (``chain``: the chain's maps go to scratch grids, :func:`encodes_chain`)."""
+#: Bytes a pixel of each output's TIFF holds uncompressed (the maps as stored).
+OUTPUT_PIXEL_BYTES = {"hillshade": 1, "labels": 2, "color": 3}
+#: The compressed TIFFs' share of their uncompressed size the space check counts on: the
+#: default codec gave 0.46 on the benchmark's scans (every default map, 200 M points).
+COMPRESSED_SHARE = 0.6
+
+
+def check_scratch_space(
+    parent: Path, survey: Survey, grid: GridSpec, *, chain: bool, outputs: OutputOptions
+) -> None:
+    """Refuse a job whose scratch and output files would not fit on the disk, before
+    writing any. The raw grids (depth, count, colour, labels, and the chain's seven
+    float32 maps where ``chain``, :func:`encodes_chain`) stay to the end; the buckets
+    (pass 3) are gone before the outputs are written: the need is the grids plus the
+    larger of the two, the outputs counted at their uncompressed size times
+    :data:`COMPRESSED_SHARE` (in full with ``compression="none"``)."""
     from .._memory import human_bytes
     from ..errors import ResourceError
 
@@ -890,7 +906,11 @@ def check_scratch_space(parent: Path, survey: Survey, grid: GridSpec, *, chain: 
     per_point = record_dtype(rgb=rgb, labels=labels).itemsize
     per_pixel = 8 + 4 + (4 * len(_tiles.CHAIN_MAPS) if chain else 0)
     per_pixel += (3 if rgb else 0) + (2 if labels else 0)
-    need = survey.n_points * per_point + grid.size * (per_pixel + 4 * len(_tiles.CHAIN_MAPS))
+    made = [n for n in outputs.maps if n not in ("color", "labels")]
+    made += [n for n, has in (("color", rgb), ("labels", labels)) if has and outputs.wants(n)]
+    share = 1.0 if outputs.compression == "none" else COMPRESSED_SHARE
+    written = share * sum(OUTPUT_PIXEL_BYTES.get(n, 4) for n in made)
+    need = grid.size * per_pixel + max(survey.n_points * per_point, int(grid.size * written))
     have = disk_free(parent)
     if need > have:
         raise ResourceError(
