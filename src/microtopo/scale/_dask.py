@@ -18,10 +18,13 @@ summaries.
   rows of depth and count (rgb, labels) as its own files (:class:`BandedGrid`).
 - **Maps**: one task per tile row computes the coverage sample (halo r) from the count
   files, then, once the client has the threshold, one task per tile row computes the
-  chain (halo 2r) and writes its rows of every map as its own files: the functions of
-  streaming (:func:`coverage_rows`, :func:`chain_rows`) run on the workers.
-- **Outputs**: one task per map and row of TIFF tiles encodes them
-  (:func:`~microtopo.scale._output.encode_rows`) into a file of the scratch; the client
+  chain (halo 2r) and encodes its rows of every map into TIFF tiles in files of the
+  scratch (:class:`~microtopo.scale._output.ChainEncoding`; or writes them as scratch
+  grids where ``maps.npz``, ``maps.zarr`` or ``--fill`` read them again): the functions
+  of streaming (:func:`coverage_rows`, :func:`chain_rows`) run on the workers.
+- **Outputs**: the chain's maps are encoded already; for the others (depth, count,
+  height, hillshade, colour, labels) one task per map and row of TIFF tiles encodes them
+  (:func:`~microtopo.scale._output.encode_rows`) into a file of the scratch. The client
   copies the encoded bytes into each TIFF (the files are streaming's, byte for byte) and
   writes the small PNGs from the previews the tasks return.
 

@@ -4,7 +4,9 @@ The output contract of ``microtopo extract`` holds, with these differences (reco
 ``metadata.json`` under ``scale``):
 
 - the TIFFs (tiled and compressed as every TIFF, :mod:`microtopo.io.tiff`) are written
-  from an iterator of tiles, so no map is ever held whole;
+  from an iterator of tiles, so no map is ever held whole; the chain's maps are encoded
+  as each window of a tile row is made (:class:`ChainEncoding`), unless something reads
+  their grids again (``maps.npz``, ``maps.zarr``, ``--fill``);
 - the PNGs are the in-memory ones (the same preview rule, read as every k-th row and
   column from the scratch grids);
 - ``maps.npz`` (when asked for) is written when the grid has at most ``npz_max_pixels``
