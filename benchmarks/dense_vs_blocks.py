@@ -8,6 +8,11 @@ half block, probabilities averaged per pixel).
 
     microtopo synth /tmp/synth4          # the default synthetic data set
     NUMBA_NUM_THREADS=1 OMP_NUM_THREADS=1 python benchmarks/dense_vs_blocks.py /tmp/synth4
+
+``--seeds 0 1 2`` trains the dense model once per seed (``train(..., seed=s)``: the
+sampled pixels, the folds of the scale choice and of the context stage, the boosters),
+one row each, and prints the chosen scales; a seed moves the dense f1 by several
+hundredths on this data set, so compare settings over several.
 """
 
 from __future__ import annotations
@@ -25,6 +30,9 @@ def main() -> None:
     parser.add_argument(
         "--blocks", nargs="*", default=["etm:ghs+sf", "etm_ms:ghs+sf"], help="block methods"
     )
+    parser.add_argument(
+        "--seeds", nargs="+", type=int, default=[0], help="seeds of the dense model (default 0)"
+    )
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
 
@@ -34,11 +42,14 @@ def main() -> None:
     test = select_surfaces(surfaces, [args.test])[0]
     training = [s for s in surfaces if s is not test]
     cloud = test.read()
-    runs: list[tuple[str, dict]] = [("dense", {})]
+    runs: list[tuple[str, dict]] = [
+        ("dense" if len(args.seeds) == 1 and args.seeds[0] == 0 else f"dense seed {s}", {"seed": s})
+        for s in args.seeds
+    ]
     runs += [(f"blocks {m}", {"model": "blocks", "method": m}) for m in args.blocks]
     out = []
     print(f"{'model':<24} {'AUC':>6} {'AP':>6} {'f1':>6} {'IoU':>6} {'thr':>6} "
-          f"{'train s':>8} {'classify s':>10}")  # fmt: skip
+          f"{'train s':>8} {'classify s':>10}  scales px")  # fmt: skip
     for name, kw in runs:
         t = time.perf_counter()
         model = train(training, **kw)
@@ -52,8 +63,8 @@ def main() -> None:
                "params": {k: model.params.get(k) for k in ("scales_px", "block_px")}}  # fmt: skip
         out.append(row)
         print(f"{name:<24} {px['roc_auc']:6.3f} {px['average_precision']:6.3f} {px['f1']:6.3f} "
-              f"{px['iou']:6.3f} {result.threshold:6.3f} {t_train:8.1f} {t_cls:10.1f}",
-              flush=True)  # fmt: skip
+              f"{px['iou']:6.3f} {result.threshold:6.3f} {t_train:8.1f} {t_cls:10.1f}  "
+              f"{model.params.get('scales_px') or ''}", flush=True)  # fmt: skip
     if args.json:
         args.json.write_text(json.dumps(out, indent=1))
 
