@@ -702,3 +702,20 @@ def test_the_scratch_check_counts_the_chain_grids_only_where_they_are_made(
     monkeypatch.setattr("microtopo.scale._stream.disk_free", lambda _path: need - 1)
     with pytest.raises(ResourceError, match="scratch"):
         check_scratch_space(tmp_path, few, grid, chain=False, outputs=OutputOptions())
+
+
+def test_local_workers_take_every_block_from_the_heap(tmp_path: Path) -> None:
+    """The local workers' malloc takes no block from a fresh mmap (issue 19: 13.7 M page
+    faults at 200 M points without, 0.37 M with), and Dask's own environment is kept."""
+    pytest.importorskip("distributed", reason="needs dask.distributed")
+    import os
+
+    from microtopo.scale._dask import DaskBackend
+
+    backend = DaskBackend(workers=1)
+    try:
+        env = backend.client.submit(lambda: dict(os.environ), pure=False).result()
+    finally:
+        backend.close()
+    assert env["MALLOC_MMAP_MAX_"] == "0"
+    assert env["NUMBA_NUM_THREADS"] == "1" and env["OMP_NUM_THREADS"] == "1"

@@ -238,14 +238,15 @@ class DaskBackend:
                 raise InputError(f"workers must be >= 1, got {n}")
             threads = threads_per_worker or 1
             extra = {"env": {"NUMBA_NUM_THREADS": str(threads)}} if processes else {}
-            cluster = distributed.LocalCluster(
-                n_workers=n,
-                threads_per_worker=threads,
-                processes=processes,
-                memory_limit=memory_limit,
-                dashboard_address=":0",
-                **extra,
-            )
+            with self.dask.config.set(WORKER_SPAWN_ENVIRON):
+                cluster = distributed.LocalCluster(
+                    n_workers=n,
+                    threads_per_worker=threads,
+                    processes=processes,
+                    memory_limit=memory_limit,
+                    dashboard_address=":0",
+                    **extra,
+                )
             self.client = distributed.Client(cluster)
             self._own += [self.client, cluster]
         self._info: dict[str, Any] = {}
@@ -534,6 +535,13 @@ def _stalled(label: str, pending: int, total: int, client: Any) -> ResourceError
 STALL_SECONDS = 120.0
 #: Seconds between two looks at the cluster while waiting for a task.
 STALL_POLL_SECONDS = 5.0
+#: Set in the environment of the local workers' processes before they start (Dask's
+#: ``distributed.nanny.pre-spawn-environ``): glibc's malloc then takes every block from
+#: its heap, never from a fresh ``mmap``, so that the next task reuses the pages of the
+#: last one's arrays instead of faulting in (and zeroing) new ones. Measured on 200 M
+#: points: 13.7 M page faults -> 0.37 M, the workers' system time 50 -> 18 s, the job
+#: 82 -> 51 s with 1 worker and 59 -> 34 s with 2 (DESIGN.md, "Dask").
+WORKER_SPAWN_ENVIRON = {"distributed.nanny.pre-spawn-environ.MALLOC_MMAP_MAX_": "0"}
 #: Row bands per worker the bucketing aims at (each band is one aggregation task).
 BANDS_PER_WORKER = 4
 #: Seconds to wait for a ``--scheduler`` to answer (distributed's default is 30).
