@@ -444,9 +444,9 @@ class StreamedOutputs:
             return None
         folder = scratch / "chain-tiles"
         folder.mkdir(exist_ok=True)
-        names = tuple(n for n in CHAIN_MAPS if self.outputs.wants(n))
-        step = self.step if self.outputs.png else 0
-        return ChainEncoding(names, self.outputs.compression, step, str(folder), int(threads))
+        names = tuple(n for n in CHAIN_MAPS if outputs.wants(n))
+        step = self.step if outputs.png else 0
+        return ChainEncoding(names, outputs.compression, step, str(folder), int(threads))
 
     def _write_map(self, name: str, source: _Previewed) -> None:
         from ..io.tiff import write_tiff
