@@ -17,6 +17,7 @@ from microtopo.learn.dense import (
     MIN_TOTAL_PIXELS,
     SCALE_CANDIDATES_PX,
     Forest,
+    one_standard_error,
     pixels_per_surface,
     sample_pixels,
 )
@@ -85,6 +86,12 @@ def test_dense_model_records_the_chosen_scales_and_finds_engravings(dense_model,
     assert m.kind == "dense" and m.params["scales_source"] == "auto"
     assert sel["groups"] == "surface quadrant" and len(sel["scores"]) == len(SCALE_CANDIDATES_PX)
     assert m.params["scales_px"] == list(SCALE_CANDIDATES_PX[sel["chosen"]])
+    folds = [c["fold_average_precision"] for c in sel["scores"]]
+    largest = [max(c) for c in SCALE_CANDIDATES_PX]
+    assert sel["chosen"] == one_standard_error(folds, sel["best"], largest)
+    assert sel["scores"][sel["best"]]["average_precision"] == max(
+        c["average_precision"] for c in sel["scores"]
+    )
     assert np.allclose(np.array(m.params["scales"]) / m.resolution, m.params["scales_px"])
     assert 0.0 < m.threshold < 1.0
     scan = read_points(dataset / "surface_02.ply")
@@ -277,3 +284,18 @@ def test_context_features_equal_numpy_bit_for_bit() -> None:
     assert context_features(p).tobytes() == want.tobytes()
     idx = np.sort(rng.choice(p.size, 5000, replace=False))
     assert context_features(p, idx).tobytes() == _numpy_context(p, idx).tobytes()
+
+
+def test_the_scale_choice_takes_the_smallest_scales_within_one_standard_error() -> None:
+    """The one-standard-error rule: a larger set must beat the smaller ones by more than
+    the folds' noise (the synthetic set's seed 4: 2-32 px ahead of 1-16 px by 4e-5)."""
+    seed4 = [[0.79, 0.80, 0.80], [0.81, 0.82, 0.81], [0.82, 0.81, 0.81]]  # 1-8, 1-16, 2-32
+    assert one_standard_error(seed4, 2, [8, 16, 32]) == 1
+    clear = [[0.70, 0.71, 0.72], [0.75, 0.76, 0.77], [0.80, 0.81, 0.82]]
+    assert one_standard_error(clear, 2, [8, 16, 32]) == 2
+    # every fold the same difference: no noise, the best only
+    assert one_standard_error([[0.79, 0.79], [0.80, 0.80]], 1, [16, 32]) == 1
+    # fewer than two common folds: not within
+    assert one_standard_error([[0.80], [0.81, 0.81]], 1, [16, 32]) == 1
+    # a tie goes to the smaller scales
+    assert one_standard_error([[0.80, 0.81], [0.80, 0.81]], 1, [16, 32]) == 0

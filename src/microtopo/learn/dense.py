@@ -63,6 +63,7 @@ __all__ = [
     "choose_scales",
     "dense_classifier",
     "dense_probability",
+    "one_standard_error",
     "pixels_per_surface",
     "sample_pixels",
 ]
@@ -413,10 +414,12 @@ def choose_scales(
     classifier_params: dict[str, Any] | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
-    """Score every candidate scale set by cross-validation grouped by surface.
+    """Score every candidate scale set by cross-validation grouped by surface, and choose
+    by the one-standard-error rule (:func:`one_standard_error`).
 
     Returns a JSON-ready record: ``candidates_px``, per candidate ``average_precision``
-    and ``roc_auc`` (mean over the folds), ``chosen`` (index), ``threshold`` (the
+    and ``roc_auc`` (mean over the folds) and ``fold_average_precision``, ``best`` (the
+    index of the highest mean), ``chosen`` (index), ``rule``, ``threshold`` (the
     f1-optimal threshold of the chosen set's pooled out-of-fold probabilities), ``groups``
     and ``n_folds``.
     """
@@ -438,7 +441,7 @@ def choose_scales(
     fold = np.array([fold_of[g] for g in groups.tolist()])
     index = {float(s): k for k, s in enumerate(union_px)}
     params = {**(classifier_params or {})}
-    scores: list[dict[str, float]] = []
+    scores: list[dict[str, Any]] = []
     oof_all: list[NDArray[np.float64]] = []
     for ci, cand in enumerate(candidates_px):
         cols = np.asarray(
@@ -464,6 +467,7 @@ def choose_scales(
             {
                 "average_precision": float(np.mean(ap)) if ap else math.nan,
                 "roc_auc": float(np.mean(auc)) if auc else math.nan,
+                "fold_average_precision": ap,
             }
         )
         oof_all.append(oof)
@@ -474,17 +478,51 @@ def choose_scales(
             "scales explicitly or more labelled surfaces"
         )
     best = int(np.nanargmax(ap_scores))
-    ok = np.isfinite(oof_all[best])
-    threshold = _best_f1_threshold(y[ok], oof_all[best][ok])
+    chosen = one_standard_error(
+        [s["fold_average_precision"] for s in scores], best, [max(c) for c in candidates_px]
+    )
+    ok = np.isfinite(oof_all[chosen])
+    threshold = _best_f1_threshold(y[ok], oof_all[chosen][ok])
     return {
         "candidates_px": [list(map(float, c)) for c in candidates_px],
         "scores": scores,
-        "chosen": best,
+        "best": best,
+        "chosen": chosen,
+        "rule": "one standard error: the set with the smallest largest scale among those "
+        "whose mean average precision is within one standard error (of the paired fold "
+        "differences) of the best",
         "threshold": threshold,
         "metric": "average_precision",
         "groups": how,
         "n_folds": n_folds,
     }
+
+
+def one_standard_error(
+    fold_scores: Sequence[Sequence[float]], best: int, sizes: Sequence[float]
+) -> int:
+    """The candidate of smallest ``size`` (then the lower index) whose mean score is
+    within one standard error of candidate ``best``'s: the standard error of the mean of
+    the paired, fold by fold differences to ``best`` (the folds are the same for every
+    candidate). A candidate with fewer than two folds in common with ``best`` is not
+    within. The inner CV on a few surfaces cannot tell close candidates apart: the
+    default synthetic set's 2-32 px beat 1-16 px by 4e-5 of average precision for one
+    seed, and its pixel f1 fell from 0.68 to 0.60.
+
+    >>> one_standard_error([[0.80, 0.84, 0.82], [0.81, 0.84, 0.81]], 1, [16, 32])
+    0
+    >>> one_standard_error([[0.70, 0.72, 0.71], [0.81, 0.84, 0.81]], 1, [16, 32])
+    1
+    """
+    ref = np.asarray(fold_scores[best], dtype=np.float64)
+    within = [best]
+    for k, scores in enumerate(fold_scores):
+        d = ref - np.asarray(scores, dtype=np.float64)
+        if k == best or d.size != ref.size or d.size < 2:
+            continue
+        if float(d.mean()) <= float(d.std(ddof=1) / math.sqrt(d.size)):
+            within.append(k)
+    return min(within, key=lambda k: (sizes[k], k))
 
 
 #: Gaussian sigmas (pixels) of the context features of the second stage.
