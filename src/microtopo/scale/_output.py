@@ -70,10 +70,10 @@ def _zarr(path: Path, raws: Mapping[str, RawGrid], tile: int, attrs: Mapping[str
             arr[r0 : r0 + tile] = grid.read(r0, r0 + tile)
 
 
-def _preview_rows(band: NDArray[Any], r0: int, step: int) -> NDArray[Any]:
-    """Every ``step``-th row and column of the grid among the rows of ``band``, which
-    starts at row ``r0``."""
-    return band[(-r0) % step :: step, ::step].copy()
+def _preview_rows(band: NDArray[Any], r0: int, step: int, c0: int = 0) -> NDArray[Any]:
+    """Every ``step``-th row and column of the grid among those of ``band``, which starts
+    at row ``r0`` and column ``c0``."""
+    return band[(-r0) % step :: step, (-c0) % step :: step].copy()
 
 
 class _Previewed:
@@ -218,7 +218,7 @@ class RowTiles:
                     f.write(tile)
             self.sizes[key] += [len(t) for t in tiles]
             if step:
-                self.parts[key].append(band[(-start) % step :: step, (-c0) % step :: step].copy())
+                self.parts[key].append(_preview_rows(band, start, step, c0))
 
     def finish(self) -> dict[str, list[EncodedRow]]:
         out: dict[str, list[EncodedRow]] = {}
