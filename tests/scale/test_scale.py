@@ -649,6 +649,90 @@ def test_the_chain_maps_encoded_as_made_are_the_files_of_the_scratch_grids(
     assert not list(tmp_path.glob(".microtopo-scratch-*"))
 
 
+def _chain_counting_rows(monkeypatch: pytest.MonkeyPatch, on_row: Any) -> None:
+    """``chain_rows`` of streaming, calling ``on_row(r0)`` before each tile row."""
+    import microtopo.scale._stream as stream
+
+    real = stream.chain_rows
+
+    def chain(depth: Any, count: Any, r0: int, *args: Any) -> Any:
+        on_row(r0)
+        return real(depth, count, r0, *args)
+
+    monkeypatch.setattr(stream, "chain_rows", chain)
+
+
+def test_the_chain_maps_tiffs_are_written_while_the_chain_runs(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Each of the chain's TIFFs takes its rows of tiles as the chain makes them, on a
+    thread of its own, so that no copy is left for the end of the job (issue 19: 2.3 s
+    of the client's time after the last Dask task on 200 M points): the last tile row is
+    made only once a TIFF has taken the first one (it would wait for ever if the TIFFs
+    were written after the chain)."""
+    import threading
+
+    import microtopo.io.tiff
+    from microtopo.scale._output import EncodedGrid
+
+    monkeypatch.setattr(microtopo.io.tiff, "TILE", 16)
+    taken = threading.Event()
+    real_made = EncodedGrid.made
+
+    def made(self: EncodedGrid, stop: threading.Event) -> Any:
+        for row in real_made(self, stop):
+            taken.set()
+            yield row
+
+    monkeypatch.setattr(EncodedGrid, "made", made)
+    grid_rows: list[int] = []
+    real_grids = microtopo.scale._stream.chain_grids
+
+    def grids(raws: Any, scratch: Any, grid: Any, encoding: Any) -> None:
+        assert encoding is not None  # the chain's maps are encoded as they are made
+        grid_rows.append(grid.rows)
+        real_grids(raws, scratch, grid, encoding)
+
+    monkeypatch.setattr(microtopo.scale._stream, "chain_grids", grids)
+    rows: list[int] = []
+    waited: list[bool] = []
+
+    def on_row(r0: int) -> None:
+        rows.append(r0)
+        if r0 + 32 >= grid_rows[0]:  # the last tile row
+            waited.append(taken.wait(timeout=20.0))
+
+    _chain_counting_rows(monkeypatch, on_row)
+    options = ScaleOptions(window=WINDOW, chunk_size=3000, tile_size=32, window_pixels=3000)
+    extract_streaming(write_points(tmp_path / "c.ply", scan()), tmp_path / "out", options)
+    assert len(rows) > 3 and waited == [True]
+
+
+def test_a_failure_in_the_chain_stops_the_tiffs_taking_its_rows(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The chain fails after its first tile row: the TIFFs waiting for the next rows give
+    up, the error is the chain's and nothing is left (no folder, no thread)."""
+    import threading
+
+    import microtopo.io.tiff
+
+    monkeypatch.setattr(microtopo.io.tiff, "TILE", 16)
+
+    def on_row(r0: int) -> None:
+        if r0 > 0:
+            raise InputError("broken chain")
+
+    _chain_counting_rows(monkeypatch, on_row)
+    options = ScaleOptions(window=WINDOW, chunk_size=3000, tile_size=32, window_pixels=3000)
+    ply = write_points(tmp_path / "c.ply", scan())
+    (tmp_path / "job").mkdir()
+    with pytest.raises(InputError, match="broken chain"):
+        extract_streaming(ply, tmp_path / "job" / "out", options)
+    assert not list((tmp_path / "job").iterdir())
+    assert not [t.name for t in threading.enumerate() if t.name.startswith("microtopo-")]
+
+
 def test_the_chain_maps_go_to_scratch_grids_where_they_are_read_again() -> None:
     """maps.npz, maps.zarr and --fill read the chain's grids again, and TIFF rows of
     tiles must lie within a tile row: the scratch-grid path then."""

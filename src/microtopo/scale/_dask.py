@@ -418,7 +418,6 @@ class DaskBackend:
         grid: GridSpec,
         sigma_px: float,
         floor: float,
-        scratch: Path,
         encoding: ChainEncoding | None = None,
     ) -> float:
         size, window = int(job.options.tile_size), int(job.options.window_pixels)
@@ -430,22 +429,37 @@ class DaskBackend:
             [s for row in samples for s in row], job.options.min_coverage
         )
         del samples
+        # what the tasks read and write: no EncodedGrid, which stays here
+        grids = {n: raws[n] for n in ("depth", "count", *(() if encoding else _tiles.CHAIN_MAPS))}
         calls = [
-            (raws, r0, r1, sigma_px, threshold, floor, method, size, window, encoding)
+            (grids, r0, r1, sigma_px, threshold, floor, method, size, window, encoding)
             for r0, r1 in rows
         ]
-        if encoding is not None:
-            chain_grids(raws, scratch, grid, encoding)
-        else:
-            starts = [r0 for r0, _ in rows] + [grid.rows]
-            for name in _tiles.CHAIN_MAPS:
-                raws[name] = BandedGrid(scratch / f"{name}.f32", starts, grid.cols, np.float32)
         for (r0, _), out in zip(
             rows, self._submit(_chain_task, calls, "maps on dask, tile row", job.quiet), strict=True
         ):
             if out is not None:
                 store_chain_rows(raws, r0, out)
         return threshold
+
+    def chain_grids(
+        self,
+        job: Job,
+        raws: dict[str, Any],
+        scratch: Path,
+        grid: GridSpec,
+        encoding: ChainEncoding | None,
+    ) -> None:
+        """Add the chain's grids to ``raws``: as streaming's with ``encoding``
+        (:func:`~microtopo.scale._stream.chain_grids`), else scratch grids of one file per
+        tile row, each written by one task."""
+        if encoding is not None:
+            chain_grids(raws, scratch, grid, encoding)
+            return
+        size = int(job.options.tile_size)
+        starts = [*range(0, grid.rows, size), grid.rows]
+        for name in _tiles.CHAIN_MAPS:
+            raws[name] = BandedGrid(scratch / f"{name}.f32", starts, grid.cols, np.float32)
 
     def encoding_threads(self) -> int:
         """Threads that encode the chain's tiles as they are made: a worker's own (the

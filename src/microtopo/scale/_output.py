@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import logging
 import os
+import queue
 import threading
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -76,6 +77,10 @@ def _preview_rows(band: NDArray[Any], r0: int, step: int, c0: int = 0) -> NDArra
     return band[(-r0) % step :: step, (-c0) % step :: step].copy()
 
 
+def _stopped() -> MicrotopoError:
+    return MicrotopoError("stopped: the job failed while its outputs were written")
+
+
 class _Previewed:
     """A grid's tiles in TIFF order, read a band of rows at a time, keeping every
     ``step``-th row and column of each band as they pass (``step`` 0: none): the PNG's
@@ -92,7 +97,7 @@ class _Previewed:
 
     def _check_stop(self) -> None:
         if self.stop is not None and self.stop.is_set():
-            raise MicrotopoError("stopped: the job failed while its outputs were written")
+            raise _stopped()
 
     def tiles(self, size: int) -> Iterator[Any]:
         for r0 in range(0, self.rows, size):
@@ -239,17 +244,43 @@ class RowTiles:
 
 
 class EncodedGrid:
-    """A chain map held as its encoded TIFF rows of tiles (:class:`RowTiles`), top to
-    bottom, in place of a scratch grid; the files go as the TIFF is written."""
+    """A chain map held as its encoded TIFF rows of tiles (:class:`RowTiles`) in place of
+    a scratch grid: the tile rows of the chain :meth:`add` them top to bottom, and its
+    TIFF's writer takes each as it comes (:meth:`made`), on its own thread while the chain
+    goes on; the files go as the TIFF is written."""
 
     channels = 1
 
     def __init__(self, rows: int, cols: int) -> None:
+        from ..io.tiff import TILE
+
         self.rows, self.cols, self.dtype = int(rows), int(cols), np.dtype(np.float32)
-        self.parts: list[EncodedRow] = []
+        self.count = -(-self.rows // TILE)  # TIFF rows of tiles
+        self._rows: queue.Queue[EncodedRow] = queue.Queue()
+
+    def add(self, rows: Sequence[EncodedRow]) -> None:
+        """The next TIFF rows of tiles, in order."""
+        for row in rows:
+            self._rows.put(row)
+
+    def made(self, stop: threading.Event) -> Iterator[EncodedRow]:
+        """Every TIFF row of tiles, top to bottom, each as soon as it is added; gives up
+        when ``stop`` is set (the job failed)."""
+        for _ in range(self.count):
+            while True:
+                try:
+                    yield self._rows.get(timeout=WAIT_POLL_SECONDS)
+                    break
+                except queue.Empty:
+                    if stop.is_set():
+                        raise _stopped() from None
 
     def remove(self) -> None:
         """Nothing left: :class:`_Encoded` removed each file once copied."""
+
+
+#: Seconds between two looks at the stop event while a TIFF waits for its next row.
+WAIT_POLL_SECONDS = 0.2
 
 
 class _Encoded(_Previewed):
@@ -334,7 +365,7 @@ class StreamedOutputs:
         """The tiles of ``grid`` for its TIFF: encoded by the :data:`Encoder` when there is
         one, else read here (and encoded by :func:`~microtopo.io.tiff.write_tiff`)."""
         if isinstance(grid, EncodedGrid):
-            return _Encoded(grid, iter(grid.parts), self._stop)
+            return _Encoded(grid, grid.made(self._stop), self._stop)
         if self.encoder is None:
             return _Previewed(grid, step, self._stop)
         rows = self.encoder(name, grid, self.outputs.compression, step)
@@ -352,12 +383,40 @@ class StreamedOutputs:
         return [n for n in every if n in sources and self.outputs.wants(n) and n not in self._done]
 
     def write_early(self) -> None:
-        """The TIFFs and PNGs of the maps in ``self.early``."""
+        """The TIFFs and PNGs of the maps in ``self.early``, and those of the chain's maps
+        encoded as they are made (an :class:`EncodedGrid` in ``raws``): each of these on a
+        thread of its own, copying every row of tiles as the chain makes it, so that no
+        copy is left for the end of the job."""
         sources: dict[str, Any] = dict(self.raws)
         if self.outputs.fill is None:
             resolution = float(self.grid.resolution)
             sources.update(_terrain_grids(sources["depth"], resolution, self.outputs))
-        self._write_maps(sources, [n for n in self._names(sources) if n in self.early])
+        names = self._names(sources)
+        chain = [n for n in names if isinstance(sources[n], EncodedGrid)]
+        written: dict[str, list[str]] = {}
+        errors: list[BaseException] = []
+
+        def write(name: str) -> None:
+            try:
+                written[name] = self._write_maps(sources, [name])
+            except BaseException as exc:  # re-raised below, in this thread
+                errors.append(exc)
+
+        threads = [
+            threading.Thread(target=write, args=(n,), name=f"microtopo-{n}", daemon=True)
+            for n in chain
+        ]
+        for thread in threads:
+            thread.start()
+        try:
+            self.files += self._write_maps(sources, [n for n in names if n in self.early])
+        finally:
+            for thread in threads:  # each ends with the chain's last row, or at a stop
+                thread.join()
+        if errors:
+            raise errors[0]
+        for name in chain:
+            self.files += written[name]
 
     def write_rest(self, metadata: dict[str, Any]) -> dict[str, Any]:
         """Every other file, then metadata.json; returns the metadata."""
@@ -371,7 +430,7 @@ class StreamedOutputs:
         if outputs.fill is not None and outputs.wants_depth():
             metadata["fill"] = _fill_grids(sources, outputs.fill, float(grid.resolution))
         sources.update(_terrain_grids(sources["depth"], float(grid.resolution), outputs))
-        self._write_maps(sources, self._names(sources))
+        self.files += self._write_maps(sources, self._names(sources))
         self._write_color()
         files = self.files
         scale = metadata.setdefault("scale", {})
@@ -417,19 +476,22 @@ class StreamedOutputs:
         write_metadata(self.tmp, metadata, files, georeferencing=self.geo)
         return metadata
 
-    def _write_maps(self, sources: Mapping[str, Any], names: list[str]) -> None:
+    def _write_maps(self, sources: Mapping[str, Any], names: list[str]) -> list[str]:
+        """The TIFFs and PNGs of ``names``, one after the other; returns their files."""
         png = self.outputs.png
         # every map's tiles asked for at once: an encoder's workers go on with the next
         # maps while a TIFF is written here
         tiles = {name: self._tiles(name, sources[name], self.step if png else 0) for name in names}
+        files: list[str] = []
         try:
             for name in names:
-                self._write_map(name, tiles[name])
+                files += self._write_map(name, tiles[name])
                 if name in CHAIN_MAPS and not self._read_again():
                     sources[name].remove()  # its scratch, gone as soon as its TIFF is made
         finally:
             for source in tiles.values():
                 source.close()
+        return files
 
     def _read_again(self) -> bool:
         """Whether the chain's grids are read again once their TIFFs are written (by
@@ -448,7 +510,7 @@ class StreamedOutputs:
         step = self.step if outputs.png else 0
         return ChainEncoding(names, outputs.compression, step, str(folder), int(threads))
 
-    def _write_map(self, name: str, source: _Previewed) -> None:
+    def _write_map(self, name: str, source: _Previewed) -> list[str]:
         from ..io.tiff import write_tiff
         from ..outputs.maps import NODATA, map_description
         from ..viz import write_hillshade_png, write_map_png
@@ -463,10 +525,9 @@ class StreamedOutputs:
             compression=self.outputs.compression,
             nodata=NODATA.get(name),
         )
-        self.files.append(f"{name}.tif")
         self._done.add(name)
         if not png:
-            return
+            return [f"{name}.tif"]
         values = source.preview()
         if name == "hillshade":
             write_hillshade_png(tmp / "hillshade.png", values, max_side=None)
@@ -474,8 +535,8 @@ class StreamedOutputs:
             if name == "labels":
                 values = np.where(values >= 0, values.astype(np.float32), np.nan)
             write_map_png(tmp / f"{name}.png", name, values, max_side=None)
-        self.files.append(f"{name}.png")
         del values
+        return [f"{name}.tif", f"{name}.png"]
 
     def _write_color(self) -> None:
         from ..io.tiff import write_tiff

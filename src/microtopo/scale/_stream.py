@@ -421,12 +421,11 @@ def maps_stream(
     grid: GridSpec,
     sigma_px: float,
     floor: float,
-    scratch: Path,
     encoding: ChainEncoding | None = None,
 ) -> float:
     """Grid passes: coverage sample (halo r), then the chain (halo 2r); returns the
-    coverage threshold. The maps go to raw float32 grids added to ``raws``, or with
-    ``encoding`` to :class:`~microtopo.scale._output.EncodedGrid`."""
+    coverage threshold. The maps go to the chain's grids in ``raws``
+    (:func:`chain_grids`)."""
     size, window = int(job.options.tile_size), int(job.options.window_pixels)
     method = job.options.gaussian_method
     samples: list[np.ndarray] = []
@@ -439,7 +438,6 @@ def maps_stream(
     progress.done()
     threshold = _tiles.threshold_of(samples, job.options.min_coverage)
     del samples
-    chain_grids(raws, scratch, grid, encoding)
     progress = Progress(rows_t, quiet=job.quiet)
     for i, r0 in enumerate(range(0, grid.rows, size)):
         progress.step(f"maps, tile row {i + 1}/{rows_t}")
@@ -457,8 +455,9 @@ def maps_stream(
 def chain_grids(
     raws: dict[str, Any], scratch: Path, grid: GridSpec, encoding: ChainEncoding | None
 ) -> None:
-    """Add the chain's grids to ``raws``: float32 scratch grids, or with ``encoding`` an
-    :class:`~microtopo.scale._output.EncodedGrid` for each map it names."""
+    """Add the chain's grids to ``raws`` before the chain runs: float32 scratch grids, or
+    with ``encoding`` an :class:`~microtopo.scale._output.EncodedGrid` for each map it
+    names (which the outputs' thread writes as the chain's rows come)."""
     if encoding is not None:
         raws.update({n: EncodedGrid(grid.rows, grid.cols) for n in encoding.names})
         return
@@ -471,7 +470,7 @@ def store_chain_rows(raws: dict[str, Any], r0: int, out: dict[str, Any]) -> None
     (tile rows in order, top to bottom, for the encoded ones)."""
     for name, value in out.items():
         if isinstance(raws[name], EncodedGrid):
-            raws[name].parts.extend(value)
+            raws[name].add(value)
         else:
             raws[name].write(r0, value)
 
@@ -631,10 +630,20 @@ class StreamBackend:
         grid: GridSpec,
         sigma_px: float,
         floor: float,
-        scratch: Path,
         encoding: ChainEncoding | None = None,
     ) -> float:
-        return maps_stream(job, raws, grid, sigma_px, floor, scratch, encoding)
+        return maps_stream(job, raws, grid, sigma_px, floor, encoding)
+
+    def chain_grids(
+        self,
+        job: Job,
+        raws: dict[str, Any],
+        scratch: Path,
+        grid: GridSpec,
+        encoding: ChainEncoding | None,
+    ) -> None:
+        """Add the chain's grids to ``raws`` (:func:`chain_grids`)."""
+        chain_grids(raws, scratch, grid, encoding)
 
     def encoding_threads(self) -> int:
         """Threads that encode the chain's tiles as they are made: every core here."""
@@ -763,8 +772,9 @@ def _stages(
             )
             t = time.perf_counter()
             encoding = writer.chain_encoding(scratch, backend.encoding_threads())
-            with _on_a_thread(writer.write_early, writer.stop):  # encoding beside the maps
-                threshold = backend.maps(job, raws, grid, sigma_px, floor, scratch, encoding)
+            backend.chain_grids(job, raws, scratch, grid, encoding)  # before the outputs' thread
+            with _on_a_thread(writer.write_early, writer.stop):  # writing beside the maps
+                threshold = backend.maps(job, raws, grid, sigma_px, floor, encoding)
                 job.timings["maps"] = time.perf_counter() - t
             job.timings["maps_and_early_outputs"] = time.perf_counter() - t
             t = time.perf_counter()
