@@ -300,6 +300,32 @@ def report(label: str, r: dict) -> None:
         print(f"  stages (s): {stages}", flush=True)
 
 
+#: A pure-Python loop of fixed work, timed inside its own process (no import counted).
+SPIN = (
+    "import time; t = time.perf_counter(); x = sum(range(30_000_000)); "
+    "print(time.perf_counter() - t)"
+)
+
+
+def parallel_capacity(n: int) -> float:
+    """How many cores' worth of work ``n`` processes get done at once on this machine:
+    ``n`` x (one loop's time alone) / (the mean time of ``n`` loops run together). 2.0 on
+    two free cores; less where the host's cores are shared (a VM whose virtual cores are
+    one physical core's two threads, or busy neighbours): the ceiling of any speed-up of
+    ``n`` workers over one, measured in the same minutes."""
+
+    def run(k: int) -> list[float]:
+        procs = [
+            subprocess.Popen([sys.executable, "-c", SPIN], stdout=subprocess.PIPE, text=True)
+            for _ in range(k)
+        ]
+        return [float(p.communicate()[0]) for p in procs]
+
+    alone = min(run(1)[0] for _ in range(2))
+    together = sum(run(n)) / n
+    return n * alone / together
+
+
 def compare(a: Path, b: Path) -> dict[str, float]:
     from microtopo.io.tiff import read_tiff
 
@@ -389,6 +415,14 @@ def main() -> None:
         dn = int(args.dask_points or args.points)
         src = big if dn == n else ensure(work / f"scan_{dn // 10**6}M.ply", dn, "ply")
         walls = {}
+        top = max(args.dask)
+        if top > 1:
+            print(
+                f"  host: {top} CPU loops at once do {parallel_capacity(top):.2f}x the work of "
+                f"one (the ceiling of the speed-up of {top} workers; {top:.2f} on {top} free "
+                "cores)",
+                flush=True,
+            )
         for w in args.dask:
             r = run_child("dask", src, work / f"out_dask{w}", args, workers=w)
             report(f"dask LocalCluster, {w} worker(s)", r)
@@ -399,6 +433,12 @@ def main() -> None:
                 + ", ".join(f"{w}: {walls[1] / t:.2f}x" for w, t in walls.items() if w != 1),
                 flush=True,
             )
+            if top > 1:
+                print(
+                    f"  host after: {top} CPU loops at once do {parallel_capacity(top):.2f}x "
+                    "the work of one",
+                    flush=True,
+                )
         stream_out = work / "out_stream"
         grid = (
             json.loads((stream_out / "metadata.json").read_text())["grid"]
