@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from microtopo.io.tiff import COMPRESSIONS, TILE, encode_tiles, read_tiff, write_tiff
 
@@ -68,3 +70,31 @@ def test_pre_encoded_tiles_give_the_same_file(tmp_path: Path, compression: str) 
 def test_a_band_taller_than_a_tile_row_is_cut_to_it() -> None:
     band = np.arange(3 * TILE * 4, dtype=np.float32).reshape(3 * TILE, 4)
     assert encode_tiles(band) == encode_tiles(band[:TILE])
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    rows=st.integers(1, 9),
+    cols=st.integers(1, 40),
+    seed=st.integers(0, 2**32 - 1),
+    specials=st.booleans(),
+)
+def test_the_float_predictor_is_tifffiles(rows: int, cols: int, seed: int, specials: bool) -> None:
+    """encode_tiles' own floating-point predictor (ten times faster) gives the bytes of
+    tifffile's (imagecodecs' ``floatpred_encode``): any width, NaN, infinities, signed
+    zeros, subnormals, every bit pattern."""
+    import tifffile
+
+    from microtopo.io.tiff import _float_predictor
+
+    rng = np.random.default_rng(seed)
+    tile = rng.integers(0, 2**32, (rows, cols, 1), dtype=np.uint32).view(np.float32)
+    if specials:
+        pick = np.array([np.nan, np.inf, -np.inf, 0.0, -0.0, 1e-45, -1e-40, 3.4e38], np.float32)
+        tile = np.where(rng.random(tile.shape) < 0.5, rng.choice(pick, tile.shape), tile)
+    tile = tile.astype(np.float32)
+    before = tile.copy()
+    ours = _float_predictor(tile)
+    theirs = tifffile.TIFF.PREDICTORS[3](tile, axis=-2)
+    assert ours.tobytes() == np.ascontiguousarray(theirs).tobytes()
+    assert tile.tobytes() == before.tobytes()  # the input is left as it was

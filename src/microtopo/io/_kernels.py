@@ -220,3 +220,26 @@ def lzf_decompress(src, dst):  # pragma: no cover - compiled
                 dst[op + j] = dst[ref + j]
             op += length
     return op
+
+
+@jit()
+def float_predictor(values: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """TIFF's floating-point predictor (Predictor 3, Adobe Photoshop TIFF Technical Note 3)
+    of a tile of little-endian 4-byte floats, one sample a pixel: ``values`` is the tile's
+    bytes, (rows, 4 * cols) uint8; each row of ``out`` (the same shape) gets the row's
+    most significant bytes first, then the next ones (the bytes of every value in
+    big-endian order, one plane after the other), then the difference of each byte from
+    the one before it (mod 256). The bytes ``imagecodecs.floatpred_encode`` gives, about
+    ten times faster (measured: ``DESIGN.md``, "Outputs")."""
+    rows, width = values.shape
+    cols = width // 4
+    for r in range(rows):
+        src = values[r]
+        dst = out[r]
+        for plane in range(4):
+            byte = 3 - plane
+            base = plane * cols
+            for c in range(cols):
+                dst[base + c] = src[4 * c + byte]
+        for i in range(width - 1, 0, -1):
+            dst[i] = dst[i] - dst[i - 1]

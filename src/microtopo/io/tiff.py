@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 from collections.abc import Iterator, Mapping, Sequence
 from typing import Any, Protocol, cast
 
@@ -114,6 +115,8 @@ def encode_tiles(band: NDArray[Any], compression: str = DEFAULT_COMPRESSION) -> 
     if arr.ndim == 2:
         arr = arr[..., None]  # one sample per pixel: tiles of TILE x TILE x 1, as tifffile
     predict = tifffile.TIFF.PREDICTORS[codec["predictor"]] if "predictor" in codec else None
+    if codec.get("predictor") == 3 and arr.shape[2] == 1 and sys.byteorder == "little":
+        predict = _float_predictor  # the same bytes, about ten times faster
     name = codec["compression"]
     compress = None
     if name is not None:
@@ -132,6 +135,42 @@ def encode_tiles(band: NDArray[Any], compression: str = DEFAULT_COMPRESSION) -> 
         data = predict(tile, axis=-2) if predict is not None else tile
         out.append(bytes(compress(data, **args)))
     return out
+
+
+def _float_predictor(tile: NDArray[Any], axis: int = -2) -> NDArray[np.uint8]:
+    """tifffile's floating-point predictor (``TIFF.PREDICTORS[3]``) of a (rows, cols, 1)
+    float32 tile, by :func:`~microtopo.io._kernels.float_predictor`."""
+    from ._kernels import float_predictor
+
+    values = np.ascontiguousarray(tile).reshape(tile.shape[0], -1).view(np.uint8)
+    out = np.empty_like(values)
+    float_predictor(values, out)
+    return out
+
+
+class _EncodedMap:
+    """A 2D float map as a :class:`TileSource` of tiles encoded by :func:`encode_tiles`,
+    ``workers`` bands of rows at a time (the codecs and the predictor release the GIL)."""
+
+    encoded = True
+    channels = 1
+
+    def __init__(self, values: NDArray[Any], compression: str, workers: int) -> None:
+        self.values, self.compression, self.workers = values, compression, int(workers)
+        self.rows, self.cols = values.shape
+        self.dtype = np.dtype(np.float32)
+
+    def tiles(self, size: int) -> Iterator[bytes]:
+        from concurrent.futures import ThreadPoolExecutor
+
+        bands = (self.values[r0 : r0 + TILE] for r0 in range(0, self.rows, TILE))
+        if self.workers <= 1:
+            for band in bands:
+                yield from encode_tiles(band, self.compression)
+            return
+        with ThreadPoolExecutor(self.workers) as pool:
+            for tiles in pool.map(encode_tiles, bands, [self.compression] * self.rows):
+                yield from tiles
 
 
 def write_tiff(
@@ -173,6 +212,13 @@ def write_tiff(
     """
     import tifffile
 
+    if (
+        isinstance(values, np.ndarray)
+        and values.ndim == 2
+        and np.issubdtype(values.dtype, np.floating)
+        and check_compression(compression) != "none"
+    ):  # the tiles encoded here: the same bytes, with the faster float predictor
+        values = _EncodedMap(values, compression, workers or os.cpu_count() or 1)
     tags = list(extratags)
     kwargs: dict[str, Any] = {"photometric": "minisblack"}
     data: Any
