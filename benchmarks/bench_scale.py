@@ -321,9 +321,11 @@ def parallel_capacity(n: int) -> float:
         ]
         return [float(p.communicate()[0]) for p in procs]
 
-    alone = min(run(1)[0] for _ in range(2))
-    together = sum(run(n)) / n
-    return n * alone / together
+    ratios = []
+    for _ in range(3):  # alternating, the median: the host's load moves within seconds
+        alone = run(1)[0]
+        ratios.append(n * alone / (sum(run(n)) / n))
+    return sorted(ratios)[1]
 
 
 def compare(a: Path, b: Path) -> dict[str, float]:
