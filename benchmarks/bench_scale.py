@@ -12,10 +12,13 @@ used (input, scratch, outputs):
 - in memory and streaming (the same default filter) on the largest size that fits in
   memory, with the max |difference| / range of every map between the two (target <= 1e-6);
 - Dask ``LocalCluster`` with 1 and 2 worker processes on the large PLY (target: every
-  worker <= 2 GB, 2 workers >= 1.6x faster than 1, the maps equal to streaming's).
+  worker <= 2 GB, 2 workers >= 1.6x faster than 1, the maps equal to streaming's); on a
+  shared host the speed-up of one pair moves by +-0.3 within minutes, so ``--dask-rounds
+  K`` alternates K pairs and prints their median, each beside the host's own parallel
+  capacity (two CPU loops at once against one, measured before each pair).
 
     python benchmarks/bench_scale.py [--points 200000000] [--laz-points 20000000]
-        [--las-points 0] [--inmem-points 30000000] [--dask 1 2]
+        [--las-points 0] [--inmem-points 30000000] [--dask 1 2] [--dask-rounds 1]
         [--workdir /tmp/microtopo-bench-scale]
 
 The billion-point demonstration (not run by default; results.md, "Issue 19, session 7":
@@ -353,6 +356,12 @@ def main() -> None:
     ap.add_argument("--inmem-points", type=float, default=30e6)
     ap.add_argument("--dask", type=int, nargs="*", default=[1, 2])
     ap.add_argument("--dask-points", type=float, default=None, help="default: --points")
+    ap.add_argument(
+        "--dask-rounds",
+        type=int,
+        default=1,
+        help="run the Dask sizes this many times, alternating (the median speed-up)",
+    )
     ap.add_argument("--chunk-size", type=int, default=2_000_000)
     ap.add_argument("--tile-size", type=int, default=1024)
     ap.add_argument("--resolution", type=float, default=None, help="default: the mean spacing")
@@ -416,31 +425,40 @@ def main() -> None:
     if "dask" not in args.skip:
         dn = int(args.dask_points or args.points)
         src = big if dn == n else ensure(work / f"scan_{dn // 10**6}M.ply", dn, "ply")
-        walls = {}
         top = max(args.dask)
-        if top > 1:
-            print(
-                f"  host: {top} CPU loops at once do {parallel_capacity(top):.2f}x the work of "
-                f"one (the ceiling of the speed-up of {top} workers; {top:.2f} on {top} free "
-                "cores)",
-                flush=True,
-            )
-        for w in args.dask:
-            r = run_child("dask", src, work / f"out_dask{w}", args, workers=w)
-            report(f"dask LocalCluster, {w} worker(s)", r)
-            walls[w] = r["wall_s"]
-        if 1 in walls and len(walls) > 1:
-            print(
-                "  speed-up over 1 worker: "
-                + ", ".join(f"{w}: {walls[1] / t:.2f}x" for w, t in walls.items() if w != 1),
-                flush=True,
-            )
+        speedups: dict[int, list[float]] = {w: [] for w in args.dask if w != 1}
+        for k in range(args.dask_rounds):
+            if k:
+                print(f"  round {k + 1} of {args.dask_rounds}", flush=True)
             if top > 1:
                 print(
-                    f"  host after: {top} CPU loops at once do {parallel_capacity(top):.2f}x "
-                    "the work of one",
+                    f"  host: {top} CPU loops at once do {parallel_capacity(top):.2f}x the "
+                    f"work of one (the ceiling of the speed-up of {top} workers; {top:.2f} on "
+                    f"{top} free cores)",
                     flush=True,
                 )
+            walls = {}
+            for w in args.dask:
+                r = run_child("dask", src, work / f"out_dask{w}", args, workers=w)
+                report(f"dask LocalCluster, {w} worker(s)", r)
+                walls[w] = r["wall_s"]
+            if 1 in walls and speedups:
+                for w in speedups:
+                    speedups[w].append(walls[1] / walls[w])
+                print(
+                    "  speed-up over 1 worker: "
+                    + ", ".join(f"{w}: {v[-1]:.2f}x" for w, v in speedups.items()),
+                    flush=True,
+                )
+        if args.dask_rounds > 1 and 1 in args.dask and speedups:
+            print(
+                f"  speed-up over 1 worker, median of {args.dask_rounds} rounds: "
+                + ", ".join(
+                    f"{w}: {float(np.median(v)):.2f}x (range {min(v):.2f}-{max(v):.2f})"
+                    for w, v in speedups.items()
+                ),
+                flush=True,
+            )
         stream_out = work / "out_stream"
         grid = (
             json.loads((stream_out / "metadata.json").read_text())["grid"]
