@@ -139,7 +139,8 @@ def encode_tiles(band: NDArray[Any], compression: str = DEFAULT_COMPRESSION) -> 
 
 def _float_predictor(tile: NDArray[Any], axis: int = -2) -> NDArray[np.uint8]:
     """tifffile's floating-point predictor (``TIFF.PREDICTORS[3]``) of a (rows, cols, 1)
-    float32 tile, by :func:`~microtopo.io._kernels.float_predictor`."""
+    float32 tile, by :func:`~microtopo.io._kernels.float_predictor` (``axis``: tifffile's
+    argument, always along the rows here)."""
     from ._kernels import float_predictor
 
     values = np.ascontiguousarray(tile).reshape(tile.shape[0], -1).view(np.uint8)
@@ -162,6 +163,7 @@ class _EncodedMap:
 
     def tiles(self, size: int) -> Iterator[bytes]:
         from concurrent.futures import ThreadPoolExecutor
+        from itertools import repeat
 
         bands = (self.values[r0 : r0 + TILE] for r0 in range(0, self.rows, TILE))
         if self.workers <= 1:
@@ -169,7 +171,7 @@ class _EncodedMap:
                 yield from encode_tiles(band, self.compression)
             return
         with ThreadPoolExecutor(self.workers) as pool:
-            for tiles in pool.map(encode_tiles, bands, [self.compression] * self.rows):
+            for tiles in pool.map(encode_tiles, bands, repeat(self.compression)):
                 yield from tiles
 
 
