@@ -22,6 +22,29 @@ def test_warm_up_loads_the_kernels_quietly(capsys, figure) -> None:
     assert captured.out == "" and captured.err == ""
 
 
+def test_the_warm_up_loads_the_float_tiffs_predictor() -> None:
+    """In a fresh process (no kernel loaded yet): the writing's first float TIFF does not
+    wait for its predictor's kernel."""
+    import os
+    import subprocess
+    import sys
+
+    if os.environ.get("NUMBA_DISABLE_JIT") == "1":
+        pytest.skip("no kernels without the JIT")
+    code = (
+        "import microtopo.topography as t\n"
+        "t.kernels_cached = lambda: True  # compile them if this checkout has not yet\n"
+        "from microtopo.cli._common import join_warm_up, warm_extraction\n"
+        "from microtopo.io._kernels import float_predictor\n"
+        "assert not float_predictor.signatures\n"
+        "warm_extraction()\n"
+        "join_warm_up()\n"
+        "print(len(float_predictor.signatures))\n"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert run.stdout.split() == ["1"]
+
+
 def test_the_warm_up_threads_log_records_are_not_shown(capsys) -> None:
     _setup_logging(argparse.Namespace(quiet=False, verbose=True))
     log = logging.getLogger("microtopo.test")

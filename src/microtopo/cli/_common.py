@@ -68,9 +68,9 @@ WARM_UP_THREAD = "microtopo-warm-up"
 def warm_extraction(*, figure: bool = False) -> threading.Thread:
     """Load the kernels of an in-memory extraction and of its writing on a daemon thread
     while the command reads or makes its input: a tiny extraction of a coloured, labelled
-    cloud, and the hillshade of its depth; with ``figure``, matplotlib's figure and Agg
-    canvas are imported too (0.3-0.6 s, otherwise at the start of the writing). Returns
-    the thread.
+    cloud, the hillshade of its depth and a float TIFF tile of it; with ``figure``,
+    matplotlib's figure and Agg canvas are imported too (0.3-0.6 s, otherwise at the start
+    of the writing). Returns the thread.
 
     Loading a command's cached kernels takes 0.5-0.8 s, much of it in LLVM with the GIL
     released, and reading the input is mostly I/O and copies that release it too, so the
@@ -82,6 +82,7 @@ def warm_extraction(*, figure: bool = False) -> threading.Thread:
     import numpy as np
 
     from .. import PointCloud, extract
+    from ..io.tiff import encode_tiles
     from ..topography import kernels_cached
     from ..viz import hillshade
 
@@ -97,6 +98,7 @@ def warm_extraction(*, figure: bool = False) -> threading.Thread:
         try:
             maps = extract(PointCloud(xyz, rgb=rgb, labels=labels))
             hillshade(maps.depth, maps.resolution, z_factor=-1.0, as_bytes=True)
+            encode_tiles(maps.depth[:1, :1])  # the float TIFFs' predictor
             if figure:  # imported by no other module of the job before the writing
                 import matplotlib.backends.backend_agg
                 import matplotlib.figure  # noqa: F401
