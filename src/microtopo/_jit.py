@@ -52,6 +52,12 @@ def jit(*, parallel: bool = False) -> Callable[[F], F]:
 prange = numba.prange
 
 
+def compiled() -> bool:
+    """Whether kernels run compiled (False under ``NUMBA_DISABLE_JIT=1``), for a wrapper
+    that has a compiled library's function to fall back on."""
+    return not numba.config.DISABLE_JIT  # type: ignore[attr-defined]
+
+
 class _BandPool:
     """Daemon threads that run the bands of :func:`in_bands` after the first.
 

@@ -242,4 +242,4 @@ def float_predictor(values: np.ndarray, out: np.ndarray) -> None:  # pragma: no 
             for c in range(cols):
                 dst[base + c] = src[4 * c + byte]
         for i in range(width - 1, 0, -1):
-            dst[i] = dst[i] - dst[i - 1]
+            dst[i] = (np.int32(dst[i]) - np.int32(dst[i - 1])) & 0xFF

@@ -116,7 +116,10 @@ def encode_tiles(band: NDArray[Any], compression: str = DEFAULT_COMPRESSION) -> 
         arr = arr[..., None]  # one sample per pixel: tiles of TILE x TILE x 1, as tifffile
     predict = tifffile.TIFF.PREDICTORS[codec["predictor"]] if "predictor" in codec else None
     if codec.get("predictor") == 3 and arr.shape[2] == 1 and sys.byteorder == "little":
-        predict = _float_predictor  # the same bytes, about ten times faster
+        from .._jit import compiled
+
+        if compiled():  # else imagecodecs' C beats the kernel run as Python
+            predict = _float_predictor  # the same bytes, about ten times faster
     name = codec["compression"]
     compress = None
     if name is not None:
