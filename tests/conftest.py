@@ -49,6 +49,19 @@ def rotation(axis: np.ndarray, angle: float) -> np.ndarray:
     return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
 
 
+def kernels_in_a_fresh_process(code: str) -> str:
+    """What ``code`` prints, run in a fresh interpreter (where no kernel is loaded yet):
+    for the warm-ups, which drop their errors, so that a test checks what they loaded.
+    Skips without the JIT (no kernels to load)."""
+    import subprocess
+    import sys
+
+    if os.environ.get("NUMBA_DISABLE_JIT") == "1":
+        pytest.skip("no kernels without the JIT")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return run.stdout
+
+
 @pytest.fixture
 def real_data() -> Path:
     if not REAL_DATA.is_dir():

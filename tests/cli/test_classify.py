@@ -13,6 +13,7 @@ from microtopo.cli import main
 from microtopo.io import read_points, write_points
 from microtopo.io.tiff import read_tiff
 from microtopo.learn import binary_scores
+from tests.conftest import kernels_in_a_fresh_process
 from tests.learn.helpers import BLOCK, small_dataset
 
 
@@ -178,12 +179,6 @@ def test_only_the_command_itself_warms_up_waits_for_it_and_freezes_the_heap(
 def test_the_warm_up_loads_the_dense_kernels() -> None:
     """In a fresh process (where no kernel is loaded yet): the task drops its errors, so
     check what it loaded."""
-    import os
-    import subprocess
-    import sys
-
-    if os.environ.get("NUMBA_DISABLE_JIT") == "1":
-        pytest.skip("no kernels without the JIT")
     code = (
         "import microtopo.topography as t\n"
         "t.kernels_cached = lambda: True  # compile them if this checkout has not yet\n"
@@ -195,5 +190,4 @@ def test_the_warm_up_loads_the_dense_kernels() -> None:
         "warm_up()()\n"
         "print([len(x.signatures) for x in kernels])\n"
     )
-    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert run.stdout.split() == ["[1,", "1,", "1,", "1]"]
+    assert kernels_in_a_fresh_process(code).split() == ["[1,", "1,", "1,", "1]"]

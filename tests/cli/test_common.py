@@ -10,6 +10,7 @@ import pytest
 
 from microtopo.cli import GC_THRESHOLDS, _setup_logging, main
 from microtopo.cli._common import WARM_UP_THREAD, join_warm_up, warm_extraction
+from tests.conftest import kernels_in_a_fresh_process
 
 
 @pytest.mark.parametrize("figure", [False, True])
@@ -25,12 +26,6 @@ def test_warm_up_loads_the_kernels_quietly(capsys, figure) -> None:
 def test_the_warm_up_loads_the_float_tiffs_predictor() -> None:
     """In a fresh process (no kernel loaded yet): the writing's first float TIFF does not
     wait for its predictor's kernel."""
-    import os
-    import subprocess
-    import sys
-
-    if os.environ.get("NUMBA_DISABLE_JIT") == "1":
-        pytest.skip("no kernels without the JIT")
     code = (
         "import microtopo.topography as t\n"
         "t.kernels_cached = lambda: True  # compile them if this checkout has not yet\n"
@@ -41,8 +36,7 @@ def test_the_warm_up_loads_the_float_tiffs_predictor() -> None:
         "join_warm_up()\n"
         "print(len(float_predictor.signatures))\n"
     )
-    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert run.stdout.split() == ["1"]
+    assert kernels_in_a_fresh_process(code).split() == ["1"]
 
 
 def test_the_warm_up_threads_log_records_are_not_shown(capsys) -> None:
