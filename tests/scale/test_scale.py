@@ -788,18 +788,57 @@ def test_the_scratch_check_counts_the_chain_grids_only_where_they_are_made(
         check_scratch_space(tmp_path, few, grid, chain=False, outputs=OutputOptions())
 
 
-def test_local_workers_take_every_block_from_the_heap(tmp_path: Path) -> None:
-    """The local workers' malloc takes no block from a fresh mmap (issue 19: 13.7 M page
-    faults at 200 M points without, 0.37 M with), and Dask's own environment is kept."""
-    pytest.importorskip("distributed", reason="needs dask.distributed")
+def _heap_of_a_task() -> dict[str, Any]:
+    """The environment of the worker running this task, and glibc's view of its heap
+    (``mallinfo2``, every arena) while a 128 MB array made on the task's thread is alive
+    and once it is freed."""
+    import ctypes
     import os
 
-    from microtopo.scale._dask import DaskBackend
+    class Info(ctypes.Structure):
+        _fields_ = [
+            (n, ctypes.c_size_t)
+            for n in [
+                "arena",
+                "ordblks",
+                "smblks",
+                "hblks",
+                "hblkhd",
+                "usmblks",
+                "fsmblks",
+                "uordblks",
+                "fordblks",
+                "keepcost",
+            ]
+        ]
 
+    mallinfo2 = ctypes.CDLL(None).mallinfo2
+    mallinfo2.restype = Info
+    a = np.ones(2**24)
+    mapped = mallinfo2().hblkhd
+    del a
+    return {"env": dict(os.environ), "mapped": mapped, "heap_after": mallinfo2().arena}
+
+
+def test_local_workers_reuse_their_heap(tmp_path: Path) -> None:
+    """The local workers' malloc reuses its heap (``HEAP_REUSE``, issue 19): a task's large
+    array comes from the heap, not a fresh mmap (a task runs on a thread, whose arena maps
+    such blocks whatever ``MALLOC_MMAP_MAX_`` says), and stays there once freed (Dask's own
+    trim threshold, 64 KB, would give it back); the rest of Dask's environment is kept."""
+    pytest.importorskip("distributed", reason="needs dask.distributed")
+    import ctypes
+    import platform
+
+    from microtopo.scale._dask import HEAP_REUSE, DaskBackend
+
+    if platform.libc_ver()[0] != "glibc" or not hasattr(ctypes.CDLL(None), "mallinfo2"):
+        pytest.skip("the settings are glibc's (mallinfo2: glibc >= 2.33)")
     backend = DaskBackend(workers=1)
     try:
-        env = backend.client.submit(lambda: dict(os.environ), pure=False).result()
+        seen = backend.client.submit(_heap_of_a_task, pure=False).result()
     finally:
         backend.close()
-    assert env["MALLOC_MMAP_MAX_"] == "0"
+    env = seen["env"]
+    assert {k: env[k] for k in HEAP_REUSE} == HEAP_REUSE
+    assert seen["mapped"] < 2**27 <= seen["heap_after"]
     assert env["NUMBA_NUM_THREADS"] == "1" and env["OMP_NUM_THREADS"] == "1"

@@ -549,13 +549,23 @@ def _stalled(label: str, pending: int, total: int, client: Any) -> ResourceError
 STALL_SECONDS = 120.0
 #: Seconds between two looks at the cluster while waiting for a task.
 STALL_POLL_SECONDS = 5.0
+#: glibc's malloc settings under which a worker reuses its heap: one arena for every
+#: thread, every block from it (never a fresh ``mmap``), and its top never given back.
+#: Each task's arrays (tens to hundreds of MB) then reuse the last task's pages instead of
+#: faulting in, and zeroing, new ones. Each one is needed: the task runs on a thread,
+#: whose own arena maps every block larger than its 64 MB heaps afresh whatever
+#: ``MALLOC_MMAP_MAX_`` says, and Dask sets the trim threshold to 64 KB. Measured on 200 M
+#: points (DESIGN.md, "Dask"): the workers' CPU 70-107 -> 57-94 s, about 10 s less.
+HEAP_REUSE = {
+    "MALLOC_ARENA_MAX": "1",
+    "MALLOC_MMAP_MAX_": "0",
+    "MALLOC_TRIM_THRESHOLD_": str(2**40),
+}
 #: Set in the environment of the local workers' processes before they start (Dask's
-#: ``distributed.nanny.pre-spawn-environ``): glibc's malloc then takes every block from
-#: its heap, never from a fresh ``mmap``, so that the next task reuses the pages of the
-#: last one's arrays instead of faulting in (and zeroing) new ones. Measured on 200 M
-#: points: 13.7 M page faults -> 0.37 M, the workers' system time 50 -> 18 s, the job
-#: 82 -> 51 s with 1 worker and 59 -> 34 s with 2 (DESIGN.md, "Dask").
-WORKER_SPAWN_ENVIRON = {"distributed.nanny.pre-spawn-environ.MALLOC_MMAP_MAX_": "0"}
+#: ``distributed.nanny.pre-spawn-environ``, which replaces the values of the shell's).
+WORKER_SPAWN_ENVIRON = {
+    f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in HEAP_REUSE.items()
+}
 #: Row bands per worker the bucketing aims at (each band is one aggregation task).
 BANDS_PER_WORKER = 4
 #: Seconds to wait for a ``--scheduler`` to answer (distributed's default is 30).
