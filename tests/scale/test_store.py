@@ -99,3 +99,50 @@ def test_bands_split_a_tile_row_whose_points_exceed_the_budget() -> None:
     assert ((sizes * 42_400) <= 500_000).all() and bands.count == 28  # 11 rows a band
     one = Bands.plan(grid, per_row * 1e6, budget=1, bytes_per_point=40, bytes_per_pixel=24)
     assert one.count == 300  # a row over the budget is a band of its own
+
+
+def test_release_gives_back_whole_pages_of_the_range_only(tmp_path: Path) -> None:
+    import sys
+
+    from microtopo.scale._store import release
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("fallocate's holes are Linux's")
+    data = np.arange(5 * 4096, dtype=np.uint8) % 251 + 1  # no zero byte
+    path = tmp_path / "part.bin"
+    path.write_bytes(data.tobytes())
+    before = path.stat().st_blocks
+    # bytes 100 .. 4 * 4096 + 7: only pages 1, 2 and 3 lie wholly inside
+    assert release(path, 100, 4 * 4096 - 93)
+    got = np.frombuffer(path.read_bytes(), dtype=np.uint8)
+    assert len(got) == len(data)  # the size is kept
+    assert (got[4096 : 4 * 4096] == 0).all()
+    np.testing.assert_array_equal(got[:4096], data[:4096])
+    np.testing.assert_array_equal(got[4 * 4096 :], data[4 * 4096 :])
+    assert path.stat().st_blocks < before  # the blocks are free
+    assert release(path, 10, 4000) is False  # no whole page: nothing to give back
+
+
+def test_a_rerun_band_task_reads_nothing(tmp_path: Path) -> None:
+    """A band task notes its rows as written before it frees its records: a rerun (its
+    worker died after that) takes the note and never reads the freed, zeroed, records."""
+    from microtopo.scale._dask import _band_task
+
+    dtype = record_dtype(rgb=False, labels=False)
+    records = np.zeros(3, dtype=dtype)
+    records["pix"], records["depth"] = [0, 1, 5], [1.0, 2.0, 3.0]
+    part = tmp_path / "part.bin"
+    part.write_bytes(records.tobytes())
+    starts = [0, 2]
+    raws = {
+        "depth": BandedGrid(tmp_path / "depth.f64", starts, 4, np.float64),
+        "count": BandedGrid(tmp_path / "count.i32", starts, 4, np.int32),
+    }
+    done = str(tmp_path / "band0.done")
+    args = (0, 0, 2, "mean", dtype, [(str(part), 0, 3)], raws, done)
+    assert _band_task(*args) == 3
+    depth = raws["depth"].read(0, 2)
+    part.unlink()  # a rerun must not read it
+    assert _band_task(*args) == 3
+    np.testing.assert_array_equal(raws["depth"].read(0, 2), depth)
+    np.testing.assert_array_equal(depth.ravel()[[0, 1, 5]], [1.0, 2.0, 3.0])

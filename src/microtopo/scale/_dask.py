@@ -53,7 +53,15 @@ from ..raster import point_pixels
 from ..types import GridSpec, Plane, PointCloud
 from . import _tiles
 from ._output import ChainEncoding, EncodedRow, Encoder, encode_rows
-from ._store import BandedGrid, Bands, RawGrid, aggregate_band, record_dtype, split_by_band
+from ._store import (
+    BandedGrid,
+    Bands,
+    RawGrid,
+    aggregate_band,
+    record_dtype,
+    release,
+    split_by_band,
+)
 from ._stream import (
     Job,
     ScaleOptions,
@@ -150,11 +158,18 @@ def _band_task(
     dtype: np.dtype[Any],
     pieces: Sequence[tuple[str, int, int]],
     raws: dict[str, RawGrid],
+    done: str,
 ) -> int:
     """Aggregate band ``band`` from its ``(file, first, stop)`` record ranges (in partition
-    order) and write its rows of every raw grid; returns its pixels with data."""
+    order) and write its rows of every raw grid; returns its pixels with data.
+
+    Once its rows are written, it notes so in the file ``done`` and gives back the pages of
+    its records (:func:`~microtopo.scale._store.release`), for the next bands' rows to
+    reuse; a rerun (its worker died after that) finds the note and reads nothing."""
     from ._source import read_into
 
+    if os.path.exists(done):
+        return int(Path(done).read_text())
     total = sum(stop - first for _, first, stop in pieces)
     records = np.empty(total, dtype=dtype)
     at = 0
@@ -165,7 +180,12 @@ def _band_task(
         at += stop - first
     band_maps = aggregate_band(records, r1 - r0, raws["depth"].cols, aggregate)
     del records
-    return store_band(raws, r0, band_maps)
+    with_data = store_band(raws, r0, band_maps)
+    Path(f"{done}.partial").write_text(str(with_data))
+    os.replace(f"{done}.partial", done)
+    for path, first, stop in pieces:
+        release(path, first * dtype.itemsize, (stop - first) * dtype.itemsize)
+    return with_data
 
 
 def _coverage_task(
@@ -393,7 +413,8 @@ class DaskBackend:
                 for path, e in zip(paths, edges, strict=True)
                 if e[b + 1] > e[b]
             ]
-            band_calls.append((b, r0, r1, job.options.aggregate, dtype, pieces, raws))
+            done = str(folder / f"band{b:06d}.done")
+            band_calls.append((b, r0, r1, job.options.aggregate, dtype, pieces, raws, done))
         with_data = self._run(_band_task, band_calls, "aggregating band", job.quiet)
         for path in paths:
             Path(path).unlink(missing_ok=True)
@@ -555,7 +576,7 @@ STALL_POLL_SECONDS = 5.0
 #: faulting in, and zeroing, new ones. Each one is needed: the task runs on a thread,
 #: whose own arena maps every block larger than its 64 MB heaps afresh whatever
 #: ``MALLOC_MMAP_MAX_`` says, and Dask sets the trim threshold to 64 KB. Measured on 200 M
-#: points (DESIGN.md, "Dask"): the workers' CPU 70-107 -> 57-94 s, about 10 s less.
+#: points (DESIGN.md, "Dask"): the workers' CPU about 10 s less (of 60-107 s).
 HEAP_REUSE = {
     "MALLOC_ARENA_MAX": "1",
     "MALLOC_MMAP_MAX_": "0",

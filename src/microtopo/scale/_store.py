@@ -13,7 +13,9 @@ path sees them, so every aggregate, the median included, is computed per band ex
 
 from __future__ import annotations
 
+import ctypes
 import os
+import sys
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, cast
@@ -331,6 +333,36 @@ def aggregate_band(
     if layers.labels is not None:
         out["labels"] = layers.labels.reshape(nrows, cols)
     return out
+
+
+def release(path: str | os.PathLike[str], offset: int, length: int) -> bool:
+    """Give the disk blocks, and the cached pages, of bytes ``offset : offset + length`` of
+    the scratch file ``path`` back now (``fallocate`` punching a hole, whole pages only),
+    so that the next writes take those pages instead of fresh ones; False where the system
+    or the file system cannot (nothing changed: the pages go when the file does).
+
+    On a virtual machine that reports free pages to its host, a page of memory touched
+    for the first time costs a fault in the host: writing 1.9 GB into fresh page-cache
+    pages took 8.8 s there, into pages just given back 1.0-1.3 s (DESIGN.md, "Dask")."""
+    page = 4096
+    first = -(-int(offset) // page) * page
+    stop = (int(offset) + int(length)) // page * page
+    if stop <= first or not sys.platform.startswith("linux"):
+        return False
+    try:
+        fallocate = ctypes.CDLL(None, use_errno=True).fallocate
+        fallocate.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int64, ctypes.c_int64]
+        fd = os.open(path, os.O_WRONLY)
+    except (OSError, AttributeError):
+        return False
+    try:
+        return fallocate(fd, _PUNCH_HOLE | _KEEP_SIZE, first, stop - first) == 0
+    finally:
+        os.close(fd)
+
+
+#: ``fallocate`` modes (linux/falloc.h).
+_KEEP_SIZE, _PUNCH_HOLE = 0x01, 0x02
 
 
 def scratch_folder(parent: Path) -> Path:
