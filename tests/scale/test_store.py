@@ -146,3 +146,28 @@ def test_a_rerun_band_task_reads_nothing(tmp_path: Path) -> None:
     assert _band_task(*args) == 3
     np.testing.assert_array_equal(raws["depth"].read(0, 2), depth)
     np.testing.assert_array_equal(depth.ravel()[[0, 1, 5]], [1.0, 2.0, 3.0])
+
+
+def test_a_band_task_beside_a_finished_one_writes_nothing(tmp_path: Path, monkeypatch) -> None:
+    """The same band run twice at once (a worker taken for lost but still running): the
+    run that finds the other's note once it has read (its records may be zeros already)
+    leaves the other's rows as they are."""
+    import microtopo.scale._source as source
+    from microtopo.scale._dask import _band_task
+
+    dtype = record_dtype(rgb=False, labels=False)
+    part = tmp_path / "part.bin"
+    part.write_bytes(np.zeros(3, dtype=dtype).tobytes())  # read as zeros: freed
+    depth = BandedGrid(tmp_path / "depth.f64", [0, 2], 4, np.float64)
+    raws = {"depth": depth, "count": BandedGrid(tmp_path / "count.i32", [0, 2], 4, np.int32)}
+    done = tmp_path / "band0.done"
+    read_into = source.read_into
+
+    def read_while_the_other_finishes(f, buffer):  # the other run notes its rows meanwhile
+        done.write_text("3")
+        return read_into(f, buffer)
+
+    monkeypatch.setattr(source, "read_into", read_while_the_other_finishes)
+    args = (0, 0, 2, "mean", dtype, [(str(part), 0, 3)], raws, str(done))
+    assert _band_task(*args) == 3
+    assert not list(tmp_path.glob("depth.f64*"))  # nothing written over the other's rows

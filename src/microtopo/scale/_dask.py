@@ -163,9 +163,11 @@ def _band_task(
     """Aggregate band ``band`` from its ``(file, first, stop)`` record ranges (in partition
     order) and write its rows of every raw grid; returns its pixels with data.
 
-    Once its rows are written, it notes so in the file ``done`` and gives back the pages of
-    its records (:func:`~microtopo.scale._store.release`), for the next bands' rows to
-    reuse; a rerun (its worker died after that) finds the note and reads nothing."""
+    Once its rows are written, it notes so in the file ``done`` and only then gives back
+    the pages of its records (:func:`~microtopo.scale._store.release`), for the next bands'
+    rows to reuse. A rerun (its worker died after that) finds the note and reads nothing;
+    a run beside another (a worker taken for lost but still running) that finds the note
+    once it has read may have read freed, zeroed, records, and writes nothing."""
     from ._source import read_into
 
     if os.path.exists(done):
@@ -178,6 +180,8 @@ def _band_task(
             f.seek(first * dtype.itemsize)
             read_into(f, memoryview(cast(Any, records[at : at + stop - first])).cast("B"))
         at += stop - first
+    if os.path.exists(done):
+        return int(Path(done).read_text())
     band_maps = aggregate_band(records, r1 - r0, raws["depth"].cols, aggregate)
     del records
     with_data = store_band(raws, r0, band_maps)

@@ -335,6 +335,10 @@ def aggregate_band(
     return out
 
 
+#: ``fallocate`` modes (linux/falloc.h).
+_KEEP_SIZE, _PUNCH_HOLE = 0x01, 0x02
+
+
 def release(path: str | os.PathLike[str], offset: int, length: int) -> bool:
     """Give the disk blocks, and the cached pages, of bytes ``offset : offset + length`` of
     the scratch file ``path`` back now (``fallocate`` punching a hole, whole pages only),
@@ -359,10 +363,6 @@ def release(path: str | os.PathLike[str], offset: int, length: int) -> bool:
         return fallocate(fd, _PUNCH_HOLE | _KEEP_SIZE, first, stop - first) == 0
     finally:
         os.close(fd)
-
-
-#: ``fallocate`` modes (linux/falloc.h).
-_KEEP_SIZE, _PUNCH_HOLE = 0x01, 0x02
 
 
 def scratch_folder(parent: Path) -> Path:
