@@ -4,6 +4,7 @@ grids, the spill."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -123,14 +124,12 @@ def test_release_gives_back_whole_pages_of_the_range_only(tmp_path: Path) -> Non
     assert release(path, 10, 4000) is False  # no whole page: nothing to give back
 
 
-def test_a_rerun_band_task_reads_nothing(tmp_path: Path) -> None:
-    """A band task notes its rows as written before it frees its records: a rerun (its
-    worker died after that) takes the note and never reads the freed, zeroed, records."""
-    from microtopo.scale._dask import _band_task
-
+def _one_band_task(tmp_path: Path, pix: list[int], depth: list[float]) -> tuple[Any, ...]:
+    """The arguments of a Dask band task (rows 0-1 of a 4-column grid) whose records,
+    ``pix`` and ``depth``, are one partition file; its note is ``band0.done``."""
     dtype = record_dtype(rgb=False, labels=False)
-    records = np.zeros(3, dtype=dtype)
-    records["pix"], records["depth"] = [0, 1, 5], [1.0, 2.0, 3.0]
+    records = np.zeros(len(pix), dtype=dtype)
+    records["pix"], records["depth"] = pix, depth
     part = tmp_path / "part.bin"
     part.write_bytes(records.tobytes())
     starts = [0, 2]
@@ -139,10 +138,19 @@ def test_a_rerun_band_task_reads_nothing(tmp_path: Path) -> None:
         "count": BandedGrid(tmp_path / "count.i32", starts, 4, np.int32),
     }
     done = str(tmp_path / "band0.done")
-    args = (0, 0, 2, "mean", dtype, [(str(part), 0, 3)], raws, done)
+    return (0, 0, 2, "mean", dtype, [(str(part), 0, len(pix))], raws, done)
+
+
+def test_a_rerun_band_task_reads_nothing(tmp_path: Path) -> None:
+    """A band task notes its rows as written before it frees its records: a rerun (its
+    worker died after that) takes the note and never reads the freed, zeroed, records."""
+    from microtopo.scale._dask import _band_task
+
+    args = _one_band_task(tmp_path, [0, 1, 5], [1.0, 2.0, 3.0])
+    raws = args[6]
     assert _band_task(*args) == 3
     depth = raws["depth"].read(0, 2)
-    part.unlink()  # a rerun must not read it
+    (tmp_path / "part.bin").unlink()  # a rerun must not read it
     assert _band_task(*args) == 3
     np.testing.assert_array_equal(raws["depth"].read(0, 2), depth)
     np.testing.assert_array_equal(depth.ravel()[[0, 1, 5]], [1.0, 2.0, 3.0])
@@ -155,11 +163,7 @@ def test_a_band_task_beside_a_finished_one_writes_nothing(tmp_path: Path, monkey
     import microtopo.scale._source as source
     from microtopo.scale._dask import _band_task
 
-    dtype = record_dtype(rgb=False, labels=False)
-    part = tmp_path / "part.bin"
-    part.write_bytes(np.zeros(3, dtype=dtype).tobytes())  # read as zeros: freed
-    depth = BandedGrid(tmp_path / "depth.f64", [0, 2], 4, np.float64)
-    raws = {"depth": depth, "count": BandedGrid(tmp_path / "count.i32", [0, 2], 4, np.int32)}
+    args = _one_band_task(tmp_path, [0, 0, 0], [0.0, 0.0, 0.0])  # read as zeros: freed
     done = tmp_path / "band0.done"
     read_into = source.read_into
 
@@ -168,6 +172,5 @@ def test_a_band_task_beside_a_finished_one_writes_nothing(tmp_path: Path, monkey
         return read_into(f, buffer)
 
     monkeypatch.setattr(source, "read_into", read_while_the_other_finishes)
-    args = (0, 0, 2, "mean", dtype, [(str(part), 0, 3)], raws, str(done))
     assert _band_task(*args) == 3
     assert not list(tmp_path.glob("depth.f64*"))  # nothing written over the other's rows

@@ -170,8 +170,9 @@ def _band_task(
     once it has read may have read freed, zeroed, records, and writes nothing."""
     from ._source import read_into
 
-    if os.path.exists(done):
-        return int(Path(done).read_text())
+    noted = _noted(done)
+    if noted is not None:
+        return noted
     total = sum(stop - first for _, first, stop in pieces)
     records = np.empty(total, dtype=dtype)
     at = 0
@@ -180,8 +181,9 @@ def _band_task(
             f.seek(first * dtype.itemsize)
             read_into(f, memoryview(cast(Any, records[at : at + stop - first])).cast("B"))
         at += stop - first
-    if os.path.exists(done):
-        return int(Path(done).read_text())
+    noted = _noted(done)
+    if noted is not None:
+        return noted
     band_maps = aggregate_band(records, r1 - r0, raws["depth"].cols, aggregate)
     del records
     with_data = store_band(raws, r0, band_maps)
@@ -190,6 +192,14 @@ def _band_task(
     for path, first, stop in pieces:
         release(path, first * dtype.itemsize, (stop - first) * dtype.itemsize)
     return with_data
+
+
+def _noted(done: str) -> int | None:
+    """The pixels with data a finished run of the band task noted in ``done``, if any."""
+    try:
+        return int(Path(done).read_text())
+    except FileNotFoundError:
+        return None
 
 
 def _coverage_task(

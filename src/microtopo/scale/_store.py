@@ -14,6 +14,7 @@ path sees them, so every aggregate, the median included, is computed per band ex
 from __future__ import annotations
 
 import ctypes
+import functools
 import os
 import sys
 from collections.abc import Callable, Iterator, Sequence
@@ -353,16 +354,28 @@ def release(path: str | os.PathLike[str], offset: int, length: int) -> bool:
     stop = (int(offset) + int(length)) // page * page
     if stop <= first or not sys.platform.startswith("linux"):
         return False
+    fallocate = _fallocate()
+    if fallocate is None:
+        return False
     try:
-        fallocate = ctypes.CDLL(None, use_errno=True).fallocate
-        fallocate.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int64, ctypes.c_int64]
         fd = os.open(path, os.O_WRONLY)
-    except (OSError, AttributeError):
+    except OSError:
         return False
     try:
         return fallocate(fd, _PUNCH_HOLE | _KEEP_SIZE, first, stop - first) == 0
     finally:
         os.close(fd)
+
+
+@functools.cache
+def _fallocate() -> Any:
+    """libc's ``fallocate``, looked up once (None where there is none)."""
+    try:
+        fallocate = ctypes.CDLL(None, use_errno=True).fallocate
+    except (OSError, AttributeError):
+        return None
+    fallocate.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int64, ctypes.c_int64]
+    return fallocate
 
 
 def scratch_folder(parent: Path) -> Path:
