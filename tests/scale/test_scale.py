@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -833,8 +834,10 @@ def test_local_workers_reuse_their_heap(tmp_path: Path) -> None:
 
     if platform.libc_ver()[0] != "glibc" or not hasattr(ctypes.CDLL(None), "mallinfo2"):
         pytest.skip("the settings are glibc's (mallinfo2: glibc >= 2.33)")
+    before = dict(os.environ)
     backend = DaskBackend(workers=1)
     try:
+        assert dict(os.environ) == before  # the caller's environment as it was
         seen = backend.client.submit(_heap_of_a_task, pure=False).result()
     finally:
         backend.close()
@@ -842,3 +845,46 @@ def test_local_workers_reuse_their_heap(tmp_path: Path) -> None:
     assert {k: env[k] for k in HEAP_REUSE} == HEAP_REUSE
     assert seen["mapped"] < 2**27 <= seen["heap_after"]
     assert env["NUMBA_NUM_THREADS"] == "1" and env["OMP_NUM_THREADS"] == "1"
+
+
+_NUMBA_THREADS_SCRIPT = """
+import microtopo.scale  # at the top, as a user's script would: numba is imported here
+
+
+def threads():
+    import numba
+
+    from microtopo._jit import threads
+
+    return numba.config.NUMBA_NUM_THREADS, threads()
+
+
+if __name__ == "__main__":
+    from microtopo.scale._dask import DaskBackend
+
+    backend = DaskBackend(workers=1, threads_per_worker={threads})
+    try:
+        print(*backend.client.submit(threads, pure=False).result())
+    finally:
+        backend.close()
+"""
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_local_workers_use_their_threads_from_a_script(tmp_path: Path, threads: int) -> None:
+    """A local worker's kernels use ``threads_per_worker`` threads also when the script
+    that starts the cluster imports microtopo (and so numba) at its top: ``spawn``
+    imports that main module in the worker before the nanny's ``env`` would apply, so
+    the count goes in before the process starts (each worker ran on every core), and
+    whatever this process's own environment says (an earlier cluster's count stayed there)."""
+    pytest.importorskip("distributed", reason="needs dask.distributed")
+    import subprocess
+    import sys
+
+    script = tmp_path / "job.py"
+    script.write_text(_NUMBA_THREADS_SCRIPT.replace("{threads}", str(threads)))
+    run = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=300, cwd=tmp_path
+    )
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert run.stdout.split() == [str(threads)] * 2

@@ -40,6 +40,7 @@ import os
 import queue
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
@@ -271,15 +272,13 @@ class DaskBackend:
             if n < 1:
                 raise InputError(f"workers must be >= 1, got {n}")
             threads = threads_per_worker or 1
-            extra = {"env": {"NUMBA_NUM_THREADS": str(threads)}} if processes else {}
-            with self.dask.config.set(WORKER_SPAWN_ENVIRON):
+            with _spawn_environ(self.dask, threads):
                 cluster = distributed.LocalCluster(
                     n_workers=n,
                     threads_per_worker=threads,
                     processes=processes,
                     memory_limit=memory_limit,
                     dashboard_address=":0",
-                    **extra,
                 )
             self.client = distributed.Client(cluster)
             self._own += [self.client, cluster]
@@ -596,11 +595,35 @@ HEAP_REUSE = {
     "MALLOC_MMAP_MAX_": "0",
     "MALLOC_TRIM_THRESHOLD_": str(2**40),
 }
-#: Set in the environment of the local workers' processes before they start (Dask's
-#: ``distributed.nanny.pre-spawn-environ``, which replaces the values of the shell's).
-WORKER_SPAWN_ENVIRON = {
-    f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in HEAP_REUSE.items()
-}
+
+
+@contextmanager
+def _spawn_environ(dask: Any, threads: int) -> Iterator[None]:
+    """Within the block, local workers' processes start with :data:`HEAP_REUSE` and
+    ``NUMBA_NUM_THREADS=threads`` in their environment; the caller's is as it was after.
+
+    Dask's ``distributed.nanny.pre-spawn-environ`` sets them before the process starts.
+    Not the nanny's ``env``, applied once the worker runs: a process started by ``spawn``
+    imports the parent's main module first, and a script that imports
+    :mod:`microtopo.scale` at its top has imported numba by then, which reads its thread
+    count once (each worker ran its kernels on every core: measured, issue 19). The
+    parent's variables take precedence over that config (``nanny._get_env_variables``),
+    so the thread count, an argument here, goes into the parent's environment too; the
+    nanny also writes the config's values there and never takes them back.
+    """
+    saved = dict(os.environ)
+    os.environ["NUMBA_NUM_THREADS"] = str(int(threads))
+    values = {**HEAP_REUSE, "NUMBA_NUM_THREADS": str(int(threads))}
+    try:
+        with dask.config.set(
+            {f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in values.items()}
+        ):
+            yield
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+
+
 #: Row bands per worker the bucketing aims at (each band is one aggregation task).
 BANDS_PER_WORKER = 4
 #: Seconds to wait for a ``--scheduler`` to answer (distributed's default is 30).
