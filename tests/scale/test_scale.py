@@ -847,6 +847,32 @@ def test_local_workers_reuse_their_heap(tmp_path: Path) -> None:
     assert env["NUMBA_NUM_THREADS"] == "1" and env["OMP_NUM_THREADS"] == "1"
 
 
+def _dask_settings(keys: list[str]) -> dict[str, Any]:
+    import dask
+
+    return {k: dask.config.get(k) for k in keys}
+
+
+def test_local_clusters_start_with_the_jobs_dask_settings() -> None:
+    """A job's local cluster runs its workers with ``LOCAL_CLUSTER_CONFIG`` (the periodic
+    work of an idle cluster: 12-14 % of a core with 2 workers under Dask's defaults,
+    under 2 % with these; ``benchmarks/bench_dask_overhead.py``), and the caller's Dask
+    config is Dask's again once the cluster runs."""
+    pytest.importorskip("distributed", reason="needs dask.distributed")
+    from microtopo.scale._dask import LOCAL_CLUSTER_CONFIG, DaskBackend
+
+    keys = list(LOCAL_CLUSTER_CONFIG)
+    before = _dask_settings(keys)
+    assert before != LOCAL_CLUSTER_CONFIG  # else this test tells nothing
+    backend = DaskBackend(workers=1)
+    try:
+        assert _dask_settings(keys) == before
+        seen = backend.client.submit(_dask_settings, keys, pure=False).result()
+    finally:
+        backend.close()
+    assert seen == LOCAL_CLUSTER_CONFIG
+
+
 _NUMBA_THREADS_SCRIPT = """
 import microtopo.scale  # at the top, as a user's script would: numba is imported here
 

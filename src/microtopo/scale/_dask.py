@@ -272,7 +272,7 @@ class DaskBackend:
             if n < 1:
                 raise InputError(f"workers must be >= 1, got {n}")
             threads = threads_per_worker or 1
-            with _spawn_environ(self.dask, threads):
+            with _local_cluster_settings(self.dask, threads):
                 cluster = distributed.LocalCluster(
                     n_workers=n,
                     threads_per_worker=threads,
@@ -280,7 +280,7 @@ class DaskBackend:
                     memory_limit=memory_limit,
                     dashboard_address=":0",
                 )
-            self.client = distributed.Client(cluster)
+                self.client = distributed.Client(cluster)
             self._own += [self.client, cluster]
         self._info: dict[str, Any] = {}
         self._source: Source | None = None
@@ -597,14 +597,31 @@ HEAP_REUSE = {
 }
 
 
-@contextmanager
-def _spawn_environ(dask: Any, threads: int) -> Iterator[None]:
-    """Within the block, local workers' processes start with :data:`HEAP_REUSE` and
-    ``NUMBA_NUM_THREADS=threads`` in their environment; the caller's is as it was after.
+#: Dask settings of the local clusters a job starts: the periodic work of an idle
+#: cluster (the workers' statistical profiler, a thread that takes the GIL every 10 ms,
+#: the event-loop tick every 20 ms, the memory monitor every 100 ms, the system monitor
+#: every 500 ms) took 12-14 % of a core with 2 workers, under
+#: 2 % with these (``benchmarks/bench_dask_overhead.py``; DESIGN.md, "Dask"). Given up:
+#: the dashboard's profile, coarser system plots, and a worker past its memory limit is
+#: caught within 1 s, not 0.1 s. A cluster given as ``scheduler`` or ``client`` keeps
+#: its own settings.
+LOCAL_CLUSTER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+}
 
-    Dask's ``distributed.nanny.pre-spawn-environ`` sets them before the process starts.
-    Not the nanny's ``env``, applied once the worker runs: a process started by ``spawn``
-    imports the parent's main module first, and a script that imports
+
+@contextmanager
+def _local_cluster_settings(dask: Any, threads: int) -> Iterator[None]:
+    """Within the block, a local cluster starts with :data:`LOCAL_CLUSTER_CONFIG`, and
+    its workers' processes with :data:`HEAP_REUSE` and ``NUMBA_NUM_THREADS=threads`` in
+    their environment; the caller's environment is as it was after.
+
+    Dask's ``distributed.nanny.pre-spawn-environ`` sets the variables before the process
+    starts. Not the nanny's ``env``, applied once the worker runs: a process started by
+    ``spawn`` imports the parent's main module first, and a script that imports
     :mod:`microtopo.scale` at its top has imported numba by then, which reads its thread
     count once (each worker ran its kernels on every core: measured, issue 19). The
     parent's variables take precedence over that config (``nanny._get_env_variables``),
@@ -614,10 +631,9 @@ def _spawn_environ(dask: Any, threads: int) -> Iterator[None]:
     saved = dict(os.environ)
     os.environ["NUMBA_NUM_THREADS"] = str(int(threads))
     values = {**HEAP_REUSE, "NUMBA_NUM_THREADS": str(int(threads))}
+    spawn = {f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in values.items()}
     try:
-        with dask.config.set(
-            {f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in values.items()}
-        ):
+        with dask.config.set({**LOCAL_CLUSTER_CONFIG, **spawn}):
             yield
     finally:
         os.environ.clear()
