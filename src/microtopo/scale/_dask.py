@@ -600,11 +600,10 @@ HEAP_REUSE = {
 #: Dask settings of the local clusters a job starts: the periodic work of an idle
 #: cluster (the workers' statistical profiler, a thread that takes the GIL every 10 ms,
 #: the event-loop tick every 20 ms, the memory monitor every 100 ms, the system monitor
-#: every 500 ms) took 12-14 % of a core with 2 workers, under
-#: 2 % with these (``benchmarks/bench_dask_overhead.py``; DESIGN.md, "Dask"). Given up:
-#: the dashboard's profile, coarser system plots, and a worker past its memory limit is
-#: caught within 1 s, not 0.1 s. A cluster given as ``scheduler`` or ``client`` keeps
-#: its own settings.
+#: every 500 ms) took 12-14 % of a core with 2 workers, under 2 % with these
+#: (``benchmarks/bench_dask_overhead.py``; DESIGN.md, "Dask"). Given up: the dashboard's
+#: profile, coarser system plots, and a worker past its memory limit is caught within
+#: 1 s, not 0.1 s. A cluster given as ``scheduler`` or ``client`` keeps its own settings.
 LOCAL_CLUSTER_CONFIG = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "1s",
