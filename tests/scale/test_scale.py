@@ -821,7 +821,7 @@ def _heap_of_a_task() -> dict[str, Any]:
     return {"env": dict(os.environ), "mapped": mapped, "heap_after": mallinfo2().arena}
 
 
-def test_local_workers_reuse_their_heap(tmp_path: Path) -> None:
+def test_local_workers_reuse_their_heap(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """The local workers' malloc reuses its heap (``HEAP_REUSE``, issue 19): a task's large
     array comes from the heap, not a fresh mmap (a task runs on a thread, whose arena maps
     such blocks whatever ``MALLOC_MMAP_MAX_`` says), and stays there once freed (Dask's own
@@ -834,6 +834,9 @@ def test_local_workers_reuse_their_heap(tmp_path: Path) -> None:
 
     if platform.libc_ver()[0] != "glibc" or not hasattr(ctypes.CDLL(None), "mallinfo2"):
         pytest.skip("the settings are glibc's (mallinfo2: glibc >= 2.33)")
+    # what any earlier local cluster of the process leaves in its environment (Dask's
+    # nanny writes its defaults there), which would win over the config
+    monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "65536")
     before = dict(os.environ)
     backend = DaskBackend(workers=1)
     try:

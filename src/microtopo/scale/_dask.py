@@ -623,13 +623,15 @@ def _local_cluster_settings(dask: Any, threads: int) -> Iterator[None]:
     ``spawn`` imports the parent's main module first, and a script that imports
     :mod:`microtopo.scale` at its top has imported numba by then, which reads its thread
     count once (each worker ran its kernels on every core: measured, issue 19). The
-    parent's variables take precedence over that config (``nanny._get_env_variables``),
-    so the thread count, an argument here, goes into the parent's environment too; the
-    nanny also writes the config's values there and never takes them back.
+    caller's variables take precedence over that config (``nanny._get_env_variables``),
+    and every nanny writes its config's values into the caller's environment and leaves
+    them there, so after any other local cluster in the process Dask's
+    ``MALLOC_TRIM_THRESHOLD_=65536`` would win: the values go into the caller's
+    environment too, for the block only.
     """
     saved = dict(os.environ)
-    os.environ["NUMBA_NUM_THREADS"] = str(int(threads))
     values = {**HEAP_REUSE, "NUMBA_NUM_THREADS": str(int(threads))}
+    os.environ.update(values)
     spawn = {f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in values.items()}
     try:
         with dask.config.set({**LOCAL_CLUSTER_CONFIG, **spawn}):
