@@ -103,12 +103,15 @@ def test_bands_split_a_tile_row_whose_points_exceed_the_budget() -> None:
 
 
 def test_release_gives_back_whole_pages_of_the_range_only(tmp_path: Path) -> None:
+    import mmap
     import sys
 
     from microtopo.scale._store import release
 
     if not sys.platform.startswith("linux"):
         pytest.skip("fallocate's holes are Linux's")
+    if mmap.PAGESIZE != 4096:
+        pytest.skip(f"the ranges below are of 4 KB pages, this system's are {mmap.PAGESIZE} B")
     data = np.arange(5 * 4096, dtype=np.uint8) % 251 + 1  # no zero byte
     path = tmp_path / "part.bin"
     path.write_bytes(data.tobytes())

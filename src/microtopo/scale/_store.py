@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import mmap
 import os
 import sys
 from collections.abc import Callable, Iterator, Sequence
@@ -349,7 +350,7 @@ def release(path: str | os.PathLike[str], offset: int, length: int) -> bool:
     On a virtual machine that reports free pages to its host, a page of memory touched
     for the first time costs a fault in the host: writing 1.9 GB into fresh page-cache
     pages took 8.8 s there, into pages just given back 1.0-1.3 s (DESIGN.md, "Dask")."""
-    page = 4096
+    page = mmap.PAGESIZE
     first = -(-int(offset) // page) * page
     stop = (int(offset) + int(length)) // page * page
     if stop <= first or not sys.platform.startswith("linux"):
