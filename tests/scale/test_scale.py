@@ -573,6 +573,36 @@ def test_a_failed_task_cancels_the_tasks_not_run(client, tmp_path: Path) -> None
     assert not any(client.processing().values())
 
 
+def _square(i: int) -> int:
+    return i * i
+
+
+@pytest.mark.parametrize("n", [1, 7, 8, 9, 30])
+def test_calls_in_groups_give_every_result_in_call_order(client, n: int) -> None:
+    """The passes over the partitions and the TIFF rows run their calls grouped into
+    TASKS_PER_WORKER tasks per worker (Dask's own cost is per task), and give each call's
+    result in call order."""
+    from microtopo.scale._dask import TASKS_PER_WORKER, DaskBackend
+
+    backend = DaskBackend(client=client)
+    submitted: list[int] = []
+    real = client.submit
+
+    def submit(func: Any, *args: Any, **kwargs: Any) -> Any:
+        submitted.append(len(args[1]))  # the calls of the group
+        return real(func, *args, **kwargs)
+
+    client.submit = submit
+    try:
+        results = list(backend._in_groups(_square, [(i,) for i in range(n)], "test", True))
+    finally:
+        del client.submit
+    assert results == [i * i for i in range(n)]
+    size = -(-n // (TASKS_PER_WORKER * 2))  # the fixture's 2 workers
+    assert submitted == [min(size, n - k) for k in range(0, n, size)]
+    assert len(submitted) <= TASKS_PER_WORKER * 2
+
+
 @pytest.mark.parametrize("npz", [False, True])
 def test_the_chain_grids_are_removed_once_their_tiffs_are_written(
     ply: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, npz: bool

@@ -35,6 +35,7 @@ processes whose numba kernels use ``threads_per_worker`` threads each).
 
 from __future__ import annotations
 
+import collections
 import logging
 import os
 import queue
@@ -118,6 +119,12 @@ class Source:
         from ._store import read_spill
 
         return read_spill(Path(self.path), np.dtype(self.spill_dtype), start, stop, self.units)
+
+
+def _group_task(func: Callable[..., Any], calls: Sequence[Sequence[Any]]) -> list[Any]:
+    """``func(*args)`` for each of ``calls``, one after the other: a task that runs
+    several partitions or rows (each read, worked on and freed before the next)."""
+    return [func(*args) for args in calls]
 
 
 def _survey_task(source: Source, start: int, stop: int, n_expected: int, order: int) -> Survey:
@@ -307,13 +314,35 @@ class DaskBackend:
         """``func(*args)`` for each of ``calls`` on the workers; the results in call order."""
         return list(self._submit(func, calls, label, quiet))
 
+    def _in_groups(
+        self, func: Callable[..., Any], calls: Sequence[Sequence[Any]], label: str, quiet: bool
+    ) -> _Tasks:
+        """:meth:`_submit` with ``calls`` grouped, in order, into :data:`TASKS_PER_WORKER`
+        tasks per worker; iterating gives each call's result, in call order. Dask's own
+        work costs about 10 ms of CPU per task, on the client and the workers, which
+        share the cores with the tasks: a task for each partition (100 for 200 M points
+        in 2 M chunks) and each TIFF row of tiles made most of a job's tasks (DESIGN.md,
+        "Dask")."""
+        size = -(-len(calls) // (TASKS_PER_WORKER * self._workers()))
+        groups = [(func, calls[k : k + size]) for k in range(0, len(calls), size)]
+        return self._submit(_group_task, groups, label, quiet, flat=True)
+
+    def _workers(self) -> int:
+        """The cluster's workers (at least 1)."""
+        return max(1, len(self.client.scheduler_info().get("workers", {})))
+
     def _submit(
-        self, func: Callable[..., Any], calls: Iterable[Sequence[Any]], label: str, quiet: bool
+        self,
+        func: Callable[..., Any],
+        calls: Iterable[Sequence[Any]],
+        label: str,
+        quiet: bool,
+        flat: bool = False,
     ) -> _Tasks:
         """Submit ``func(*args)`` for each of ``calls`` now; iterate the answer for their
-        results in call order."""
+        results in call order (with ``flat``, for the items of each result)."""
         futures = [self.client.submit(func, *args, pure=False) for args in calls]
-        return _Tasks(self, futures, label, quiet)
+        return _Tasks(self, futures, label, quiet, flat)
 
     def encoder(self, scratch: Path, quiet: bool) -> Encoder:
         """The workers encode the TIFF tiles (:func:`~microtopo.scale._output.encode_rows`,
@@ -330,7 +359,7 @@ class DaskBackend:
                 (grid, r0, compression, step, str(folder / f"{name}.{k:05d}"))
                 for k, r0 in enumerate(range(0, grid.rows, TILE))
             ]
-            return self._submit(encode_rows, calls, f"encoding {name}.tif, row of tiles", quiet)
+            return self._in_groups(encode_rows, calls, f"encoding {name}.tif", quiet)
 
         return encode
 
@@ -369,7 +398,7 @@ class DaskBackend:
         calls = [
             (self._source, a, b, job.n_expected, k) for k, (a, b) in enumerate(self._ranges(job))
         ]
-        surveys = self._run(_survey_task, calls, "pass 1/3 on dask, partition", job.quiet)
+        surveys = list(self._in_groups(_survey_task, calls, "pass 1/3 on dask", job.quiet))
         survey = Survey()
         for item in surveys:
             survey = survey.merge(item)
@@ -382,7 +411,7 @@ class DaskBackend:
     def bounds(self, job: Job, plane: Plane) -> tuple[float, float, float, float]:
         calls = [(self._source, a, b, plane) for a, b in self._ranges(job)]
         bounds = (np.inf, -np.inf, np.inf, -np.inf)
-        for item in self._run(_bounds_task, calls, "pass 2/3 on dask, partition", job.quiet):
+        for item in self._in_groups(_bounds_task, calls, "pass 2/3 on dask", job.quiet):
             bounds = merge_bounds(bounds, item)
         return bounds
 
@@ -405,7 +434,7 @@ class DaskBackend:
             (self._source, a, b, plane, grid, starts, dtype, path)
             for (a, b), path in zip(ranges, paths, strict=True)
         ]
-        edges = self._run(_bucket_task, calls, "pass 3/3 on dask: bucketing, partition", job.quiet)
+        edges = list(self._in_groups(_bucket_task, calls, "pass 3/3 on dask: bucketing", job.quiet))
         if job.spill is not None:  # the points are all in the partition files now
             job.spill.path.unlink(missing_ok=True)
             job.spill = None
@@ -437,12 +466,12 @@ class DaskBackend:
         return raws
 
     def _band_options(self, options: ScaleOptions, survey: Survey, grid: GridSpec) -> ScaleOptions:
-        """``options`` with a band budget small enough for :data:`BANDS_PER_WORKER` bands
+        """``options`` with a band budget small enough for :data:`TASKS_PER_WORKER` bands
         per worker (a band is one task: a few large bands leave workers idle)."""
         from dataclasses import replace
 
-        workers = max(1, len(self.client.scheduler_info().get("workers", {})))
-        budget = max(1, aggregation_bytes(survey.n_points, grid) // (BANDS_PER_WORKER * workers))
+        workers = self._workers()
+        budget = max(1, aggregation_bytes(survey.n_points, grid) // (TASKS_PER_WORKER * workers))
         return replace(options, band_budget=min(int(options.band_budget), budget))
 
     def maps(
@@ -517,8 +546,11 @@ class _Tasks:
     up: :meth:`close`), the tasks not finished are cancelled, so that none runs on
     against the scratch folder the failed job removes."""
 
-    def __init__(self, backend: DaskBackend, futures: list[Any], label: str, quiet: bool):
-        self.backend, self.futures, self.label = backend, futures, label
+    def __init__(
+        self, backend: DaskBackend, futures: list[Any], label: str, quiet: bool, flat: bool
+    ):
+        self.backend, self.futures, self.label, self.flat = backend, futures, label, flat
+        self.items: collections.deque[Any] = collections.deque()  # with flat: those not given
         self.done: queue.Queue[int] = queue.Queue()
         for i, future in enumerate(futures):
             future.add_done_callback(lambda _f, i=i: self.done.put(i))
@@ -531,6 +563,13 @@ class _Tasks:
         return self
 
     def __next__(self) -> Any:
+        if not self.flat:
+            return self._next_result()
+        while not self.items:
+            self.items.extend(self._next_result())
+        return self.items.popleft()
+
+    def _next_result(self) -> Any:
         if self.next == len(self.futures):
             self.progress.done()
             raise StopIteration
@@ -557,6 +596,7 @@ class _Tasks:
         self.futures = [None] * len(self.futures)
         self.next = len(self.futures)
         self.results.clear()
+        self.items.clear()
         if not pending:
             return
         try:
@@ -641,8 +681,9 @@ def _local_cluster_settings(dask: Any, threads: int) -> Iterator[None]:
         os.environ.update(saved)
 
 
-#: Row bands per worker the bucketing aims at (each band is one aggregation task).
-BANDS_PER_WORKER = 4
+#: Tasks per worker of a pass over the points (each runs a group of partitions), and
+#: the row bands per worker the bucketing aims at (each band is one aggregation task).
+TASKS_PER_WORKER = 4
 #: Seconds to wait for a ``--scheduler`` to answer (distributed's default is 30).
 SCHEDULER_TIMEOUT = 5.0
 #: Most local workers per core ``workers=`` may start (each is a process with its own
