@@ -14,7 +14,8 @@ used (input, scratch, outputs):
 - Dask ``LocalCluster`` with 1 and 2 worker processes on the large PLY (target: every
   worker <= 2 GB, 2 workers >= 1.6x faster than 1, the maps equal to streaming's); on a
   shared host the speed-up of one pair moves by +-0.3 within minutes, so ``--dask-rounds
-  K`` alternates K pairs and prints their median, each beside the host's own parallel
+  K`` runs K pairs (every other one in the other order) and prints their median, each
+  beside the host's own parallel
   capacity (two CPU loops at once against one, measured before each pair).
 
     python benchmarks/bench_scale.py [--points 200000000] [--laz-points 20000000]
@@ -438,7 +439,10 @@ def main() -> None:
                     flush=True,
                 )
             walls = {}
-            for w in args.dask:
+            # every other round in the other order, so that the order does not decide
+            # the figure (session 12: 1.46-1.65x in rounds with 1 worker first,
+            # 1.50-1.78x in three pairs with 2 workers first)
+            for w in args.dask if k % 2 == 0 else args.dask[::-1]:
                 r = run_child("dask", src, work / f"out_dask{w}", args, workers=w)
                 report(f"dask LocalCluster, {w} worker(s)", r)
                 walls[w] = r["wall_s"]

@@ -687,12 +687,34 @@ def run_job(
     job = Job(p, options, input_format, units, quiet, n_expected=point_count(p, input_format))
     parent = Path(options.scratch_dir) if options.scratch_dir else out.absolute().parent
     scratch = scratch_folder(parent)
+    done = False
     try:
         _stages(job, out, scratch, backend, overwrite, extra_metadata, up)
+        done = True
     finally:
-        shutil.rmtree(scratch, ignore_errors=True)
-        backend.close()
+        _clean_up(scratch, backend, at_once=done)
     return out
+
+
+def _clean_up(scratch: Path, backend: Any, *, at_once: bool) -> None:
+    """Remove the scratch folder and close the backend: at once after a job that
+    succeeded, when no task runs (a LocalCluster's workers take 0.6-0.7 s to stop, the
+    scratch of 200 M points 1.1-1.7 s to remove, each mostly the kernel's work on a core
+    of its own); after a failed job, the backend first, so that no task of it still
+    writes into the scratch."""
+    if not at_once:
+        backend.close()
+        shutil.rmtree(scratch, ignore_errors=True)
+        return
+    remover = threading.Thread(
+        target=shutil.rmtree, args=(scratch,), kwargs={"ignore_errors": True},
+        name="microtopo-scratch", daemon=True,
+    )  # fmt: skip
+    remover.start()
+    try:
+        backend.close()
+    finally:
+        remover.join()
 
 
 def _stages(
