@@ -304,23 +304,34 @@ def report(label: str, r: dict) -> None:
         print(f"  stages (s): {stages}", flush=True)
 
 
-#: A pure-Python loop of fixed work, timed inside its own process (no import counted).
-SPIN = (
-    "import time; t = time.perf_counter(); x = sum(range(30_000_000)); "
-    "print(time.perf_counter() - t)"
-)
+#: Loops of fixed work, each timed inside its own process (no import counted): pure
+#: Python (the cores), and copies of a 256 MB array (the memory's bandwidth: the passes
+#: over the points and the grids move hundreds of MB per second of work).
+SPIN = {
+    "CPU": (
+        "import time; t = time.perf_counter(); x = sum(range(30_000_000)); "
+        "print(time.perf_counter() - t)"
+    ),
+    "memory": (
+        "import time, numpy as np; a = np.ones(2**25); b = a.copy(); "
+        "t = time.perf_counter()\nfor _ in range(40): np.copyto(b, a)\n"
+        "print(time.perf_counter() - t)"
+    ),
+}
 
 
-def parallel_capacity(n: int) -> float:
+def parallel_capacity(n: int, kind: str = "CPU") -> float:
     """How many cores' worth of work ``n`` processes get done at once on this machine:
-    ``n`` x (one loop's time alone) / (the mean time of ``n`` loops run together). 2.0 on
-    two free cores; less where the host's cores are shared (a VM whose virtual cores are
-    one physical core's two threads, or busy neighbours): the ceiling of any speed-up of
-    ``n`` workers over one, measured in the same minutes."""
+    ``n`` x (one loop's time alone) / (the mean time of ``n`` loops run together), for the
+    loop of :data:`SPIN` ``kind``. 2.0 on two free cores; less where the host's cores are
+    shared (a VM whose virtual cores are one physical core's two threads, or busy
+    neighbours) or, for ``memory``, where one core's copies already take most of the
+    memory's bandwidth: the ceiling of any speed-up of ``n`` workers over one on work of
+    that kind, measured in the same minutes."""
 
     def run(k: int) -> list[float]:
         procs = [
-            subprocess.Popen([sys.executable, "-c", SPIN], stdout=subprocess.PIPE, text=True)
+            subprocess.Popen([sys.executable, "-c", SPIN[kind]], stdout=subprocess.PIPE, text=True)
             for _ in range(k)
         ]
         return [float(p.communicate()[0]) for p in procs]
@@ -432,12 +443,14 @@ def main() -> None:
             if k:
                 print(f"  round {k + 1} of {args.dask_rounds}", flush=True)
             if top > 1:
-                print(
-                    f"  host: {top} CPU loops at once do {parallel_capacity(top):.2f}x the "
-                    f"work of one (the ceiling of the speed-up of {top} workers; {top:.2f} on "
-                    f"{top} free cores)",
-                    flush=True,
-                )
+                for kind in SPIN:
+                    print(
+                        f"  host: {top} {kind} loops at once do "
+                        f"{parallel_capacity(top, kind):.2f}x the work of one (the ceiling "
+                        f"of the speed-up of {top} workers on such work; {top:.2f} on {top} "
+                        "free cores)",
+                        flush=True,
+                    )
             walls = {}
             # every other round in the other order, so that the order does not decide
             # the figure (session 12: 1.46-1.65x in rounds with 1 worker first,
