@@ -577,12 +577,14 @@ def _square(i: int) -> int:
     return i * i
 
 
-@pytest.mark.parametrize("n", [1, 7, 8, 9, 30])
-def test_calls_in_groups_give_every_result_in_call_order(client, n: int) -> None:
+@pytest.mark.parametrize("n", [0, 1, 7, 8, 9, 30])
+def test_calls_in_groups_give_every_result_in_call_order(
+    client, monkeypatch: pytest.MonkeyPatch, n: int
+) -> None:
     """The passes over the partitions and the TIFF rows run their calls grouped into
-    TASKS_PER_WORKER tasks per worker (Dask's own cost is per task), and give each call's
-    result in call order."""
-    from microtopo.scale._dask import TASKS_PER_WORKER, DaskBackend
+    TASKS_PER_THREAD tasks per worker thread (Dask's own cost is per task), and give each
+    call's result in call order; no call, no task."""
+    from microtopo.scale._dask import TASKS_PER_THREAD, DaskBackend
 
     backend = DaskBackend(client=client)
     submitted: list[int] = []
@@ -592,15 +594,12 @@ def test_calls_in_groups_give_every_result_in_call_order(client, n: int) -> None
         submitted.append(len(args[1]))  # the calls of the group
         return real(func, *args, **kwargs)
 
-    client.submit = submit
-    try:
-        results = list(backend._in_groups(_square, [(i,) for i in range(n)], "test", True))
-    finally:
-        del client.submit
+    monkeypatch.setattr(client, "submit", submit)
+    results = list(backend._in_groups(_square, [(i,) for i in range(n)], "test", True))
     assert results == [i * i for i in range(n)]
-    size = -(-n // (TASKS_PER_WORKER * 2))  # the fixture's 2 workers
+    size = max(1, -(-n // (TASKS_PER_THREAD * 2)))  # the fixture's 2 workers of 1 thread
     assert submitted == [min(size, n - k) for k in range(0, n, size)]
-    assert len(submitted) <= TASKS_PER_WORKER * 2
+    assert len(submitted) <= TASKS_PER_THREAD * 2
 
 
 @pytest.mark.parametrize("npz", [False, True])

@@ -317,19 +317,20 @@ class DaskBackend:
     def _in_groups(
         self, func: Callable[..., Any], calls: Sequence[Sequence[Any]], label: str, quiet: bool
     ) -> _Tasks:
-        """:meth:`_submit` with ``calls`` grouped, in order, into :data:`TASKS_PER_WORKER`
-        tasks per worker; iterating gives each call's result, in call order. Dask's own
+        """:meth:`_submit` with ``calls`` grouped, in order, into :data:`TASKS_PER_THREAD`
+        tasks per worker thread; iterating gives each call's result, in call order. Dask's own
         work costs about 10 ms of CPU per task, on the client and the workers, which
         share the cores with the tasks: a task for each partition (100 for 200 M points
         in 2 M chunks) and each TIFF row of tiles made most of a job's tasks (DESIGN.md,
         "Dask")."""
-        size = -(-len(calls) // (TASKS_PER_WORKER * self._workers()))
+        size = max(1, -(-len(calls) // (TASKS_PER_THREAD * self._threads())))
         groups = [(func, calls[k : k + size]) for k in range(0, len(calls), size)]
         return self._submit(_group_task, groups, label, quiet, flat=True)
 
-    def _workers(self) -> int:
-        """The cluster's workers (at least 1)."""
-        return max(1, len(self.client.scheduler_info().get("workers", {})))
+    def _threads(self) -> int:
+        """The threads of the cluster's workers (at least 1)."""
+        workers = self.client.scheduler_info().get("workers", {}).values()
+        return max(1, sum(int(w.get("nthreads", 1)) for w in workers))
 
     def _submit(
         self,
@@ -466,12 +467,12 @@ class DaskBackend:
         return raws
 
     def _band_options(self, options: ScaleOptions, survey: Survey, grid: GridSpec) -> ScaleOptions:
-        """``options`` with a band budget small enough for :data:`TASKS_PER_WORKER` bands
-        per worker (a band is one task: a few large bands leave workers idle)."""
+        """``options`` with a band budget small enough for :data:`TASKS_PER_THREAD` bands
+        per worker thread (a band is one task: a few large bands leave workers idle)."""
         from dataclasses import replace
 
-        workers = self._workers()
-        budget = max(1, aggregation_bytes(survey.n_points, grid) // (TASKS_PER_WORKER * workers))
+        tasks = TASKS_PER_THREAD * self._threads()
+        budget = max(1, aggregation_bytes(survey.n_points, grid) // tasks)
         return replace(options, band_budget=min(int(options.band_budget), budget))
 
     def maps(
@@ -681,9 +682,10 @@ def _local_cluster_settings(dask: Any, threads: int) -> Iterator[None]:
         os.environ.update(saved)
 
 
-#: Tasks per worker of a pass over the points (each runs a group of partitions), and
-#: the row bands per worker the bucketing aims at (each band is one aggregation task).
-TASKS_PER_WORKER = 4
+#: Tasks per worker thread of a pass over the points (each runs a group of partitions)
+#: or of a map's TIFF rows, and the row bands per worker thread the bucketing aims at
+#: (each band is one aggregation task).
+TASKS_PER_THREAD = 4
 #: Seconds to wait for a ``--scheduler`` to answer (distributed's default is 30).
 SCHEDULER_TIMEOUT = 5.0
 #: Most local workers per core ``workers=`` may start (each is a process with its own
