@@ -40,6 +40,7 @@ import logging
 import os
 import queue
 import time
+import uuid
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -325,7 +326,7 @@ class DaskBackend:
         "Dask")."""
         size = max(1, -(-len(calls) // (TASKS_PER_THREAD * self._threads())))
         groups = [(func, calls[k : k + size]) for k in range(0, len(calls), size)]
-        return self._submit(_group_task, groups, label, quiet, flat=True)
+        return self._submit(_group_task, groups, label, quiet, flat=True, name=func.__name__)
 
     def _threads(self) -> int:
         """The threads of the cluster's workers (at least 1)."""
@@ -339,10 +340,16 @@ class DaskBackend:
         label: str,
         quiet: bool,
         flat: bool = False,
+        name: str | None = None,
     ) -> _Tasks:
         """Submit ``func(*args)`` for each of ``calls`` now; iterate the answer for their
-        results in call order (with ``flat``, for the items of each result)."""
-        futures = [self.client.submit(func, *args, pure=False) for args in calls]
+        results in call order (with ``flat``, for the items of each result). The tasks'
+        keys are ``name`` (default: ``func``'s) and a unique suffix, so that the
+        dashboard and the worker plugins see the work a group does, not ``_group_task``."""
+        prefix = name or func.__name__
+        futures = [
+            self.client.submit(func, *args, key=f"{prefix}-{uuid.uuid4().hex}") for args in calls
+        ]
         return _Tasks(self, futures, label, quiet, flat)
 
     def encoder(self, scratch: Path, quiet: bool) -> Encoder:
