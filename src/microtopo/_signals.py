@@ -5,7 +5,12 @@ scheduler or a container runtime sends) ends the process at once: no ``finally``
 runs, and a job dies with its temporary output folder and scratch files on disk.
 :func:`interrupts_raise` (installed by the command line for the whole run) makes both
 signals raise :class:`Interrupted`, so the temporary outputs are removed on the way out and
-the previous outputs are left as they were. :func:`signals_deferred` holds the signals for
+the previous outputs are left as they were. Python runs a signal's handler wherever the
+main thread is, also inside a finalizer (``__del__``, a weakref callback: numba's
+compiled code is freed that way), where an exception is printed and dropped: the
+interruption would be lost and the job would go on. Within the block, such a dropped
+:class:`Interrupted` is sent again, from another thread, so that it lands after the
+finalizer (:func:`_redeliver`). :func:`signals_deferred` holds the signals for
 the few instructions that swap a finished output into place, so an interruption never
 falls between the two renames.
 
@@ -17,7 +22,10 @@ beside them removes them (:func:`microtopo._atomic.remove_stale`).
 from __future__ import annotations
 
 import contextlib
+import functools
+import os
 import signal
+import sys
 import threading
 from collections.abc import Iterator
 from types import FrameType
@@ -48,8 +56,42 @@ def exit_status(exc: KeyboardInterrupt) -> int:
     return 128 + (exc.signum if isinstance(exc, Interrupted) else int(signal.SIGINT))
 
 
+#: How long after a finalizer dropped an interruption it is sent again: time for the code
+#: that dropped it to return.
+REDELIVER_SECONDS = 0.01
+
+_in_hook = False  # True while _redeliver runs: an interruption there would be dropped too
+
+
 def _raise(signum: int, frame: FrameType | None) -> None:
+    if _in_hook:
+        _send_later(signum)
+        return
     raise Interrupted(signum)
+
+
+def _send_later(signum: int) -> None:
+    """Send ``signum`` to this process from another thread, in :data:`REDELIVER_SECONDS`
+    (the kernel gives a process's signal to its main thread, whose handler then runs)."""
+    timer = threading.Timer(REDELIVER_SECONDS, os.kill, (os.getpid(), signum))
+    timer.daemon = True
+    timer.start()
+
+
+def _redeliver(previous: Any, unraisable: Any) -> None:
+    """``sys.unraisablehook`` within :func:`interrupts_raise`: an :class:`Interrupted`
+    raised in a finalizer, which Python drops, is sent again (:func:`_send_later`);
+    anything else goes to the ``previous`` hook."""
+    global _in_hook
+    exc = unraisable.exc_value
+    if not isinstance(exc, Interrupted):
+        previous(unraisable)
+        return
+    _in_hook = True
+    try:
+        _send_later(exc.signum)
+    finally:  # no call between this and the return, so no handler runs there
+        _in_hook = False
 
 
 def _in_main_thread() -> bool:
@@ -59,16 +101,21 @@ def _in_main_thread() -> bool:
 @contextlib.contextmanager
 def interrupts_raise() -> Iterator[None]:
     """Within the block, SIGINT and SIGTERM raise :class:`Interrupted` (main thread only;
-    elsewhere the block runs unchanged). The previous handlers come back afterwards."""
+    elsewhere the block runs unchanged), also when they come while a finalizer runs. The
+    previous handlers come back afterwards."""
     if not _in_main_thread():
         yield
         return
     previous = {s: signal.signal(s, _raise) for s in SIGNALS}
+    previous_hook = sys.unraisablehook
+    sys.unraisablehook = hook = functools.partial(_redeliver, previous_hook)
     try:
         yield
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
+        if sys.unraisablehook is hook:
+            sys.unraisablehook = previous_hook
 
 
 @contextlib.contextmanager
