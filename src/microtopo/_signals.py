@@ -6,13 +6,16 @@ runs, and a job dies with its temporary output folder and scratch files on disk.
 :func:`interrupts_raise` (installed by the command line for the whole run) makes both
 signals raise :class:`Interrupted`, so the temporary outputs are removed on the way out and
 the previous outputs are left as they were. Python runs a signal's handler wherever the
-main thread is, also inside a finalizer (``__del__``, a weakref callback: numba's
-compiled code is freed that way), where an exception is printed and dropped: the
-interruption would be lost and the job would go on. Within the block, such a dropped
-:class:`Interrupted` is sent again, from another thread, so that it lands after the
-finalizer (:func:`_redeliver`). :func:`signals_deferred` holds the signals for
-the few instructions that swap a finished output into place, so an interruption never
-falls between the two renames.
+main thread is: also inside a finalizer (``__del__``: llvmlite frees numba's compiled code
+that way) or a callback from C (LLVM's object cache, while numba loads a kernel), where an
+exception is printed and dropped (the job went on) after cutting the code short (LLVM's
+state half-changed: the process crashed at exit, SIGSEGV or a double free, about 1 run in
+50 of the interrupted streamed write). There the interruption waits: it is sent again,
+from another thread, until it lands in the job's own code (:func:`_must_wait`); one
+dropped by another kind of finalizer (a weakref callback) is sent again by
+:func:`_redeliver`.
+:func:`signals_deferred` holds the signals for the few instructions that swap a finished
+output into place, so an interruption never falls between the two renames.
 
 A process killed outright (SIGKILL, the out-of-memory killer, a power cut) runs no code;
 the temporary names it leaves carry the host and process id, and the next run that writes
@@ -56,18 +59,43 @@ def exit_status(exc: KeyboardInterrupt) -> int:
     return 128 + (exc.signum if isinstance(exc, Interrupted) else int(signal.SIGINT))
 
 
-#: How long after a finalizer dropped an interruption it is sent again: time for the code
-#: that dropped it to return.
+#: How long an interruption that came where it must wait (:func:`_must_wait`) waits before
+#: it is sent again.
 REDELIVER_SECONDS = 0.01
 
-_in_hook = False  # True while _redeliver runs: an interruption there would be dropped too
+
+#: The libraries in whose code an interruption waits (numba compiling or loading a kernel,
+#: llvmlite's calls into LLVM and LLVM's callbacks into Python: an exception there leaves
+#: LLVM's state half-changed, a lock held, a module freed twice).
+WAIT_IN = ("numba", "llvmlite")
 
 
 def _raise(signum: int, frame: FrameType | None) -> None:
-    if _in_hook:
+    if _must_wait(frame):
         _send_later(signum)
         return
     raise Interrupted(signum)
+
+
+def _must_wait(frame: FrameType | None) -> bool:
+    """Whether the main thread is where an exception would be dropped or would leave a
+    half-done change: in a ``__del__`` (it would cut the finalizer short, and Python drops
+    what it raises), in :func:`_redeliver`, or in the code of :data:`WAIT_IN`."""
+    libs = tuple(
+        os.path.dirname(mod.__file__) + os.sep
+        for name in WAIT_IN
+        if (mod := sys.modules.get(name)) is not None and mod.__file__
+    )
+    while frame is not None:
+        code = frame.f_code
+        if (
+            code.co_name == "__del__"
+            or code is _redeliver.__code__
+            or code.co_filename.startswith(libs)
+        ):
+            return True
+        frame = frame.f_back
+    return False
 
 
 def _send_later(signum: int) -> None:
@@ -80,18 +108,13 @@ def _send_later(signum: int) -> None:
 
 def _redeliver(previous: Any, unraisable: Any) -> None:
     """``sys.unraisablehook`` within :func:`interrupts_raise`: an :class:`Interrupted`
-    raised in a finalizer, which Python drops, is sent again (:func:`_send_later`);
-    anything else goes to the ``previous`` hook."""
-    global _in_hook
+    raised in another kind of finalizer (a weakref callback), which Python drops, is sent
+    again (:func:`_send_later`); anything else goes to the ``previous`` hook."""
     exc = unraisable.exc_value
-    if not isinstance(exc, Interrupted):
-        previous(unraisable)
-        return
-    _in_hook = True
-    try:
+    if isinstance(exc, Interrupted):
         _send_later(exc.signum)
-    finally:  # no call between this and the return, so no handler runs there
-        _in_hook = False
+    else:
+        previous(unraisable)
 
 
 def _in_main_thread() -> bool:
