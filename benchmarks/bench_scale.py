@@ -343,6 +343,30 @@ def parallel_capacity(n: int, kind: str = "CPU") -> float:
     return sorted(ratios)[1]
 
 
+def pair_capacity(src: Path, work: Path, args: argparse.Namespace, n: int, alone: float) -> None:
+    """Run ``n`` 1-worker Dask jobs on ``src`` at once and print how much of the work of
+    one job alone (``alone`` s, the same round) the host gets done: no way of sharing one
+    job among ``n`` workers gains more than that, since each of these jobs has its own
+    workers, client and files (session 13: the ceiling is the host's, not Dask's)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(n) as pool:
+        runs = [
+            pool.submit(run_child, "dask", src, work / f"out_pair{k}", args, workers=1)
+            for k in range(n)
+        ]
+        walls = [r.result()["wall_s"] for r in runs]
+    for k in range(n):
+        shutil.rmtree(work / f"out_pair{k}", ignore_errors=True)
+    capacity = n * alone / (sum(walls) / n)
+    print(
+        f"  {n} 1-worker jobs at once: {', '.join(f'{w:.1f}' for w in walls)} s, "
+        f"{capacity:.2f}x the work of one alone ({alone:.1f} s): the ceiling of the speed-up "
+        f"of {n} workers on this job, this round",
+        flush=True,
+    )
+
+
 def compare(a: Path, b: Path) -> dict[str, float]:
     from microtopo.io.tiff import read_tiff
 
@@ -373,6 +397,12 @@ def main() -> None:
         type=int,
         default=1,
         help="run the Dask sizes this many times, alternating (the median speed-up)",
+    )
+    ap.add_argument(
+        "--dask-pair",
+        action="store_true",
+        help="each round also runs as many 1-worker jobs at once as the most workers: the "
+        "host's ceiling for their speed-up on this very job",
     )
     ap.add_argument("--chunk-size", type=int, default=2_000_000)
     ap.add_argument("--tile-size", type=int, default=1024)
@@ -459,6 +489,8 @@ def main() -> None:
                 r = run_child("dask", src, work / f"out_dask{w}", args, workers=w)
                 report(f"dask LocalCluster, {w} worker(s)", r)
                 walls[w] = r["wall_s"]
+            if args.dask_pair and 1 in walls and top > 1:
+                pair_capacity(src, work, args, top, walls[1])
             if 1 in walls and speedups:
                 for w in speedups:
                     speedups[w].append(walls[1] / walls[w])
