@@ -16,11 +16,13 @@ used (input, scratch, outputs):
   shared host the speed-up of one pair moves by +-0.3 within minutes, so ``--dask-rounds
   K`` runs K pairs (every other one in the other order) and prints their median, each
   beside the host's own parallel
-  capacity (two CPU loops at once against one, measured before each pair).
+  capacity (two CPU loops at once against one, measured before each pair); with
+  ``--dask-pair`` each round also runs two 1-worker jobs at once, the host's ceiling for
+  the 2-worker speed-up on this very job.
 
     python benchmarks/bench_scale.py [--points 200000000] [--laz-points 20000000]
         [--las-points 0] [--inmem-points 30000000] [--dask 1 2] [--dask-rounds 1]
-        [--workdir /tmp/microtopo-bench-scale]
+        [--dask-pair] [--workdir /tmp/microtopo-bench-scale]
 
 The billion-point demonstration (not run by default; results.md, "Issue 19, session 7":
 261 s, peak 1.46 GiB). ``--float32`` writes x y z as floats in the scanner's frame (11.2
