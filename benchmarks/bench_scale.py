@@ -182,7 +182,7 @@ def child(args: argparse.Namespace) -> None:
         resource.getrusage(resource.RUSAGE_SELF),
         resource.getrusage(resource.RUSAGE_CHILDREN),
     )
-    self_rss, kids_rss = me.ru_maxrss * 1024, kids.ru_maxrss * 1024
+    self_rss, kids_rss = own_peak_rss(me.ru_maxrss * 1024), kids.ru_maxrss * 1024
     print(
         json.dumps(
             {
@@ -203,6 +203,21 @@ def child(args: argparse.Namespace) -> None:
             }
         )
     )
+
+
+def own_peak_rss(fallback: int) -> int:
+    """This process's peak resident memory since it was started (``VmHWM``): Linux's
+    ``ru_maxrss`` also holds the parent's peak at the fork, so a child started by a
+    parent that had read the in-memory job's maps reported 1.36 GiB for a 0.5 GiB client
+    (session 13); ``fallback`` where ``/proc`` is missing."""
+    try:
+        status = Path("/proc/self/status").read_text()
+    except OSError:
+        return fallback
+    for line in status.splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) * 1024
+    return fallback
 
 
 def scratch_bytes(meta: dict) -> int:
