@@ -9,8 +9,8 @@ the previous outputs are left as they were. Python runs a signal's handler where
 main thread is: also inside a finalizer (``__del__``: llvmlite frees numba's compiled code
 that way) or a callback from C (LLVM's object cache, while numba loads a kernel), where an
 exception is printed and dropped (the job went on) after cutting the code short (LLVM's
-state half-changed: the process crashed at exit, SIGSEGV or a double free, about 1 run in
-50 of the interrupted streamed write). There the interruption waits: it is sent again,
+state half-changed: the process crashed, SIGSEGV or a double free, in 1 run in 25-50 of
+the interrupted streamed write). There the interruption waits: it is sent again,
 from another thread, until it lands in the job's own code (:func:`_must_wait`); one
 dropped by another kind of finalizer (a weakref callback) is sent again by
 :func:`_redeliver`.
@@ -66,7 +66,7 @@ REDELIVER_SECONDS = 0.01
 
 #: The libraries in whose code an interruption waits (numba compiling or loading a kernel,
 #: llvmlite's calls into LLVM and LLVM's callbacks into Python: an exception there leaves
-#: LLVM's state half-changed, a lock held, a module freed twice).
+#: LLVM's state half-changed; seen: SIGSEGV, a double free).
 WAIT_IN = ("numba", "llvmlite")
 
 
